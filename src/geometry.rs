@@ -1,0 +1,285 @@
+//! Geometric primitives: boxes, rays and the watertight ray/triangle test.
+//!
+//! Everything is `f32`, as in pbrt and Embree; robustness comes from the watertight test
+//! (Woop, Benthin & Wald 2013) and conservative traversal, not from wider floats.
+
+use glam::Vec3;
+
+/// Axis-aligned bounding box, closed on both ends. `EMPTY` has `lo > hi`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub lo: Vec3,
+    pub hi: Vec3,
+}
+
+impl Aabb {
+    /// The empty box: the identity of `union`.
+    pub const EMPTY: Aabb = Aabb { lo: Vec3::splat(f32::INFINITY), hi: Vec3::splat(f32::NEG_INFINITY) };
+
+    pub fn new(lo: Vec3, hi: Vec3) -> Self {
+        Aabb { lo, hi }
+    }
+
+    /// Smallest box holding all `points`.
+    pub fn from_points<'a>(points: impl IntoIterator<Item = &'a Vec3>) -> Self {
+        points.into_iter().fold(Aabb::EMPTY, |b, p| b.grow(*p))
+    }
+
+    pub fn grow(self, p: Vec3) -> Self {
+        Aabb { lo: self.lo.min(p), hi: self.hi.max(p) }
+    }
+
+    pub fn union(self, o: Aabb) -> Self {
+        Aabb { lo: self.lo.min(o.lo), hi: self.hi.max(o.hi) }
+    }
+
+    /// Intersection; may be empty (`lo > hi` on some axis).
+    pub fn intersect(self, o: Aabb) -> Self {
+        Aabb { lo: self.lo.max(o.lo), hi: self.hi.min(o.hi) }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.lo.cmpgt(self.hi).any()
+    }
+
+    pub fn extent(&self) -> Vec3 {
+        self.hi - self.lo
+    }
+
+    pub fn center(&self) -> Vec3 {
+        (self.lo + self.hi) * 0.5
+    }
+
+    /// Surface area; 0 for an empty box.
+    pub fn area(&self) -> f32 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let e = self.extent();
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+
+    /// Closed containment test.
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.lo).all() && p.cmple(self.hi).all()
+    }
+
+    /// Axis (0, 1, 2) of largest extent.
+    pub fn longest_axis(&self) -> usize {
+        let e = self.extent();
+        if e.x >= e.y && e.x >= e.z {
+            0
+        } else if e.y >= e.z {
+            1
+        } else {
+            2
+        }
+    }
+
+    /// Splits at `pos` along `axis` into (below, above).
+    pub fn split(&self, axis: usize, pos: f32) -> (Aabb, Aabb) {
+        let mut below = *self;
+        let mut above = *self;
+        below.hi[axis] = pos;
+        above.lo[axis] = pos;
+        (below, above)
+    }
+
+    /// Parametric interval `[t0, t1]` of `ray` inside the box, clipped to `[ray.t_min, ray.t_max]`.
+    /// Exact for direction components of zero (no 0 * inf NaNs): such a ray is inside the slab iff its
+    /// origin is. Returns `None` when the ray misses.
+    pub fn clip_ray(&self, ray: &Ray) -> Option<(f32, f32)> {
+        let mut t0 = ray.t_min;
+        let mut t1 = ray.t_max;
+        for a in 0..3 {
+            let o = ray.origin[a];
+            let d = ray.dir[a];
+            if d == 0.0 {
+                if o < self.lo[a] || o > self.hi[a] {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / d;
+            let mut tn = (self.lo[a] - o) * inv;
+            let mut tf = (self.hi[a] - o) * inv;
+            if tn > tf {
+                std::mem::swap(&mut tn, &mut tf);
+            }
+            // Widen by a few ulps so that rays grazing a face are never lost (pbrt-v3's gamma(3)).
+            tf *= 1.0 + 2.0 * GAMMA3;
+            t0 = t0.max(tn);
+            t1 = t1.min(tf);
+            if t0 > t1 {
+                return None;
+            }
+        }
+        Some((t0, t1))
+    }
+}
+
+/// pbrt's gamma(3) = 3u / (1 - 3u), u = f32 unit roundoff: the bound on error of three flops.
+pub const GAMMA3: f32 = 3.0 * (f32::EPSILON * 0.5) / (1.0 - 3.0 * (f32::EPSILON * 0.5));
+
+/// A ray segment `origin + t * dir`, `t` in `[t_min, t_max]`. `dir` need not be normalised.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub t_min: f32,
+    pub t_max: f32,
+}
+
+impl Ray {
+    pub fn new(origin: Vec3, dir: Vec3) -> Self {
+        Ray { origin, dir, t_min: 0.0, t_max: f32::INFINITY }
+    }
+
+    pub fn segment(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Self {
+        Ray { origin, dir, t_min, t_max }
+    }
+
+    pub fn at(&self, t: f32) -> Vec3 {
+        self.origin + self.dir * t
+    }
+}
+
+/// A closest hit: distance along the ray, primitive (triangle) index and barycentrics of vertices 1 and 2.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub prim: u32,
+    pub u: f32,
+    pub v: f32,
+}
+
+/// Per-ray constants of the watertight test: the dominant axis permutation and the shear.
+#[derive(Clone, Copy, Debug)]
+pub struct WatertightRay {
+    kx: usize,
+    ky: usize,
+    kz: usize,
+    sx: f32,
+    sy: f32,
+    sz: f32,
+    origin: Vec3,
+}
+
+impl WatertightRay {
+    pub fn new(ray: &Ray) -> Self {
+        let d = ray.dir;
+        let kz = d.abs().max_position();
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let dz = d[kz];
+        WatertightRay { kx, ky, kz, sx: d[kx] / dz, sy: d[ky] / dz, sz: 1.0 / dz, origin: ray.origin }
+    }
+
+    /// Watertight ray/triangle test (Woop, Benthin & Wald 2013): no ray through a shared edge or vertex
+    /// slips between two triangles. Returns `(t, u, v)` for a hit with `t_min <= t <= t_max`
+    /// (`u`, `v`: weights of `p1`, `p2`). Triangles seen edge-on never hit.
+    #[inline(always)]
+    pub fn intersect(&self, p0: Vec3, p1: Vec3, p2: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+        let (kx, ky, kz) = (self.kx, self.ky, self.kz);
+        let a = p0 - self.origin;
+        let b = p1 - self.origin;
+        let c = p2 - self.origin;
+        let ax = a[kx] - self.sx * a[kz];
+        let ay = a[ky] - self.sy * a[kz];
+        let bx = b[kx] - self.sx * b[kz];
+        let by = b[ky] - self.sy * b[kz];
+        let cx = c[kx] - self.sx * c[kz];
+        let cy = c[ky] - self.sy * c[kz];
+        let mut u = cx * by - cy * bx;
+        let mut v = ax * cy - ay * cx;
+        let mut w = bx * ay - by * ax;
+        if u == 0.0 || v == 0.0 || w == 0.0 {
+            // Fall back to double precision on edges, as the paper prescribes.
+            let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
+            u = (cx * by - cy * bx) as f32;
+            v = (ax * cy - ay * cx) as f32;
+            w = (bx * ay - by * ax) as f32;
+        }
+        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+            return None;
+        }
+        let det = u + v + w;
+        if det == 0.0 {
+            return None;
+        }
+        let az = self.sz * a[kz];
+        let bz = self.sz * b[kz];
+        let cz = self.sz * c[kz];
+        let t_scaled = u * az + v * bz + w * cz;
+        let inv_det = 1.0 / det;
+        let t = t_scaled * inv_det;
+        if !(t >= t_min && t <= t_max) {
+            return None;
+        }
+        // (u, v, w) weight (p0, p1, p2); report the weights of p1 and p2.
+        Some((t, v * inv_det, w * inv_det))
+    }
+}
+
+/// Unit geometric normal of a triangle (right-handed winding), zero for a degenerate one.
+pub fn triangle_normal(p0: Vec3, p1: Vec3, p2: Vec3) -> Vec3 {
+    (p1 - p0).cross(p2 - p0).normalize_or_zero()
+}
+
+/// True when the triangle has zero area (collinear or repeated vertices), computed in f64 so that
+/// slivers with tiny but real area are kept.
+pub fn is_degenerate(p0: Vec3, p1: Vec3, p2: Vec3) -> bool {
+    let e1 = (p1 - p0).as_dvec3();
+    let e2 = (p2 - p0).as_dvec3();
+    e1.cross(e2) == glam::DVec3::ZERO
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn watertight_hits_front_and_back_faces_with_correct_t() {
+        let (p0, p1, p2) = (Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0));
+        for dz in [-1.0f32, 1.0] {
+            let ray = Ray::new(Vec3::new(0.25, 0.25, -2.0 * dz), Vec3::new(0.0, 0.0, dz));
+            let (t, u, v) = WatertightRay::new(&ray).intersect(p0, p1, p2, 0.0, f32::INFINITY).unwrap();
+            assert!((t - 2.0).abs() < 1e-6);
+            assert!((u - 0.25).abs() < 1e-6 && (v - 0.25).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn shared_edge_is_hit_by_one_of_two_triangles() {
+        let q =
+            [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
+        for i in 0..=100 {
+            let s = i as f32 / 100.0;
+            let ray = Ray::new(Vec3::new(s, s, 1.0), Vec3::new(0.0, 0.0, -1.0));
+            let w = WatertightRay::new(&ray);
+            let a = w.intersect(q[0], q[1], q[2], 0.0, f32::INFINITY).is_some();
+            let b = w.intersect(q[0], q[2], q[3], 0.0, f32::INFINITY).is_some();
+            assert!(a || b, "ray through the diagonal at {s} fell through");
+        }
+    }
+
+    #[test]
+    fn clip_ray_handles_axis_parallel_rays_on_the_face() {
+        let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
+        let on_face = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert!(b.clip_ray(&on_face).is_some());
+        let outside = Ray::new(Vec3::new(-1e-7, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert!(b.clip_ray(&outside).is_none());
+    }
+
+    #[test]
+    fn degenerate_triangles_are_detected() {
+        let a = Vec3::ZERO;
+        assert!(is_degenerate(a, Vec3::X, Vec3::X * 2.0));
+        assert!(is_degenerate(a, a, Vec3::Y));
+        assert!(!is_degenerate(a, Vec3::X, Vec3::Y * 1e-20));
+    }
+}

@@ -1,0 +1,1 @@
+//! SAH k-d tree.

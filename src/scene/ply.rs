@@ -1,0 +1,9 @@
+//! PLY (ASCII, binary little and big endian) via ply-rs-bw.
+use std::io::BufRead;
+use std::path::Path;
+
+use super::{Mesh, SceneError};
+
+pub fn load(_path: &Path, _reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
+    todo!()
+}
