@@ -237,6 +237,61 @@ pub fn is_degenerate(p0: Vec3, p1: Vec3, p2: Vec3) -> bool {
     e1.cross(e2) == glam::DVec3::ZERO
 }
 
+/// Conservative bounds of the part of triangle `tri` inside `cell` (Sutherland-Hodgman clipping).
+///
+/// Coordinates produced by clipping are widened by a few ulps and then clamped to the triangle's own
+/// (exact) bounds and the cell, so the result never misses a part of the triangle and planar triangles
+/// stay planar. `None` when the triangle misses the cell.
+pub fn clip_triangle_bounds(tri: &[Vec3; 3], cell: &Aabb) -> Option<Aabb> {
+    let tb = Aabb::from_points(tri);
+    if tb.lo.cmpge(cell.lo).all() && tb.hi.cmple(cell.hi).all() {
+        return Some(tb);
+    }
+    let clamp = tb.intersect(*cell);
+    if clamp.is_empty() {
+        return None;
+    }
+    let mut poly = [Vec3::ZERO; 9];
+    let mut tmp = [Vec3::ZERO; 9];
+    poly[..3].copy_from_slice(tri);
+    let mut n = 3;
+    for axis in 0..3 {
+        for (plane, keep_above) in [(cell.lo[axis], true), (cell.hi[axis], false)] {
+            let inside = |p: &Vec3| if keep_above { p[axis] >= plane } else { p[axis] <= plane };
+            if poly[..n].iter().all(inside) {
+                continue;
+            }
+            let mut m = 0;
+            for i in 0..n {
+                let a = poly[i];
+                let b = poly[(i + 1) % n];
+                let (ia, ib) = (inside(&a), inside(&b));
+                if ia {
+                    tmp[m] = a;
+                    m += 1;
+                }
+                if ia != ib && m < tmp.len() {
+                    let t = (plane - a[axis]) / (b[axis] - a[axis]);
+                    let mut q = a + (b - a) * t;
+                    q[axis] = plane;
+                    tmp[m] = q;
+                    m += 1;
+                }
+            }
+            if m == 0 {
+                return None;
+            }
+            std::mem::swap(&mut poly, &mut tmp);
+            n = m;
+        }
+    }
+    let b = Aabb::from_points(&poly[..n]);
+    let slack = (tb.lo.abs().max(tb.hi.abs())) * (8.0 * f32::EPSILON);
+    let widened = Aabb::new(b.lo - slack, b.hi + slack);
+    let out = widened.intersect(clamp);
+    if out.is_empty() { None } else { Some(out) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,6 +328,22 @@ mod tests {
         assert!(b.clip_ray(&on_face).is_some());
         let outside = Ray::new(Vec3::new(-1e-7, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
         assert!(b.clip_ray(&outside).is_none());
+    }
+
+    #[test]
+    fn clipping_shrinks_to_the_part_inside_and_keeps_planar_exact() {
+        let tri = [Vec3::new(0.0, 0.0, 1.0), Vec3::new(4.0, 0.0, 1.0), Vec3::new(0.0, 4.0, 1.0)];
+        let cell = Aabb::new(Vec3::new(2.0, 2.0, 0.0), Vec3::new(4.0, 4.0, 2.0));
+        // The hypotenuse x + y = 4 touches the cell only at (2, 2).
+        let b = clip_triangle_bounds(&tri, &cell).unwrap();
+        assert!(b.lo.x >= 2.0 && b.hi.x <= 2.0 + 1e-5 && b.hi.y <= 2.0 + 1e-5);
+        assert_eq!((b.lo.z, b.hi.z), (1.0, 1.0));
+        let away = Aabb::new(Vec3::new(3.0, 3.0, 0.0), Vec3::new(4.0, 4.0, 2.0));
+        assert!(clip_triangle_bounds(&tri, &away).is_none());
+        let half = Aabb::new(Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 4.0, 2.0));
+        let h = clip_triangle_bounds(&tri, &half).unwrap();
+        assert_eq!((h.lo.x, h.hi.x, h.lo.y), (0.0, 1.0, 0.0));
+        assert!((h.hi.y - 4.0).abs() < 1e-5);
     }
 
     #[test]

@@ -1,5 +1,12 @@
 //! kdsample: an exact SAH k-d tree for ray tracing, with sampled construction.
+//!
+//! Layout: [`geometry`] (boxes, rays, the watertight test), [`scene`] (loaders and built-in scenes),
+//! [`kdtree`] (parameters, builder, nodes, traversal, statistics), [`render`] (views and rays),
+//! [`verify`] (tree against brute force), [`bench`] (build and trace throughput).
 
+pub mod bench;
 pub mod geometry;
 pub mod kdtree;
+pub mod render;
 pub mod scene;
+pub mod verify;

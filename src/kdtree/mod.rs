@@ -1,1 +1,69 @@
-//! SAH k-d tree.
+//! The SAH k-d tree: parameters, builder, node layout, traversal and statistics, each in its own file.
+
+pub mod build;
+pub mod node;
+pub mod params;
+pub mod stats;
+pub mod traverse;
+
+use std::time::Instant;
+
+pub use build::{Points, Primitives, Triangles};
+pub use node::KdNode;
+pub use params::{BuildParams, MaxDepth, Preset};
+pub use stats::TreeStats;
+
+use crate::geometry::Aabb;
+
+/// A built k-d tree: flat nodes (root at 0, below child next to its parent) and leaf primitive indices.
+#[derive(Clone, Debug)]
+pub struct KdTree {
+    pub nodes: Vec<KdNode>,
+    pub prim_indices: Vec<u32>,
+    /// The root cell.
+    pub bounds: Aabb,
+    pub params: BuildParams,
+    /// The depth limit that was applied to this build.
+    pub max_depth_limit: u32,
+    /// Wall time of the build, from primitives to finished tree.
+    pub build_seconds: f64,
+}
+
+impl KdTree {
+    /// Builds a tree over `prims` with the depth rule evaluated for `prims.len()` primitives.
+    pub fn build<P: Primitives>(prims: &P, params: &BuildParams) -> KdTree {
+        Self::build_with_depth_n(prims, params, prims.len())
+    }
+
+    /// Builds a tree whose depth rule is evaluated for `depth_n` primitives (sampled builds may use the
+    /// full count).
+    pub fn build_with_depth_n<P: Primitives>(prims: &P, params: &BuildParams, depth_n: usize) -> KdTree {
+        let t0 = Instant::now();
+        let b = build::build(prims, params, depth_n);
+        KdTree {
+            nodes: b.nodes,
+            prim_indices: b.prim_indices,
+            bounds: b.bounds,
+            params: *params,
+            max_depth_limit: b.max_depth_limit,
+            build_seconds: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// The primitives of leaf `node`.
+    #[inline(always)]
+    pub fn leaf_prims<'a>(&'a self, node: &'a KdNode) -> &'a [u32] {
+        let n = node.prim_count() as usize;
+        if n == 1 {
+            std::slice::from_ref(node.prim_slot())
+        } else {
+            let o = node.prim_data() as usize;
+            &self.prim_indices[o..o + n]
+        }
+    }
+
+    /// Bytes held by the node and index arrays.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<KdNode>() + self.prim_indices.len() * 4
+    }
+}

@@ -1,9 +1,168 @@
 //! Wavefront OBJ via tobj.
-use std::io::BufRead;
+//!
+//! tobj reports errors without a line number and can overflow on some bad indices, so the text is
+//! first checked by a small line-numbered validator; tobj then builds the mesh from text known to be sane.
+use std::io::{BufRead, Cursor, Read};
 use std::path::Path;
 
-use super::{Mesh, SceneError};
+use glam::Vec3;
 
-pub fn load(_path: &Path, _reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
-    todo!()
+use super::{Location, Mesh, SceneError};
+
+/// Reads an OBJ file: all groups and objects merged into one mesh, polygons fan-triangulated.
+pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
+    let mut bytes = Vec::new();
+    reader.read_to_end(&mut bytes).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()].iter().filter(|&&b| b == b'\n').count();
+        parse_error(path, line, "invalid UTF-8 (not a text OBJ file?)".into())
+    })?;
+    validate(path, &text)?;
+
+    // The `..` covers tobj's feature-gated options (merging, reordering), off by default.
+    #[allow(clippy::needless_update)]
+    let options = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+        ..Default::default()
+    };
+    // Materials are irrelevant here: a missing or broken .mtl must not fail the load.
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &options, |_| Err(tobj::LoadError::OpenFileFailed))
+            .map_err(|e| SceneError::Parse { path: path.into(), loc: Location::None, msg: format!("OBJ: {e}") })?;
+
+    let mut mesh = Mesh::default();
+    for model in &models {
+        // With `single_index: false` every model has its own compacted positions, indexed from 0.
+        let base = mesh.positions.len();
+        mesh.positions.extend(model.mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
+        let too_many = || SceneError::Parse { path: path.into(), loc: Location::None, msg: "too many vertices".into() };
+        for t in model.mesh.indices.chunks_exact(3) {
+            let mut tri = [0u32; 3];
+            for (dst, &i) in tri.iter_mut().zip(t) {
+                *dst = u32::try_from(base + i as usize).map_err(|_| too_many())?;
+            }
+            mesh.triangles.push(tri);
+        }
+    }
+    if mesh.triangles.is_empty() {
+        return Err(SceneError::NoFaces { path: path.into() });
+    }
+    Ok(mesh)
+}
+
+fn parse_error(path: &Path, line: usize, msg: String) -> SceneError {
+    SceneError::Parse { path: path.into(), loc: Location::Line(line), msg }
+}
+
+/// Checks every line tobj would act on, so that bad numbers, bad indices and non-finite coordinates
+/// are reported with their line. Stricter than tobj in one way: indices must refer to earlier data.
+fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
+    let (mut nv, mut nvt, mut nvn) = (0usize, 0usize, 0usize);
+    let mut colours: Option<bool> = None;
+    for (lineno, line) in text.lines().enumerate() {
+        let lineno = lineno + 1;
+        let err = |msg: String| parse_error(path, lineno, msg);
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => {
+                let mut nums = [""; 7];
+                let mut len = 0;
+                for (dst, w) in nums.iter_mut().zip(&mut words) {
+                    *dst = w;
+                    len += 1;
+                }
+                let nums = &nums[..len];
+                if !matches!(len, 3 | 4 | 6) {
+                    let len = len + words.count();
+                    return Err(err(format!("vertex has {len} numbers (expected x y z [w] or x y z r g b)")));
+                }
+                let mut p = [0f32; 3];
+                for (dst, s) in p.iter_mut().zip(nums) {
+                    *dst = s.parse().map_err(|_| err(format!("malformed vertex coordinate '{s}'")))?;
+                }
+                // tobj keeps colours in a separate array that only lines up if every vertex has one or none does.
+                let coloured = len == 6;
+                for s in &nums[3..] {
+                    if coloured {
+                        s.parse::<f32>().map_err(|_| err(format!("malformed vertex colour '{s}'")))?;
+                    }
+                }
+                if *colours.get_or_insert(coloured) != coloured {
+                    return Err(err("vertex colours must be given for all vertices or none".into()));
+                }
+                if let &[_, _, _, w] = nums {
+                    let w: f32 = w.parse().map_err(|_| err(format!("malformed vertex weight '{w}'")))?;
+                    if w == 0.0 {
+                        return Err(err("vertex weight w is zero".into()));
+                    }
+                    p = p.map(|c| c / w);
+                }
+                if !p.iter().all(|c| c.is_finite()) {
+                    return Err(SceneError::NonFinite { path: path.into(), loc: Location::Line(lineno) });
+                }
+                nv += 1;
+            }
+            Some(kind @ ("vt" | "vn")) => {
+                let need = if kind == "vt" { 2 } else { 3 };
+                let what = if kind == "vt" { "texture coordinate" } else { "normal" };
+                for _ in 0..need {
+                    let s = words.next().ok_or_else(|| err(format!("{what} needs {need} numbers")))?;
+                    s.parse::<f32>().map_err(|_| err(format!("malformed {what} '{s}'")))?;
+                }
+                if kind == "vt" {
+                    nvt += 1;
+                } else {
+                    nvn += 1;
+                }
+            }
+            Some("f" | "l") => {
+                let mut corners = 0;
+                for word in words {
+                    corners += 1;
+                    let mut parts = word.split('/');
+                    let v = parts.next().unwrap_or_default();
+                    let vt = parts.next().unwrap_or_default();
+                    let vn = parts.next().unwrap_or_default();
+                    if parts.next().is_some() || v.is_empty() {
+                        return Err(err(format!("malformed face vertex '{word}'")));
+                    }
+                    let index = |s: &str| s.parse::<i64>().map_err(|_| err(format!("malformed face index '{s}'")));
+                    let i = index(v)?;
+                    if !in_range(i, nv) {
+                        return Err(SceneError::IndexOutOfRange {
+                            path: path.into(),
+                            loc: Location::Line(lineno),
+                            index: i,
+                            count: nv,
+                        });
+                    }
+                    for (s, n, what) in [(vt, nvt, "texture coordinate"), (vn, nvn, "normal")] {
+                        if !s.is_empty() {
+                            let i = index(s)?;
+                            if !in_range(i, n) {
+                                return Err(err(format!("{what} index {i} out of range ({n} {what}s)")));
+                            }
+                        }
+                    }
+                }
+                if corners == 0 {
+                    return Err(err("face with no vertices".into()));
+                }
+            }
+            Some("usemtl") if line.split_once(' ').is_none_or(|(_, name)| name.trim().is_empty()) => {
+                return Err(err("usemtl without a material name".into()));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Whether a 1-based (or negative, relative) OBJ index refers to one of the `n` items defined so far.
+fn in_range(i: i64, n: usize) -> bool {
+    let n = n as i64;
+    (1..=n).contains(&i) || (-n..=-1).contains(&i)
 }

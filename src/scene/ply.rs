@@ -1,9 +1,301 @@
 //! PLY (ASCII, binary little and big endian) via ply-rs-bw.
+//!
+//! The header is parsed by ply-rs; the payload is read one element at a time into small typed structs
+//! (much faster than ply-rs's hash-map elements) so that every error can name its element.
 use std::io::BufRead;
 use std::path::Path;
 
-use super::{Mesh, SceneError};
+use glam::Vec3;
+use ply_rs_bw::parser::{Parser, Reader};
+use ply_rs_bw::ply::{BeginList, ElementDef, Encoding, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType};
 
-pub fn load(_path: &Path, _reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
-    todo!()
+use super::{Location, Mesh, SceneError};
+
+/// Names under which the face's vertex index list may appear.
+const INDEX_NAMES: [&str; 2] = ["vertex_indices", "vertex_index"];
+
+/// Longest ply-rs message we pass on (they quote the offending line, which may be garbage).
+const MAX_MSG: usize = 300;
+
+/// Reads a PLY mesh: `vertex` x, y, z of any numeric type, `face` index lists of any integer type.
+pub fn load(path: &Path, reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
+    let parse = |loc: Location, msg: String| SceneError::Parse { path: path.into(), loc, msg };
+    let mut reader = Reader::new(reader);
+    let header = Parser::<Skip>::new().read_header(&mut reader).map_err(|e| {
+        let msg = format!("PLY header: {}", tidy(&e.to_string()));
+        match e.line() {
+            // Drop ply-rs's "Line N: " prefix: the location says it already.
+            Some(n) => parse(Location::Line(n), msg.replacen(&format!("Line {n}: "), "", 1)),
+            None => parse(Location::None, msg),
+        }
+    })?;
+
+    let vertex_def =
+        header.elements.get("vertex").ok_or_else(|| parse(Location::None, "no 'vertex' element".into()))?;
+    for axis in ["x", "y", "z"] {
+        match vertex_def.properties.get(axis).map(|p| &p.data_type) {
+            Some(PropertyType::Scalar(_)) => {}
+            Some(PropertyType::List(..)) => {
+                return Err(parse(Location::None, format!("vertex property '{axis}' is a list, expected a number")));
+            }
+            None => return Err(parse(Location::None, format!("vertex element has no '{axis}' property"))),
+        }
+    }
+    let Some(face_def) = header.elements.get("face").filter(|f| f.count > 0) else {
+        return Err(SceneError::NoFaces { path: path.into() });
+    };
+    match INDEX_NAMES.iter().find_map(|n| face_def.properties.get(*n)).map(|p| &p.data_type) {
+        Some(PropertyType::List(_, ScalarType::Float | ScalarType::Double)) | Some(PropertyType::Scalar(_)) => {
+            return Err(parse(Location::None, "face vertex indices must be a list of integers".into()));
+        }
+        Some(PropertyType::List(..)) => {}
+        None => return Err(parse(Location::None, "face element has no 'vertex_indices' list".into())),
+    }
+    let vertex_count = vertex_def.count;
+    if u32::try_from(vertex_count).is_err() {
+        return Err(parse(Location::None, format!("too many vertices ({vertex_count})")));
+    }
+
+    let mut payload = Payload { encoding: header.encoding, next_line: reader.line(), path };
+    let mut mesh = Mesh::default();
+    for (name, def) in &header.elements {
+        match name.as_str() {
+            "vertex" => {
+                mesh.positions.reserve(def.count.min(1 << 20));
+                payload.read::<Vertex>(&mut reader, def, |i, v| {
+                    let p = Vec3::from_array(v.0);
+                    if !p.is_finite() {
+                        return Err(SceneError::NonFinite { path: path.into(), loc: element("vertex", i) });
+                    }
+                    mesh.positions.push(p);
+                    Ok(())
+                })?;
+            }
+            "face" => {
+                mesh.triangles.reserve(def.count.min(1 << 20));
+                payload
+                    .read::<Face>(&mut reader, def, |i, f| f.triangulate(path, i, vertex_count, &mut mesh.triangles))?;
+            }
+            // Binary elements without properties occupy no bytes; skipping them avoids looping over a huge count.
+            _ if def.properties.is_empty() && header.encoding != Encoding::Ascii => {}
+            _ => payload.read::<Skip>(&mut reader, def, |_, _| Ok(()))?,
+        }
+    }
+    if mesh.triangles.is_empty() {
+        return Err(SceneError::NoFaces { path: path.into() });
+    }
+    Ok(mesh)
+}
+
+fn element(name: &str, i: usize) -> Location {
+    Location::Element(name.into(), i)
+}
+
+/// One-line, bounded version of a (multi-line, possibly huge) ply-rs message.
+fn tidy(msg: &str) -> String {
+    // ply-rs quotes lines with their line break: "String: '1 2 x\n'".
+    let msg = msg.replace("\r\n'", "'").replace("\n'", "'");
+    let mut out = msg.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ");
+    if out.len() > MAX_MSG {
+        let mut cut = MAX_MSG;
+        while !out.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        out.truncate(cut);
+        out.push_str("...");
+    }
+    out
+}
+
+/// Where the payload starts and how it is encoded; reads elements one at a time.
+struct Payload<'a> {
+    encoding: Encoding,
+    /// Line number of the next ASCII payload line (for messages).
+    next_line: usize,
+    path: &'a Path,
+}
+
+impl Payload<'_> {
+    /// Reads all `def.count` elements of one kind, handing each to `each` with its index.
+    fn read<E: PropertyAccess>(
+        &mut self,
+        reader: &mut Reader<Box<dyn BufRead>>,
+        def: &ElementDef,
+        mut each: impl FnMut(usize, E) -> Result<(), SceneError>,
+    ) -> Result<(), SceneError> {
+        let parser = Parser::<E>::new();
+        let (name, path) = (def.name.as_str(), self.path);
+        let err = |i: usize, msg: String| SceneError::Parse { path: path.into(), loc: element(name, i), msg };
+        let eof = |i: usize| err(i, format!("file ends early: {} of {} '{name}' elements read", i, def.count));
+        let mut line = String::new();
+        for i in 0..def.count {
+            let e = match self.encoding {
+                Encoding::Ascii => {
+                    line.clear();
+                    let lineno = self.next_line;
+                    match reader.get_mut().read_line(&mut line) {
+                        Ok(0) => return Err(eof(i)),
+                        Ok(_) => {}
+                        Err(e) => return Err(err(i, format!("line {lineno}: {e}"))),
+                    }
+                    self.next_line += 1;
+                    match parser.read_ascii_element(&line, def) {
+                        Ok(e) => Ok(e),
+                        Err(e) => return Err(err(i, format!("line {lineno}: {}", tidy(&e.to_string())))),
+                    }
+                }
+                Encoding::BinaryLittleEndian => parser.read_little_endian_element(reader.get_mut(), def),
+                Encoding::BinaryBigEndian => parser.read_big_endian_element(reader.get_mut(), def),
+            };
+            let e = match e {
+                Ok(e) => e,
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(eof(i)),
+                Err(e) => return Err(err(i, tidy(&e.to_string()))),
+            };
+            each(i, e)?;
+        }
+        Ok(())
+    }
+}
+
+/// An element whose contents we do not need.
+struct Skip;
+
+impl PropertyAccess for Skip {
+    fn new() -> Self {
+        Skip
+    }
+}
+
+/// A vertex: its position, from properties x, y, z of any numeric type.
+struct Vertex([f32; 3]);
+
+impl Vertex {
+    fn set(&mut self, name: &str, value: f32) -> PropertyAccessResult {
+        let axis = match name {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            _ => return PropertyAccessResult::Ignored,
+        };
+        self.0[axis] = value;
+        PropertyAccessResult::Set
+    }
+}
+
+impl PropertyAccess for Vertex {
+    fn new() -> Self {
+        Vertex([0.0; 3])
+    }
+    fn set_char(&mut self, name: &str, v: i8) -> PropertyAccessResult {
+        self.set(name, v.into())
+    }
+    fn set_uchar(&mut self, name: &str, v: u8) -> PropertyAccessResult {
+        self.set(name, v.into())
+    }
+    fn set_short(&mut self, name: &str, v: i16) -> PropertyAccessResult {
+        self.set(name, v.into())
+    }
+    fn set_ushort(&mut self, name: &str, v: u16) -> PropertyAccessResult {
+        self.set(name, v.into())
+    }
+    fn set_int(&mut self, name: &str, v: i32) -> PropertyAccessResult {
+        self.set(name, v as f32)
+    }
+    fn set_uint(&mut self, name: &str, v: u32) -> PropertyAccessResult {
+        self.set(name, v as f32)
+    }
+    fn set_float(&mut self, name: &str, v: f32) -> PropertyAccessResult {
+        self.set(name, v)
+    }
+    fn set_double(&mut self, name: &str, v: f64) -> PropertyAccessResult {
+        // Doubles beyond f32 range become infinite and are rejected as non-finite.
+        self.set(name, v as f32)
+    }
+}
+
+/// A face's vertex index list, stored in the file's own integer type (filled in place, no conversion).
+#[derive(Default)]
+enum Face {
+    #[default]
+    Missing,
+    I8(Vec<i8>),
+    U8(Vec<u8>),
+    I16(Vec<i16>),
+    U16(Vec<u16>),
+    I32(Vec<i32>),
+    U32(Vec<u32>),
+}
+
+/// Implements `begin_list_*` for one integer type: fill our list if it is the index list, else ignore.
+macro_rules! begin_index_list {
+    ($fn:ident, $variant:ident, $ty:ty) => {
+        fn $fn(&mut self, name: &str, _len: usize) -> BeginList<'_, $ty> {
+            if !INDEX_NAMES.contains(&name) {
+                return BeginList::UseSetter;
+            }
+            *self = Face::$variant(Vec::new());
+            match self {
+                Face::$variant(list) => BeginList::Fill(list),
+                _ => BeginList::UnsupportedType,
+            }
+        }
+    };
+}
+
+impl PropertyAccess for Face {
+    fn new() -> Self {
+        Face::Missing
+    }
+    begin_index_list!(begin_list_char, I8, i8);
+    begin_index_list!(begin_list_uchar, U8, u8);
+    begin_index_list!(begin_list_short, I16, i16);
+    begin_index_list!(begin_list_ushort, U16, u16);
+    begin_index_list!(begin_list_int, I32, i32);
+    begin_index_list!(begin_list_uint, U32, u32);
+}
+
+impl Face {
+    /// Appends the face's fan triangulation, checking its size and indices.
+    fn triangulate(&self, path: &Path, face: usize, n: usize, out: &mut Vec<[u32; 3]>) -> Result<(), SceneError> {
+        match self {
+            Face::Missing => fan::<u8>(&[], path, face, n, out),
+            Face::I8(l) => fan(l, path, face, n, out),
+            Face::U8(l) => fan(l, path, face, n, out),
+            Face::I16(l) => fan(l, path, face, n, out),
+            Face::U16(l) => fan(l, path, face, n, out),
+            Face::I32(l) => fan(l, path, face, n, out),
+            Face::U32(l) => fan(l, path, face, n, out),
+        }
+    }
+}
+
+/// Fan-triangulates polygon `list` (face number `face`) over `n` vertices into `out`.
+fn fan<T: Copy + Into<i64>>(
+    list: &[T],
+    path: &Path,
+    face: usize,
+    n: usize,
+    out: &mut Vec<[u32; 3]>,
+) -> Result<(), SceneError> {
+    if list.len() < 3 {
+        let msg = format!("face has {} vertices (need at least 3)", list.len());
+        return Err(SceneError::Parse { path: path.into(), loc: element("face", face), msg });
+    }
+    let index = |k: usize| {
+        let i: i64 = list[k].into();
+        // `n` fits in u32 (checked against the header), so any in-range index does too.
+        match u32::try_from(i) {
+            Ok(v) if (v as usize) < n => Ok(v),
+            _ => Err(SceneError::IndexOutOfRange { path: path.into(), loc: element("face", face), index: i, count: n }),
+        }
+    };
+    let first = index(0)?;
+    let mut prev = index(1)?;
+    for k in 2..list.len() {
+        let next = index(k)?;
+        out.push([first, prev, next]);
+        prev = next;
+    }
+    Ok(())
 }

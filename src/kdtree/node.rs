@@ -1,0 +1,105 @@
+//! The 8-byte k-d tree node, packed as in pbrt-v4's `KdTreeNode`.
+
+/// One node: a split plane (inner) or a primitive range (leaf), in 8 bytes.
+///
+/// `flags` bits 0-1: axis 0..2, or 3 for a leaf. Inner: bit 2 = planar primitives on the plane went
+/// below, bits 3.. = index of the above child (the below child is the next node). Leaf: bits 2.. =
+/// primitive count; `data` = the primitive itself when the count is 1, else the offset into the
+/// tree's primitive index array.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub struct KdNode {
+    data: u32,
+    flags: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<KdNode>() == 8);
+
+/// Largest child index an inner node can hold.
+pub const MAX_NODES: usize = (1 << 29) - 1;
+/// Largest primitive count a leaf can hold.
+pub const MAX_LEAF_PRIMS: usize = (1 << 30) - 1;
+
+impl KdNode {
+    pub fn inner(axis: usize, split: f32, above: u32, planar_below: bool) -> Self {
+        debug_assert!(axis < 3 && (above as usize) <= MAX_NODES);
+        KdNode { data: split.to_bits(), flags: axis as u32 | ((planar_below as u32) << 2) | (above << 3) }
+    }
+
+    /// A leaf over `count` primitives: `first` is the primitive when `count == 1`, else an offset.
+    pub fn leaf(count: u32, first: u32) -> Self {
+        KdNode { data: first, flags: 3 | (count << 2) }
+    }
+
+    #[inline(always)]
+    pub fn is_leaf(&self) -> bool {
+        self.flags & 3 == 3
+    }
+
+    #[inline(always)]
+    pub fn axis(&self) -> usize {
+        (self.flags & 3) as usize
+    }
+
+    #[inline(always)]
+    pub fn split(&self) -> f32 {
+        f32::from_bits(self.data)
+    }
+
+    /// Whether primitives lying in the split plane went to the below child.
+    #[inline(always)]
+    pub fn planar_below(&self) -> bool {
+        self.flags & 4 != 0
+    }
+
+    #[inline(always)]
+    pub fn above_child(&self) -> u32 {
+        self.flags >> 3
+    }
+
+    #[inline(always)]
+    pub fn prim_count(&self) -> u32 {
+        self.flags >> 2
+    }
+
+    /// The single primitive (count 1) or the offset into the index array (count > 1).
+    #[inline(always)]
+    pub fn prim_data(&self) -> u32 {
+        self.data
+    }
+
+    /// The primitive slot of a one-primitive leaf, as a reference (for slicing without copying).
+    #[inline(always)]
+    pub fn prim_slot(&self) -> &u32 {
+        &self.data
+    }
+
+    /// Returns the node with its child index or primitive offset shifted (for merging subtrees).
+    pub fn shifted(self, node_base: u32, prim_base: u32) -> Self {
+        if self.is_leaf() {
+            if self.prim_count() > 1 { KdNode { data: self.data + prim_base, ..self } } else { self }
+        } else {
+            KdNode { flags: self.flags + (node_base << 3), ..self }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn packing_round_trips_every_field() {
+        let n = KdNode::inner(2, -3.5, 123_456, true);
+        assert!(!n.is_leaf());
+        assert_eq!((n.axis(), n.split(), n.above_child(), n.planar_below()), (2, -3.5, 123_456, true));
+        let s = n.shifted(10, 99);
+        assert_eq!(s.above_child(), 123_466);
+        let l = KdNode::leaf(7, 42);
+        assert!(l.is_leaf());
+        assert_eq!((l.prim_count(), l.prim_data()), (7, 42));
+        assert_eq!(l.shifted(5, 8).prim_data(), 50);
+        let one = KdNode::leaf(1, 42);
+        assert_eq!(one.shifted(5, 8).prim_data(), 42);
+    }
+}

@@ -1,0 +1,289 @@
+//! The `kdsample` command line: raw arguments (clap) validated into library calls.
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, Triangles};
+use kdsample::scene::{PrimKind, Scene, builtin};
+use kdsample::{bench, verify};
+use serde::Serialize;
+
+#[derive(Parser)]
+#[command(name = "kdsample", version, about = "Exact SAH k-d trees for ray tracing, with sampled construction")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the built-in procedural scenes.
+    Scenes,
+    /// Build a tree and print its statistics.
+    Build {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Trace random rays through the tree and by brute force; exit 1 on any mismatch.
+    Verify {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Number of rays.
+        #[arg(long, default_value_t = 10_000)]
+        rays: usize,
+        /// Seed of the ray generator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Median build time and trace throughput on the standard view.
+    Bench {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Builds and trace runs to take the median of.
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// The scene and the builder's settings, shared by every command that builds a tree.
+#[derive(Args, Clone)]
+struct TreeArgs {
+    /// A mesh file (.obj, .ply, optionally .gz) or builtin:NAME[:SIZE].
+    scene: String,
+    /// Primitives to build over.
+    #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
+    kind: KindArg,
+    /// Parameter preset; the flags below override single fields.
+    #[arg(long, value_enum, default_value_t = Preset::Pbrt)]
+    preset: Preset,
+    #[arg(long)]
+    isect_cost: Option<f32>,
+    #[arg(long)]
+    trav_cost: Option<f32>,
+    #[arg(long)]
+    empty_bonus: Option<f32>,
+    /// Fixed depth limit (default: the preset's rule).
+    #[arg(long)]
+    max_depth: Option<u32>,
+    /// Make a leaf at or below this many primitives.
+    #[arg(long)]
+    leaf_size: Option<u32>,
+    /// Make a leaf after this many splits that cost more than a leaf.
+    #[arg(long)]
+    bad_refines: Option<u32>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum KindArg {
+    Triangles,
+    Points,
+}
+
+impl TreeArgs {
+    fn params(&self) -> Result<BuildParams> {
+        let mut p = BuildParams::preset(self.preset);
+        if let Some(v) = self.isect_cost {
+            p.isect_cost = v;
+        }
+        if let Some(v) = self.trav_cost {
+            p.trav_cost = v;
+        }
+        if let Some(v) = self.empty_bonus {
+            p.empty_bonus = v;
+        }
+        if let Some(v) = self.max_depth {
+            p.max_depth = MaxDepth::Fixed(v);
+        }
+        if let Some(v) = self.leaf_size {
+            p.leaf_size = v;
+        }
+        if let Some(v) = self.bad_refines {
+            p.max_bad_refines = v;
+        }
+        p.validate().map_err(anyhow::Error::msg)?;
+        Ok(p)
+    }
+
+    fn kind(&self) -> PrimKind {
+        match self.kind {
+            KindArg::Triangles => PrimKind::Triangles,
+            KindArg::Points => PrimKind::Points,
+        }
+    }
+
+    /// Sets up the thread pool, validates the flags and loads the scene.
+    fn load(&self) -> Result<(Scene, BuildParams, f64)> {
+        let params = self.params()?;
+        if let Some(t) = self.threads {
+            if t == 0 {
+                bail!("--threads must be at least 1");
+            }
+            rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
+        }
+        let t0 = Instant::now();
+        let scene = Scene::load(&self.scene)?;
+        Ok((scene, params, t0.elapsed().as_secs_f64()))
+    }
+}
+
+/// `kdsample build --json`: the statistics at top level, plus what was built.
+#[derive(Serialize)]
+struct BuildOutput<'a> {
+    #[serde(flatten)]
+    stats: &'a TreeStats,
+    scene: &'a str,
+    kind: PrimKind,
+    preset: &'static str,
+    params: BuildParams,
+    max_depth_limit: u32,
+    load_seconds: f64,
+    threads: usize,
+}
+
+fn build_tree(scene: &Scene, kind: PrimKind, params: &BuildParams) -> (KdTree, TreeStats) {
+    match kind {
+        PrimKind::Triangles => {
+            let tris = scene.triangle_soup();
+            let tree = KdTree::build(&Triangles(&tris), params);
+            let stats = tree.stats(tris.len(), scene.degenerate_skipped);
+            (tree, stats)
+        }
+        PrimKind::Points => {
+            let pts = scene.unique_points();
+            let tree = KdTree::build(&Points(&pts), params);
+            let stats = tree.stats(pts.len(), scene.degenerate_skipped);
+            (tree, stats)
+        }
+    }
+}
+
+fn cmd_scenes() {
+    println!("{:<12} {:>6} {:>12}  {:<10}  description", "name", "size", "triangles", "sizes");
+    for b in builtin::list() {
+        let tris = builtin::triangle_count(b.name, b.default_size).unwrap_or(0);
+        println!(
+            "{:<12} {:>6} {:>12}  {:<10}  {}",
+            b.name,
+            b.default_size,
+            tris,
+            format!("{}..{}", b.min_size, b.max_size),
+            b.description
+        );
+    }
+    println!("\nuse as builtin:NAME or builtin:NAME:SIZE; triangles per size:");
+    for b in builtin::list() {
+        let counts: Vec<String> = (b.min_size..=b.max_size)
+            .map(|s| format!("{s}: {}", builtin::triangle_count(b.name, s).unwrap_or(0)))
+            .collect();
+        println!("  {:<12} {}", b.name, counts.join(", "));
+    }
+}
+
+fn cmd_build(args: &TreeArgs, json: bool) -> Result<ExitCode> {
+    let (scene, params, load_seconds) = args.load()?;
+    let kind = args.kind();
+    let (tree, stats) = build_tree(&scene, kind, &params);
+    if json {
+        let out = BuildOutput {
+            stats: &stats,
+            scene: &scene.name,
+            kind,
+            preset: args.preset.name(),
+            params,
+            max_depth_limit: tree.max_depth_limit,
+            load_seconds,
+            threads: rayon::current_num_threads(),
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene.name, args.preset.name());
+        println!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
+        println!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
+        println!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
+        println!("  max depth        {:>12}   (limit {})", stats.max_depth, tree.max_depth_limit);
+        println!(
+            "  primitive refs   {:>12}   ({:.2} per primitive)",
+            stats.prim_refs,
+            stats.prim_refs as f64 / stats.primitives as f64
+        );
+        println!("  SAH cost         {:>12.3}", stats.sah_cost);
+        println!("  memory           {:>12}   bytes", stats.memory_bytes);
+        println!("  build            {:>12.3}   s, {} threads", stats.build_seconds, rayon::current_num_threads());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn cmd_verify(args: &TreeArgs, n: usize, seed: u64) -> Result<ExitCode> {
+    let (scene, params, _) = args.load()?;
+    if args.kind() == PrimKind::Points {
+        bail!("verify traces rays, which need --kind triangles");
+    }
+    let tris = scene.triangle_soup();
+    let tree = KdTree::build(&Triangles(&tris), &params);
+    let rays = verify::make_rays(&tris, &scene.bounds, n, seed);
+    let mismatches = verify::verify(&tree, &tris, &rays);
+    for m in mismatches.iter().take(10) {
+        println!("mismatch: {}", serde_json::to_string(m)?);
+    }
+    println!("verified {} rays, {} mismatches", rays.len(), mismatches.len());
+    Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool) -> Result<ExitCode> {
+    let (scene, params, _) = args.load()?;
+    if args.kind() == PrimKind::Points {
+        bail!("bench traces rays, which need --kind triangles");
+    }
+    let tris = scene.triangle_soup();
+    let r = bench::run(&scene.name, &tris, &params, repeat);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!("{}: {} triangles, {} threads, median of {}", r.scene, r.triangles, r.threads, r.repeat);
+        println!("  build            {:>8.3} s   ({} nodes, SAH {:.2})", r.build_seconds, r.nodes, r.sah_cost);
+        println!(
+            "  primary rays     {:>8.2} Mrays/s 1 thread, {:.2} all threads (hit fraction {:.3})",
+            r.primary_mrays_1t, r.primary_mrays, r.hit_fraction
+        );
+        println!(
+            "  shadow rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays)",
+            r.shadow_mrays_1t, r.shadow_mrays, r.shadow_rays
+        );
+        println!("  per ray          {:>8.1} nodes, {:.1} triangle tests", r.nodes_per_ray, r.tests_per_ray);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match &cli.command {
+        Command::Scenes => {
+            cmd_scenes();
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Build { tree, json } => cmd_build(tree, *json),
+        Command::Verify { tree, rays, seed } => cmd_verify(tree, *rays, *seed),
+        Command::Bench { tree, repeat, json } => cmd_bench(tree, *repeat, *json),
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("kdsample: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

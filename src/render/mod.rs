@@ -1,0 +1,5 @@
+//! Rendering: the camera and the standard view that benchmarks and peers trace.
+
+pub mod view;
+
+pub use view::StandardView;

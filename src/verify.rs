@@ -1,0 +1,154 @@
+//! Checks a tree against brute force on adversarial rays: every query must return what testing every
+//! triangle returns.
+
+use glam::Vec3;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::geometry::{Aabb, Hit, Ray};
+use crate::kdtree::KdTree;
+use crate::kdtree::traverse::{NoCounters, brute_any_hit, brute_closest_hit};
+
+/// How a verification ray was made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RayKind {
+    /// From outside the box toward a random point on a random triangle.
+    AtTriangle,
+    /// From a random point inside the box in a random direction.
+    Inside,
+    /// Along an axis, through a vertex or from a random point (so it runs in vertex planes).
+    AxisParallel,
+    /// From outside the box exactly at a vertex.
+    AtVertex,
+    /// Along a triangle edge, starting before it.
+    AlongEdge,
+}
+
+/// Makes `n` verification rays for `tris` (in box `b`), deterministically from `seed`.
+pub fn make_rays(tris: &[[Vec3; 3]], b: &Aabb, n: usize, seed: u64) -> Vec<(RayKind, Ray)> {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let c = b.center();
+    let d = b.extent().length().max(f32::MIN_POSITIVE);
+    let unit = |rng: &mut Pcg64| loop {
+        let v = Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let l = v.length_squared();
+        if l > 1e-6 && l <= 1.0 {
+            return v / l.sqrt();
+        }
+    };
+    let in_box = |rng: &mut Pcg64| {
+        let e = b.extent();
+        b.lo + Vec3::new(rng.random::<f32>() * e.x, rng.random::<f32>() * e.y, rng.random::<f32>() * e.z)
+    };
+    let outside = |rng: &mut Pcg64| c + unit(rng) * d * rng.random_range(0.6..2.0);
+    let mut rays = Vec::with_capacity(n);
+    for i in 0..n {
+        let tri = tris[rng.random_range(0..tris.len())];
+        let kind =
+            [RayKind::AtTriangle, RayKind::Inside, RayKind::AxisParallel, RayKind::AtVertex, RayKind::AlongEdge][i % 5];
+        let ray = match kind {
+            RayKind::AtTriangle => {
+                let (mut u, mut v) = (rng.random::<f32>(), rng.random::<f32>());
+                if u + v > 1.0 {
+                    (u, v) = (1.0 - u, 1.0 - v);
+                }
+                let target = tri[0] + u * (tri[1] - tri[0]) + v * (tri[2] - tri[0]);
+                let o = outside(&mut rng);
+                Ray::new(o, target - o)
+            }
+            RayKind::Inside => Ray::new(in_box(&mut rng), unit(&mut rng)),
+            RayKind::AxisParallel => {
+                let axis = rng.random_range(0..3usize);
+                let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                let mut dir = Vec3::ZERO;
+                dir[axis] = sign;
+                // Half of them through a vertex exactly, starting outside the box.
+                let o = if rng.random::<bool>() {
+                    let mut o = tri[rng.random_range(0..3usize)];
+                    o[axis] = if sign > 0.0 { b.lo[axis] - 0.1 * d } else { b.hi[axis] + 0.1 * d };
+                    o
+                } else {
+                    in_box(&mut rng)
+                };
+                Ray::new(o, dir)
+            }
+            RayKind::AtVertex => {
+                let o = outside(&mut rng);
+                Ray::new(o, tri[rng.random_range(0..3usize)] - o)
+            }
+            RayKind::AlongEdge => {
+                let k = rng.random_range(0..3usize);
+                let (a, e) = (tri[k], tri[(k + 1) % 3]);
+                let dir = e - a;
+                Ray::new(a - dir * rng.random_range(0.0..2.0f32), dir)
+            }
+        };
+        // Some rays get a finite segment so that any-hit queries see both answers.
+        let ray = if rng.random::<f32>() < 0.3 {
+            Ray { t_max: rng.random_range(0.0..1.5f32) * d / ray.dir.length(), ..ray }
+        } else {
+            ray
+        };
+        rays.push((kind, ray));
+    }
+    rays
+}
+
+/// One disagreement between the tree and brute force.
+#[derive(Clone, Debug, Serialize)]
+pub struct Mismatch {
+    pub index: usize,
+    pub kind: RayKind,
+    pub query: &'static str,
+    pub ray_origin: [f32; 3],
+    pub ray_dir: [f32; 3],
+    pub tree: Option<(f32, u32)>,
+    pub brute: Option<(f32, u32)>,
+}
+
+/// Whether two closest-hit answers agree: both miss, or same primitive, or the same `t` within
+/// relative 1e-6 (a tie between coincident triangles).
+pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
+    match (a, b) {
+        (None, None) => true,
+        (Some(a), Some(b)) => a.prim == b.prim || (a.t - b.t).abs() <= 1e-6 * a.t.abs().max(b.t.abs()),
+        _ => false,
+    }
+}
+
+/// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
+pub fn verify(tree: &KdTree, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
+    let mut out: Vec<Mismatch> = rays
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(index, (kind, ray))| {
+            let mk = |query, tree, brute| Mismatch {
+                index,
+                kind: *kind,
+                query,
+                ray_origin: ray.origin.to_array(),
+                ray_dir: ray.dir.to_array(),
+                tree,
+                brute,
+            };
+            let mut m = Vec::new();
+            let a = tree.closest_hit(tris, ray, &mut NoCounters);
+            let b = brute_closest_hit(tris, ray);
+            if !hits_agree(a, b) {
+                m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+            }
+            let any_t = tree.any_hit(tris, ray, &mut NoCounters);
+            let any_b = brute_any_hit(tris, ray);
+            if any_t != any_b {
+                let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
+                m.push(mk("any", f(any_t), f(any_b)));
+            }
+            m
+        })
+        .collect();
+    out.sort_by_key(|m| m.index);
+    out
+}
