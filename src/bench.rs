@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::geometry::{Ray, triangle_normal};
 use crate::kdtree::traverse::{NoCounters, RayCounters};
-use crate::kdtree::{BuildParams, KdTree, Triangles};
+use crate::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
 use crate::render::StandardView;
 
 /// What `kdsample bench --json` prints. Field names are a stable interface.
@@ -48,13 +48,13 @@ pub struct ViewRays {
 
 impl ViewRays {
     /// Traces the primary rays once (all threads) to place the shadow rays.
-    pub fn new(tree: &KdTree, tris: &[[Vec3; 3]]) -> Self {
-        let view = StandardView::new(&tree.bounds);
+    pub fn new(accel: &TriangleAccel, tris: &[[Vec3; 3]]) -> Self {
+        let view = StandardView::new(&accel.tree.bounds);
         let primary = view.primary_rays();
         let shadow = primary
             .par_iter()
             .filter_map(|r| {
-                let h = tree.closest_hit(tris, r, &mut NoCounters)?;
+                let h = accel.closest_hit(r, &mut NoCounters)?;
                 let [a, b, c] = tris[h.prim as usize];
                 Some(view.shadow_ray(r, h.t, triangle_normal(a, b, c)))
             })
@@ -93,10 +93,10 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
         builds.push(t.build_seconds);
         tree = Some(t);
     }
-    let tree = tree.expect("repeat >= 1");
-    let rays = ViewRays::new(&tree, tris);
-    let closest = |r: &Ray| tree.closest_hit(tris, r, &mut NoCounters).is_some() as usize;
-    let occluded = |r: &Ray| tree.any_hit(tris, r, &mut NoCounters) as usize;
+    let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
+    let rays = ViewRays::new(&accel, tris);
+    let closest = |r: &Ray| accel.closest_hit(r, &mut NoCounters).is_some() as usize;
+    let occluded = |r: &Ray| accel.any_hit(r, &mut NoCounters) as usize;
     let mut hits = 0;
     let p1 = time_median(repeat, || hits = rays.primary.iter().map(closest).sum());
     let mut blocked = 0;
@@ -105,13 +105,13 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
     let sn = time_median(repeat, || blocked = rays.shadow.par_iter().map(occluded).sum());
     let mut counts = RayCounters::default();
     for r in &rays.primary {
-        tree.closest_hit(tris, r, &mut counts);
+        accel.closest_hit(r, &mut counts);
     }
     for r in &rays.shadow {
-        tree.any_hit(tris, r, &mut counts);
+        accel.any_hit(r, &mut counts);
     }
     let all_rays = (rays.primary.len() + rays.shadow.len()) as f64;
-    let stats = tree.stats(tris.len(), 0);
+    let stats = accel.tree.stats(tris.len(), 0);
     let mrays = |n: usize, s: f64| n as f64 / s * 1e-6;
     BenchReport {
         scene: scene.to_string(),
@@ -131,7 +131,7 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
         tests_per_ray: counts.tests as f64 / all_rays,
         threads: rayon::current_num_threads(),
         nodes: stats.nodes,
-        memory_bytes: stats.memory_bytes,
+        memory_bytes: accel.memory_bytes(),
         sah_cost: stats.sah_cost,
     }
 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, TriangleAccel, Triangles};
 use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::{bench, verify};
 use serde::Serialize;
@@ -230,9 +230,9 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64) -> Result<ExitCode> {
         bail!("verify traces rays, which need --kind triangles");
     }
     let tris = scene.triangle_soup();
-    let tree = KdTree::build(&Triangles(&tris), &params);
+    let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
     let rays = verify::make_rays(&tris, &scene.bounds, n, seed);
-    let mismatches = verify::verify(&tree, &tris, &rays);
+    let mismatches = verify::verify(&accel, &tris, &rays);
     for m in mismatches.iter().take(10) {
         println!("mismatch: {}", serde_json::to_string(m)?);
     }

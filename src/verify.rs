@@ -8,8 +8,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::geometry::{Aabb, Hit, Ray};
-use crate::kdtree::KdTree;
-use crate::kdtree::traverse::{NoCounters, brute_any_hit, brute_closest_hit};
+use crate::kdtree::TriangleAccel;
+use crate::kdtree::query::{brute_any_hit, brute_closest_hit};
+use crate::kdtree::traverse::NoCounters;
 
 /// How a verification ray was made.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -120,7 +121,7 @@ pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
 }
 
 /// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
-pub fn verify(tree: &KdTree, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
+pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
     let mut out: Vec<Mismatch> = rays
         .par_iter()
         .enumerate()
@@ -135,12 +136,12 @@ pub fn verify(tree: &KdTree, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec
                 brute,
             };
             let mut m = Vec::new();
-            let a = tree.closest_hit(tris, ray, &mut NoCounters);
+            let a = accel.closest_hit(ray, &mut NoCounters);
             let b = brute_closest_hit(tris, ray);
             if !hits_agree(a, b) {
                 m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
             }
-            let any_t = tree.any_hit(tris, ray, &mut NoCounters);
+            let any_t = accel.any_hit(ray, &mut NoCounters);
             let any_b = brute_any_hit(tris, ray);
             if any_t != any_b {
                 let f = |x: bool| x.then_some((f32::NAN, u32::MAX));

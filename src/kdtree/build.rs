@@ -244,13 +244,8 @@ impl<P: Primitives> Builder<'_, P> {
 
     fn make_leaf(&self, prims: &[u32], out: &mut Output) {
         assert!(prims.len() <= MAX_LEAF_PRIMS);
-        match prims {
-            [one] => out.nodes.push(KdNode::leaf(1, *one)),
-            _ => {
-                out.nodes.push(KdNode::leaf(prims.len() as u32, out.prim_indices.len() as u32));
-                out.prim_indices.extend_from_slice(prims);
-            }
-        }
+        out.nodes.push(KdNode::leaf(prims.len() as u32, out.prim_indices.len() as u32));
+        out.prim_indices.extend_from_slice(prims);
     }
 
     /// Sweeps the three event lists and returns the cheapest split strictly inside the cell.

@@ -3,6 +3,7 @@
 pub mod build;
 pub mod node;
 pub mod params;
+pub mod query;
 pub mod stats;
 pub mod traverse;
 
@@ -11,6 +12,7 @@ use std::time::Instant;
 pub use build::{Points, Primitives, Triangles};
 pub use node::KdNode;
 pub use params::{BuildParams, MaxDepth, Preset};
+pub use query::TriangleAccel;
 pub use stats::TreeStats;
 
 use crate::geometry::Aabb;
@@ -50,16 +52,17 @@ impl KdTree {
         }
     }
 
+    /// Positions of leaf `node`'s primitives in `prim_indices`.
+    #[inline(always)]
+    pub fn leaf_range(&self, node: &KdNode) -> std::ops::Range<usize> {
+        let o = node.prim_offset() as usize;
+        o..o + node.prim_count() as usize
+    }
+
     /// The primitives of leaf `node`.
     #[inline(always)]
-    pub fn leaf_prims<'a>(&'a self, node: &'a KdNode) -> &'a [u32] {
-        let n = node.prim_count() as usize;
-        if n == 1 {
-            std::slice::from_ref(node.prim_slot())
-        } else {
-            let o = node.prim_data() as usize;
-            &self.prim_indices[o..o + n]
-        }
+    pub fn leaf_prims(&self, node: &KdNode) -> &[u32] {
+        &self.prim_indices[self.leaf_range(node)]
     }
 
     /// Bytes held by the node and index arrays.

@@ -4,8 +4,7 @@
 ///
 /// `flags` bits 0-1: axis 0..2, or 3 for a leaf. Inner: bit 2 = planar primitives on the plane went
 /// below, bits 3.. = index of the above child (the below child is the next node). Leaf: bits 2.. =
-/// primitive count; `data` = the primitive itself when the count is 1, else the offset into the
-/// tree's primitive index array.
+/// primitive count; `data` = the offset of its primitives in the tree's index array (always an offset, so leaf-ordered primitive data can follow it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub struct KdNode {
@@ -26,9 +25,9 @@ impl KdNode {
         KdNode { data: split.to_bits(), flags: axis as u32 | ((planar_below as u32) << 2) | (above << 3) }
     }
 
-    /// A leaf over `count` primitives: `first` is the primitive when `count == 1`, else an offset.
-    pub fn leaf(count: u32, first: u32) -> Self {
-        KdNode { data: first, flags: 3 | (count << 2) }
+    /// A leaf over `count` primitives starting at `offset` in the index array.
+    pub fn leaf(count: u32, offset: u32) -> Self {
+        KdNode { data: offset, flags: 3 | (count << 2) }
     }
 
     #[inline(always)]
@@ -62,22 +61,16 @@ impl KdNode {
         self.flags >> 2
     }
 
-    /// The single primitive (count 1) or the offset into the index array (count > 1).
+    /// Offset of a leaf's primitives in the index array.
     #[inline(always)]
-    pub fn prim_data(&self) -> u32 {
+    pub fn prim_offset(&self) -> u32 {
         self.data
-    }
-
-    /// The primitive slot of a one-primitive leaf, as a reference (for slicing without copying).
-    #[inline(always)]
-    pub fn prim_slot(&self) -> &u32 {
-        &self.data
     }
 
     /// Returns the node with its child index or primitive offset shifted (for merging subtrees).
     pub fn shifted(self, node_base: u32, prim_base: u32) -> Self {
         if self.is_leaf() {
-            if self.prim_count() > 1 { KdNode { data: self.data + prim_base, ..self } } else { self }
+            KdNode { data: self.data + prim_base, ..self }
         } else {
             KdNode { flags: self.flags + (node_base << 3), ..self }
         }
@@ -97,9 +90,7 @@ mod tests {
         assert_eq!(s.above_child(), 123_466);
         let l = KdNode::leaf(7, 42);
         assert!(l.is_leaf());
-        assert_eq!((l.prim_count(), l.prim_data()), (7, 42));
-        assert_eq!(l.shifted(5, 8).prim_data(), 50);
-        let one = KdNode::leaf(1, 42);
-        assert_eq!(one.shifted(5, 8).prim_data(), 42);
+        assert_eq!((l.prim_count(), l.prim_offset()), (7, 42));
+        assert_eq!(l.shifted(5, 8).prim_offset(), 50);
     }
 }

@@ -1,10 +1,10 @@
-//! Front-to-back traversal of the k-d tree (pbrt's stack traversal, made robust), and the triangle
-//! queries built on it: closest hit and any hit, plus their brute-force references.
+//! Front-to-back traversal of the k-d tree: pbrt's stack traversal, made robust. It knows nothing
+//! of the primitives; the caller's leaf function tests them (see `query.rs` for triangles).
 
-use glam::Vec3;
+use std::ops::Range;
 
 use super::KdTree;
-use crate::geometry::{Hit, Ray, WatertightRay};
+use crate::geometry::Ray;
 
 /// Traversal counters; the no-op implementation compiles away, so uncounted queries pay nothing.
 pub trait Counters {
@@ -52,7 +52,8 @@ const STACK: usize = 64;
 const TOL: f32 = 4.0 * f32::EPSILON;
 
 impl KdTree {
-    /// Visits the leaves the ray passes through, front to back, calling `leaf(prims, t_best)`.
+    /// Visits the leaves the ray passes through, front to back, calling `leaf(refs, t_best)` with the
+    /// leaf's positions in `prim_indices`.
     /// Stops when `leaf` returns true or when every remaining cell starts beyond `*t_best`.
     ///
     /// Robust by construction: rays parallel to a split plane (including lying in it) visit the
@@ -63,7 +64,7 @@ impl KdTree {
         ray: &Ray,
         t_best: &mut f32,
         counters: &mut C,
-        mut leaf: impl FnMut(&[u32], &mut f32, &mut C) -> bool,
+        mut leaf: impl FnMut(Range<usize>, &mut f32, &mut C) -> bool,
     ) {
         let Some((t0, t1)) = self.bounds.clip_ray(ray) else { return };
         let inv = ray.dir.recip();
@@ -114,7 +115,7 @@ impl KdTree {
                     tmax = (t_split + tol).min(tmax);
                 }
             } else {
-                if leaf(self.leaf_prims(n), t_best, counters) {
+                if leaf(self.leaf_range(n), t_best, counters) {
                     return;
                 }
                 if sp == 0 {
@@ -125,76 +126,4 @@ impl KdTree {
             }
         }
     }
-
-    /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
-    #[inline]
-    pub fn closest_hit<C: Counters>(&self, tris: &[[Vec3; 3]], ray: &Ray, counters: &mut C) -> Option<Hit> {
-        let wt = WatertightRay::new(ray);
-        let mut best: Option<Hit> = None;
-        let mut t_best = ray.t_max;
-        self.traverse(ray, &mut t_best, counters, |prims, t_best, c| {
-            c.tests(prims.len());
-            for &p in prims {
-                let [a, b, d] = tris[p as usize];
-                if let Some((t, u, v)) = wt.intersect(a, b, d, ray.t_min, *t_best)
-                    && better(t, p, &best)
-                {
-                    *t_best = t;
-                    best = Some(Hit { t, prim: p, u, v });
-                }
-            }
-            false
-        });
-        best
-    }
-
-    /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
-    #[inline]
-    pub fn any_hit<C: Counters>(&self, tris: &[[Vec3; 3]], ray: &Ray, counters: &mut C) -> bool {
-        let wt = WatertightRay::new(ray);
-        let mut hit = false;
-        let mut t_best = ray.t_max;
-        self.traverse(ray, &mut t_best, counters, |prims, _, c| {
-            for (i, &p) in prims.iter().enumerate() {
-                let [a, b, d] = tris[p as usize];
-                if wt.intersect(a, b, d, ray.t_min, ray.t_max).is_some() {
-                    c.tests(i + 1);
-                    hit = true;
-                    return true;
-                }
-            }
-            c.tests(prims.len());
-            false
-        });
-        hit
-    }
-}
-
-#[inline(always)]
-fn better(t: f32, prim: u32, best: &Option<Hit>) -> bool {
-    match best {
-        None => true,
-        Some(h) => t < h.t || (t == h.t && prim < h.prim),
-    }
-}
-
-/// Closest hit by testing every triangle: the reference the tree must agree with.
-pub fn brute_closest_hit(tris: &[[Vec3; 3]], ray: &Ray) -> Option<Hit> {
-    let wt = WatertightRay::new(ray);
-    let mut best: Option<Hit> = None;
-    for (p, [a, b, c]) in tris.iter().enumerate() {
-        let t_max = best.map_or(ray.t_max, |h| h.t);
-        if let Some((t, u, v)) = wt.intersect(*a, *b, *c, ray.t_min, t_max)
-            && better(t, p as u32, &best)
-        {
-            best = Some(Hit { t, prim: p as u32, u, v });
-        }
-    }
-    best
-}
-
-/// Any hit by testing every triangle.
-pub fn brute_any_hit(tris: &[[Vec3; 3]], ray: &Ray) -> bool {
-    let wt = WatertightRay::new(ray);
-    tris.iter().any(|[a, b, c]| wt.intersect(*a, *b, *c, ray.t_min, ray.t_max).is_some())
 }

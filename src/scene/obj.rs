@@ -1,7 +1,5 @@
-//! Wavefront OBJ via tobj.
-//!
-//! tobj reports errors without a line number and can overflow on some bad indices, so the text is
-//! first checked by a small line-numbered validator; tobj then builds the mesh from text known to be sane.
+//! Wavefront OBJ via tobj. tobj's errors carry no line number and it overflows (panics in debug) on some
+//! bad normal indices, so a small line-numbered validator checks the text first; tobj then builds the mesh.
 use std::io::{BufRead, Cursor, Read};
 use std::path::Path;
 
@@ -58,7 +56,8 @@ fn parse_error(path: &Path, line: usize, msg: String) -> SceneError {
 }
 
 /// Checks every line tobj would act on, so that bad numbers, bad indices and non-finite coordinates
-/// are reported with their line. Stricter than tobj in one way: indices must refer to earlier data.
+/// are reported with their line. A little stricter than tobj: indices must refer to earlier data, and
+/// vertex colours must be on all vertices or none.
 fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
     let (mut nv, mut nvt, mut nvn) = (0usize, 0usize, 0usize);
     let mut colours: Option<bool> = None;
