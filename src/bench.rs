@@ -34,6 +34,10 @@ pub struct BenchReport {
     pub nodes_per_ray: f64,
     /// Mean triangles tested per ray, primary and shadow rays together.
     pub tests_per_ray: f64,
+    pub primary_nodes_per_ray: f64,
+    pub primary_tests_per_ray: f64,
+    pub shadow_nodes_per_ray: f64,
+    pub shadow_tests_per_ray: f64,
     pub threads: usize,
     pub nodes: usize,
     pub memory_bytes: usize,
@@ -103,14 +107,16 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
     let s1 = time_median(repeat, || blocked = rays.shadow.iter().map(occluded).sum());
     let pn = time_median(repeat, || hits = rays.primary.par_iter().map(closest).sum());
     let sn = time_median(repeat, || blocked = rays.shadow.par_iter().map(occluded).sum());
-    let mut counts = RayCounters::default();
+    let mut pc = RayCounters::default();
     for r in &rays.primary {
-        accel.closest_hit(r, &mut counts);
+        accel.closest_hit(r, &mut pc);
     }
+    let mut sc = RayCounters::default();
     for r in &rays.shadow {
-        accel.any_hit(r, &mut counts);
+        accel.any_hit(r, &mut sc);
     }
     let all_rays = (rays.primary.len() + rays.shadow.len()) as f64;
+    let per = |x: u64, n: usize| if n == 0 { 0.0 } else { x as f64 / n as f64 };
     let stats = accel.tree.stats(tris.len(), 0);
     let mrays = |n: usize, s: f64| n as f64 / s * 1e-6;
     BenchReport {
@@ -127,8 +133,12 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
         shadow_rays: rays.shadow.len(),
         hit_fraction: hits as f64 / rays.primary.len() as f64,
         occluded_fraction: if rays.shadow.is_empty() { 0.0 } else { blocked as f64 / rays.shadow.len() as f64 },
-        nodes_per_ray: counts.nodes as f64 / all_rays,
-        tests_per_ray: counts.tests as f64 / all_rays,
+        nodes_per_ray: (pc.nodes + sc.nodes) as f64 / all_rays,
+        tests_per_ray: (pc.tests + sc.tests) as f64 / all_rays,
+        primary_nodes_per_ray: per(pc.nodes, rays.primary.len()),
+        primary_tests_per_ray: per(pc.tests, rays.primary.len()),
+        shadow_nodes_per_ray: per(sc.nodes, rays.shadow.len()),
+        shadow_tests_per_ray: per(sc.tests, rays.shadow.len()),
         threads: rayon::current_num_threads(),
         nodes: stats.nodes,
         memory_bytes: accel.memory_bytes(),

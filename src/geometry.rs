@@ -153,11 +153,9 @@ pub struct Hit {
     pub v: f32,
 }
 
-/// Per-ray constants of the watertight test: the dominant axis permutation and the shear.
+/// Per-ray constants of the watertight test: the dominant axis and the shear.
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay {
-    kx: usize,
-    ky: usize,
     kz: usize,
     sx: f32,
     sy: f32,
@@ -169,21 +167,45 @@ impl WatertightRay {
     pub fn new(ray: &Ray) -> Self {
         let d = ray.dir;
         let kz = d.abs().max_position();
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        if d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
+        let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
         let dz = d[kz];
-        WatertightRay { kx, ky, kz, sx: d[kx] / dz, sy: d[ky] / dz, sz: 1.0 / dz, origin: ray.origin }
+        WatertightRay { kz, sx: d[kx] / dz, sy: d[ky] / dz, sz: 1.0 / dz, origin: ray.origin }
+    }
+
+    /// The ray's dominant axis: pass it as `KZ` to [`Self::intersect_axis`].
+    #[inline(always)]
+    pub fn dominant_axis(&self) -> usize {
+        self.kz
+    }
+
+    /// [`Self::intersect_axis`] with the axis chosen at run time.
+    #[inline(always)]
+    pub fn intersect(&self, p0: Vec3, p1: Vec3, p2: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+        match self.kz {
+            0 => self.intersect_axis::<0>(p0, p1, p2, t_min, t_max),
+            1 => self.intersect_axis::<1>(p0, p1, p2, t_min, t_max),
+            _ => self.intersect_axis::<2>(p0, p1, p2, t_min, t_max),
+        }
     }
 
     /// Watertight ray/triangle test (Woop, Benthin & Wald 2013): no ray through a shared edge or vertex
-    /// slips between two triangles. Returns `(t, u, v)` for a hit with `t_min <= t <= t_max`
-    /// (`u`, `v`: weights of `p1`, `p2`). Triangles seen edge-on never hit.
+    /// slips between two triangles. `KZ` must be [`Self::dominant_axis`]; making it a constant lets the
+    /// permutation compile to plain field accesses. Returns `(t, u, v)` for a hit with
+    /// `t_min <= t <= t_max` (`u`, `v`: weights of `p1`, `p2`). Triangles seen edge-on never hit.
+    ///
+    /// The paper swaps x and y when the ray runs toward -z to keep the winding; both windings are
+    /// accepted here, and the swap only flips the signs of U, V, W, det and T together, so it is left out.
     #[inline(always)]
-    pub fn intersect(&self, p0: Vec3, p1: Vec3, p2: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
-        let (kx, ky, kz) = (self.kx, self.ky, self.kz);
+    pub fn intersect_axis<const KZ: usize>(
+        &self,
+        p0: Vec3,
+        p1: Vec3,
+        p2: Vec3,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<(f32, f32, f32)> {
+        debug_assert_eq!(KZ, self.kz);
+        let (kx, ky, kz) = ((KZ + 1) % 3, (KZ + 2) % 3, KZ);
         let a = p0 - self.origin;
         let b = p1 - self.origin;
         let c = p2 - self.origin;
@@ -210,10 +232,7 @@ impl WatertightRay {
         if det == 0.0 {
             return None;
         }
-        let az = self.sz * a[kz];
-        let bz = self.sz * b[kz];
-        let cz = self.sz * c[kz];
-        let t_scaled = u * az + v * bz + w * cz;
+        let t_scaled = u * (self.sz * a[kz]) + v * (self.sz * b[kz]) + w * (self.sz * c[kz]);
         let inv_det = 1.0 / det;
         let t = t_scaled * inv_det;
         if !(t >= t_min && t <= t_max) {

@@ -4,6 +4,7 @@ pub mod build;
 pub mod node;
 pub mod params;
 pub mod query;
+pub mod refill;
 pub mod stats;
 pub mod traverse;
 

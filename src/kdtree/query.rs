@@ -33,6 +33,31 @@ impl TriangleAccel {
     #[inline]
     pub fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
         let wt = WatertightRay::new(ray);
+        match wt.dominant_axis() {
+            0 => self.closest_hit_axis::<0, C>(ray, &wt, counters),
+            1 => self.closest_hit_axis::<1, C>(ray, &wt, counters),
+            _ => self.closest_hit_axis::<2, C>(ray, &wt, counters),
+        }
+    }
+
+    /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
+    #[inline]
+    pub fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        let wt = WatertightRay::new(ray);
+        match wt.dominant_axis() {
+            0 => self.any_hit_axis::<0, C>(ray, &wt, counters),
+            1 => self.any_hit_axis::<1, C>(ray, &wt, counters),
+            _ => self.any_hit_axis::<2, C>(ray, &wt, counters),
+        }
+    }
+
+    #[inline(always)]
+    fn closest_hit_axis<const KZ: usize, C: Counters>(
+        &self,
+        ray: &Ray,
+        wt: &WatertightRay,
+        counters: &mut C,
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_best = ray.t_max;
         let (tris, prims) = (&self.leaf_tris[..], &self.tree.prim_indices[..]);
@@ -40,7 +65,7 @@ impl TriangleAccel {
             c.tests(refs.len());
             for r in refs {
                 let [a, b, d] = tris[r];
-                if let Some((t, u, v)) = wt.intersect(a, b, d, ray.t_min, *t_best)
+                if let Some((t, u, v)) = wt.intersect_axis::<KZ>(a, b, d, ray.t_min, *t_best)
                     && better(t, prims[r], &best)
                 {
                     *t_best = t;
@@ -52,17 +77,15 @@ impl TriangleAccel {
         best
     }
 
-    /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
-    #[inline]
-    pub fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
-        let wt = WatertightRay::new(ray);
+    #[inline(always)]
+    fn any_hit_axis<const KZ: usize, C: Counters>(&self, ray: &Ray, wt: &WatertightRay, counters: &mut C) -> bool {
         let mut hit = false;
         let mut t_best = ray.t_max;
         let tris = &self.leaf_tris[..];
         self.tree.traverse(ray, &mut t_best, counters, |refs, _, c| {
             for (i, r) in refs.clone().enumerate() {
                 let [a, b, d] = tris[r];
-                if wt.intersect(a, b, d, ray.t_min, ray.t_max).is_some() {
+                if wt.intersect_axis::<KZ>(a, b, d, ray.t_min, ray.t_max).is_some() {
                     c.tests(i + 1);
                     hit = true;
                     return true;

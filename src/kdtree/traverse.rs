@@ -106,6 +106,14 @@ impl KdTree {
                 let tol = (t_split.abs() + err[axis]) * TOL;
                 if t_split < 0.0 || t_split > tmax + tol {
                     node = first;
+                } else if t_split == 0.0 {
+                    // The origin is on the plane and the ray leaves into `first`; `second` holds only
+                    // the origin itself.
+                    if tmin <= 0.0 {
+                        stack[sp] = (second as u32, tmin, 0.0);
+                        sp += 1;
+                    }
+                    node = first;
                 } else if t_split < tmin - tol {
                     node = second;
                 } else {

@@ -1,0 +1,222 @@
+//! Property tests: every tree, whatever its parameters, answers ray queries exactly as brute force
+//! does, and its structure satisfies the builder's invariants.
+
+use glam::Vec3;
+use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds, is_degenerate};
+use kdsample::kdtree::query::{brute_any_hit, brute_closest_hit};
+use kdsample::kdtree::stats::child_fractions;
+use kdsample::kdtree::traverse::NoCounters;
+use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, TriangleAccel, Triangles};
+use kdsample::verify::hits_agree;
+use proptest::prelude::*;
+
+/// Coordinates on a coarse grid, so that vertices are shared, faces are coplanar and axis-aligned,
+/// and rays can run exactly along planes, edges and through vertices.
+fn grid_coord() -> impl Strategy<Value = f32> {
+    prop_oneof![(-4i32..=4).prop_map(|i| i as f32 * 0.5), -2.0f32..2.0]
+}
+
+fn vec3() -> impl Strategy<Value = Vec3> {
+    (grid_coord(), grid_coord(), grid_coord()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+fn soup() -> impl Strategy<Value = Vec<[Vec3; 3]>> {
+    prop::collection::vec((vec3(), vec3(), vec3()).prop_map(|(a, b, c)| [a, b, c]), 1..60)
+        .prop_map(|v| v.into_iter().filter(|t| !is_degenerate(t[0], t[1], t[2])).collect::<Vec<_>>())
+        .prop_filter("needs a triangle", |v| !v.is_empty())
+}
+
+fn params() -> impl Strategy<Value = BuildParams> {
+    (0usize..2, 1u32..8, 0u32..40, 1u32..4, prop_oneof![Just(0.0f32), Just(0.5), Just(0.9)]).prop_map(
+        |(preset, leaf, depth, bad, eb)| {
+            let base = if preset == 0 { BuildParams::pbrt() } else { BuildParams::thesis() };
+            BuildParams {
+                leaf_size: leaf,
+                max_depth: if depth == 0 { base.max_depth } else { MaxDepth::Fixed(depth) },
+                max_bad_refines: bad,
+                empty_bonus: eb,
+                ..base
+            }
+        },
+    )
+}
+
+/// A ray of one of the awkward kinds, built from the soup's own vertices where it helps.
+fn ray_for(tris: &[[Vec3; 3]], kind: u8, i: usize, j: usize, o: Vec3, d: Vec3, t_max: f32) -> Ray {
+    let t = tris[i % tris.len()];
+    let v = t[j % 3];
+    let w = t[(j + 1) % 3];
+    let axis_dir = |k: usize, s: f32| {
+        let mut a = Vec3::ZERO;
+        a[k] = s;
+        a
+    };
+    let d = if d.length_squared() < 1e-6 { Vec3::X } else { d };
+    let ray = match kind % 6 {
+        0 => Ray::new(o, v - o),                                                        // at a vertex
+        1 => Ray::new(v - (w - v) * 1.5, w - v),                                        // along an edge
+        2 => Ray::new(Vec3::new(v.x, v.y, o.z), axis_dir(2, if o.z < 0.0 { 1.0 } else { -1.0 })), // axis-parallel through a vertex
+        3 => Ray::new(o * 0.25, d),                                                     // from inside
+        4 => Ray::new(o, axis_dir(j % 3, if d.x < 0.0 { -1.0 } else { 1.0 })),          // axis-parallel from anywhere
+        _ => Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o),                               // at a centroid
+    };
+    Ray { t_max, ..ray }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, .. ProptestConfig::default() })]
+
+    #[test]
+    fn tree_hits_equal_brute_force_hits(
+        tris in soup(),
+        p in params(),
+        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3(),
+            prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..40),
+    ) {
+        let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &p), &tris);
+        for (kind, i, j, o, d, t_max) in rays {
+            let ray = ray_for(&tris, kind, i, j, o * 2.0, d, t_max);
+            let a = accel.closest_hit(&ray, &mut NoCounters);
+            let b = brute_closest_hit(&tris, &ray);
+            prop_assert!(hits_agree(a, b), "closest: tree {:?} brute {:?} ray {:?}", a, b, ray);
+            prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any_hit(&tris, &ray), "any: ray {:?}", ray);
+        }
+    }
+
+    #[test]
+    fn node_counts_and_references_are_consistent(tris in soup(), p in params()) {
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        let s = tree.stats(tris.len(), 0);
+        prop_assert_eq!(s.nodes, s.inner_nodes + s.leaves);
+        prop_assert_eq!(s.leaves, s.inner_nodes + 1);
+        prop_assert_eq!(s.prim_refs, tree.prim_indices.len());
+        prop_assert!(s.max_depth <= tree.max_depth_limit);
+        // Every primitive is referenced at least once, and every index is in range.
+        let mut seen = vec![false; tris.len()];
+        for &i in &tree.prim_indices { seen[i as usize] = true; }
+        prop_assert!(seen.iter().all(|&x| x));
+    }
+
+    #[test]
+    fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(), p in params()) {
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        for (node, cell) in leaf_cells(&tree) {
+            let e = cell.extent();
+            if e.min_element() <= 0.0 { continue; }
+            // Shrink by a relative margin: touching the boundary does not oblige a leaf.
+            let m = e * 1e-4;
+            let next_up = |v: Vec3| Vec3::from_array(v.to_array().map(f32::next_up));
+            let next_down = |v: Vec3| Vec3::from_array(v.to_array().map(f32::next_down));
+            let interior = Aabb::new((cell.lo + m).max(next_up(cell.lo)), (cell.hi - m).min(next_down(cell.hi)));
+            if interior.is_empty() { continue; }
+            let prims = tree.leaf_prims(&tree.nodes[node]);
+            for (i, t) in tris.iter().enumerate() {
+                if clip_triangle_bounds(t, &interior).is_some() && triangle_meets_box(t, &interior) {
+                    prop_assert!(prims.contains(&(i as u32)), "triangle {} missing from leaf {} {:?}", i, node, cell);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn sah_cost_equals_area_weighted_sum_over_nodes(tris in soup(), p in params()) {
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        let s = tree.stats(tris.len(), 0);
+        // Closed form: C = sum over inner nodes of trav * P(node) + over leaves of isect * n * P(leaf),
+        // P = product of the child fractions on the path (SA_node / SA_root when areas are positive).
+        let mut total = 0.0f64;
+        let mut stack = vec![(0usize, tree.bounds, 1.0f64)];
+        while let Some((i, cell, prob)) = stack.pop() {
+            let n = tree.nodes[i];
+            if n.is_leaf() {
+                total += prob * p.isect_cost as f64 * n.prim_count() as f64;
+            } else {
+                total += prob * p.trav_cost as f64;
+                let (b, a) = cell.split(n.axis(), n.split());
+                let (pb, pa) = child_fractions(&cell, &b, &a, n.axis());
+                stack.push((i + 1, b, prob * pb));
+                stack.push((n.above_child() as usize, a, prob * pa));
+            }
+        }
+        prop_assert!((total - s.sah_cost).abs() <= 1e-9 * s.sah_cost.abs().max(1.0), "{} vs {}", total, s.sah_cost);
+    }
+
+    #[test]
+    fn refilling_with_the_build_primitives_reproduces_the_leaves(tris in soup(), p in params()) {
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        let mut refilled = tree.clone();
+        refilled.refill(&Triangles(&tris));
+        prop_assert_eq!(&refilled.nodes, &tree.nodes);
+        prop_assert_eq!(&refilled.prim_indices, &tree.prim_indices);
+    }
+
+    #[test]
+    fn every_point_lies_in_exactly_one_leaf_that_holds_it(
+        pts in prop::collection::hash_set((-4i32..=4, -4i32..=4, -4i32..=4), 1..200),
+        leaf in 1u32..40,
+    ) {
+        let pts: Vec<Vec3> = pts.into_iter().map(|(x, y, z)| Vec3::new(x as f32, y as f32, z as f32)).collect();
+        let tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: leaf, ..BuildParams::thesis() });
+        let mut count = vec![0; pts.len()];
+        for &i in &tree.prim_indices { count[i as usize] += 1; }
+        prop_assert!(count.iter().all(|&c| c == 1), "each point referenced exactly once");
+        for (node, cell) in leaf_cells(&tree) {
+            for &i in tree.leaf_prims(&tree.nodes[node]) {
+                prop_assert!(cell.contains(pts[i as usize]));
+            }
+        }
+        let mut refilled = tree.clone();
+        refilled.refill(&Points(&pts));
+        prop_assert_eq!(&refilled.prim_indices, &tree.prim_indices);
+    }
+}
+
+/// Leaf node indices with their cells.
+fn leaf_cells(tree: &KdTree) -> Vec<(usize, Aabb)> {
+    let mut out = Vec::new();
+    let mut stack = vec![(0usize, tree.bounds)];
+    while let Some((i, cell)) = stack.pop() {
+        let n = tree.nodes[i];
+        if n.is_leaf() {
+            out.push((i, cell));
+        } else {
+            let (b, a) = cell.split(n.axis(), n.split());
+            stack.push((i + 1, b));
+            stack.push((n.above_child() as usize, a));
+        }
+    }
+    out
+}
+
+/// Exact-enough triangle/box overlap by the separating axis theorem (Akenine-Moller), in f64.
+fn triangle_meets_box(t: &[Vec3; 3], b: &Aabb) -> bool {
+    let c = b.center().as_dvec3();
+    let h = (b.extent() * 0.5).as_dvec3();
+    let v = [t[0].as_dvec3() - c, t[1].as_dvec3() - c, t[2].as_dvec3() - c];
+    let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+    let axes = [glam::DVec3::X, glam::DVec3::Y, glam::DVec3::Z];
+    let separated = |a: glam::DVec3| {
+        if a.length_squared() == 0.0 {
+            return false;
+        }
+        let p: Vec<f64> = v.iter().map(|x| x.dot(a)).collect();
+        let r = h.x * a.x.abs() + h.y * a.y.abs() + h.z * a.z.abs();
+        p.iter().cloned().fold(f64::INFINITY, f64::min) > r || p.iter().cloned().fold(f64::NEG_INFINITY, f64::max) < -r
+    };
+    for a in axes {
+        if separated(a) {
+            return false;
+        }
+    }
+    if separated(e[0].cross(e[1])) {
+        return false;
+    }
+    for ax in axes {
+        for ed in e {
+            if separated(ax.cross(ed)) {
+                return false;
+            }
+        }
+    }
+    true
+}
