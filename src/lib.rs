@@ -5,8 +5,10 @@
 //! [`verify`] (tree against brute force), [`bench`] (build and trace throughput).
 
 pub mod bench;
+pub mod experiment;
 pub mod geometry;
 pub mod kdtree;
 pub mod render;
+pub mod sample;
 pub mod scene;
 pub mod verify;

@@ -7,7 +7,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, TriangleAccel, Triangles};
 use kdsample::scene::{PrimKind, Scene, builtin};
-use kdsample::{bench, verify};
+use kdsample::sample::{DepthFrom, PrimSet, SampleInfo, SampleSpec};
+use kdsample::{bench, experiment, verify};
 use serde::Serialize;
 
 #[derive(Parser)]
@@ -28,6 +29,11 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Trace random rays through the tree and by brute force; exit 1 on any mismatch.
     Verify {
@@ -36,10 +42,17 @@ enum Command {
         /// Number of rays.
         #[arg(long, default_value_t = 10_000)]
         rays: usize,
-        /// Seed of the ray generator.
+        /// Seed of the ray generator (and of the sample's shuffle unless --sample-seed is given).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample; default: --seed).
+        #[arg(long)]
+        sample_seed: Option<u64>,
     },
+    /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
+    Experiment(experiment::ExperimentArgs),
     /// Median build time and trace throughput on the standard view.
     Bench {
         #[command(flatten)]
@@ -82,6 +95,23 @@ struct TreeArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+}
+
+/// Sampled construction flags of `build` and `verify`.
+#[derive(Args, Clone)]
+struct SampleArgs {
+    /// Build on a random P% of the primitives, then refill the leaves with all of them.
+    #[arg(long, value_name = "P")]
+    sample: Option<f64>,
+    /// Primitive count for count-dependent depth rules: the sample's or the full set's.
+    #[arg(long, value_enum, default_value_t = DepthFrom::Sample)]
+    depth_from: DepthFrom,
+}
+
+impl SampleArgs {
+    fn spec(&self, seed: u64) -> Option<SampleSpec> {
+        self.sample.map(|percent| SampleSpec { percent, seed, depth_from: self.depth_from })
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -149,6 +179,8 @@ struct BuildOutput<'a> {
     max_depth_limit: u32,
     load_seconds: f64,
     threads: usize,
+    #[serde(flatten)]
+    sample: Option<SampleInfo>,
 }
 
 fn build_tree(scene: &Scene, kind: PrimKind, params: &BuildParams) -> (KdTree, TreeStats) {
@@ -190,10 +222,22 @@ fn cmd_scenes() {
     }
 }
 
-fn cmd_build(args: &TreeArgs, json: bool) -> Result<ExitCode> {
+fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<ExitCode> {
+    if let Some(spec) = &sample {
+        spec.validate()?;
+    }
     let (scene, params, load_seconds) = args.load()?;
     let kind = args.kind();
-    let (tree, stats) = build_tree(&scene, kind, &params);
+    let (tree, stats, sample) = match &sample {
+        Some(spec) => {
+            let b = PrimSet::from_scene(&scene, kind).sampled(&params, spec, scene.degenerate_skipped)?;
+            (b.tree, b.stats, Some(b.info))
+        }
+        None => {
+            let (tree, stats) = build_tree(&scene, kind, &params);
+            (tree, stats, None)
+        }
+    };
     if json {
         let out = BuildOutput {
             stats: &stats,
@@ -204,6 +248,7 @@ fn cmd_build(args: &TreeArgs, json: bool) -> Result<ExitCode> {
             max_depth_limit: tree.max_depth_limit,
             load_seconds,
             threads: rayon::current_num_threads(),
+            sample,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -220,17 +265,27 @@ fn cmd_build(args: &TreeArgs, json: bool) -> Result<ExitCode> {
         println!("  SAH cost         {:>12.3}", stats.sah_cost);
         println!("  memory           {:>12}   bytes", stats.memory_bytes);
         println!("  build            {:>12.3}   s, {} threads", stats.build_seconds, rayon::current_num_threads());
+        if let Some(s) = &sample {
+            println!("{}", kdsample::sample::describe(s));
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn cmd_verify(args: &TreeArgs, n: usize, seed: u64) -> Result<ExitCode> {
+fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) -> Result<ExitCode> {
+    if let Some(spec) = &sample {
+        spec.validate()?;
+    }
     let (scene, params, _) = args.load()?;
     if args.kind() == PrimKind::Points {
         bail!("verify traces rays, which need --kind triangles");
     }
     let tris = scene.triangle_soup();
-    let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
+    let tree = match &sample {
+        Some(spec) => kdsample::sample::sampled_triangles(&tris, &params, spec)?.tree,
+        None => KdTree::build(&Triangles(&tris), &params),
+    };
+    let accel = TriangleAccel::new(tree, &tris);
     let rays = verify::make_rays(&tris, &scene.bounds, n, seed);
     let mismatches = verify::verify(&accel, &tris, &rays);
     for m in mismatches.iter().take(10) {
@@ -272,8 +327,11 @@ fn run() -> Result<ExitCode> {
             cmd_scenes();
             Ok(ExitCode::SUCCESS)
         }
-        Command::Build { tree, json } => cmd_build(tree, *json),
-        Command::Verify { tree, rays, seed } => cmd_verify(tree, *rays, *seed),
+        Command::Build { tree, json, sample, seed } => cmd_build(tree, *json, sample.spec(*seed)),
+        Command::Verify { tree, rays, seed, sample, sample_seed } => {
+            cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed)))
+        }
+        Command::Experiment(args) => experiment::run_cli(args),
         Command::Bench { tree, repeat, json } => cmd_bench(tree, *repeat, *json),
     }
 }
