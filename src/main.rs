@@ -315,7 +315,15 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool) -> Result<ExitCode> {
             "  shadow rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays)",
             r.shadow_mrays_1t, r.shadow_mrays, r.shadow_rays
         );
-        println!("  per ray          {:>8.1} nodes, {:.1} triangle tests", r.nodes_per_ray, r.tests_per_ray);
+        println!(
+            "  per ray          {:>8.1} nodes, {:.1} triangle tests (primary {:.1} / {:.1}, shadow {:.1} / {:.1})",
+            r.nodes_per_ray,
+            r.tests_per_ray,
+            r.primary_nodes_per_ray,
+            r.primary_tests_per_ray,
+            r.shadow_nodes_per_ray,
+            r.shadow_tests_per_ray
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

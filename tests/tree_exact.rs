@@ -64,7 +64,10 @@ fn ray_for(tris: &[[Vec3; 3]], kind: u8, i: usize, j: usize, o: Vec3, d: Vec3, t
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, .. ProptestConfig::default() })]
+    // PROPTEST_CASES raises the count for a long run.
+    #![proptest_config(ProptestConfig::with_cases(
+        std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(96)
+    ))]
 
     #[test]
     fn tree_hits_equal_brute_force_hits(

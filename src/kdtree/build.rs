@@ -9,7 +9,7 @@
 
 use glam::Vec3;
 
-use super::node::{KdNode, MAX_LEAF_PRIMS, MAX_NODES};
+use super::node::{KdNode, MAX_LEAF_PRIMS, MAX_NODES, mark_empty_children};
 use super::params::BuildParams;
 use crate::geometry::{Aabb, clip_triangle_bounds};
 
@@ -178,6 +178,7 @@ pub fn build<P: Primitives>(prims: &P, params: &BuildParams, depth_n: usize) -> 
         out.nodes.push(KdNode::leaf(0, 0));
     }
     assert!(out.nodes.len() <= MAX_NODES, "tree exceeds {MAX_NODES} nodes");
+    mark_empty_children(&mut out.nodes);
     BuiltTree { nodes: out.nodes, prim_indices: out.prim_indices, bounds, max_depth_limit: max_depth }
 }
 

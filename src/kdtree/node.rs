@@ -3,7 +3,8 @@
 /// One node: a split plane (inner) or a primitive range (leaf), in 8 bytes.
 ///
 /// `flags` bits 0-1: axis 0..2, or 3 for a leaf. Inner: bit 2 = planar primitives on the plane went
-/// below, bits 3.. = index of the above child (the below child is the next node). Leaf: bits 2.. =
+/// below, bits 3 and 4 = the below / above child is an empty leaf (so traversal can skip it), bits 5..
+/// = index of the above child (the below child is the next node). Leaf: bits 2.. =
 /// primitive count; `data` = the offset of its primitives in the tree's index array (always an offset, so leaf-ordered primitive data can follow it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C)]
@@ -15,14 +16,18 @@ pub struct KdNode {
 const _: () = assert!(std::mem::size_of::<KdNode>() == 8);
 
 /// Largest child index an inner node can hold.
-pub const MAX_NODES: usize = (1 << 29) - 1;
+pub const MAX_NODES: usize = (1 << 27) - 1;
+const ABOVE_SHIFT: u32 = 5;
+const BELOW_EMPTY: u32 = 1 << 3;
+const ABOVE_EMPTY: u32 = 1 << 4;
+
 /// Largest primitive count a leaf can hold.
 pub const MAX_LEAF_PRIMS: usize = (1 << 30) - 1;
 
 impl KdNode {
     pub fn inner(axis: usize, split: f32, above: u32, planar_below: bool) -> Self {
         debug_assert!(axis < 3 && (above as usize) <= MAX_NODES);
-        KdNode { data: split.to_bits(), flags: axis as u32 | ((planar_below as u32) << 2) | (above << 3) }
+        KdNode { data: split.to_bits(), flags: axis as u32 | ((planar_below as u32) << 2) | (above << ABOVE_SHIFT) }
     }
 
     /// A leaf over `count` primitives starting at `offset` in the index array.
@@ -53,7 +58,19 @@ impl KdNode {
 
     #[inline(always)]
     pub fn above_child(&self) -> u32 {
-        self.flags >> 3
+        self.flags >> ABOVE_SHIFT
+    }
+
+    /// Whether the below child is an empty leaf (set by [`mark_empty_children`]).
+    #[inline(always)]
+    pub fn below_empty(&self) -> bool {
+        self.flags & BELOW_EMPTY != 0
+    }
+
+    /// Whether the above child is an empty leaf (set by [`mark_empty_children`]).
+    #[inline(always)]
+    pub fn above_empty(&self) -> bool {
+        self.flags & ABOVE_EMPTY != 0
     }
 
     #[inline(always)]
@@ -72,8 +89,27 @@ impl KdNode {
         if self.is_leaf() {
             KdNode { data: self.data + prim_base, ..self }
         } else {
-            KdNode { flags: self.flags + (node_base << 3), ..self }
+            KdNode { flags: self.flags + (node_base << ABOVE_SHIFT), ..self }
         }
+    }
+}
+
+/// Sets every inner node's empty-child bits from its children; call after leaves change.
+pub fn mark_empty_children(nodes: &mut [KdNode]) {
+    let empty = |n: &KdNode| n.is_leaf() && n.prim_count() == 0;
+    for i in 0..nodes.len() {
+        let n = nodes[i];
+        if n.is_leaf() {
+            continue;
+        }
+        let mut flags = n.flags & !(BELOW_EMPTY | ABOVE_EMPTY);
+        if empty(&nodes[i + 1]) {
+            flags |= BELOW_EMPTY;
+        }
+        if empty(&nodes[n.above_child() as usize]) {
+            flags |= ABOVE_EMPTY;
+        }
+        nodes[i].flags = flags;
     }
 }
 
@@ -88,6 +124,10 @@ mod tests {
         assert_eq!((n.axis(), n.split(), n.above_child(), n.planar_below()), (2, -3.5, 123_456, true));
         let s = n.shifted(10, 99);
         assert_eq!(s.above_child(), 123_466);
+        let mut tree = [KdNode::inner(0, 1.0, 2, false), KdNode::leaf(0, 0), KdNode::leaf(3, 0)];
+        mark_empty_children(&mut tree);
+        assert!(tree[0].below_empty() && !tree[0].above_empty());
+        assert_eq!((tree[0].above_child(), tree[0].split(), tree[0].axis()), (2, 1.0, 0));
         let l = KdNode::leaf(7, 42);
         assert!(l.is_leaf());
         assert_eq!((l.prim_count(), l.prim_offset()), (7, 42));

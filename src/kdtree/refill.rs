@@ -5,6 +5,7 @@
 use rayon::prelude::*;
 
 use super::build::Primitives;
+use super::node::mark_empty_children;
 use super::{KdNode, KdTree};
 use crate::geometry::Aabb;
 
@@ -52,6 +53,7 @@ impl KdTree {
                 *node = KdNode::leaf(counts[l], offsets[l]);
             }
         }
+        mark_empty_children(&mut self.nodes);
     }
 
     /// Pushes (leaf, prim) for every leaf primitive `p` descends to.

@@ -91,36 +91,55 @@ impl KdTree {
                 let o = ray.origin[axis];
                 let t_split = (split - o) * inv[axis];
                 let below_first = o < split || (o == split && ray.dir[axis] <= 0.0);
-                let (first, second) = if below_first {
-                    (node + 1, n.above_child() as usize)
+                let (above, below) = (n.above_child() as usize, node + 1);
+                let (first, second, first_empty, second_empty) = if below_first {
+                    (below, above, n.below_empty(), n.above_empty())
                 } else {
-                    (n.above_child() as usize, node + 1)
+                    (above, below, n.above_empty(), n.below_empty())
                 };
-                if t_split.is_nan() {
-                    // The ray lies in the plane: both cells hold it.
-                    stack[sp] = (second as u32, tmin, tmax);
-                    sp += 1;
-                    node = first;
-                    continue;
-                }
+                // Which children to visit, and over which parameter ranges.
                 let tol = (t_split.abs() + err[axis]) * TOL;
-                if t_split < 0.0 || t_split > tmax + tol {
-                    node = first;
+                let (visit_first, visit_second, first_end, second_start) = if t_split.is_nan() {
+                    (true, true, tmax, tmin) // the ray lies in the plane: both cells hold it
+                } else if t_split < 0.0 || t_split > tmax + tol {
+                    (true, false, tmax, tmin)
                 } else if t_split == 0.0 {
                     // The origin is on the plane and the ray leaves into `first`; `second` holds only
                     // the origin itself.
-                    if tmin <= 0.0 {
-                        stack[sp] = (second as u32, tmin, 0.0);
-                        sp += 1;
-                    }
-                    node = first;
+                    (true, tmin <= 0.0, tmax, tmin)
                 } else if t_split < tmin - tol {
-                    node = second;
+                    (false, true, tmax, tmin)
                 } else {
-                    stack[sp] = (second as u32, (t_split - tol).max(tmin), tmax);
-                    sp += 1;
-                    node = first;
-                    tmax = (t_split + tol).min(tmax);
+                    (true, true, (t_split + tol).min(tmax), (t_split - tol).max(tmin))
+                };
+                let visit_first = visit_first && !first_empty;
+                let visit_second = visit_second && !second_empty;
+                match (visit_first, visit_second) {
+                    (true, true) => {
+                        let second_end = if t_split == 0.0 { 0.0 } else { tmax };
+                        stack[sp] = (second as u32, second_start, second_end);
+                        sp += 1;
+                        node = first;
+                        tmax = first_end;
+                    }
+                    (true, false) => {
+                        node = first;
+                        tmax = first_end;
+                    }
+                    (false, true) => {
+                        node = second;
+                        tmin = second_start;
+                        if t_split == 0.0 {
+                            tmax = 0.0;
+                        }
+                    }
+                    (false, false) => {
+                        if sp == 0 {
+                            return;
+                        }
+                        sp -= 1;
+                        (node, tmin, tmax) = (stack[sp].0 as usize, stack[sp].1, stack[sp].2);
+                    }
                 }
             } else {
                 if leaf(self.leaf_range(n), t_best, counters) {

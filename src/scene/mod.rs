@@ -74,8 +74,8 @@ impl std::fmt::Display for Location {
 /// Everything that can go wrong reading a scene. Messages name the file, where, and what.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot read: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
     #[error("{path}: unknown scene format (expected .obj, .ply, .obj.gz or .ply.gz)")]
     UnknownFormat { path: PathBuf },
     #[error("{path}{loc}: {msg}")]
@@ -119,7 +119,7 @@ pub fn detect_format(path: &Path) -> Option<(Format, bool)> {
 
 /// Opens `path` for buffered reading, decompressing gzip when `gz`.
 pub fn open_reader(path: &Path, gz: bool) -> Result<Box<dyn BufRead>, SceneError> {
-    let file = File::open(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+    let file = File::open(path).map_err(|err| SceneError::Io { path: path.to_path_buf(), err })?;
     let raw: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
     Ok(Box::new(BufReader::with_capacity(1 << 20, raw)))
 }

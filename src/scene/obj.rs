@@ -10,7 +10,7 @@ use super::{Location, Mesh, SceneError};
 /// Reads an OBJ file: all groups and objects merged into one mesh, polygons fan-triangulated.
 pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
     let mut bytes = Vec::new();
-    reader.read_to_end(&mut bytes).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+    reader.read_to_end(&mut bytes).map_err(|err| SceneError::Io { path: path.to_path_buf(), err })?;
     let text = String::from_utf8(bytes).map_err(|e| {
         let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()].iter().filter(|&&b| b == b'\n').count();
         parse_error(path, line, "invalid UTF-8 (not a text OBJ file?)".into())
