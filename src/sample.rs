@@ -8,8 +8,10 @@ use glam::Vec3;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::Aabb;
 use crate::kdtree::{BuildParams, KdTree, Points, Primitives, TreeStats, Triangles};
 use crate::scene::{PrimKind, Scene};
 
@@ -59,7 +61,8 @@ pub struct SampleInfo {
     pub depth_from: DepthFrom,
     /// Drawing the sample and gathering its primitives.
     pub sample_seconds: f64,
-    /// Emptying the leaves and refilling them with all primitives (0 at 100%: nothing to refill).
+    /// Growing the root cell to all primitives' box, emptying the leaves and refilling them with all
+    /// primitives (0 at 100%: nothing to refill).
     pub refill_seconds: f64,
     /// Statistics and bottom-up SAH cost of the refilled tree.
     pub cost_seconds: f64,
@@ -161,7 +164,13 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     drop(subset);
     let t1 = Instant::now();
     if !full {
-        tree.refill(&wrap(items));
+        // The sample's box may miss primitives: the root cell becomes the full set's box (the splits stay).
+        let prims = wrap(items);
+        tree.bounds = (0..n as u32)
+            .into_par_iter()
+            .fold(|| Aabb::EMPTY, |b, i| b.union(prims.bounds(i)))
+            .reduce(|| Aabb::EMPTY, Aabb::union);
+        tree.refill(&prims);
     }
     let refill_seconds = if full { 0.0 } else { t1.elapsed().as_secs_f64() };
     let t2 = Instant::now();

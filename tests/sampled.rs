@@ -1,0 +1,188 @@
+//! Sampled construction: p = 100 is the full build, the same seed gives the same tree, refilled trees
+//! hold every primitive and trace exactly like brute force, and the CLI reports the pipeline's fields.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use kdsample::kdtree::{BuildParams, KdTree, Points, TreeStats, TriangleAccel, Triangles};
+use kdsample::sample::{DepthFrom, PrimSet, SampleSpec, sampled_points, sampled_triangles};
+use kdsample::scene::{PrimKind, Scene};
+use kdsample::verify::{make_rays, verify};
+
+const SMALL: [&str; 2] = ["builtin:tetra:5", "builtin:mountain:6"];
+
+/// The shared mesh used by these tests, or `None` (printing "skipped") when it is absent.
+fn shared_mesh() -> Option<String> {
+    let dir = std::env::var_os("KDSAMPLE_SCENES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes"));
+    let p = dir.join("cow.obj");
+    if p.exists() {
+        Some(p.to_string_lossy().into_owned())
+    } else {
+        eprintln!("skipped: {} not found (set KDSAMPLE_SCENES)", p.display());
+        None
+    }
+}
+
+fn scenes() -> Vec<String> {
+    let mut v: Vec<String> = SMALL.iter().map(|s| s.to_string()).collect();
+    v.extend(shared_mesh());
+    v
+}
+
+fn spec(percent: f64, seed: u64) -> SampleSpec {
+    SampleSpec { percent, seed, depth_from: DepthFrom::Sample }
+}
+
+fn without_time(mut s: TreeStats) -> TreeStats {
+    s.build_seconds = 0.0;
+    s
+}
+
+#[test]
+fn full_percent_equals_full_build_for_both_kinds_and_presets() {
+    for name in scenes() {
+        let scene = Scene::load(&name).unwrap();
+        for kind in [PrimKind::Triangles, PrimKind::Points] {
+            let set = PrimSet::from_scene(&scene, kind);
+            for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+                let full = set.build_full(&params);
+                let full_stats = full.stats(set.len(), scene.degenerate_skipped);
+                let s = set.sampled(&params, &spec(100.0, 5), scene.degenerate_skipped).unwrap();
+                assert_eq!(without_time(s.stats), without_time(full_stats), "{name} {kind}");
+                assert_eq!(s.tree.nodes, full.nodes, "{name} {kind}");
+                assert_eq!(s.tree.prim_indices, full.prim_indices, "{name} {kind}");
+                assert_eq!(s.info.sample_size, set.len());
+            }
+        }
+    }
+}
+
+#[test]
+fn same_seed_gives_same_tree_and_other_seeds_differ() {
+    let scene = Scene::load("builtin:mountain:6").unwrap();
+    let tris = scene.triangle_soup();
+    let p = BuildParams::pbrt();
+    let a = sampled_triangles(&tris, &p, &spec(10.0, 3)).unwrap();
+    let b = sampled_triangles(&tris, &p, &spec(10.0, 3)).unwrap();
+    let c = sampled_triangles(&tris, &p, &spec(10.0, 4)).unwrap();
+    assert_eq!(without_time(a.stats.clone()), without_time(b.stats));
+    assert_eq!(a.tree.nodes, b.tree.nodes);
+    assert_eq!(a.tree.prim_indices, b.tree.prim_indices);
+    assert_ne!(a.tree.nodes, c.tree.nodes);
+}
+
+#[test]
+fn sampled_trees_verify_with_zero_mismatches() {
+    for name in scenes() {
+        let scene = Scene::load(&name).unwrap();
+        let tris = scene.triangle_soup();
+        let rays = make_rays(&tris, &scene.bounds, 400, 11);
+        for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+            for percent in [30.0, 1.0] {
+                let b = sampled_triangles(&tris, &params, &spec(percent, 2)).unwrap();
+                let accel = TriangleAccel::new(b.tree, &tris);
+                let bad = verify(&accel, &tris, &rays);
+                assert!(bad.is_empty(), "{name} at {percent}%: {} mismatches, first {:?}", bad.len(), bad.first());
+            }
+        }
+    }
+}
+
+#[test]
+fn refilled_tree_holds_every_primitive() {
+    let scene = Scene::load("builtin:tetra:5").unwrap();
+    let pts = scene.unique_points();
+    let tris = scene.triangle_soup();
+    for percent in [30.0, 2.0] {
+        let b = sampled_points(&pts, &BuildParams::thesis(), &spec(percent, 1)).unwrap();
+        assert_eq!(b.stats.prim_refs, pts.len(), "every point in exactly one leaf");
+        let mut seen = b.tree.prim_indices.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..pts.len() as u32).collect::<Vec<_>>());
+        let t = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(percent, 1)).unwrap();
+        let mut seen = t.tree.prim_indices.clone();
+        seen.sort_unstable();
+        seen.dedup();
+        assert_eq!(seen.len(), tris.len(), "every triangle in some leaf");
+        assert_eq!(t.stats.primitives, tris.len());
+    }
+    // Refilling with the build's own points reproduces the tree.
+    let mut tree = KdTree::build(&Points(&pts), &BuildParams::thesis());
+    let before = tree.stats(pts.len(), 0);
+    tree.refill(&Points(&pts));
+    assert_eq!(without_time(tree.stats(pts.len(), 0)), without_time(before));
+    let _ = Triangles(&tris);
+}
+
+#[test]
+fn depth_rule_uses_sample_or_full_count() {
+    let scene = Scene::load("builtin:mountain:6").unwrap();
+    let tris = scene.triangle_soup();
+    let p = BuildParams::pbrt();
+    let s = sampled_triangles(&tris, &p, &spec(1.0, 1)).unwrap();
+    let f = sampled_triangles(&tris, &p, &SampleSpec { depth_from: DepthFrom::Full, ..spec(1.0, 1) }).unwrap();
+    assert_eq!(s.tree.max_depth_limit, p.max_depth_for(s.info.sample_size));
+    assert_eq!(f.tree.max_depth_limit, p.max_depth_for(tris.len()));
+    assert!(f.tree.max_depth_limit > s.tree.max_depth_limit);
+}
+
+#[test]
+fn percent_outside_range_is_rejected() {
+    let tris = Scene::load("builtin:tetra:2").unwrap().triangle_soup();
+    for p in [0.0, -3.0, 101.0, f64::NAN] {
+        let e = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(p, 1)).err().expect("error");
+        assert!(e.to_string().contains("percent"), "{e}");
+    }
+}
+
+fn kdsample(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_kdsample")).args(args).output().expect("run kdsample")
+}
+
+#[test]
+fn build_sample_json_has_pipeline_fields_and_describes_refilled_tree() {
+    let out = kdsample(&["build", "builtin:tetra:5", "--sample", "10", "--seed", "4", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for f in [
+        "sample_percent",
+        "sample_size",
+        "seed",
+        "depth_from",
+        "sample_seconds",
+        "refill_seconds",
+        "cost_seconds",
+        "total_seconds",
+        "build_seconds",
+        "sah_cost",
+        "nodes",
+    ] {
+        assert!(v.get(f).is_some(), "missing {f}");
+    }
+    assert_eq!(v["sample_percent"], 10.0);
+    assert_eq!(v["seed"], 4);
+    assert_eq!(v["depth_from"], "sample");
+    assert_eq!(v["primitives"], 4096);
+    assert_eq!(v["sample_size"], 410);
+    let tris = Scene::load("builtin:tetra:5").unwrap().triangle_soup();
+    let lib = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(10.0, 4)).unwrap();
+    assert_eq!(v["nodes"], lib.stats.nodes);
+    assert_eq!(v["sah_cost"], lib.stats.sah_cost);
+}
+
+#[test]
+fn verify_sample_reports_zero_mismatches() {
+    let out = kdsample(&["verify", "builtin:mountain:5", "--sample", "5", "--rays", "2000"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("verified 2000 rays, 0 mismatches"), "{stdout}");
+}
+
+#[test]
+fn bad_sample_flag_is_an_error_not_a_panic() {
+    let out = kdsample(&["build", "builtin:tetra:3", "--sample", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sample percent"));
+}
