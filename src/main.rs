@@ -53,6 +53,17 @@ enum Command {
     },
     /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
     Experiment(experiment::ExperimentArgs),
+    /// Render the standard view with diffuse shading and shadows to a PNG.
+    Render {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Output PNG.
+        #[arg(short = 'o', long = "out")]
+        out: std::path::PathBuf,
+        /// Image size as WxH.
+        #[arg(long, default_value = "1024x1024")]
+        size: String,
+    },
     /// Median build time and trace throughput on the standard view.
     Bench {
         #[command(flatten)]
@@ -328,6 +339,24 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn cmd_render(args: &TreeArgs, out: &std::path::Path, size: &str) -> Result<ExitCode> {
+    let parse = || -> Option<(u32, u32)> {
+        let (w, h) = size.split_once('x')?;
+        Some((w.parse().ok()?, h.parse().ok()?))
+    };
+    let (w, h) = parse()
+        .filter(|&(w, h)| (1..=16384).contains(&w) && (1..=16384).contains(&h))
+        .with_context(|| format!("--size {size}: expected WxH with 1..16384 pixels per side, e.g. 800x600"))?;
+    let (scene, params, _) = args.load()?;
+    let tris = scene.triangle_soup();
+    let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
+    let view = kdsample::render::StandardView::new(&scene.bounds).with_size(w, h);
+    let rgb = kdsample::render::shade::render_diffuse(&accel, &tris, &view);
+    kdsample::render::shade::write_png(out, w, h, &rgb)?;
+    println!("wrote {} ({w}x{h})", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     match &cli.command {
@@ -341,6 +370,7 @@ fn run() -> Result<ExitCode> {
         }
         Command::Experiment(args) => experiment::run_cli(args),
         Command::Bench { tree, repeat, json } => cmd_bench(tree, *repeat, *json),
+        Command::Render { tree, out, size } => cmd_render(tree, out, size),
     }
 }
 

@@ -1,5 +1,6 @@
-//! Rendering: the camera and the standard view that benchmarks and peers trace.
+//! Rendering: the standard view that benchmarks and peers trace, and a diffuse renderer.
 
+pub mod shade;
 pub mod view;
 
 pub use view::StandardView;
