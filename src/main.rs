@@ -226,9 +226,14 @@ fn cmd_scenes() {
     }
     println!("\nuse as builtin:NAME or builtin:NAME:SIZE; triangles per size:");
     for b in builtin::list() {
-        let counts: Vec<String> = (b.min_size..=b.max_size)
-            .map(|s| format!("{s}: {}", builtin::triangle_count(b.name, s).unwrap_or(0)))
+        // Every size for short ranges; for long ones, the ends, the default and powers of two.
+        let sizes: Vec<u32> = (b.min_size..=b.max_size)
+            .filter(|&s| {
+                b.max_size - b.min_size <= 12 || s == b.min_size || s == b.max_size || s == b.default_size || s.is_power_of_two()
+            })
             .collect();
+        let counts: Vec<String> =
+            sizes.iter().map(|&s| format!("{s}: {}", builtin::triangle_count(b.name, s).unwrap_or(0))).collect();
         println!("  {:<12} {}", b.name, counts.join(", "));
     }
 }
