@@ -3,7 +3,7 @@
 //! Everything is `f32`, as in pbrt and Embree; robustness comes from the watertight test
 //! (Woop, Benthin & Wald 2013) and conservative traversal, not from wider floats.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 
 /// Axis-aligned bounding box, closed on both ends. `EMPTY` has `lo > hi`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -240,6 +240,88 @@ impl WatertightRay {
         }
         // (u, v, w) weight (p0, p1, p2); report the weights of p1 and p2.
         Some((t, v * inv_det, w * inv_det))
+    }
+}
+
+/// Four triangles in SoA form for [`WatertightRay::intersect4_axis`]: `v[corner][axis]` holds that
+/// coordinate of the four triangles. Unused lanes hold NaN, which never hits.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+pub struct TrianglePack {
+    pub v: [[Vec4; 3]; 3],
+}
+
+impl TrianglePack {
+    /// Packs up to four triangles; missing lanes are NaN.
+    pub fn new(tris: &[[Vec3; 3]]) -> Self {
+        debug_assert!(tris.len() <= 4);
+        let mut v = [[Vec4::NAN; 3]; 3];
+        for (lane, t) in tris.iter().enumerate() {
+            for (corner, p) in t.iter().enumerate() {
+                for axis in 0..3 {
+                    v[corner][axis][lane] = p[axis];
+                }
+            }
+        }
+        TrianglePack { v }
+    }
+}
+
+/// Result of a four-wide test: lanes with a hit in `mask` (bit i = lane i), and per-lane t, u, v.
+#[derive(Clone, Copy, Debug)]
+pub struct PackHits {
+    pub mask: u32,
+    pub t: Vec4,
+    pub u: Vec4,
+    pub v: Vec4,
+}
+
+impl WatertightRay {
+    /// The watertight test on four triangles at once (SSE through glam's `Vec4`). Every lane performs
+    /// exactly the operations of [`Self::intersect_axis`] in the same order, so each lane's answer is
+    /// bit-identical to the scalar test's, which the brute-force reference uses.
+    #[inline(always)]
+    pub fn intersect4_axis<const KZ: usize>(&self, pack: &TrianglePack, t_min: f32, t_max: f32) -> PackHits {
+        debug_assert_eq!(KZ, self.kz);
+        let (kx, ky, kz) = ((KZ + 1) % 3, (KZ + 2) % 3, KZ);
+        let (ox, oy, oz) = (Vec4::splat(self.origin[kx]), Vec4::splat(self.origin[ky]), Vec4::splat(self.origin[kz]));
+        let (sx, sy, sz) = (Vec4::splat(self.sx), Vec4::splat(self.sy), Vec4::splat(self.sz));
+        let [p0, p1, p2] = &pack.v;
+        let (a_x, a_y, a_z) = (p0[kx] - ox, p0[ky] - oy, p0[kz] - oz);
+        let (b_x, b_y, b_z) = (p1[kx] - ox, p1[ky] - oy, p1[kz] - oz);
+        let (c_x, c_y, c_z) = (p2[kx] - ox, p2[ky] - oy, p2[kz] - oz);
+        let ax = a_x - sx * a_z;
+        let ay = a_y - sy * a_z;
+        let bx = b_x - sx * b_z;
+        let by = b_y - sy * b_z;
+        let cx = c_x - sx * c_z;
+        let cy = c_y - sy * c_z;
+        let mut u = cx * by - cy * bx;
+        let mut v = ax * cy - ay * cx;
+        let mut w = bx * ay - by * ax;
+        let zero = Vec4::ZERO;
+        let on_edge = (u.cmpeq(zero) | v.cmpeq(zero) | w.cmpeq(zero)).bitmask();
+        if on_edge != 0 {
+            // Double precision on edges, lane by lane, as in the scalar test.
+            for lane in 0..4 {
+                if on_edge & (1 << lane) != 0 {
+                    let f = |x: Vec4| x[lane] as f64;
+                    let (ax, ay, bx, by, cx, cy) = (f(ax), f(ay), f(bx), f(by), f(cx), f(cy));
+                    u[lane] = (cx * by - cy * bx) as f32;
+                    v[lane] = (ax * cy - ay * cx) as f32;
+                    w[lane] = (bx * ay - by * ax) as f32;
+                }
+            }
+        }
+        let neg = u.cmplt(zero) | v.cmplt(zero) | w.cmplt(zero);
+        let pos = u.cmpgt(zero) | v.cmpgt(zero) | w.cmpgt(zero);
+        let det = u + v + w;
+        let t_scaled = u * (sz * a_z) + v * (sz * b_z) + w * (sz * c_z);
+        let inv_det = Vec4::ONE / det;
+        let t = t_scaled * inv_det;
+        let inside = !(neg & pos);
+        let ok = inside & det.cmpne(zero) & t.cmpge(Vec4::splat(t_min)) & t.cmple(Vec4::splat(t_max));
+        PackHits { mask: ok.bitmask(), t, u: v * inv_det, v: w * inv_det }
     }
 }
 

@@ -1,32 +1,58 @@
 //! Ray queries over triangles: closest hit and any hit through the tree, and brute force.
 //!
-//! `TriangleAccel` stores each leaf's triangles contiguously in leaf order (one copy per reference),
-//! so a leaf's tests read one run of memory instead of chasing indices.
+//! `TriangleAccel` stores each leaf's triangles contiguously in leaf order, four to a SIMD pack
+//! (one copy per reference), so a leaf's tests read one run of memory and test four at a time.
 
 use glam::Vec3;
 
 use super::KdTree;
 use super::traverse::Counters;
-use crate::geometry::{Hit, Ray, WatertightRay};
+use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
 
-/// A k-d tree over triangles with the triangles laid out in leaf order.
+/// A k-d tree over triangles with the triangles laid out in leaf order, in packs of four.
 #[derive(Clone, Debug)]
 pub struct TriangleAccel {
     pub tree: KdTree,
-    /// `leaf_tris[r]` holds the corners of primitive `tree.prim_indices[r]`.
-    leaf_tris: Vec<[Vec3; 3]>,
+    packs: Vec<TrianglePack>,
+    /// The primitive in each pack lane (`u32::MAX` for padding).
+    pack_prims: Vec<u32>,
+    /// For each node that is a leaf, the index of its first pack.
+    leaf_pack: Vec<u32>,
 }
 
 impl TriangleAccel {
     /// Lays out `tris` (indexed by primitive) in the leaf order of `tree`.
     pub fn new(tree: KdTree, tris: &[[Vec3; 3]]) -> Self {
-        let leaf_tris = tree.prim_indices.iter().map(|&p| tris[p as usize]).collect();
-        TriangleAccel { tree, leaf_tris }
+        let mut packs = Vec::new();
+        let mut pack_prims = Vec::new();
+        let mut leaf_pack = vec![u32::MAX; tree.nodes.len()];
+        for (i, node) in tree.nodes.iter().enumerate() {
+            if !node.is_leaf() {
+                continue;
+            }
+            leaf_pack[i] = packs.len() as u32;
+            for chunk in tree.leaf_prims(node).chunks(4) {
+                let t: Vec<[Vec3; 3]> = chunk.iter().map(|&p| tris[p as usize]).collect();
+                packs.push(TrianglePack::new(&t));
+                pack_prims.extend(chunk.iter().copied().chain(std::iter::repeat(u32::MAX)).take(4));
+            }
+        }
+        TriangleAccel { tree, packs, pack_prims, leaf_pack }
     }
 
-    /// Bytes of the tree plus the leaf-ordered triangles.
+    /// Bytes of the tree plus the packed triangles.
     pub fn memory_bytes(&self) -> usize {
-        self.tree.memory_bytes() + self.leaf_tris.len() * std::mem::size_of::<[Vec3; 3]>()
+        self.tree.memory_bytes()
+            + self.packs.len() * std::mem::size_of::<TrianglePack>()
+            + self.pack_prims.len() * 4
+            + self.leaf_pack.len() * 4
+    }
+
+    /// The packs of leaf `node` that holds `count` triangles.
+    #[inline(always)]
+    fn leaf_packs(&self, node: usize, count: usize) -> std::ops::Range<usize> {
+        let first = self.leaf_pack[node] as usize;
+        first..first + count.div_ceil(4)
     }
 
     /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
@@ -60,16 +86,19 @@ impl TriangleAccel {
     ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_best = ray.t_max;
-        let (tris, prims) = (&self.leaf_tris[..], &self.tree.prim_indices[..]);
-        self.tree.traverse(ray, &mut t_best, counters, |refs, t_best, c| {
+        self.tree.traverse(ray, &mut t_best, counters, |node, refs, t_best, c| {
             c.tests(refs.len());
-            for r in refs {
-                let [a, b, d] = tris[r];
-                if let Some((t, u, v)) = wt.intersect_axis::<KZ>(a, b, d, ray.t_min, *t_best)
-                    && better(t, prims[r], &best)
-                {
-                    *t_best = t;
-                    best = Some(Hit { t, prim: prims[r], u, v });
+            for k in self.leaf_packs(node, refs.len()) {
+                let h = wt.intersect4_axis::<KZ>(&self.packs[k], ray.t_min, *t_best);
+                let mut mask = h.mask;
+                while mask != 0 {
+                    let lane = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let (t, prim) = (h.t[lane], self.pack_prims[4 * k + lane]);
+                    if t <= *t_best && better(t, prim, &best) {
+                        *t_best = t;
+                        best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
+                    }
                 }
             }
             false
@@ -81,12 +110,10 @@ impl TriangleAccel {
     fn any_hit_axis<const KZ: usize, C: Counters>(&self, ray: &Ray, wt: &WatertightRay, counters: &mut C) -> bool {
         let mut hit = false;
         let mut t_best = ray.t_max;
-        let tris = &self.leaf_tris[..];
-        self.tree.traverse(ray, &mut t_best, counters, |refs, _, c| {
-            for (i, r) in refs.clone().enumerate() {
-                let [a, b, d] = tris[r];
-                if wt.intersect_axis::<KZ>(a, b, d, ray.t_min, ray.t_max).is_some() {
-                    c.tests(i + 1);
+        self.tree.traverse(ray, &mut t_best, counters, |node, refs, _, c| {
+            for (i, k) in self.leaf_packs(node, refs.len()).enumerate() {
+                if wt.intersect4_axis::<KZ>(&self.packs[k], ray.t_min, ray.t_max).mask != 0 {
+                    c.tests((4 * (i + 1)).min(refs.len()));
                     hit = true;
                     return true;
                 }

@@ -52,8 +52,8 @@ const STACK: usize = 64;
 const TOL: f32 = 4.0 * f32::EPSILON;
 
 impl KdTree {
-    /// Visits the leaves the ray passes through, front to back, calling `leaf(refs, t_best)` with the
-    /// leaf's positions in `prim_indices`.
+    /// Visits the leaves the ray passes through, front to back, calling `leaf(node, refs, t_best)` with
+    /// the leaf's node index and its positions in `prim_indices`.
     /// Stops when `leaf` returns true or when every remaining cell starts beyond `*t_best`.
     ///
     /// Robust by construction: rays parallel to a split plane (including lying in it) visit the
@@ -64,7 +64,7 @@ impl KdTree {
         ray: &Ray,
         t_best: &mut f32,
         counters: &mut C,
-        mut leaf: impl FnMut(Range<usize>, &mut f32, &mut C) -> bool,
+        mut leaf: impl FnMut(usize, Range<usize>, &mut f32, &mut C) -> bool,
     ) {
         let Some((t0, t1)) = self.bounds.clip_ray(ray) else { return };
         let inv = ray.dir.recip();
@@ -142,7 +142,7 @@ impl KdTree {
                     }
                 }
             } else {
-                if leaf(self.leaf_range(n), t_best, counters) {
+                if leaf(node, self.leaf_range(n), t_best, counters) {
                     return;
                 }
                 if sp == 0 {
