@@ -448,6 +448,38 @@ mod tests {
     }
 
     #[test]
+    fn four_wide_test_is_bit_identical_to_the_scalar_test() {
+        // Grid coordinates make shared edges, vertices hit exactly and the double-precision fallback.
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 33) % 9) as f32 * 0.5 - 2.0
+        };
+        for _ in 0..2000 {
+            let mut v = || Vec3::new(next(), next(), next());
+            let tris: Vec<[Vec3; 3]> = (0..3).map(|_| [v(), v(), v()]).collect();
+            let o = v() * 2.0;
+            let ray = Ray::new(o, tris[0][0] - o + Vec3::new(0.0, 0.25 * next(), 0.0));
+            if ray.dir == Vec3::ZERO {
+                continue;
+            }
+            let wt = WatertightRay::new(&ray);
+            let pack = TrianglePack::new(&tris);
+            let h = match wt.dominant_axis() {
+                0 => wt.intersect4_axis::<0>(&pack, 0.0, f32::INFINITY),
+                1 => wt.intersect4_axis::<1>(&pack, 0.0, f32::INFINITY),
+                _ => wt.intersect4_axis::<2>(&pack, 0.0, f32::INFINITY),
+            };
+            assert_eq!(h.mask & 8, 0, "the padding lane never hits");
+            for (lane, t) in tris.iter().enumerate() {
+                let s = wt.intersect(t[0], t[1], t[2], 0.0, f32::INFINITY);
+                let p = (h.mask & (1 << lane) != 0).then(|| (h.t[lane], h.u[lane], h.v[lane]));
+                assert_eq!(s.map(|x| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits())), p.map(|x| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits())));
+            }
+        }
+    }
+
+    #[test]
     fn degenerate_triangles_are_detected() {
         let a = Vec3::ZERO;
         assert!(is_degenerate(a, Vec3::X, Vec3::X * 2.0));
