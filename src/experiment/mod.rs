@@ -287,8 +287,13 @@ pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
     write_atomic(path, &w.into_inner().context("flushing CSV")?)
 }
 
-/// Mean seconds per ray (all threads) of a reduced standard view's primary and shadow rays.
+/// Mean seconds per ray (all threads) of a reduced standard view's primary and shadow rays; the faster of
+/// two runs, so a busy machine disturbs it less.
 fn measure_ray_seconds(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]]) -> f64 {
+    (0..2).map(|_| trace_view_once(accel, tris)).fold(f64::INFINITY, f64::min)
+}
+
+fn trace_view_once(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]]) -> f64 {
     let view = StandardView::new(&accel.tree.bounds).with_size(RAY_VIEW_SIZE, RAY_VIEW_SIZE);
     let primary = view.primary_rays();
     let t0 = Instant::now();

@@ -501,16 +501,31 @@ fn markdown(
         writeln!(w, "{}", row("primitives", &|s| s.primitives.to_string()))?;
         writeln!(w)?;
         // Figures 3 and 4
-        for (title, m, digits) in [
-            ("SAH cost per percent (thesis Figure 3)", "sah_cost", 3),
-            ("Build time per percent, builder only, seconds (thesis Figure 4)", "build_seconds", 3),
-            ("Total time per percent: sample + build + refill + cost, seconds", "total_seconds", 3),
-        ] {
+        let mut tables = vec![
+            ("SAH cost per percent (thesis Figure 3)".to_string(), "sah_cost", 3, 1.0),
+            ("Build time per percent, builder only, seconds (thesis Figure 4)".to_string(), "build_seconds", 3, 1.0),
+            ("Refill time per percent, seconds".to_string(), "refill_seconds", 3, 1.0),
+            ("Total time per percent: sample + build + refill + cost, seconds".to_string(), "total_seconds", 3, 1.0),
+        ];
+        if kind == PrimKind::Triangles {
+            tables.push((
+                format!(
+                    "Measured time per ray, ns (standard view at {0}x{0}, primary + one shadow ray per hit, all \
+                     threads, faster of two runs)",
+                    super::RAY_VIEW_SIZE
+                ),
+                "ray_seconds",
+                0,
+                1e9,
+            ));
+        }
+        for (title, m, digits, scale) in tables {
             writeln!(w, "### {title}\n")?;
             writeln!(w, "| percent | {} |", scenes.join(" | "))?;
             writeln!(w, "|---|{}", "---|".repeat(scenes.len()))?;
             for &p in &percents {
-                let cells: Vec<String> = scenes.iter().map(|s| f(get(s, p).and_then(|r| r.med(m)), digits)).collect();
+                let cells: Vec<String> =
+                    scenes.iter().map(|s| f(get(s, p).and_then(|r| r.med(m)).map(|v| v * scale), digits)).collect();
                 writeln!(w, "| {p} | {} |", cells.join(" | "))?;
             }
             writeln!(w)?;
