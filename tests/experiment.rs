@@ -36,7 +36,7 @@ const PERCENTS: [f64; 3] = [100.0, 20.0, 2.0];
 const SEEDS: u64 = 2;
 
 fn run(out: &Path, scenes: &[String], extra: &[&str]) -> Output {
-    let mut args = vec!["experiment", "--percents", "100,20,2", "--seeds", "2", "--quiet", "--out"];
+    let mut args = vec!["experiment", "--percents", "100,20,2", "--seeds", "2", "--ray-view", "24", "--quiet", "--out"];
     let o = out.to_str().unwrap();
     args.push(o);
     args.extend(scenes.iter().map(|s| s.as_str()));

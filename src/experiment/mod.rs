@@ -35,7 +35,7 @@ pub const QUICK_SCENES: [&str; 4] =
 /// `--quick` percentages.
 pub const QUICK_PERCENTS: [f64; 6] = [100.0, 50.0, 20.0, 10.0, 5.0, 1.0];
 
-/// Side of the standard view (pixels) whose rays measure each triangle tree's cost per ray.
+/// Default side of the standard view (pixels) whose rays measure each triangle tree's time per ray.
 pub const RAY_VIEW_SIZE: u32 = 192;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -90,6 +90,9 @@ pub struct ExperimentArgs {
     /// Rays to trace with the tree, for recommendation (b) (default: one 1024x1024 image plus shadow rays).
     #[arg(long, default_value_t = 2.0 * 1024.0 * 1024.0)]
     pub ray_budget: f64,
+    /// Side in pixels of the standard view traced to measure each triangle tree's time per ray (0: none).
+    #[arg(long, default_value_t = RAY_VIEW_SIZE)]
+    pub ray_view: u32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -144,6 +147,7 @@ pub struct Plan {
     pub triangles_preset: Preset,
     pub depth_from: DepthFrom,
     pub ray_budget: f64,
+    pub ray_view: u32,
     pub out: PathBuf,
     pub resume: bool,
     pub quiet: bool,
@@ -198,6 +202,7 @@ impl Plan {
             triangles_preset: a.preset.unwrap_or(Preset::Pbrt),
             depth_from: a.depth_from,
             ray_budget: a.ray_budget,
+            ray_view: a.ray_view,
             out: a.out.clone(),
             resume: a.resume,
             quiet: a.quiet,
@@ -289,12 +294,12 @@ pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
 
 /// Mean seconds per ray (all threads) of a reduced standard view's primary and shadow rays; the faster of
 /// two runs, so a busy machine disturbs it less.
-fn measure_ray_seconds(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]]) -> f64 {
-    (0..2).map(|_| trace_view_once(accel, tris)).fold(f64::INFINITY, f64::min)
+fn measure_ray_seconds(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], size: u32) -> f64 {
+    (0..2).map(|_| trace_view_once(accel, tris, size)).fold(f64::INFINITY, f64::min)
 }
 
-fn trace_view_once(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]]) -> f64 {
-    let view = StandardView::new(&accel.tree.bounds).with_size(RAY_VIEW_SIZE, RAY_VIEW_SIZE);
+fn trace_view_once(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], size: u32) -> f64 {
+    let view = StandardView::new(&accel.tree.bounds).with_size(size, size);
     let primary = view.primary_rays();
     let t0 = Instant::now();
     let shadow: Vec<_> = primary
@@ -344,9 +349,11 @@ fn run_row(scene: &Scene, set: &PrimSet, kind: PrimKind, plan: &Plan, percent: f
         total_seconds: i.total_seconds,
         ray_seconds: None,
     };
-    if let PrimSet::Triangles(tris) = set {
+    if let PrimSet::Triangles(tris) = set
+        && plan.ray_view > 0
+    {
         let accel = TriangleAccel::new(b.tree, tris);
-        row.ray_seconds = Some(measure_ray_seconds(&accel, tris));
+        row.ray_seconds = Some(measure_ray_seconds(&accel, tris, plan.ray_view));
     }
     Ok(row)
 }

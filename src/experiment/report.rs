@@ -254,7 +254,7 @@ pub fn context(plan: &Plan, wall_seconds: f64) -> serde_json::Value {
             "triangles_params": BuildParams::preset(plan.triangles_preset),
             "depth_from": plan.depth_from.name(),
             "ray_budget": plan.ray_budget,
-            "ray_view_size": super::RAY_VIEW_SIZE,
+            "ray_view_size": plan.ray_view,
             "quick": plan.quick,
             "resume": plan.resume,
         },
@@ -512,7 +512,7 @@ fn markdown(
                 format!(
                     "Measured time per ray, ns (standard view at {0}x{0}, primary + one shadow ray per hit, all \
                      threads, faster of two runs)",
-                    super::RAY_VIEW_SIZE
+                    plan.ray_view
                 ),
                 "ray_seconds",
                 0,
@@ -599,9 +599,7 @@ fn markdown(
          measured: the mean seconds per ray (all threads) of the standard view at {}x{} pixels with one shadow ray \
          per hit, traced through that very tree. For points (no rays) t_ray = C(p) x the scene's measured seconds \
          per SAH unit on its 100% triangle tree (\"scaled\"), or C(p) x 1 ns without one (\"nominal\").\n",
-        plan.ray_budget,
-        super::RAY_VIEW_SIZE,
-        super::RAY_VIEW_SIZE
+        plan.ray_budget, plan.ray_view, plan.ray_view
     )?;
     writeln!(
         w,
