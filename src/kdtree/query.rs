@@ -5,19 +5,20 @@
 
 use glam::Vec3;
 
-use super::KdTree;
-use super::traverse::Counters;
+use super::traverse::{Counters, traverse_nodes};
+use super::{KdNode, KdTree};
 use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
 
 /// A k-d tree over triangles with the triangles laid out in leaf order, in packs of four.
 #[derive(Clone, Debug)]
 pub struct TriangleAccel {
     pub tree: KdTree,
+    /// The tree's nodes with each leaf's offset pointing at its first pack instead of `prim_indices`,
+    /// so a leaf's triangles are one load away.
+    nodes: Vec<KdNode>,
     packs: Vec<TrianglePack>,
     /// The primitive in each pack lane (`u32::MAX` for padding).
     pack_prims: Vec<u32>,
-    /// For each node that is a leaf, the index of its first pack.
-    leaf_pack: Vec<u32>,
 }
 
 impl TriangleAccel {
@@ -25,19 +26,20 @@ impl TriangleAccel {
     pub fn new(tree: KdTree, tris: &[[Vec3; 3]]) -> Self {
         let mut packs = Vec::new();
         let mut pack_prims = Vec::new();
-        let mut leaf_pack = vec![u32::MAX; tree.nodes.len()];
-        for (i, node) in tree.nodes.iter().enumerate() {
+        let mut nodes = tree.nodes.clone();
+        for node in nodes.iter_mut() {
             if !node.is_leaf() {
                 continue;
             }
-            leaf_pack[i] = packs.len() as u32;
-            for chunk in tree.leaf_prims(node).chunks(4) {
+            let prims = tree.leaf_prims(node);
+            *node = KdNode::leaf(node.prim_count(), packs.len() as u32);
+            for chunk in prims.chunks(4) {
                 let t: Vec<[Vec3; 3]> = chunk.iter().map(|&p| tris[p as usize]).collect();
                 packs.push(TrianglePack::new(&t));
                 pack_prims.extend(chunk.iter().copied().chain(std::iter::repeat(u32::MAX)).take(4));
             }
         }
-        TriangleAccel { tree, packs, pack_prims, leaf_pack }
+        TriangleAccel { tree, nodes, packs, pack_prims }
     }
 
     /// Bytes of the tree plus the packed triangles.
@@ -45,14 +47,19 @@ impl TriangleAccel {
         self.tree.memory_bytes()
             + self.packs.len() * std::mem::size_of::<TrianglePack>()
             + self.pack_prims.len() * 4
-            + self.leaf_pack.len() * 4
+            + self.nodes.len() * std::mem::size_of::<KdNode>()
     }
 
-    /// The packs of leaf `node` that holds `count` triangles.
+    /// Traverses the accelerator's own nodes; `leaf` gets (first pack, triangle count).
     #[inline(always)]
-    fn leaf_packs(&self, node: usize, count: usize) -> std::ops::Range<usize> {
-        let first = self.leaf_pack[node] as usize;
-        first..first + count.div_ceil(4)
+    fn traverse<C: Counters>(
+        &self,
+        ray: &Ray,
+        t_best: &mut f32,
+        counters: &mut C,
+        leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
+    ) {
+        traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
     }
 
     /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
@@ -86,9 +93,9 @@ impl TriangleAccel {
     ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_best = ray.t_max;
-        self.tree.traverse(ray, &mut t_best, counters, |node, refs, t_best, c| {
-            c.tests(refs.len());
-            for k in self.leaf_packs(node, refs.len()) {
+        self.traverse(ray, &mut t_best, counters, |first, count, t_best, c| {
+            c.tests(count);
+            for k in first..first + count.div_ceil(4) {
                 let h = wt.intersect4_axis::<KZ>(&self.packs[k], ray.t_min, *t_best);
                 let mut mask = h.mask;
                 while mask != 0 {
@@ -110,15 +117,15 @@ impl TriangleAccel {
     fn any_hit_axis<const KZ: usize, C: Counters>(&self, ray: &Ray, wt: &WatertightRay, counters: &mut C) -> bool {
         let mut hit = false;
         let mut t_best = ray.t_max;
-        self.tree.traverse(ray, &mut t_best, counters, |node, refs, _, c| {
-            for (i, k) in self.leaf_packs(node, refs.len()).enumerate() {
+        self.traverse(ray, &mut t_best, counters, |first, count, _, c| {
+            for (i, k) in (first..first + count.div_ceil(4)).enumerate() {
                 if wt.intersect4_axis::<KZ>(&self.packs[k], ray.t_min, ray.t_max).mask != 0 {
-                    c.tests((4 * (i + 1)).min(refs.len()));
+                    c.tests((4 * (i + 1)).min(count));
                     hit = true;
                     return true;
                 }
             }
-            c.tests(refs.len());
+            c.tests(count);
             false
         });
         hit

@@ -1,10 +1,10 @@
 //! Front-to-back traversal of the k-d tree: pbrt's stack traversal, made robust. It knows nothing
 //! of the primitives; the caller's leaf function tests them (see `query.rs` for triangles).
 
-use std::ops::Range;
+use std::mem::MaybeUninit;
 
-use super::KdTree;
-use crate::geometry::Ray;
+use super::{KdNode, KdTree};
+use crate::geometry::{Aabb, Ray};
 
 /// Traversal counters; the no-op implementation compiles away, so uncounted queries pay nothing.
 pub trait Counters {
@@ -51,106 +51,148 @@ const STACK: usize = 64;
 /// Relative slack on plane distances: a cell the ray passes within rounding error of is visited.
 const TOL: f32 = 4.0 * f32::EPSILON;
 
+/// The traversal stack: (node, t_min, t_max) of cells still to visit.
+///
+/// Left uninitialised: zeroing 768 bytes per ray cost about 4% of shadow-ray throughput on the dragon
+/// (`examples/trace_prof.rs`, 2.05 vs 2.13 Mrays/s).
+struct Stack([MaybeUninit<(u32, f32, f32)>; STACK]);
+
+impl Stack {
+    #[inline(always)]
+    fn new() -> Self {
+        Stack([MaybeUninit::uninit(); STACK])
+    }
+
+    /// Writes slot `i` (bounds-checked: a too-deep tree panics instead of overflowing).
+    #[inline(always)]
+    fn set(&mut self, i: usize, node: usize, t0: f32, t1: f32) {
+        self.0[i] = MaybeUninit::new((node as u32, t0, t1));
+    }
+
+    /// Reads slot `i`, which the caller wrote with `set` before.
+    #[inline(always)]
+    fn get(&self, i: usize) -> (usize, f32, f32) {
+        // SAFETY: `traverse` keeps `sp` equal to the number of slots written since the walk began, and
+        // only calls `get(sp)` after decrementing `sp` from a value > 0, so slot `sp` was written by
+        // `set(sp, ..)` earlier in the same walk and holds an initialised tuple of plain numbers.
+        let (n, t0, t1) = unsafe { self.0[i].assume_init() };
+        (n as usize, t0, t1)
+    }
+}
+
 impl KdTree {
-    /// Visits the leaves the ray passes through, front to back, calling `leaf(node, refs, t_best)` with
-    /// the leaf's node index and its positions in `prim_indices`.
-    /// Stops when `leaf` returns true or when every remaining cell starts beyond `*t_best`.
-    ///
-    /// Robust by construction: rays parallel to a split plane (including lying in it) visit the
-    /// correct side(s); plane distances within rounding error of a cell's range visit both children.
+    /// Visits the leaves the ray passes through, front to back, calling `leaf(offset, count, t_best)`
+    /// with each leaf's range in `prim_indices`; see [`traverse_nodes`].
     #[inline(always)]
     pub fn traverse<C: Counters>(
         &self,
         ray: &Ray,
         t_best: &mut f32,
         counters: &mut C,
-        mut leaf: impl FnMut(usize, Range<usize>, &mut f32, &mut C) -> bool,
+        leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
     ) {
-        let Some((t0, t1)) = self.bounds.clip_ray(ray) else { return };
-        let inv = ray.dir.recip();
-        let err = ray.origin.abs() * inv.abs();
-        let mut stack = [(0u32, 0f32, 0f32); STACK];
-        let mut sp = 0;
-        let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
-        let nodes = &self.nodes[..];
-        loop {
-            if *t_best < tmin {
-                // Everything left starts beyond the closest hit so far.
-                if sp == 0 {
-                    return;
-                }
-                sp -= 1;
-                (node, tmin, tmax) = (stack[sp].0 as usize, stack[sp].1, stack[sp].2);
-                continue;
+        traverse_nodes(&self.nodes, &self.bounds, ray, t_best, counters, leaf)
+    }
+}
+
+/// Visits the leaves of the tree `nodes` (root cell `bounds`) that the ray passes through, front to
+/// back, calling `leaf(data, count, t_best)` with each leaf's offset and primitive count. Stops when
+/// `leaf` returns true or when every remaining cell starts beyond `*t_best`.
+///
+/// Robust by construction: rays parallel to a split plane (including lying in it) visit the correct
+/// side(s); plane distances within rounding error of a cell's range visit both children.
+#[inline(always)]
+pub fn traverse_nodes<C: Counters>(
+    nodes: &[KdNode],
+    bounds: &Aabb,
+    ray: &Ray,
+    t_best: &mut f32,
+    counters: &mut C,
+    mut leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
+) {
+    let Some((t0, t1)) = bounds.clip_ray(ray) else { return };
+    let inv = ray.dir.recip();
+    let err = ray.origin.abs() * inv.abs();
+    let mut stack = Stack::new();
+    let mut sp = 0;
+    let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
+    loop {
+        if *t_best < tmin {
+            // Everything left starts beyond the closest hit so far.
+            if sp == 0 {
+                return;
             }
-            let n = &nodes[node];
-            counters.node();
-            if !n.is_leaf() {
-                let axis = n.axis();
-                let split = n.split();
-                let o = ray.origin[axis];
-                let t_split = (split - o) * inv[axis];
-                let below_first = o < split || (o == split && ray.dir[axis] <= 0.0);
-                let (above, below) = (n.above_child() as usize, node + 1);
-                let (first, second, first_empty, second_empty) = if below_first {
-                    (below, above, n.below_empty(), n.above_empty())
-                } else {
-                    (above, below, n.above_empty(), n.below_empty())
-                };
-                // Which children to visit, and over which parameter ranges.
-                let tol = (t_split.abs() + err[axis]) * TOL;
-                let (visit_first, visit_second, first_end, second_start) = if t_split.is_nan() {
-                    (true, true, tmax, tmin) // the ray lies in the plane: both cells hold it
-                } else if t_split < 0.0 || t_split > tmax + tol {
-                    (true, false, tmax, tmin)
-                } else if t_split == 0.0 {
-                    // The origin is on the plane and the ray leaves into `first`; `second` holds only
-                    // the origin itself.
-                    (true, tmin <= 0.0, tmax, tmin)
-                } else if t_split < tmin - tol {
-                    (false, true, tmax, tmin)
-                } else {
-                    (true, true, (t_split + tol).min(tmax), (t_split - tol).max(tmin))
-                };
-                let visit_first = visit_first && !first_empty;
-                let visit_second = visit_second && !second_empty;
-                match (visit_first, visit_second) {
-                    (true, true) => {
-                        let second_end = if t_split == 0.0 { 0.0 } else { tmax };
-                        stack[sp] = (second as u32, second_start, second_end);
-                        sp += 1;
-                        node = first;
-                        tmax = first_end;
-                    }
-                    (true, false) => {
-                        node = first;
-                        tmax = first_end;
-                    }
-                    (false, true) => {
-                        node = second;
-                        tmin = second_start;
-                        if t_split == 0.0 {
-                            tmax = 0.0;
-                        }
-                    }
-                    (false, false) => {
-                        if sp == 0 {
-                            return;
-                        }
-                        sp -= 1;
-                        (node, tmin, tmax) = (stack[sp].0 as usize, stack[sp].1, stack[sp].2);
-                    }
-                }
+            sp -= 1;
+            (node, tmin, tmax) = stack.get(sp);
+            continue;
+        }
+        let n = &nodes[node];
+        counters.node();
+        if !n.is_leaf() {
+            let axis = n.axis();
+            let split = n.split();
+            let o = ray.origin[axis];
+            let t_split = (split - o) * inv[axis];
+            let below_first = o < split || (o == split && ray.dir[axis] <= 0.0);
+            let (above, below) = (n.above_child() as usize, node + 1);
+            let (first, second, first_empty, second_empty) = if below_first {
+                (below, above, n.below_empty(), n.above_empty())
             } else {
-                if leaf(node, self.leaf_range(n), t_best, counters) {
-                    return;
+                (above, below, n.above_empty(), n.below_empty())
+            };
+            // Which children to visit, and over which parameter ranges.
+            let tol = (t_split.abs() + err[axis]) * TOL;
+            let (visit_first, visit_second, first_end, second_start) = if t_split.is_nan() {
+                (true, true, tmax, tmin) // the ray lies in the plane: both cells hold it
+            } else if t_split < 0.0 || t_split > tmax + tol {
+                (true, false, tmax, tmin)
+            } else if t_split == 0.0 {
+                // The origin is on the plane and the ray leaves into `first`; `second` holds only
+                // the origin itself.
+                (true, tmin <= 0.0, tmax, tmin)
+            } else if t_split < tmin - tol {
+                (false, true, tmax, tmin)
+            } else {
+                (true, true, (t_split + tol).min(tmax), (t_split - tol).max(tmin))
+            };
+            let visit_first = visit_first && !first_empty;
+            let visit_second = visit_second && !second_empty;
+            match (visit_first, visit_second) {
+                (true, true) => {
+                    let second_end = if t_split == 0.0 { 0.0 } else { tmax };
+                    stack.set(sp, second, second_start, second_end);
+                    sp += 1;
+                    node = first;
+                    tmax = first_end;
                 }
-                if sp == 0 {
-                    return;
+                (true, false) => {
+                    node = first;
+                    tmax = first_end;
                 }
-                sp -= 1;
-                (node, tmin, tmax) = (stack[sp].0 as usize, stack[sp].1, stack[sp].2);
+                (false, true) => {
+                    node = second;
+                    tmin = second_start;
+                    if t_split == 0.0 {
+                        tmax = 0.0;
+                    }
+                }
+                (false, false) => {
+                    if sp == 0 {
+                        return;
+                    }
+                    sp -= 1;
+                    (node, tmin, tmax) = stack.get(sp);
+                }
             }
+        } else {
+            if leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
+                return;
+            }
+            if sp == 0 {
+                return;
+            }
+            sp -= 1;
+            (node, tmin, tmax) = stack.get(sp);
         }
     }
 }
