@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::geometry::{Aabb, Hit, Ray};
 use crate::kdtree::TriangleAccel;
-use crate::kdtree::query::{brute_any_hit, brute_closest_hit};
+use crate::kdtree::query::BruteForce;
 use crate::kdtree::traverse::NoCounters;
 
 /// How a verification ray was made.
@@ -122,6 +122,7 @@ pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
 
 /// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
 pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
+    let brute = BruteForce::new(tris);
     let mut out: Vec<Mismatch> = rays
         .par_iter()
         .enumerate()
@@ -137,12 +138,12 @@ pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]
             };
             let mut m = Vec::new();
             let a = accel.closest_hit(ray, &mut NoCounters);
-            let b = brute_closest_hit(tris, ray);
+            let b = brute.closest_hit(ray);
             if !hits_agree(a, b) {
                 m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
             }
             let any_t = accel.any_hit(ray, &mut NoCounters);
-            let any_b = brute_any_hit(tris, ray);
+            let any_b = brute.any_hit(ray);
             if any_t != any_b {
                 let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
                 m.push(mk("any", f(any_t), f(any_b)));

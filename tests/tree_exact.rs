@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds, is_degenerate};
-use kdsample::kdtree::query::{brute_any_hit, brute_closest_hit};
+use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, TriangleAccel, Triangles};
@@ -53,12 +53,12 @@ fn ray_for(tris: &[[Vec3; 3]], kind: u8, i: usize, j: usize, o: Vec3, d: Vec3, t
     };
     let d = if d.length_squared() < 1e-6 { Vec3::X } else { d };
     let ray = match kind % 6 {
-        0 => Ray::new(o, v - o),                                                        // at a vertex
-        1 => Ray::new(v - (w - v) * 1.5, w - v),                                        // along an edge
+        0 => Ray::new(o, v - o),                 // at a vertex
+        1 => Ray::new(v - (w - v) * 1.5, w - v), // along an edge
         2 => Ray::new(Vec3::new(v.x, v.y, o.z), axis_dir(2, if o.z < 0.0 { 1.0 } else { -1.0 })), // axis-parallel through a vertex
-        3 => Ray::new(o * 0.25, d),                                                     // from inside
-        4 => Ray::new(o, axis_dir(j % 3, if d.x < 0.0 { -1.0 } else { 1.0 })),          // axis-parallel from anywhere
-        _ => Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o),                               // at a centroid
+        3 => Ray::new(o * 0.25, d),                                                               // from inside
+        4 => Ray::new(o, axis_dir(j % 3, if d.x < 0.0 { -1.0 } else { 1.0 })), // axis-parallel from anywhere
+        _ => Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o),                      // at a centroid
     };
     Ray { t_max, ..ray }
 }
@@ -77,10 +77,13 @@ proptest! {
             prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..40),
     ) {
         let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &p), &tris);
+        let packed = BruteForce::new(&tris);
         for (kind, i, j, o, d, t_max) in rays {
             let ray = ray_for(&tris, kind, i, j, o * 2.0, d, t_max);
             let a = accel.closest_hit(&ray, &mut NoCounters);
             let b = brute_closest_hit(&tris, &ray);
+            prop_assert_eq!(packed.closest_hit(&ray), b, "packed brute force differs from scalar");
+            prop_assert_eq!(packed.any_hit(&ray), brute_any_hit(&tris, &ray));
             prop_assert!(hits_agree(a, b), "closest: tree {:?} brute {:?} ray {:?}", a, b, ray);
             prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any_hit(&tris, &ray), "any: ray {:?}", ray);
         }

@@ -160,3 +160,55 @@ pub fn brute_any_hit(tris: &[[Vec3; 3]], ray: &Ray) -> bool {
     let wt = WatertightRay::new(ray);
     tris.iter().any(|[a, b, c]| wt.intersect(*a, *b, *c, ray.t_min, ray.t_max).is_some())
 }
+
+/// Brute force over four-wide packs: tests every triangle like [`brute_closest_hit`] (lane-for-lane the
+/// same arithmetic), about three times faster, so that verification can afford large scenes.
+pub struct BruteForce {
+    packs: Vec<TrianglePack>,
+    len: usize,
+}
+
+impl BruteForce {
+    pub fn new(tris: &[[Vec3; 3]]) -> Self {
+        BruteForce { packs: tris.chunks(4).map(TrianglePack::new).collect(), len: tris.len() }
+    }
+
+    /// Same answer as [`brute_closest_hit`].
+    pub fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
+        let wt = WatertightRay::new(ray);
+        match wt.dominant_axis() {
+            0 => self.closest_axis::<0>(ray, &wt),
+            1 => self.closest_axis::<1>(ray, &wt),
+            _ => self.closest_axis::<2>(ray, &wt),
+        }
+    }
+
+    /// Same answer as [`brute_any_hit`].
+    pub fn any_hit(&self, ray: &Ray) -> bool {
+        let wt = WatertightRay::new(ray);
+        match wt.dominant_axis() {
+            0 => self.packs.iter().any(|p| wt.intersect4_axis::<0>(p, ray.t_min, ray.t_max).mask != 0),
+            1 => self.packs.iter().any(|p| wt.intersect4_axis::<1>(p, ray.t_min, ray.t_max).mask != 0),
+            _ => self.packs.iter().any(|p| wt.intersect4_axis::<2>(p, ray.t_min, ray.t_max).mask != 0),
+        }
+    }
+
+    fn closest_axis<const KZ: usize>(&self, ray: &Ray, wt: &WatertightRay) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let mut t_best = ray.t_max;
+        for (k, pack) in self.packs.iter().enumerate() {
+            let h = wt.intersect4_axis::<KZ>(pack, ray.t_min, t_best);
+            let mut mask = h.mask;
+            while mask != 0 {
+                let lane = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let (t, prim) = (h.t[lane], (4 * k + lane) as u32);
+                if (prim as usize) < self.len && t <= t_best && better(t, prim, &best) {
+                    t_best = t;
+                    best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
+                }
+            }
+        }
+        best
+    }
+}
