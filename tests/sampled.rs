@@ -113,7 +113,6 @@ fn refilled_tree_holds_every_primitive() {
     let before = tree.stats(pts.len(), 0);
     tree.refill(&Points(&pts));
     assert_eq!(without_time(tree.stats(pts.len(), 0)), without_time(before));
-    let _ = Triangles(&tris);
 }
 
 #[test]
@@ -185,4 +184,34 @@ fn bad_sample_flag_is_an_error_not_a_panic() {
     let out = kdsample(&["build", "builtin:tetra:3", "--sample", "0"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("sample percent"));
+}
+
+#[test]
+fn partitioned_refill_equals_kdtree_refill_exactly() {
+    use kdsample::geometry::Aabb;
+    use kdsample::kdtree::Primitives;
+    use kdsample::sample::{refill_partitioned, sample_indices};
+    fn check<P: Primitives>(name: &str, full: &P, sub: &P, params: &BuildParams) {
+        let mut a = KdTree::build(sub, params);
+        a.bounds = (0..full.len() as u32).fold(Aabb::EMPTY, |b, i| b.union(full.bounds(i)));
+        let mut b = a.clone();
+        a.refill(full);
+        refill_partitioned(&mut b, full);
+        assert_eq!(a.nodes, b.nodes, "{name}");
+        assert_eq!(a.prim_indices, b.prim_indices, "{name}");
+    }
+    for name in scenes() {
+        let scene = Scene::load(&name).unwrap();
+        let tris = scene.triangle_soup();
+        let pts = scene.unique_points();
+        for percent in [100.0, 20.0, 1.0] {
+            let ti: Vec<[glam::Vec3; 3]> =
+                sample_indices(tris.len(), percent, 9).iter().map(|&i| tris[i as usize]).collect();
+            let pi: Vec<glam::Vec3> = sample_indices(pts.len(), percent, 9).iter().map(|&i| pts[i as usize]).collect();
+            for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+                check(&name, &Triangles(&tris), &Triangles(&ti), &params);
+                check(&name, &Points(&pts), &Points(&pi), &params);
+            }
+        }
+    }
 }
