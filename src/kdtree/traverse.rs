@@ -111,8 +111,10 @@ pub fn traverse_nodes<C: Counters>(
     mut leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
 ) {
     let Some((t0, t1)) = bounds.clip_ray(ray) else { return };
-    let inv = ray.dir.recip();
-    let err = ray.origin.abs() * inv.abs();
+    // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
+    let inv_v = ray.dir.recip();
+    let err = (ray.origin.abs() * inv_v.abs()).to_array();
+    let (inv, origin, dir) = (inv_v.to_array(), ray.origin.to_array(), ray.dir.to_array());
     let mut stack = Stack::new();
     let mut sp = 0;
     let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
@@ -131,9 +133,9 @@ pub fn traverse_nodes<C: Counters>(
         if !n.is_leaf() {
             let axis = n.axis();
             let split = n.split();
-            let o = ray.origin[axis];
+            let o = origin[axis];
             let t_split = (split - o) * inv[axis];
-            let below_first = o < split || (o == split && ray.dir[axis] <= 0.0);
+            let below_first = o < split || (o == split && dir[axis] <= 0.0);
             let (above, below) = (n.above_child() as usize, node + 1);
             let (first, second, first_empty, second_empty) = if below_first {
                 (below, above, n.below_empty(), n.above_empty())
