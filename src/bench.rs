@@ -145,3 +145,181 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
         sah_cost: stats.sah_cost,
     }
 }
+
+/// One structure's row of `kdsample bench --peers`: its build and its throughput on the standard
+/// view's rays (the same arrays for every row). Field names are a stable interface.
+#[derive(Clone, Debug, Serialize)]
+pub struct PeerRow {
+    /// `kdsample`, `embree-medium`, `embree-high` or `pbrt3-kd`.
+    pub name: String,
+    /// Median build wall time, all threads.
+    pub build_seconds: f64,
+    /// Median build wall time on one thread.
+    pub build_seconds_1t: Option<f64>,
+    /// Bytes the structure holds for tracing, where known.
+    pub memory_bytes: Option<usize>,
+    /// Bottom-up SAH cost, for the k-d trees.
+    pub sah_cost: Option<f64>,
+    pub primary_mrays_1t: f64,
+    pub shadow_mrays_1t: f64,
+    pub primary_mrays: f64,
+    pub shadow_mrays: f64,
+    /// Fraction of primary rays that hit.
+    pub hit_fraction: f64,
+    /// Fraction of shadow rays that are blocked.
+    pub occluded_fraction: f64,
+    /// Each figure divided by the `kdsample` row's.
+    pub ratios: PeerRatios,
+}
+
+/// A row's figures divided by the `kdsample` row's (`None` where either is unknown).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct PeerRatios {
+    pub build_seconds: f64,
+    pub build_seconds_1t: Option<f64>,
+    pub memory_bytes: Option<f64>,
+    pub sah_cost: Option<f64>,
+    pub primary_mrays_1t: f64,
+    pub shadow_mrays_1t: f64,
+    pub primary_mrays: f64,
+    pub shadow_mrays: f64,
+    pub hit_fraction: f64,
+}
+
+/// Hit fractions within this of the `kdsample` row's count as agreeing (rays that graze an edge may
+/// go either way in a test that is not watertight; 1e-4 is about 100 of the 1M primary rays).
+pub const HIT_FRACTION_TOLERANCE: f64 = 1e-4;
+
+/// What `kdsample bench --peers LIST --json` prints: `rows` first, then what they were measured on.
+#[derive(Clone, Debug, Serialize)]
+pub struct PeerTable {
+    pub rows: Vec<PeerRow>,
+    /// Whether every row's hit fraction is within [`HIT_FRACTION_TOLERANCE`] of the `kdsample` row's.
+    pub hit_fractions_agree: bool,
+    /// Largest difference from the `kdsample` row's hit fraction, in primary rays.
+    pub max_hit_difference_rays: usize,
+    pub scene: String,
+    pub triangles: usize,
+    pub primary_rays: usize,
+    pub shadow_rays: usize,
+    pub threads: usize,
+    pub repeat: usize,
+    /// The plain `kdsample bench` report of the same run.
+    pub bench: BenchReport,
+}
+
+impl PeerTable {
+    /// Fills in every row's ratios against `rows[0]`, which must be the `kdsample` row.
+    pub fn new(bench: BenchReport, mut rows: Vec<PeerRow>) -> PeerTable {
+        let kd = rows[0].clone();
+        let div = |a: f64, b: f64| if b == 0.0 { f64::NAN } else { a / b };
+        let opt = |a: Option<f64>, b: Option<f64>| Some(div(a?, b?));
+        let mem = |m: Option<usize>| m.map(|x| x as f64);
+        let mut max_diff = 0.0f64;
+        for r in &mut rows {
+            r.ratios = PeerRatios {
+                build_seconds: div(r.build_seconds, kd.build_seconds),
+                build_seconds_1t: opt(r.build_seconds_1t, kd.build_seconds_1t),
+                memory_bytes: opt(mem(r.memory_bytes), mem(kd.memory_bytes)),
+                sah_cost: opt(r.sah_cost, kd.sah_cost),
+                primary_mrays_1t: div(r.primary_mrays_1t, kd.primary_mrays_1t),
+                shadow_mrays_1t: div(r.shadow_mrays_1t, kd.shadow_mrays_1t),
+                primary_mrays: div(r.primary_mrays, kd.primary_mrays),
+                shadow_mrays: div(r.shadow_mrays, kd.shadow_mrays),
+                hit_fraction: div(r.hit_fraction, kd.hit_fraction),
+            };
+            max_diff = max_diff.max((r.hit_fraction - kd.hit_fraction).abs());
+        }
+        PeerTable {
+            rows,
+            hit_fractions_agree: max_diff <= HIT_FRACTION_TOLERANCE,
+            max_hit_difference_rays: (max_diff * bench.primary_rays as f64).round() as usize,
+            scene: bench.scene.clone(),
+            triangles: bench.triangles,
+            primary_rays: bench.primary_rays,
+            shadow_rays: bench.shadow_rays,
+            threads: bench.threads,
+            repeat: bench.repeat,
+            bench,
+        }
+    }
+
+    /// The human-readable table: figures, then ratios to `kdsample`, then whether the hit fractions agree.
+    pub fn render(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "peers on the standard view: {} primary + {} shadow rays, the same for every row; medians of {}; \
+             {} threads (\"1t\": one)",
+            self.primary_rays, self.shadow_rays, self.repeat, self.threads
+        );
+        let head = |s: &mut String, what: &str| {
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>9} {:>9} {:>10} {:>9} {:>11} {:>10} {:>11} {:>10} {:>9}",
+                what,
+                "build s",
+                "build 1t",
+                "memory MB",
+                "SAH",
+                "primary 1t",
+                "shadow 1t",
+                "primary",
+                "shadow",
+                "hit frac"
+            );
+        };
+        let opt = |v: Option<f64>, prec: usize| v.map_or("-".to_string(), |x| format!("{x:.prec$}"));
+        head(&mut s, "structure");
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>9.3} {:>9} {:>10} {:>9} {:>11.2} {:>10.2} {:>11.2} {:>10.2} {:>9.4}",
+                r.name,
+                r.build_seconds,
+                opt(r.build_seconds_1t, 3),
+                opt(r.memory_bytes.map(|b| b as f64 / 1e6), 1),
+                opt(r.sah_cost, 2),
+                r.primary_mrays_1t,
+                r.shadow_mrays_1t,
+                r.primary_mrays,
+                r.shadow_mrays,
+                r.hit_fraction
+            );
+        }
+        let _ = writeln!(s, "  (throughput in Mrays/s; memory in 10^6 bytes)");
+        head(&mut s, "ratio to kd");
+        for r in &self.rows {
+            let q = &r.ratios;
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>9.2} {:>9} {:>10} {:>9} {:>11.2} {:>10.2} {:>11.2} {:>10.2} {:>9.4}",
+                r.name,
+                q.build_seconds,
+                opt(q.build_seconds_1t, 2),
+                opt(q.memory_bytes, 2),
+                opt(q.sah_cost, 3),
+                q.primary_mrays_1t,
+                q.shadow_mrays_1t,
+                q.primary_mrays,
+                q.shadow_mrays,
+                q.hit_fraction
+            );
+        }
+        if self.hit_fractions_agree {
+            let _ = writeln!(
+                s,
+                "hit fractions agree: all rows within {} of {} primary rays of kdsample's",
+                self.max_hit_difference_rays, self.primary_rays
+            );
+        } else {
+            let _ = writeln!(
+                s,
+                "hit fractions DISAGREE: a row differs from kdsample's by {} of {} primary rays (tolerance {})",
+                self.max_hit_difference_rays, self.primary_rays, HIT_FRACTION_TOLERANCE
+            );
+        }
+        s
+    }
+}

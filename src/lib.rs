@@ -2,12 +2,14 @@
 //!
 //! Layout: [`geometry`] (boxes, rays, the watertight test), [`scene`] (loaders and built-in scenes),
 //! [`kdtree`] (parameters, builder, nodes, traversal, statistics), [`render`] (views and rays),
-//! [`verify`] (tree against brute force), [`bench`] (build and trace throughput).
+//! [`verify`] (tree against brute force), [`bench`] (build and trace throughput), [`peers`] (Embree and
+//! pbrt-v3 baselines beside it).
 
 pub mod bench;
 pub mod experiment;
 pub mod geometry;
 pub mod kdtree;
+pub mod peers;
 pub mod render;
 pub mod sample;
 pub mod scene;
