@@ -8,6 +8,8 @@ use clap::{Args, Parser, Subcommand};
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, TriangleAccel, Triangles};
 use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::sample::{DepthFrom, PrimSet, SampleInfo, SampleSpec};
+use kdsample::render::StandardView;
+use kdsample::render::shade::{RenderOptions, Shade, render, write_png};
 use kdsample::{bench, experiment, verify};
 use serde::Serialize;
 
@@ -53,7 +55,8 @@ enum Command {
     },
     /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
     Experiment(experiment::ExperimentArgs),
-    /// Render the standard view with diffuse shading and shadows to a PNG.
+    /// Render a view (the standard view by default) to a PNG: diffuse with shadows, normals, or a
+    /// heatmap of traversal cost.
     Render {
         #[command(flatten)]
         tree: TreeArgs,
@@ -63,6 +66,29 @@ enum Command {
         /// Image size as WxH.
         #[arg(long, default_value = "1024x1024")]
         size: String,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample) and of the bounce directions.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Camera as eye,target,up,fov: ten numbers, e.g. 0,1,5,0,0,0,0,1,0,40 (default: standard view).
+        #[arg(long)]
+        view: Option<String>,
+        /// What a pixel shows.
+        #[arg(long, value_enum, default_value_t = Shade::Diffuse)]
+        shade: Shade,
+        /// Point light position x,y,z (default: the standard view's light).
+        #[arg(long)]
+        light: Option<String>,
+        /// Diffuse bounce rays per hit: 0 or 1.
+        #[arg(long, default_value_t = 0)]
+        bounces: u32,
+        /// Count at the top of the heatmap's colour scale (default: the image's largest).
+        #[arg(long)]
+        heat_max: Option<u64>,
+        /// Print nothing but errors.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Median build time and trace throughput on the standard view.
     Bench {
@@ -74,10 +100,6 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
-        /// Also measure these structures on the same rays: embree (medium and high, needs
-        /// --features embree), embree-medium, embree-high, pbrt3-kd; prints a table (rows with --json).
-        #[arg(long, value_name = "LIST")]
-        peers: Option<String>,
     },
 }
 
@@ -315,24 +337,14 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
     Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) -> Result<ExitCode> {
-    let peers = peers.map(kdsample::peers::parse_list).transpose()?;
+fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool) -> Result<ExitCode> {
     let (scene, params, _) = args.load()?;
     if args.kind() == PrimKind::Points {
         bail!("bench traces rays, which need --kind triangles");
     }
     let tris = scene.triangle_soup();
     let r = bench::run(&scene.name, &tris, &params, repeat);
-    let table = match &peers {
-        Some(p) => {
-            let rows = kdsample::peers::run(&scene, &tris, &params, repeat, &r, p)?;
-            Some(bench::PeerTable::new(r.clone(), rows))
-        }
-        None => None,
-    };
-    if let (true, Some(t)) = (json, &table) {
-        println!("{}", serde_json::to_string_pretty(t)?);
-    } else if json {
+    if json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
         println!("{}: {} triangles, {} threads, median of {}", r.scene, r.triangles, r.threads, r.repeat);
@@ -354,28 +366,79 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) ->
             r.shadow_nodes_per_ray,
             r.shadow_tests_per_ray
         );
-        if let Some(t) = &table {
-            print!("{}", t.render());
-        }
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn cmd_render(args: &TreeArgs, out: &std::path::Path, size: &str) -> Result<ExitCode> {
+/// Parses `n` comma-separated finite numbers given to flag `flag`.
+fn parse_numbers(flag: &str, text: &str, n: usize) -> Result<Vec<f32>> {
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<f32>>>()
+        .with_context(|| format!("{flag} {text}: expected {n} comma-separated numbers"))?;
+    if v.len() != n {
+        bail!("{flag} {text}: expected {n} comma-separated numbers, got {}", v.len());
+    }
+    Ok(v)
+}
+
+struct RenderArgs<'a> {
+    out: &'a std::path::Path,
+    size: &'a str,
+    sample: Option<SampleSpec>,
+    seed: u64,
+    view: Option<&'a str>,
+    shade: Shade,
+    light: Option<&'a str>,
+    bounces: u32,
+    heat_max: Option<u64>,
+    quiet: bool,
+}
+
+fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     let parse = || -> Option<(u32, u32)> {
-        let (w, h) = size.split_once('x')?;
+        let (w, h) = r.size.split_once('x')?;
         Some((w.parse().ok()?, h.parse().ok()?))
     };
     let (w, h) = parse()
         .filter(|&(w, h)| (1..=16384).contains(&w) && (1..=16384).contains(&h))
-        .with_context(|| format!("--size {size}: expected WxH with 1..16384 pixels per side, e.g. 800x600"))?;
+        .with_context(|| format!("--size {}: expected WxH with 1..16384 pixels per side, e.g. 800x600", r.size))?;
+    if r.bounces > 1 {
+        bail!("--bounces {}: only 0 or 1 is supported", r.bounces);
+    }
+    if let Some(spec) = &r.sample {
+        spec.validate()?;
+    }
+    let light = r.light.map(|l| parse_numbers("--light", l, 3)).transpose()?;
+    let camera = r.view.map(|v| parse_numbers("--view", v, 10)).transpose()?;
+    if args.kind() == PrimKind::Points {
+        bail!("render traces rays, which need --kind triangles");
+    }
     let (scene, params, _) = args.load()?;
     let tris = scene.triangle_soup();
-    let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
-    let view = kdsample::render::StandardView::new(&scene.bounds).with_size(w, h);
-    let rgb = kdsample::render::shade::render_diffuse(&accel, &tris, &view);
-    kdsample::render::shade::write_png(out, w, h, &rgb)?;
-    println!("wrote {} ({w}x{h})", out.display());
+    let tree = match &r.sample {
+        Some(spec) => PrimSet::from_scene(&scene, PrimKind::Triangles).sampled(&params, spec, 0)?.tree,
+        None => KdTree::build(&Triangles(&tris), &params),
+    };
+    let accel = TriangleAccel::new(tree, &tris);
+    let mut view = StandardView::new(&scene.bounds);
+    if let Some(c) = camera {
+        let v3 = |i: usize| glam::Vec3::new(c[i], c[i + 1], c[i + 2]);
+        view = StandardView::look_at(v3(0), v3(3), v3(6), c[9], view.light, view.diag)
+            .context("--view: eye and target must differ, up must not be parallel to the view, 0 < fov < 180")?;
+    }
+    if let Some(l) = light {
+        view = view.with_light(glam::Vec3::new(l[0], l[1], l[2]));
+    }
+    let view = view.with_size(w, h);
+    let opts = RenderOptions { shade: r.shade, bounces: r.bounces, seed: r.seed, heat_scale: r.heat_max };
+    let img = render(&accel, &tris, &view, &opts);
+    write_png(r.out, img.width, img.height, &img.rgb)?;
+    if !r.quiet {
+        let extra = if r.shade == Shade::Heatmap { format!(", heatmap scale 0..{}, largest pixel {}", img.heat_scale, img.heat_max) } else { String::new() };
+        println!("wrote {} ({}x{}{extra})", r.out.display(), img.width, img.height);
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -391,8 +454,22 @@ fn run() -> Result<ExitCode> {
             cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed)))
         }
         Command::Experiment(args) => experiment::run_cli(args),
-        Command::Bench { tree, repeat, json, peers } => cmd_bench(tree, *repeat, *json, peers.as_deref()),
-        Command::Render { tree, out, size } => cmd_render(tree, out, size),
+        Command::Bench { tree, repeat, json } => cmd_bench(tree, *repeat, *json),
+        Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, quiet } => cmd_render(
+            tree,
+            RenderArgs {
+                out,
+                size,
+                sample: sample.spec(*seed),
+                seed: *seed,
+                view: view.as_deref(),
+                shade: *shade,
+                light: light.as_deref(),
+                bounces: *bounces,
+                heat_max: *heat_max,
+                quiet: *quiet,
+            },
+        ),
     }
 }
 

@@ -1,45 +1,195 @@
 //! A small renderer for looking at scenes and trees: primary rays from a pinhole camera, one shadow
-//! ray per hit toward a point light, Lambert shading, tiles traced in parallel.
+//! ray per hit toward a point light (and optionally one diffuse bounce), Lambert shading, rows traced in
+//! parallel. The heatmap mode shows the traversal cost per pixel instead of the surface.
 
 use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use glam::Vec3;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
 use super::StandardView;
-use crate::geometry::triangle_normal;
+use crate::geometry::{Ray, triangle_normal};
 use crate::kdtree::TriangleAccel;
-use crate::kdtree::traverse::NoCounters;
+use crate::kdtree::traverse::RayCounters;
 
-/// Renders `view` as 8-bit RGB rows, top row first.
-pub fn render_diffuse(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView) -> Vec<u8> {
+/// What a pixel shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Shade {
+    /// Lambert shading with shadows from the point light.
+    Diffuse,
+    /// The geometric normal (turned toward the eye) as a colour.
+    Normals,
+    /// Nodes visited plus triangles tested over all of the pixel's rays, through a colour map.
+    Heatmap,
+}
+
+/// Render settings besides the view.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderOptions {
+    pub shade: Shade,
+    /// Diffuse bounce rays per hit (0 or 1).
+    pub bounces: u32,
+    /// Seed of the bounce directions.
+    pub seed: u64,
+    /// Top of the heatmap's scale; `None`: the image's largest per-pixel count. Give two images the
+    /// same value to compare them on one scale.
+    pub heat_scale: Option<u64>,
+}
+
+/// A rendered image: RGB rows (top first) and, per pixel, the traversal count of its rays.
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+    /// Nodes visited + triangles tested per pixel (primary, shadow and bounce rays).
+    pub counts: Vec<u64>,
+    /// The largest per-pixel count.
+    pub heat_max: u64,
+    /// The count at the top of the heatmap's scale (the legend's maximum).
+    pub heat_scale: u64,
+}
+
+const BACKGROUND: Vec3 = Vec3::new(0.08, 0.09, 0.11);
+const ALBEDO: Vec3 = Vec3::new(0.85, 0.78, 0.66);
+/// Rows of the legend bar under a heatmap.
+pub const LEGEND_ROWS: u32 = 24;
+
+/// Radiance along `ray` and its rays' traversal count; `depth` bounces remain.
+fn trace(
+    accel: &TriangleAccel,
+    tris: &[[Vec3; 3]],
+    view: &StandardView,
+    ray: &Ray,
+    depth: u32,
+    rng: &mut Pcg64,
+    c: &mut RayCounters,
+) -> (Vec3, Vec3) {
+    let Some(hit) = accel.closest_hit(ray, c) else { return (BACKGROUND, Vec3::ZERO) };
+    let [a, b, d] = tris[hit.prim as usize];
+    let n = triangle_normal(a, b, d);
+    let n = if n.dot(ray.dir) > 0.0 { -n } else { n };
+    let shadow = view.shadow_ray(ray, hit.t, n);
+    let lit = !accel.any_hit(&shadow, c);
+    let direct = if lit { n.dot(shadow.dir).max(0.0) } else { 0.0 };
+    let mut radiance = ALBEDO * (0.15 + 0.85 * direct);
+    if depth > 0 {
+        // Cosine-weighted direction around n (Malley's method).
+        let (r1, r2): (f32, f32) = (rng.random(), rng.random());
+        let (s, phi) = (r1.sqrt(), std::f32::consts::TAU * r2);
+        let (t1, t2) = n.any_orthonormal_pair();
+        let dir = (t1 * (s * phi.cos()) + t2 * (s * phi.sin()) + n * (1.0 - r1).max(0.0).sqrt()).normalize();
+        let origin = ray.at(hit.t) + 1e-4 * view.diag * n;
+        let (bounce, _) = trace(accel, tris, view, &Ray::new(origin, dir), depth - 1, rng, c);
+        if bounce != BACKGROUND {
+            radiance += ALBEDO * bounce * 0.5;
+        }
+    }
+    (radiance, n)
+}
+
+/// Renders `view` with `opts`. Heatmaps get a legend bar of [`LEGEND_ROWS`] rows below the image.
+pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, opts: &RenderOptions) -> Image {
     let (w, h) = (view.width as usize, view.height as usize);
-    let mut rgb = vec![0u8; w * h * 3];
-    rgb.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+    let mut colour = vec![Vec3::ZERO; w * h];
+    let mut counts = vec![0u64; w * h];
+    colour.par_chunks_mut(w).zip(counts.par_chunks_mut(w)).enumerate().for_each(|(y, (crow, nrow))| {
+        let mut rng = Pcg64::seed_from_u64(opts.seed ^ (y as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
         for x in 0..w {
+            let mut c = RayCounters::default();
             let ray = view.primary_ray(x as u32, y as u32);
-            let c = match accel.closest_hit(&ray, &mut NoCounters) {
-                None => Vec3::new(0.08, 0.09, 0.11),
-                Some(hit) => {
-                    let [a, b, c] = tris[hit.prim as usize];
-                    let n = triangle_normal(a, b, c);
-                    let n = if n.dot(ray.dir) > 0.0 { -n } else { n };
-                    let shadow = view.shadow_ray(&ray, hit.t, n);
-                    let lit = !accel.any_hit(&shadow, &mut NoCounters);
-                    let diffuse = if lit { n.dot(shadow.dir).max(0.0) } else { 0.0 };
-                    Vec3::new(0.85, 0.78, 0.66) * (0.15 + 0.85 * diffuse)
-                }
+            let (radiance, n) = trace(accel, tris, view, &ray, opts.bounces, &mut rng, &mut c);
+            crow[x] = match opts.shade {
+                Shade::Normals if n != Vec3::ZERO => n * 0.5 + 0.5,
+                _ => radiance,
             };
-            let px = &mut row[x * 3..x * 3 + 3];
-            for (k, v) in c.to_array().iter().enumerate() {
-                // sRGB-ish gamma 2.2.
-                px[k] = (v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0 + 0.5) as u8;
-            }
+            nrow[x] = c.nodes + c.tests;
         }
     });
-    rgb
+    let heat_max = counts.iter().copied().max().unwrap_or(0);
+    let heat_scale = opts.heat_scale.unwrap_or(heat_max).max(1);
+    let mut rgb: Vec<u8> = Vec::with_capacity(w * h * 3);
+    for (i, c) in colour.iter().enumerate() {
+        let px = match opts.shade {
+            Shade::Heatmap => turbo(counts[i] as f32 / heat_scale as f32),
+            Shade::Diffuse => gamma(*c),
+            Shade::Normals => to_u8(*c),
+        };
+        rgb.extend_from_slice(&px);
+    }
+    let mut height = view.height;
+    if opts.shade == Shade::Heatmap {
+        legend(&mut rgb, view.width, heat_scale);
+        height += LEGEND_ROWS;
+    }
+    Image { width: view.width, height, rgb, counts, heat_max, heat_scale }
+}
+
+fn to_u8(c: Vec3) -> [u8; 3] {
+    c.to_array().map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+}
+
+fn gamma(c: Vec3) -> [u8; 3] {
+    to_u8(Vec3::from_array(c.to_array().map(|v| v.clamp(0.0, 1.0).powf(1.0 / 2.2))))
+}
+
+/// Google's Turbo colour map (polynomial approximation by Ruofei Du), `x` in [0, 1].
+#[allow(clippy::excessive_precision)] // the published coefficients, kept as published
+pub fn turbo(x: f32) -> [u8; 3] {
+    let x = x.clamp(0.0, 1.0);
+    let poly = |c: [f32; 6]| c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))));
+    let r = poly([0.13572138, 4.6153926, -42.66032258, 132.13108234, -152.94239396, 59.28637943]);
+    let g = poly([0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604]);
+    let b = poly([0.1066733, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973]);
+    to_u8(Vec3::new(r, g, b))
+}
+
+/// Appends a legend: the colour bar from 0 to `max`, labelled with both numbers.
+fn legend(rgb: &mut Vec<u8>, width: u32, max: u64) {
+    let w = width as usize;
+    let mut rows = vec![[20u8, 20, 24]; w * LEGEND_ROWS as usize];
+    for y in 4..14 {
+        for x in 0..w {
+            rows[y * w + x] = turbo(x as f32 / (w.max(2) - 1) as f32);
+        }
+    }
+    draw_text(&mut rows, w, 2, 16, "0");
+    let label = max.to_string();
+    let lx = w.saturating_sub(2 + label.len() * 4);
+    draw_text(&mut rows, w, lx, 16, &label);
+    for px in rows {
+        rgb.extend_from_slice(&px);
+    }
+}
+
+/// Draws decimal digits in a 3x5 pixel font at (x, y).
+fn draw_text(rows: &mut [[u8; 3]], w: usize, x: usize, y: usize, text: &str) {
+    const DIGITS: [[u8; 5]; 10] = [
+        [7, 5, 5, 5, 7],
+        [2, 6, 2, 2, 7],
+        [7, 1, 7, 4, 7],
+        [7, 1, 7, 1, 7],
+        [5, 5, 7, 1, 1],
+        [7, 4, 7, 1, 7],
+        [7, 4, 7, 5, 7],
+        [7, 1, 1, 1, 1],
+        [7, 5, 7, 5, 7],
+        [7, 5, 7, 1, 7],
+    ];
+    for (i, ch) in text.bytes().enumerate() {
+        let Some(glyph) = ch.checked_sub(b'0').and_then(|d| DIGITS.get(d as usize)) else { continue };
+        for (dy, bits) in glyph.iter().enumerate() {
+            for dx in 0..3 {
+                let (px, py) = (x + i * 4 + dx, y + dy);
+                if bits & (4 >> dx) != 0 && px < w && py * w + px < rows.len() {
+                    rows[py * w + px] = [255, 255, 255];
+                }
+            }
+        }
+    }
 }
 
 /// Writes an RGB image as PNG, via a temporary file renamed into place (never half-written).

@@ -43,6 +43,24 @@ impl StandardView {
         }
     }
 
+    /// A custom pinhole camera at `eye` looking at `target`, `up` roughly up, vertical field of view
+    /// `fov_deg`; `light` and the offset scale `diag` as in the standard view. `None` if degenerate.
+    pub fn look_at(eye: Vec3, target: Vec3, up: Vec3, fov_deg: f32, light: Vec3, diag: f32) -> Option<Self> {
+        let forward = (target - eye).try_normalize()?;
+        let right = forward.cross(up).try_normalize()?;
+        let up = right.cross(forward);
+        if !(fov_deg > 0.0 && fov_deg < 180.0) {
+            return None;
+        }
+        let tan_half = (0.5 * fov_deg.to_radians()).tan();
+        Some(StandardView { eye, forward, right, up, tan_half, width: 1024, height: 1024, light, diag })
+    }
+
+    /// The same view with the light moved to `light`.
+    pub fn with_light(self, light: Vec3) -> Self {
+        StandardView { light, ..self }
+    }
+
     /// The same view at another resolution (square pixels; the vertical field of view is kept).
     pub fn with_size(self, width: u32, height: u32) -> Self {
         StandardView { width, height, ..self }
