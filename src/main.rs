@@ -100,6 +100,10 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// Also measure these structures on the same rays: embree (medium and high, needs
+        /// --features embree), embree-medium, embree-high, pbrt3-kd; prints a table (rows with --json).
+        #[arg(long, value_name = "LIST")]
+        peers: Option<String>,
     },
 }
 
@@ -337,14 +341,24 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
     Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool) -> Result<ExitCode> {
+fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) -> Result<ExitCode> {
+    let peers = peers.map(kdsample::peers::parse_list).transpose()?;
     let (scene, params, _) = args.load()?;
     if args.kind() == PrimKind::Points {
         bail!("bench traces rays, which need --kind triangles");
     }
     let tris = scene.triangle_soup();
     let r = bench::run(&scene.name, &tris, &params, repeat);
-    if json {
+    let table = match &peers {
+        Some(p) => {
+            let rows = kdsample::peers::run(&scene, &tris, &params, repeat, &r, p)?;
+            Some(bench::PeerTable::new(r.clone(), rows))
+        }
+        None => None,
+    };
+    if let (true, Some(t)) = (json, &table) {
+        println!("{}", serde_json::to_string_pretty(t)?);
+    } else if json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
         println!("{}: {} triangles, {} threads, median of {}", r.scene, r.triangles, r.threads, r.repeat);
@@ -366,6 +380,9 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool) -> Result<ExitCode> {
             r.shadow_nodes_per_ray,
             r.shadow_tests_per_ray
         );
+        if let Some(t) = &table {
+            print!("{}", t.render());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -454,7 +471,7 @@ fn run() -> Result<ExitCode> {
             cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed)))
         }
         Command::Experiment(args) => experiment::run_cli(args),
-        Command::Bench { tree, repeat, json } => cmd_bench(tree, *repeat, *json),
+        Command::Bench { tree, repeat, json, peers } => cmd_bench(tree, *repeat, *json, peers.as_deref()),
         Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, quiet } => cmd_render(
             tree,
             RenderArgs {
