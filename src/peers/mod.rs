@@ -214,8 +214,8 @@ pub fn run(
     Ok(rows)
 }
 
-/// Embree's rows: BVH builds (rtcCommitScene) on a one-thread device and an all-thread device, then
-/// rtcIntersect1 / rtcOccluded1 over `rays` on the all-thread device's scene.
+/// Embree's rows: BVH builds (rtcCommitScene) on a one-thread device and a device with kdsample's
+/// thread count, then rtcIntersect1 / rtcOccluded1 over `rays` on the latter's scene.
 #[cfg(feature = "embree")]
 fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) -> Result<Vec<PeerRow>> {
     use embree::{Context as Ctx, Device, Mesh, Quality, Scene as EScene};
@@ -235,7 +235,8 @@ fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) ->
         let dev = Device::new("threads=1")?;
         peers.iter().map(|&p| builds(&dev, quality(p))).collect::<Result<_>>()?
     };
-    let dev = Device::new("")?;
+    // "All threads" means kdsample's: the rayon pool's size (`--threads`), all cores by default.
+    let dev = Device::new(&format!("threads={}", rayon::current_num_threads()))?;
     let mut rows = Vec::new();
     for (&p, &b1) in peers.iter().zip(&one) {
         let q = quality(p);
