@@ -8,12 +8,9 @@ use glam::Vec3;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::Aabb;
-use crate::kdtree::node::mark_empty_children;
-use crate::kdtree::{BuildParams, KdNode, KdTree, Points, Primitives, TreeStats, Triangles};
+use crate::kdtree::{BuildParams, KdTree, Points, Primitives, TreeStats, Triangles};
 use crate::scene::{PrimKind, Scene};
 
 /// Which primitive count the count-dependent depth rule (pbrt's 8 + 1.3 log2 N) is evaluated for.
@@ -69,80 +66,6 @@ pub struct SampleInfo {
     pub cost_seconds: f64,
     /// Wall time of all stages together (`build_seconds` in the stats is the builder's own).
     pub total_seconds: f64,
-}
-
-/// Primitives below this count are partitioned without spawning parallel tasks.
-const PARALLEL_REFILL: usize = 16 * 1024;
-
-/// What [`KdTree::refill`] does (same side rule, same clipping, same leaves and order), computed top-down
-/// by partitioning index lists node by node (streaming and parallel) instead of descending one primitive
-/// at a time; about 3x faster on the dragon. `tests/sampled.rs` checks it equals `refill` exactly.
-pub fn refill_partitioned<P: Primitives>(tree: &mut KdTree, prims: &P) {
-    let root = tree.bounds;
-    let items: Vec<(u32, Aabb)> = (0..prims.len() as u32)
-        .into_par_iter()
-        .with_min_len(4096)
-        .filter_map(|p| prims.clip(p, &root).map(|b| (p, b)))
-        .collect();
-    let mut out = Filled::default();
-    fill(&tree.nodes, prims, 0, root, items, &mut out);
-    let mut offset = 0u32;
-    for &(node, count) in &out.leaves {
-        tree.nodes[node as usize] = KdNode::leaf(count, offset);
-        offset += count;
-    }
-    tree.prim_indices = out.prims;
-    mark_empty_children(&mut tree.nodes);
-}
-
-/// Leaves in node order (node index, count) and their primitives, concatenated.
-#[derive(Default)]
-struct Filled {
-    leaves: Vec<(u32, u32)>,
-    prims: Vec<u32>,
-}
-
-/// Distributes `items` (primitive, box clipped to `cell`) over the subtree at `node`, appending to `out`.
-fn fill<P: Primitives>(
-    nodes: &[KdNode],
-    prims: &P,
-    node: usize,
-    cell: Aabb,
-    items: Vec<(u32, Aabb)>,
-    out: &mut Filled,
-) {
-    let n = &nodes[node];
-    if n.is_leaf() {
-        out.leaves.push((node as u32, items.len() as u32));
-        out.prims.extend(items.iter().map(|&(p, _)| p));
-        return;
-    }
-    let (axis, s) = (n.axis(), n.split());
-    let (bc, ac) = cell.split(axis, s);
-    let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
-    let clip = |p: u32, c: &Aabb| prims.clip(p, c).unwrap_or_else(|| prims.bounds(p).intersect(*c));
-    for (p, b) in items {
-        if b.lo[axis] == b.hi[axis] && b.lo[axis] == s {
-            if n.planar_below() { below.push((p, b)) } else { above.push((p, b)) }
-        } else if b.hi[axis] <= s {
-            below.push((p, b));
-        } else if b.lo[axis] >= s {
-            above.push((p, b));
-        } else {
-            below.push((p, clip(p, &bc)));
-            above.push((p, clip(p, &ac)));
-        }
-    }
-    let (bi, ai) = (node + 1, n.above_child() as usize);
-    if below.len() + above.len() >= PARALLEL_REFILL {
-        let mut right = Filled::default();
-        rayon::join(|| fill(nodes, prims, bi, bc, below, out), || fill(nodes, prims, ai, ac, above, &mut right));
-        out.leaves.append(&mut right.leaves);
-        out.prims.append(&mut right.prims);
-    } else {
-        fill(nodes, prims, bi, bc, below, out);
-        fill(nodes, prims, ai, ac, above, out);
-    }
 }
 
 /// The pipeline's fields as lines for `kdsample build` without `--json`.
@@ -239,13 +162,8 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     drop(subset);
     let t1 = Instant::now();
     if !full {
-        // The sample's box may miss primitives: the root cell becomes the full set's box (the splits stay).
-        let prims = wrap(items);
-        tree.bounds = (0..n as u32)
-            .into_par_iter()
-            .fold(|| Aabb::EMPTY, |b, i| b.union(prims.bounds(i)))
-            .reduce(|| Aabb::EMPTY, Aabb::union);
-        refill_partitioned(&mut tree, &prims);
+        // Refilling grows the root cell to the full set's box (a sample's may be smaller).
+        tree.refill(&wrap(items));
     }
     let refill_seconds = if full { 0.0 } else { t1.elapsed().as_secs_f64() };
     let t2 = Instant::now();

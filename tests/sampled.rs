@@ -187,16 +187,16 @@ fn bad_sample_flag_is_an_error_not_a_panic() {
 }
 
 #[test]
-fn partitioned_refill_equals_kdtree_refill_exactly() {
+fn partitioned_refill_equals_refill_by_descent_exactly() {
     use kdsample::geometry::Aabb;
     use kdsample::kdtree::Primitives;
-    use kdsample::sample::{refill_partitioned, sample_indices};
+    use kdsample::sample::sample_indices;
     fn check<P: Primitives>(name: &str, full: &P, sub: &P, params: &BuildParams) {
         let mut a = KdTree::build(sub, params);
         a.bounds = (0..full.len() as u32).fold(Aabb::EMPTY, |b, i| b.union(full.bounds(i)));
         let mut b = a.clone();
-        a.refill(full);
-        refill_partitioned(&mut b, full);
+        a.refill_by_descent(full);
+        b.refill(full);
         assert_eq!(a.nodes, b.nodes, "{name}");
         assert_eq!(a.prim_indices, b.prim_indices, "{name}");
     }

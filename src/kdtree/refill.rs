@@ -1,6 +1,7 @@
 //! Refilling a built tree's leaves with a different primitive set (the sampled-construction step):
 //! each primitive descends by the builder's own side rule, so refilling with the primitives the tree
-//! was built on reproduces its leaves exactly.
+//! was built on reproduces its leaves exactly. `refill` partitions index lists top-down in parallel;
+//! `refill_by_descent` walks one primitive at a time, the simple reference the tests compare it with.
 
 use rayon::prelude::*;
 
@@ -9,11 +10,46 @@ use super::node::mark_empty_children;
 use super::{KdNode, KdTree};
 use crate::geometry::Aabb;
 
+/// Nodes with more primitives than this have their children refilled as parallel tasks.
+const PARALLEL_REFILL: usize = 16 * 1024;
+
 impl KdTree {
     /// Empties the leaves and fills them with `prims`: a primitive enters every leaf its (clipped) box
     /// reaches, with the builder's rule for boxes touching a plane (end at the plane: below; start at
-    /// it: above; lying in it: the side the builder chose for that plane).
+    /// it: above; lying in it: the side the builder chose for that plane). The root cell first grows to
+    /// hold every primitive (a sample's box may be smaller than the full set's); the splits stay.
     pub fn refill<P: Primitives>(&mut self, prims: &P) {
+        self.grow_bounds(prims);
+        let root = self.bounds;
+        let items: Vec<(u32, Aabb)> = (0..prims.len() as u32)
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter_map(|p| prims.clip(p, &root).map(|b| (p, b)))
+            .collect();
+        let mut out = Filled::default();
+        fill(&self.nodes, prims, 0, root, items, &mut out);
+        let mut offset = 0u32;
+        for &(node, count) in &out.leaves {
+            self.nodes[node as usize] = KdNode::leaf(count, offset);
+            offset += count;
+        }
+        self.prim_indices = out.prims;
+        mark_empty_children(&mut self.nodes);
+    }
+
+    /// Grows the root cell to hold every primitive of `prims`.
+    fn grow_bounds<P: Primitives>(&mut self, prims: &P) {
+        let b = (0..prims.len() as u32)
+            .into_par_iter()
+            .fold(|| Aabb::EMPTY, |b, i| b.union(prims.bounds(i)))
+            .reduce(|| Aabb::EMPTY, Aabb::union);
+        self.bounds = self.bounds.union(b);
+    }
+
+    /// Same result as [`Self::refill`], one primitive descending at a time: simpler and slower, kept as
+    /// the reference that `refill` is tested against.
+    pub fn refill_by_descent<P: Primitives>(&mut self, prims: &P) {
+        self.grow_bounds(prims);
         let n = prims.len() as u32;
         // Leaf ordinal of every leaf node, in node order.
         let mut leaf_of = vec![u32::MAX; self.nodes.len()];
@@ -69,21 +105,88 @@ impl KdTree {
             }
             let (axis, s) = (node.axis(), node.split());
             let (below, above) = (i + 1, node.above_child() as usize);
-            if b.lo[axis] == b.hi[axis] && b.lo[axis] == s {
-                stack.push((if node.planar_below() { below } else { above }, cell, b));
-                continue;
-            }
             let (bc, ac) = cell.split(axis, s);
-            if b.hi[axis] <= s {
-                stack.push((below, bc, b));
-            } else if b.lo[axis] >= s {
-                stack.push((above, ac, b));
-            } else {
-                // Straddling: clip to each child, never dropping it (as the builder does).
-                let fb = |c: &Aabb| prims.clip(p, c).unwrap_or_else(|| prims.bounds(p).intersect(*c));
-                stack.push((above, ac, fb(&ac)));
-                stack.push((below, bc, fb(&bc)));
+            match side(node.planar_below(), axis, s, &b) {
+                Side::Below => stack.push((below, bc, b)),
+                Side::Above => stack.push((above, ac, b)),
+                Side::Both => {
+                    stack.push((above, ac, clip_or_box(prims, p, &ac)));
+                    stack.push((below, bc, clip_or_box(prims, p, &bc)));
+                }
             }
         }
     }
+}
+
+/// Leaves in node order (node index, count) and their primitives, concatenated.
+#[derive(Default)]
+struct Filled {
+    leaves: Vec<(u32, u32)>,
+    prims: Vec<u32>,
+}
+
+/// Distributes `items` (primitive, box clipped to `cell`) over the subtree at `node`, appending to `out`.
+fn fill<P: Primitives>(
+    nodes: &[KdNode],
+    prims: &P,
+    node: usize,
+    cell: Aabb,
+    items: Vec<(u32, Aabb)>,
+    out: &mut Filled,
+) {
+    let n = &nodes[node];
+    if n.is_leaf() {
+        out.leaves.push((node as u32, items.len() as u32));
+        out.prims.extend(items.iter().map(|&(p, _)| p));
+        return;
+    }
+    let (axis, s) = (n.axis(), n.split());
+    let (bc, ac) = cell.split(axis, s);
+    let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
+    for (p, b) in items {
+        match side(n.planar_below(), axis, s, &b) {
+            Side::Below => below.push((p, b)),
+            Side::Above => above.push((p, b)),
+            Side::Both => {
+                below.push((p, clip_or_box(prims, p, &bc)));
+                above.push((p, clip_or_box(prims, p, &ac)));
+            }
+        }
+    }
+    let (bi, ai) = (node + 1, n.above_child() as usize);
+    if below.len() + above.len() >= PARALLEL_REFILL {
+        let mut right = Filled::default();
+        rayon::join(|| fill(nodes, prims, bi, bc, below, out), || fill(nodes, prims, ai, ac, above, &mut right));
+        out.leaves.append(&mut right.leaves);
+        out.prims.append(&mut right.prims);
+    } else {
+        fill(nodes, prims, bi, bc, below, out);
+        fill(nodes, prims, ai, ac, above, out);
+    }
+}
+
+enum Side {
+    Below,
+    Above,
+    Both,
+}
+
+/// The builder's side rule for a primitive with (clipped) box `b` at plane `s` on `axis`.
+#[inline]
+fn side(planar_below: bool, axis: usize, s: f32, b: &Aabb) -> Side {
+    if b.lo[axis] == b.hi[axis] && b.lo[axis] == s {
+        if planar_below { Side::Below } else { Side::Above }
+    } else if b.hi[axis] <= s {
+        Side::Below
+    } else if b.lo[axis] >= s {
+        Side::Above
+    } else {
+        Side::Both
+    }
+}
+
+/// A straddler's box in a child cell; never dropped (as the builder does when rounding empties a clip).
+#[inline]
+fn clip_or_box<P: Primitives>(prims: &P, p: u32, cell: &Aabb) -> Aabb {
+    prims.clip(p, cell).unwrap_or_else(|| prims.bounds(p).intersect(*cell))
 }
