@@ -474,7 +474,10 @@ mod tests {
             for (lane, t) in tris.iter().enumerate() {
                 let s = wt.intersect(t[0], t[1], t[2], 0.0, f32::INFINITY);
                 let p = (h.mask & (1 << lane) != 0).then(|| (h.t[lane], h.u[lane], h.v[lane]));
-                assert_eq!(s.map(|x| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits())), p.map(|x| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits())));
+                assert_eq!(
+                    s.map(|x| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits())),
+                    p.map(|x| (x.0.to_bits(), x.1.to_bits(), x.2.to_bits()))
+                );
             }
         }
     }

@@ -6,10 +6,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, TriangleAccel, Triangles};
-use kdsample::scene::{PrimKind, Scene, builtin};
-use kdsample::sample::{DepthFrom, PrimSet, SampleInfo, SampleSpec};
 use kdsample::render::StandardView;
 use kdsample::render::shade::{RenderOptions, Shade, render, write_png};
+use kdsample::sample::{DepthFrom, PrimSet, SampleInfo, SampleSpec};
+use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::{bench, experiment, verify};
 use serde::Serialize;
 
@@ -259,7 +259,11 @@ fn cmd_scenes() {
         // Every size for short ranges; for long ones, the ends, the default and powers of two.
         let sizes: Vec<u32> = (b.min_size..=b.max_size)
             .filter(|&s| {
-                b.max_size - b.min_size <= 12 || s == b.min_size || s == b.max_size || s == b.default_size || s.is_power_of_two()
+                b.max_size - b.min_size <= 12
+                    || s == b.min_size
+                    || s == b.max_size
+                    || s == b.default_size
+                    || s.is_power_of_two()
             })
             .collect();
         let counts: Vec<String> =
@@ -453,7 +457,11 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     let img = render(&accel, &tris, &view, &opts);
     write_png(r.out, img.width, img.height, &img.rgb)?;
     if !r.quiet {
-        let extra = if r.shade == Shade::Heatmap { format!(", heatmap scale 0..{}, largest pixel {}", img.heat_scale, img.heat_max) } else { String::new() };
+        let extra = if r.shade == Shade::Heatmap {
+            format!(", heatmap scale 0..{}, largest pixel {}", img.heat_scale, img.heat_max)
+        } else {
+            String::new()
+        };
         println!("wrote {} ({}x{}{extra})", r.out.display(), img.width, img.height);
     }
     Ok(ExitCode::SUCCESS)

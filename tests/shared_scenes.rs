@@ -72,7 +72,8 @@ fn game_scenes_tree_hits_equal_brute_force() {
 #[test]
 #[cfg_attr(debug_assertions, ignore = "release only: cargo test --release --test shared_scenes")]
 fn builtin_scenes_tree_hits_equal_brute_force() {
-    for spec in ["builtin:mountain:7", "builtin:tetra:6", "builtin:city:12", "builtin:sphereflake:2", "builtin:gears:4"] {
+    for spec in ["builtin:mountain:7", "builtin:tetra:6", "builtin:city:12", "builtin:sphereflake:2", "builtin:gears:4"]
+    {
         check_spec(spec, 2000);
     }
 }
