@@ -1,11 +1,16 @@
 //! `kdsample experiment` end to end on small scenes: every output parses, one row per scene x kind x
 //! percent x seed in a fixed order, 100% rows equal `kdsample build`, resume adds no duplicates, bad
-//! scenes fail before any work.
+//! scenes fail before any work; measured ray counts equal a plain counted traversal; heatmaps exist.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use kdsample::experiment::trace::{TraceRays, scene_view};
 use kdsample::experiment::{Row, read_rows};
+use kdsample::kdtree::traverse::RayCounters;
+use kdsample::kdtree::{BuildParams, Preset, TriangleAccel};
+use kdsample::sample::{DepthFrom, PrimSet, SampleSpec};
+use kdsample::scene::{PrimKind, Scene};
 
 fn kdsample(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_kdsample")).args(args).output().expect("run kdsample")
@@ -77,8 +82,35 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         assert_eq!(r.preset, if r.kind == "points" { "thesis" } else { "pbrt" });
         assert_eq!(r.ray_seconds.is_some(), r.kind == "triangles");
         assert!(r.sah_cost > 0.0 && r.total_seconds >= r.build_seconds);
+        check_ray_columns(r);
     }
-    let summary = csv::Reader::from_path(out.join("summary.csv")).unwrap().records().count();
+    let mut summary_csv = csv::Reader::from_path(out.join("summary.csv")).unwrap();
+    let head: Vec<String> = summary_csv.headers().unwrap().iter().map(String::from).collect();
+    for col in [
+        "sah_cost_median",
+        "ray_seconds_median",
+        "total_ratio",
+        "primary_measured_cost_median",
+        "shadow_mrays_1t_median",
+        "bounce_nodes_per_ray_max",
+        "seconds_per_ray_median",
+        "measured_ratio",
+        "break_even",
+        "break_even_rays",
+    ] {
+        assert!(head.iter().any(|h| h == col), "summary.csv lacks {col}: {head:?}");
+    }
+    let be = head.iter().position(|h| h == "break_even").unwrap();
+    let summary: Vec<csv::StringRecord> = summary_csv.records().map(|r| r.unwrap()).collect();
+    for rec in &summary {
+        let (kind, percent) = (&rec[1], rec[3].parse::<f64>().unwrap());
+        let want_break_even = kind == "triangles" && percent < 100.0;
+        assert_eq!(!rec[be].is_empty(), want_break_even, "{rec:?}");
+        if want_break_even {
+            assert!(["below", "above", "always", "never"].contains(&&rec[be]), "{rec:?}");
+        }
+    }
+    let summary = summary.len();
     assert_eq!(summary, scenes.len() * 2 * PERCENTS.len());
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
@@ -87,19 +119,62 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
     }
     assert_eq!(json["rows"].as_array().unwrap().len(), rows.len());
     assert_eq!(json["recommendations"].as_array().unwrap().len(), scenes.len() * 2);
+    for rec in json["recommendations"].as_array().unwrap() {
+        if rec["kind"] == "triangles" {
+            assert_eq!(rec["ray_cost_source"], "measured", "{rec}");
+        }
+    }
+    assert_eq!(json["correlations"].as_array().unwrap().len(), scenes.len());
+    let tri_row = json["rows"].as_array().unwrap().iter().find(|r| r["kind"] == "triangles").unwrap();
+    for f in ["primary_rays", "shadow_hit_fraction", "bounce_mrays", "primary_measured_cost", "seconds_per_ray"] {
+        assert!(tri_row[f].is_number(), "results.json rows lack {f}");
+    }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    for needle in ["Figure 2", "Figure 3", "Figure 4", "Figures 5-8", "Ratios to 100%", "thesis bmw", "knee", "plots/"]
-    {
+    for needle in [
+        "Figure 2",
+        "Figure 3",
+        "Figure 4",
+        "Figures 5-8",
+        "Ratios to 100%",
+        "thesis bmw",
+        "knee",
+        "plots/",
+        "Real rays",
+        "measured cost/ray",
+        "Break-even ray count",
+        "Pearson",
+        "heatmap",
+    ] {
         assert!(md.contains(needle), "report.md lacks {needle}");
+    }
+    // Two heatmaps per scene (100% and the smallest percent), on one scale, embedded in the report.
+    let heat = json["heatmaps"].as_array().unwrap();
+    assert_eq!(heat.len(), scenes.len());
+    for h in heat {
+        let images = h["images"].as_array().unwrap();
+        let percents: Vec<f64> = images.iter().map(|i| i["percent"].as_f64().unwrap()).collect();
+        assert_eq!(percents, [100.0, 2.0]);
+        let scale = h["scale"].as_u64().unwrap();
+        assert_eq!(scale, images.iter().map(|i| i["heat_max"].as_u64().unwrap()).max().unwrap().max(1));
+        for i in images {
+            let file = i["file"].as_str().unwrap();
+            let bytes = std::fs::read(out.join(file)).unwrap();
+            assert_eq!(&bytes[1..4], b"PNG", "{file}");
+            assert!(md.contains(&format!("]({file})")), "report.md does not embed {file}");
+        }
     }
     if md.contains("Plots could not be drawn") {
         eprintln!("skipped: plot checks (no TrueType font on this machine)");
         return hundred_percent_rows_equal_build(&rows);
     }
     let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(plots.len(), scenes.len() * 2 * 3 * 2, "{plots:?}");
+    // Per scene: 3 charts for points, 5 for triangles (SVG + PNG each), 2 heatmaps and their JSON.
+    assert_eq!(plots.len(), scenes.len() * ((3 + 5) * 2 + 2 + 1), "{plots:?}");
     for p in &plots {
         let p = out.join("plots").join(p);
+        if p.extension().unwrap() == "json" {
+            continue;
+        }
         assert!(std::fs::metadata(&p).unwrap().len() > 0, "{}", p.display());
         if p.extension().unwrap() == "svg" {
             assert!(std::fs::read_to_string(&p).unwrap().contains("<svg"));
@@ -109,11 +184,47 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
     }
     let leftovers: Vec<_> = std::fs::read_dir(&out)
         .unwrap()
+        .chain(std::fs::read_dir(out.join("plots")).unwrap())
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .filter(|n| n.contains(".tmp"))
         .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     hundred_percent_rows_equal_build(&rows);
+}
+
+/// Ray columns: all present and consistent for triangles, all empty for points (no surface, SAH only).
+fn check_ray_columns(r: &Row) {
+    let types = [
+        (r.primary_rays, r.primary_hit_fraction, r.primary_mrays_1t, r.primary_mrays),
+        (r.shadow_rays, r.shadow_hit_fraction, r.shadow_mrays_1t, r.shadow_mrays),
+        (r.bounce_rays, r.bounce_hit_fraction, r.bounce_mrays_1t, r.bounce_mrays),
+    ];
+    let costs = [
+        (r.primary_nodes_per_ray, r.primary_tests_per_ray, r.primary_measured_cost),
+        (r.shadow_nodes_per_ray, r.shadow_tests_per_ray, r.shadow_measured_cost),
+        (r.bounce_nodes_per_ray, r.bounce_tests_per_ray, r.bounce_measured_cost),
+    ];
+    let all = [r.measured_cost, r.trace_seconds_1t, r.trace_seconds, r.seconds_per_ray];
+    if r.kind == "points" {
+        assert!(types.iter().all(|t| *t == (None, None, None, None)), "{r:?}");
+        assert!(costs.iter().all(|c| *c == (None, None, None)) && all.iter().all(Option::is_none), "{r:?}");
+        return;
+    }
+    let params = BuildParams::preset(Preset::Pbrt);
+    let (trav, isect) = (params.trav_cost as f64, params.isect_cost as f64);
+    for ((n, hit, m1, m), (nodes, tests, cost)) in types.into_iter().zip(costs) {
+        let (n, hit, m1, m) = (n.unwrap(), hit.unwrap(), m1.unwrap(), m.unwrap());
+        assert!((0.0..=1.0).contains(&hit), "{r:?}");
+        assert!(n == 0 || (m1 > 0.0 && m > 0.0), "{r:?}");
+        let (nodes, tests, cost) = (nodes.unwrap(), tests.unwrap(), cost.unwrap());
+        assert!((cost - (trav * nodes + isect * tests)).abs() <= 1e-9 * cost.max(1.0), "{r:?}");
+    }
+    assert_eq!(r.primary_rays, Some(24 * 24));
+    // One shadow and one bounce ray per primary hit.
+    let hits = (r.primary_hit_fraction.unwrap() * 576.0).round() as usize;
+    assert_eq!(r.shadow_rays, Some(hits));
+    assert_eq!(r.bounce_rays, Some(hits));
+    assert!(all.iter().all(Option::is_some) && r.seconds_per_ray.unwrap() > 0.0, "{r:?}");
 }
 
 /// Every 100% row has the statistics `kdsample build --json` prints for the same scene and kind.
@@ -177,4 +288,97 @@ fn bad_scene_fails_before_any_work() {
     }
     let o = kdsample(&["experiment", "--percents", "0,50", "--out", out.to_str().unwrap(), "builtin:tetra:3"]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn measured_counts_equal_a_plain_counted_traversal() {
+    let out = out_dir("counts");
+    let spec = "builtin:tetra:4";
+    check_success(&kdsample(&[
+        "experiment",
+        spec,
+        "--kind",
+        "triangles",
+        "--percents",
+        "100,5",
+        "--seeds",
+        "1",
+        "--ray-view",
+        "24",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 2);
+    let scene = Scene::load(spec).unwrap();
+    let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
+    let PrimSet::Triangles(tris) = &set else { unreachable!() };
+    let params = BuildParams::preset(Preset::Pbrt);
+    let view = scene_view(tris, 24);
+    let mut first_rays: Option<TraceRays> = None;
+    for r in &rows {
+        let spec = SampleSpec { percent: r.percent, seed: r.seed, depth_from: DepthFrom::Sample };
+        let b = set.sampled(&params, &spec, scene.degenerate_skipped).unwrap();
+        assert_eq!(b.stats.nodes, r.nodes);
+        let accel = TriangleAccel::new(b.tree, tris);
+        let rays = TraceRays::new(&accel, tris, &view);
+        // Every tree of the scene places the same secondary rays (sampling never changes hits).
+        if let Some(f) = &first_rays {
+            assert_eq!((&f.primary, &f.shadow, &f.bounce), (&rays.primary, &rays.shadow, &rays.bounce));
+        }
+        // A plain, single-threaded counted traversal of the same rays.
+        let (mut pc, mut sc, mut bc) = (RayCounters::default(), RayCounters::default(), RayCounters::default());
+        let mut hits = [0usize; 3];
+        for ray in &rays.primary {
+            hits[0] += accel.closest_hit(ray, &mut pc).is_some() as usize;
+        }
+        for ray in &rays.shadow {
+            hits[1] += accel.any_hit(ray, &mut sc) as usize;
+        }
+        for ray in &rays.bounce {
+            hits[2] += accel.closest_hit(ray, &mut bc).is_some() as usize;
+        }
+        let per = |x: u64, n: usize| x as f64 / n as f64;
+        let (np, ns, nb) = (rays.primary.len(), rays.shadow.len(), rays.bounce.len());
+        assert_eq!((r.primary_rays, r.shadow_rays, r.bounce_rays), (Some(np), Some(ns), Some(nb)));
+        assert_eq!(r.primary_nodes_per_ray, Some(per(pc.nodes, np)), "{}%", r.percent);
+        assert_eq!(r.primary_tests_per_ray, Some(per(pc.tests, np)));
+        assert_eq!(r.shadow_nodes_per_ray, Some(per(sc.nodes, ns)));
+        assert_eq!(r.shadow_tests_per_ray, Some(per(sc.tests, ns)));
+        assert_eq!(r.bounce_nodes_per_ray, Some(per(bc.nodes, nb)));
+        assert_eq!(r.bounce_tests_per_ray, Some(per(bc.tests, nb)));
+        assert_eq!(r.primary_hit_fraction, Some(per(hits[0] as u64, np)));
+        assert_eq!(r.shadow_hit_fraction, Some(per(hits[1] as u64, ns)));
+        assert_eq!(r.bounce_hit_fraction, Some(per(hits[2] as u64, nb)));
+        let all_nodes = pc.nodes + sc.nodes + bc.nodes;
+        let all_tests = pc.tests + sc.tests + bc.tests;
+        let n = np + ns + nb;
+        let cost = params.trav_cost as f64 * per(all_nodes, n) + params.isect_cost as f64 * per(all_tests, n);
+        assert!((r.measured_cost.unwrap() - cost).abs() <= 1e-9 * cost, "{} vs {cost}", r.measured_cost.unwrap());
+        first_rays.get_or_insert(rays);
+    }
+    assert!(out.join("plots/builtin_tetra_4_triangles_heatmap_p100.png").is_file());
+    assert!(out.join("plots/builtin_tetra_4_triangles_heatmap_p5.png").is_file());
+}
+
+#[test]
+fn no_trace_and_ray_view_zero_make_a_build_only_sweep() {
+    for flag in [&["--no-trace"][..], &["--ray-view", "0"][..]] {
+        let out = out_dir(&format!("notrace{}", flag.len()));
+        let mut args = vec!["experiment", "builtin:tetra:3", "--kind", "triangles", "--percents", "100,10"];
+        args.extend(["--seeds", "1", "--quiet", "--out", out.to_str().unwrap()]);
+        args.extend(flag);
+        check_success(&kdsample(&args));
+        let rows = read_rows(&out.join("results.csv")).unwrap();
+        assert_eq!(rows.len(), 2);
+        for r in &rows {
+            assert!(r.ray_seconds.is_none() && r.primary_rays.is_none() && r.seconds_per_ray.is_none(), "{r:?}");
+        }
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(md.contains("No rays were traced"), "{flag:?}");
+        let heat = std::fs::read_dir(out.join("plots"))
+            .map_or(0, |d| d.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("heatmap")).count());
+        assert_eq!(heat, 0, "{flag:?}");
+    }
 }

@@ -3,6 +3,7 @@
 
 pub mod plot;
 pub mod report;
+pub mod trace;
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -11,14 +12,12 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::kdtree::traverse::NoCounters;
-use crate::kdtree::{BuildParams, Preset, TriangleAccel};
-use crate::render::view::StandardView;
+use crate::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
 use crate::sample::{DepthFrom, PrimSet, SampleSpec};
 use crate::scene::{PrimKind, Scene, builtin, detect_format};
+use trace::TraceRays;
 
 /// The thesis's 11 percentages.
 pub const THESIS_PERCENTS: [f64; 11] = [100.0, 50.0, 40.0, 30.0, 20.0, 10.0, 5.0, 4.0, 3.0, 2.0, 1.0];
@@ -35,7 +34,7 @@ pub const QUICK_SCENES: [&str; 4] =
 /// `--quick` percentages.
 pub const QUICK_PERCENTS: [f64; 6] = [100.0, 50.0, 20.0, 10.0, 5.0, 1.0];
 
-/// Default side of the standard view (pixels) whose rays measure each triangle tree's time per ray.
+/// Default side of the standard view (pixels) whose rays are traced through every triangle tree.
 pub const RAY_VIEW_SIZE: u32 = 192;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -90,16 +89,19 @@ pub struct ExperimentArgs {
     /// Rays to trace with the tree, for recommendation (b) (default: one 1024x1024 image plus shadow rays).
     #[arg(long, default_value_t = 2.0 * 1024.0 * 1024.0)]
     pub ray_budget: f64,
-    /// Side in pixels of the standard view traced to measure each triangle tree's time per ray (0: none).
+    /// Side in pixels of the standard view traced through every triangle tree (0: no tracing).
     #[arg(long, default_value_t = RAY_VIEW_SIZE)]
     pub ray_view: u32,
+    /// Build-only sweep: trace no rays and draw no heatmaps (as --ray-view 0); SAH costs only.
+    #[arg(long)]
+    pub no_trace: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
 }
 
 /// One finished sampled build: a row of results.csv (column names are a stable interface).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     pub scene: String,
     pub kind: String,
@@ -124,13 +126,122 @@ pub struct Row {
     pub refill_seconds: f64,
     pub cost_seconds: f64,
     pub total_seconds: f64,
-    /// Measured mean seconds per ray (all threads) over a reduced standard view; empty for points.
+    /// Measured mean seconds per ray (all threads) of the standard view's primary and shadow rays; empty for
+    /// points.
     pub ray_seconds: Option<f64>,
+    /// Primary rays of the standard view: count, hit fraction, Mrays/s (1 thread, all), nodes and tests per ray,
+    /// measured cost `trav * nodes + isect * tests` per ray. Empty for points and untraced rows.
+    #[serde(default)]
+    pub primary_rays: Option<usize>,
+    #[serde(default)]
+    pub primary_hit_fraction: Option<f64>,
+    #[serde(default)]
+    pub primary_mrays_1t: Option<f64>,
+    #[serde(default)]
+    pub primary_mrays: Option<f64>,
+    #[serde(default)]
+    pub primary_nodes_per_ray: Option<f64>,
+    #[serde(default)]
+    pub primary_tests_per_ray: Option<f64>,
+    #[serde(default)]
+    pub primary_measured_cost: Option<f64>,
+    /// Shadow rays (one per primary hit; a hit is a blocked ray): count, hit fraction, Mrays/s (1 thread, all), nodes and tests per ray,
+    /// measured cost `trav * nodes + isect * tests` per ray. Empty for points and untraced rows.
+    #[serde(default)]
+    pub shadow_rays: Option<usize>,
+    #[serde(default)]
+    pub shadow_hit_fraction: Option<f64>,
+    #[serde(default)]
+    pub shadow_mrays_1t: Option<f64>,
+    #[serde(default)]
+    pub shadow_mrays: Option<f64>,
+    #[serde(default)]
+    pub shadow_nodes_per_ray: Option<f64>,
+    #[serde(default)]
+    pub shadow_tests_per_ray: Option<f64>,
+    #[serde(default)]
+    pub shadow_measured_cost: Option<f64>,
+    /// Diffuse bounce rays (one per primary hit): count, hit fraction, Mrays/s (1 thread, all), nodes and tests per ray,
+    /// measured cost `trav * nodes + isect * tests` per ray. Empty for points and untraced rows.
+    #[serde(default)]
+    pub bounce_rays: Option<usize>,
+    #[serde(default)]
+    pub bounce_hit_fraction: Option<f64>,
+    #[serde(default)]
+    pub bounce_mrays_1t: Option<f64>,
+    #[serde(default)]
+    pub bounce_mrays: Option<f64>,
+    #[serde(default)]
+    pub bounce_nodes_per_ray: Option<f64>,
+    #[serde(default)]
+    pub bounce_tests_per_ray: Option<f64>,
+    #[serde(default)]
+    pub bounce_measured_cost: Option<f64>,
+    /// Measured cost per ray over all three types' rays together.
+    #[serde(default)]
+    pub measured_cost: Option<f64>,
+    /// Wall seconds to trace all three types' rays once, on 1 thread and on all threads.
+    #[serde(default)]
+    pub trace_seconds_1t: Option<f64>,
+    #[serde(default)]
+    pub trace_seconds: Option<f64>,
+    /// Measured mean seconds per ray (all threads) over all three types: the recommendation's t_ray.
+    #[serde(default)]
+    pub seconds_per_ray: Option<f64>,
 }
 
 impl Row {
     fn key(&self) -> RowKey {
         (self.scene.clone(), self.kind.clone(), self.preset.clone(), self.percent.to_bits(), self.seed)
+    }
+
+    /// Whether the row has everything `plan` measures (a resumed row without rays is run again).
+    fn complete_for(&self, plan: &Plan) -> bool {
+        self.kind != PrimKind::Triangles.to_string() || !plan.trace() || self.seconds_per_ray.is_some()
+    }
+
+    /// Fills the ray columns from a measurement with the tree's costs `trav` and `isect`.
+    fn set_trace(&mut self, m: &[trace::TypeMeasure; 3], trav: f64, isect: f64) {
+        let [p, s, b] = m;
+        self.primary_rays = Some(p.rays);
+        self.primary_hit_fraction = Some(p.hit_fraction());
+        self.primary_mrays_1t = Some(p.mrays(p.seconds_1t));
+        self.primary_mrays = Some(p.mrays(p.seconds));
+        self.primary_nodes_per_ray = Some(p.nodes_per_ray());
+        self.primary_tests_per_ray = Some(p.tests_per_ray());
+        self.primary_measured_cost = Some(p.measured_cost(trav, isect));
+        self.shadow_rays = Some(s.rays);
+        self.shadow_hit_fraction = Some(s.hit_fraction());
+        self.shadow_mrays_1t = Some(s.mrays(s.seconds_1t));
+        self.shadow_mrays = Some(s.mrays(s.seconds));
+        self.shadow_nodes_per_ray = Some(s.nodes_per_ray());
+        self.shadow_tests_per_ray = Some(s.tests_per_ray());
+        self.shadow_measured_cost = Some(s.measured_cost(trav, isect));
+        self.bounce_rays = Some(b.rays);
+        self.bounce_hit_fraction = Some(b.hit_fraction());
+        self.bounce_mrays_1t = Some(b.mrays(b.seconds_1t));
+        self.bounce_mrays = Some(b.mrays(b.seconds));
+        self.bounce_nodes_per_ray = Some(b.nodes_per_ray());
+        self.bounce_tests_per_ray = Some(b.tests_per_ray());
+        self.bounce_measured_cost = Some(b.measured_cost(trav, isect));
+        let all = trace::TypeMeasure {
+            rays: p.rays + s.rays + b.rays,
+            hits: p.hits + s.hits + b.hits,
+            seconds_1t: p.seconds_1t + s.seconds_1t + b.seconds_1t,
+            seconds: p.seconds + s.seconds + b.seconds,
+            counters: {
+                let mut c = p.counters;
+                c += s.counters;
+                c += b.counters;
+                c
+            },
+        };
+        self.measured_cost = Some(all.measured_cost(trav, isect));
+        self.trace_seconds_1t = Some(all.seconds_1t);
+        self.trace_seconds = Some(all.seconds);
+        let per = |secs: f64, n: usize| if n == 0 { None } else { Some(secs / n as f64) };
+        self.seconds_per_ray = per(all.seconds, all.rays);
+        self.ray_seconds = per(p.seconds + s.seconds, p.rays + s.rays);
     }
 }
 
@@ -148,6 +259,7 @@ pub struct Plan {
     pub depth_from: DepthFrom,
     pub ray_budget: f64,
     pub ray_view: u32,
+    pub no_trace: bool,
     pub out: PathBuf,
     pub resume: bool,
     pub quiet: bool,
@@ -203,11 +315,17 @@ impl Plan {
             depth_from: a.depth_from,
             ray_budget: a.ray_budget,
             ray_view: a.ray_view,
+            no_trace: a.no_trace,
             out: a.out.clone(),
             resume: a.resume,
             quiet: a.quiet,
             quick: a.quick,
         })
+    }
+
+    /// Whether triangle trees get rays traced through them (and heatmaps drawn).
+    pub fn trace(&self) -> bool {
+        !self.no_trace && self.ray_view > 0
     }
 
     pub fn preset(&self, kind: PrimKind) -> Preset {
@@ -292,32 +410,16 @@ pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
     write_atomic(path, &w.into_inner().context("flushing CSV")?)
 }
 
-/// Mean seconds per ray (all threads) of a reduced standard view's primary and shadow rays; the faster of
-/// two runs, so a busy machine disturbs it less.
-fn measure_ray_seconds(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], size: u32) -> f64 {
-    (0..2).map(|_| trace_view_once(accel, tris, size)).fold(f64::INFINITY, f64::min)
-}
-
-fn trace_view_once(accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], size: u32) -> f64 {
-    let view = StandardView::new(&accel.tree.bounds).with_size(size, size);
-    let primary = view.primary_rays();
-    let t0 = Instant::now();
-    let shadow: Vec<_> = primary
-        .par_iter()
-        .filter_map(|r| {
-            let h = accel.closest_hit(r, &mut NoCounters)?;
-            let [a, b, c] = tris[h.prim as usize];
-            let n = (b - a).cross(c - a).normalize_or_zero();
-            Some(view.shadow_ray(r, h.t, n))
-        })
-        .collect();
-    let occluded = shadow.par_iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count();
-    std::hint::black_box(occluded);
-    t0.elapsed().as_secs_f64() / (primary.len() + shadow.len()) as f64
-}
-
-/// Runs one sampled build and makes its row.
-fn run_row(scene: &Scene, set: &PrimSet, kind: PrimKind, plan: &Plan, percent: f64, seed: u64) -> Result<Row> {
+/// Runs one sampled build and makes its row; traces `rays` (made from the first traced tree) through a
+/// triangle tree when the plan traces. Returns the tree too, for heatmaps.
+fn run_row(
+    scene: &Scene,
+    set: &PrimSet,
+    kind: PrimKind,
+    plan: &Plan,
+    (percent, seed): (f64, u64),
+    rays: &mut Option<TraceRays>,
+) -> Result<(Row, KdTree)> {
     let preset = plan.preset(kind);
     let params = BuildParams::preset(preset);
     let spec = SampleSpec { percent, seed, depth_from: plan.depth_from };
@@ -347,18 +449,61 @@ fn run_row(scene: &Scene, set: &PrimSet, kind: PrimKind, plan: &Plan, percent: f
         refill_seconds: i.refill_seconds,
         cost_seconds: i.cost_seconds,
         total_seconds: i.total_seconds,
-        ray_seconds: None,
+        ..Row::default()
     };
+    let mut tree = b.tree;
     if let PrimSet::Triangles(tris) = set
-        && plan.ray_view > 0
+        && plan.trace()
     {
-        let accel = TriangleAccel::new(b.tree, tris);
-        row.ray_seconds = Some(measure_ray_seconds(&accel, tris, plan.ray_view));
+        let accel = TriangleAccel::new(tree, tris);
+        let rays = rays.get_or_insert_with(|| TraceRays::new(&accel, tris, &trace::scene_view(tris, plan.ray_view)));
+        let m = trace::measure(&accel, rays);
+        row.set_trace(&m, params.trav_cost as f64, params.isect_cost as f64);
+        tree = accel.tree;
     }
-    Ok(row)
+    Ok((row, tree))
 }
 
-/// Runs the plan: loads each scene once, runs the missing rows in order, rewrites results.csv after each.
+/// The percents whose seed-1 triangle trees get heatmaps: the largest (normally 100) and the smallest.
+pub fn heatmap_percents(plan: &Plan) -> Vec<f64> {
+    if !plan.trace() || !plan.kinds.contains(&PrimKind::Triangles) || plan.percents.is_empty() {
+        return Vec::new();
+    }
+    let hi = plan.percents.iter().copied().fold(f64::MIN, f64::max);
+    let lo = plan.percents.iter().copied().fold(f64::MAX, f64::min);
+    if hi == lo { vec![hi] } else { vec![hi, lo] }
+}
+
+/// Draws a scene's heatmaps from the trees kept during its rows, building seed-1 trees that were not.
+fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: Vec<(f64, KdTree)>) -> Result<()> {
+    let own;
+    let tris = match set {
+        Some(PrimSet::Triangles(t)) => t,
+        _ => {
+            own = scene.triangle_soup();
+            &own
+        }
+    };
+    let params = BuildParams::preset(plan.preset(PrimKind::Triangles));
+    let mut accels = Vec::new();
+    for p in heatmap_percents(plan) {
+        let tree = match kept.iter().position(|(q, _)| *q == p) {
+            Some(i) => kept.swap_remove(i).1,
+            None => {
+                let spec = SampleSpec { percent: p, seed: 1, depth_from: plan.depth_from };
+                crate::sample::sampled_triangles(tris, &params, &spec)?.tree
+            }
+        };
+        accels.push((p, TriangleAccel::new(tree, tris)));
+    }
+    let trees: Vec<(f64, u64, &TriangleAccel)> = accels.iter().map(|(p, a)| (*p, 1, a)).collect();
+    let base = format!("{}_triangles", report::slug(&scene.name));
+    trace::write_heatmaps(&plan.out, &scene.name, &base, tris, plan.ray_view, &trees)?;
+    Ok(())
+}
+
+/// Runs the plan: loads each scene once, runs the missing rows in order, rewrites results.csv after each,
+/// and draws each traced scene's heatmaps into OUT/plots.
 pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
     std::fs::create_dir_all(&plan.out).with_context(|| format!("creating {}", plan.out.display()))?;
     let csv_path = plan.out.join("results.csv");
@@ -369,12 +514,15 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         rows = old.into_iter().filter(|r| plan.order(r).is_some()).collect();
         let mut seen = HashSet::new();
         rows.retain(|r| seen.insert(r.key()));
+        let kept = rows.len();
+        rows.retain(|r| r.complete_for(plan));
         if !plan.quiet {
             eprintln!(
-                "resuming: {} of {} rows done ({} rows not in this plan dropped)",
+                "resuming: {} of {} rows done ({} rows not in this plan dropped, {} without rays run again)",
                 rows.len(),
                 plan.row_count(),
-                n - rows.len()
+                n - kept,
+                kept - rows.len()
             );
         }
     }
@@ -382,6 +530,7 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
     let style = ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
         .expect("valid template")
         .progress_chars("=> ");
+    let heat = heatmap_percents(plan);
     for scene_spec in &plan.scenes {
         let todo: Vec<(PrimKind, f64, u64)> = plan
             .kinds
@@ -391,7 +540,10 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
                 !done.contains(&(scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), p.to_bits(), s))
             })
             .collect();
-        if todo.is_empty() {
+        let base = format!("{}_triangles", report::slug(scene_spec));
+        let need_heat = !heat.is_empty()
+            && (todo.iter().any(|t| t.0 == PrimKind::Triangles) || trace::read_heatmaps(&plan.out, &base).is_none());
+        if todo.is_empty() && !need_heat {
             continue;
         }
         let bar = if plan.quiet { ProgressBar::hidden() } else { ProgressBar::new(todo.len() as u64) };
@@ -400,17 +552,27 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         bar.set_message("loading");
         let scene = Scene::load(scene_spec).with_context(|| format!("loading scene {scene_spec}"))?;
         let mut current: Option<(PrimKind, PrimSet)> = None;
+        let mut rays: Option<TraceRays> = None;
+        let mut kept: Vec<(f64, KdTree)> = Vec::new();
         for (kind, percent, seed) in todo {
             if current.as_ref().is_none_or(|(k, _)| *k != kind) {
                 current = Some((kind, PrimSet::from_scene(&scene, kind)));
             }
             let set = &current.as_ref().expect("set just made").1;
             bar.set_message(format!("{kind} {percent}% seed {seed}"));
-            let row = run_row(&scene, set, kind, plan, percent, seed)?;
+            let (row, tree) = run_row(&scene, set, kind, plan, (percent, seed), &mut rays)?;
+            if need_heat && kind == PrimKind::Triangles && seed == 1 && heat.contains(&percent) {
+                kept.push((percent, tree));
+            }
             rows.push(row);
             rows.sort_by_key(|r| plan.order(r));
             write_rows(&csv_path, &rows)?;
             bar.inc(1);
+        }
+        if need_heat {
+            bar.set_message("heatmaps");
+            let set = current.as_ref().map(|c| &c.1);
+            scene_heatmaps(&scene, plan, set, kept).with_context(|| format!("heatmaps of {scene_spec}"))?;
         }
         bar.finish_with_message("done");
     }

@@ -1,5 +1,6 @@
 //! The experiment's plots (plotters, SVG and PNG): per scene and kind, SAH cost against total time with
-//! each point labelled by its percent (the thesis's Figures 9-12), SAH cost and time against percent.
+//! each point labelled by its percent (the thesis's Figures 9-12), SAH cost and time against percent; for
+//! traced triangle trees, measured cost against SAH cost (with Pearson's r) and trace time against build time.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -8,7 +9,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::report::{SummaryRow, groups, slug};
+use super::report::{SummaryRow, groups, pearson, slug};
 use super::{tmp_path, write_atomic};
 
 /// Font files tried, in order, for the plots' text (plotters' pure-Rust ab_glyph backend needs one).
@@ -46,6 +47,7 @@ struct Chart<'a> {
     y_label: &'a str,
     points: Vec<(f64, f64, String)>,
     log_x: bool,
+    log_y: bool,
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<()>
@@ -58,6 +60,10 @@ where
     if c.log_x {
         x0 = x0.max(1e-9).log10();
         x1 = x1.max(1e-9).log10();
+    }
+    if c.log_y {
+        y0 = y0.max(1e-9).log10();
+        y1 = y1.max(1e-9).log10();
     }
     let pad = |a: f64, b: f64| {
         let d = if b > a { (b - a) * 0.08 } else { a.abs().max(1.0) * 0.1 };
@@ -75,15 +81,18 @@ where
     let log_x = c.log_x;
     let xfmt =
         move |v: &f64| if log_x { format!("{}", (10f64.powf(*v) * 100.0).round() / 100.0) } else { format!("{v:.3}") };
+    let log_y = c.log_y;
+    let yfmt = move |v: &f64| if log_y { format!("{:.0}", 10f64.powf(*v)) } else { format!("{v:.1}") };
     chart
         .configure_mesh()
         .x_desc(c.x_label)
         .y_desc(c.y_label)
         .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
         .draw()
         .map_err(|e| anyhow!("{e:?}"))?;
-    let pts: Vec<(f64, f64)> =
-        c.points.iter().map(|p| (if c.log_x { p.0.max(1e-9).log10() } else { p.0 }, p.1)).collect();
+    let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
+    let pts: Vec<(f64, f64)> = c.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
     chart.draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2))).map_err(|e| anyhow!("{e:?}"))?;
     chart
         .draw_series(pts.iter().zip(&c.points).map(|(&(x, y), p)| {
@@ -138,6 +147,7 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                     y_label: "SAH cost",
                     points: cost_vs_time,
                     log_x: false,
+                    log_y: false,
                 },
             ),
             (
@@ -148,6 +158,7 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                     y_label: "SAH cost",
                     points: pick("sah_cost"),
                     log_x: true,
+                    log_y: false,
                 },
             ),
             (
@@ -158,10 +169,47 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                     y_label: "total time (s)",
                     points: pick("total_seconds"),
                     log_x: true,
+                    log_y: false,
                 },
             ),
         ];
         for (suffix, c) in &charts {
+            files.extend(write_chart(dir, &format!("{base}_{suffix}"), c)?);
+        }
+        let pair = |x: &str, y: &str| -> Vec<(f64, f64, String)> {
+            g.iter().filter_map(|s| Some((s.med(x)?, s.med(y)?, format!("{}%", s.percent)))).collect()
+        };
+        let measured = pair("sah_cost", "measured_cost");
+        if measured.is_empty() {
+            continue;
+        }
+        let r = pearson(&measured.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>());
+        let r = r.map_or("-".to_string(), |r| format!("{r:.3}"));
+        let ray_charts = [
+            (
+                "measured_vs_sah",
+                Chart {
+                    title: format!("{scene}: measured vs SAH cost per ray (Pearson r = {r})"),
+                    x_label: "SAH cost (log scale)",
+                    y_label: "measured cost per ray: trav x nodes + isect x tests (log scale)",
+                    points: measured,
+                    log_x: true,
+                    log_y: true,
+                },
+            ),
+            (
+                "trace_vs_build",
+                Chart {
+                    title: format!("{scene}: trace time vs build time"),
+                    x_label: "total build time: sample + build + refill + cost (s)",
+                    y_label: "trace time, all rays, all threads (s)",
+                    points: pair("total_seconds", "trace_seconds"),
+                    log_x: false,
+                    log_y: false,
+                },
+            ),
+        ];
+        for (suffix, c) in &ray_charts {
             files.extend(write_chart(dir, &format!("{base}_{suffix}"), c)?);
         }
     }

@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use super::trace::{Heatmaps, read_heatmaps};
 use super::{Plan, Row, write_atomic};
 use crate::kdtree::BuildParams;
 use crate::scene::PrimKind;
@@ -37,6 +38,35 @@ pub const METRICS: [&str; 15] = [
     "ray_seconds",
 ];
 
+/// The ray columns aggregated over seeds in summary.csv (after the columns above and the ratios).
+pub const TRACE_METRICS: [&str; 25] = [
+    "primary_rays",
+    "primary_hit_fraction",
+    "primary_mrays_1t",
+    "primary_mrays",
+    "primary_nodes_per_ray",
+    "primary_tests_per_ray",
+    "primary_measured_cost",
+    "shadow_rays",
+    "shadow_hit_fraction",
+    "shadow_mrays_1t",
+    "shadow_mrays",
+    "shadow_nodes_per_ray",
+    "shadow_tests_per_ray",
+    "shadow_measured_cost",
+    "bounce_rays",
+    "bounce_hit_fraction",
+    "bounce_mrays_1t",
+    "bounce_mrays",
+    "bounce_nodes_per_ray",
+    "bounce_tests_per_ray",
+    "bounce_measured_cost",
+    "measured_cost",
+    "trace_seconds_1t",
+    "trace_seconds",
+    "seconds_per_ray",
+];
+
 fn metric(r: &Row, name: &str) -> Option<f64> {
     Some(match name {
         "nodes" => r.nodes as f64,
@@ -54,6 +84,31 @@ fn metric(r: &Row, name: &str) -> Option<f64> {
         "cost_seconds" => r.cost_seconds,
         "total_seconds" => r.total_seconds,
         "ray_seconds" => r.ray_seconds?,
+        "primary_rays" => r.primary_rays? as f64,
+        "primary_hit_fraction" => r.primary_hit_fraction?,
+        "primary_mrays_1t" => r.primary_mrays_1t?,
+        "primary_mrays" => r.primary_mrays?,
+        "primary_nodes_per_ray" => r.primary_nodes_per_ray?,
+        "primary_tests_per_ray" => r.primary_tests_per_ray?,
+        "primary_measured_cost" => r.primary_measured_cost?,
+        "shadow_rays" => r.shadow_rays? as f64,
+        "shadow_hit_fraction" => r.shadow_hit_fraction?,
+        "shadow_mrays_1t" => r.shadow_mrays_1t?,
+        "shadow_mrays" => r.shadow_mrays?,
+        "shadow_nodes_per_ray" => r.shadow_nodes_per_ray?,
+        "shadow_tests_per_ray" => r.shadow_tests_per_ray?,
+        "shadow_measured_cost" => r.shadow_measured_cost?,
+        "bounce_rays" => r.bounce_rays? as f64,
+        "bounce_hit_fraction" => r.bounce_hit_fraction?,
+        "bounce_mrays_1t" => r.bounce_mrays_1t?,
+        "bounce_mrays" => r.bounce_mrays?,
+        "bounce_nodes_per_ray" => r.bounce_nodes_per_ray?,
+        "bounce_tests_per_ray" => r.bounce_tests_per_ray?,
+        "bounce_measured_cost" => r.bounce_measured_cost?,
+        "measured_cost" => r.measured_cost?,
+        "trace_seconds_1t" => r.trace_seconds_1t?,
+        "trace_seconds" => r.trace_seconds?,
+        "seconds_per_ray" => r.seconds_per_ray?,
         _ => return None,
     })
 }
@@ -93,12 +148,149 @@ pub struct SummaryRow {
     pub sah_ratio: Option<f64>,
     pub build_ratio: Option<f64>,
     pub total_ratio: Option<f64>,
+    /// The [`TRACE_METRICS`] over the seeds (all `None` for points and untraced rows).
+    pub trace_metrics: Vec<(String, Option<Agg>)>,
+    /// Median measured cost per ray / the 100% line's.
+    pub measured_ratio: Option<f64>,
+    /// Median measured seconds per ray / the 100% line's.
+    pub seconds_per_ray_ratio: Option<f64>,
+    /// Ray count below which this percent beats the full build (None at 100% or without measurements).
+    pub break_even: Option<BreakEven>,
 }
 
 impl SummaryRow {
     pub fn med(&self, name: &str) -> Option<f64> {
-        self.metrics.iter().find(|(n, _)| n == name).and_then(|(_, a)| a.map(|a| a.median))
+        self.metrics.iter().chain(&self.trace_metrics).find(|(n, _)| n == name).and_then(|(_, a)| a.map(|a| a.median))
     }
+}
+
+/// Where sampling at p beats the full build, for R rays: it does when
+/// `T(p) + R t(p) < T(100) + R t(100)`, T the median total build time and t the measured seconds per ray.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", content = "rays", rename_all = "lowercase")]
+pub enum BreakEven {
+    /// Faster build, slower rays: sampling wins below this many rays.
+    Below(f64),
+    /// Faster build and rays no slower: sampling wins at any ray count.
+    Always,
+    /// Build no faster, rays no faster: the full build always wins (or ties).
+    Never,
+    /// Slower build but faster rays: sampling wins only above this many rays.
+    Above(f64),
+}
+
+impl BreakEven {
+    /// From the build-time saving `T(100) - T(p)` and the per-ray slowdown `t(p) - t(100)`.
+    pub fn new(saving: f64, slowdown: f64) -> BreakEven {
+        match (saving > 0.0, slowdown > 0.0) {
+            (true, true) => BreakEven::Below(saving / slowdown),
+            (true, false) => BreakEven::Always,
+            (false, _) if slowdown >= 0.0 => BreakEven::Never,
+            (false, _) => BreakEven::Above(saving / slowdown),
+        }
+    }
+
+    /// The ray count, where there is one.
+    pub fn rays(self) -> Option<f64> {
+        match self {
+            BreakEven::Below(n) | BreakEven::Above(n) => Some(n),
+            _ => None,
+        }
+    }
+
+    /// A word for the CSV: below, above, always or never.
+    pub fn kind(self) -> &'static str {
+        match self {
+            BreakEven::Below(_) => "below",
+            BreakEven::Above(_) => "above",
+            BreakEven::Always => "always",
+            BreakEven::Never => "never",
+        }
+    }
+
+    /// The report's cell: the ray count, "always" or "never" ("above N" when only many rays pay).
+    pub fn text(self) -> String {
+        match self {
+            BreakEven::Below(n) => ray_count(n),
+            BreakEven::Above(n) => format!("above {}", ray_count(n)),
+            BreakEven::Always => "always".into(),
+            BreakEven::Never => "never".into(),
+        }
+    }
+}
+
+/// A ray count for people: 950, 12.3k, 4.56M, 1.23G.
+pub fn ray_count(n: f64) -> String {
+    let a = n.abs();
+    if a >= 1e9 {
+        format!("{:.2}G", n / 1e9)
+    } else if a >= 1e6 {
+        format!("{:.2}M", n / 1e6)
+    } else if a >= 1e4 {
+        format!("{:.1}k", n / 1e3)
+    } else {
+        format!("{n:.0}")
+    }
+}
+
+/// Pearson's correlation coefficient of paired samples (None for fewer than 3 pairs or no spread).
+pub fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
+    let n = pairs.len();
+    if n < 3 {
+        return None;
+    }
+    let (mx, my) = pairs.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+    let (mx, my) = (mx / n as f64, my / n as f64);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for &(x, y) in pairs {
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
+}
+
+/// How well the SAH cost predicts measured ray cost across a scene's percents (medians per percent).
+#[derive(Clone, Debug, Serialize)]
+pub struct Correlation {
+    pub scene: String,
+    pub kind: String,
+    /// Percents with both numbers.
+    pub percents: usize,
+    /// Pearson r of SAH cost with the measured cost per ray over all rays, and per ray type.
+    pub sah_vs_measured: Option<f64>,
+    pub sah_vs_primary: Option<f64>,
+    pub sah_vs_shadow: Option<f64>,
+    pub sah_vs_bounce: Option<f64>,
+    /// Pearson r of SAH cost with the measured seconds per ray (all threads).
+    pub sah_vs_seconds_per_ray: Option<f64>,
+    /// Pearson r of the measured cost with the measured seconds per ray.
+    pub measured_vs_seconds_per_ray: Option<f64>,
+}
+
+/// Correlations for every scene x kind with measured rays.
+pub fn correlations(summary: &[SummaryRow]) -> Vec<Correlation> {
+    groups(summary)
+        .into_iter()
+        .filter_map(|(scene, kind)| {
+            let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
+            let pairs = |x: &str, y: &str| -> Vec<(f64, f64)> {
+                g.iter().filter_map(|s| Some((s.med(x)?, s.med(y)?))).collect()
+            };
+            let n = pairs("sah_cost", "measured_cost").len();
+            (n > 0).then(|| Correlation {
+                percents: n,
+                sah_vs_measured: pearson(&pairs("sah_cost", "measured_cost")),
+                sah_vs_primary: pearson(&pairs("sah_cost", "primary_measured_cost")),
+                sah_vs_shadow: pearson(&pairs("sah_cost", "shadow_measured_cost")),
+                sah_vs_bounce: pearson(&pairs("sah_cost", "bounce_measured_cost")),
+                sah_vs_seconds_per_ray: pearson(&pairs("sah_cost", "seconds_per_ray")),
+                measured_vs_seconds_per_ray: pearson(&pairs("measured_cost", "seconds_per_ray")),
+                scene,
+                kind,
+            })
+        })
+        .collect()
 }
 
 /// Groups rows (in plan order) by scene x kind x percent.
@@ -116,6 +308,10 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             .iter()
             .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
             .collect();
+        let trace_metrics = TRACE_METRICS
+            .iter()
+            .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
+            .collect();
         out.push(SummaryRow {
             scene: r0.scene.clone(),
             kind: r0.kind.clone(),
@@ -129,6 +325,10 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             sah_ratio: None,
             build_ratio: None,
             total_ratio: None,
+            trace_metrics,
+            measured_ratio: None,
+            seconds_per_ray_ratio: None,
+            break_even: None,
         });
         i = j;
     }
@@ -139,11 +339,27 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             Some((b.med("sah_cost")?, b.med("build_seconds")?, b.med("total_seconds")?))
         })
         .collect();
-    for (s, b) in out.iter_mut().zip(base) {
+    let traced: Vec<Option<(f64, f64, f64)>> = out
+        .iter()
+        .map(|s| {
+            let b = out.iter().find(|b| b.scene == s.scene && b.kind == s.kind && b.percent == 100.0)?;
+            Some((b.med("measured_cost")?, b.med("seconds_per_ray")?, b.med("total_seconds")?))
+        })
+        .collect();
+    for ((s, b), t) in out.iter_mut().zip(base).zip(traced) {
         if let Some((c, bt, tt)) = b {
             s.sah_ratio = s.med("sah_cost").map(|v| v / c);
             s.build_ratio = s.med("build_seconds").map(|v| v / bt);
             s.total_ratio = s.med("total_seconds").map(|v| v / tt);
+        }
+        if let Some((mc, spr, tt)) = t {
+            s.measured_ratio = s.med("measured_cost").map(|v| v / mc);
+            s.seconds_per_ray_ratio = s.med("seconds_per_ray").map(|v| v / spr);
+            if s.percent < 100.0
+                && let (Some(t), Some(r)) = (s.med("total_seconds"), s.med("seconds_per_ray"))
+            {
+                s.break_even = Some(BreakEven::new(tt - t, r - spr));
+            }
         }
     }
     out
@@ -163,8 +379,8 @@ pub struct Recommendation {
     /// T(p) + R * t_ray(p) at that percent, in seconds.
     pub budget_seconds: Option<f64>,
     pub ray_budget: f64,
-    /// Where t_ray came from: "measured" (traced rays), "scaled" (SAH x the scene's measured seconds per SAH
-    /// unit on triangles) or "nominal" (SAH x 1 ns).
+    /// Where t_ray came from: "measured" (traced rays: mean seconds per primary, shadow and bounce ray, all
+    /// threads), "scaled" (SAH x the scene's measured seconds per SAH unit on triangles) or "nominal" (SAH x 1 ns).
     pub ray_cost_source: String,
 }
 
@@ -204,8 +420,8 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
         let tri_unit = summary
             .iter()
             .find(|s| s.scene == scene && s.kind == "triangles" && s.percent == 100.0)
-            .and_then(|s| Some(s.med("ray_seconds")? / s.med("sah_cost")?));
-        let source = if kind == "triangles" && g.iter().all(|s| s.med("ray_seconds").is_some()) {
+            .and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
+        let source = if kind == "triangles" && g.iter().all(|s| s.med("seconds_per_ray").is_some()) {
             "measured"
         } else if tri_unit.is_some() {
             "scaled"
@@ -216,7 +432,7 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
         for s in &g {
             let (Some(t), Some(c)) = (s.med("total_seconds"), s.med("sah_cost")) else { continue };
             let per_ray = match source {
-                "measured" => s.med("ray_seconds").unwrap_or(f64::NAN),
+                "measured" => s.med("seconds_per_ray").unwrap_or(f64::NAN),
                 "scaled" => c * tri_unit.unwrap_or(NOMINAL_SECONDS_PER_SAH),
                 _ => c * NOMINAL_SECONDS_PER_SAH,
             };
@@ -255,14 +471,23 @@ pub fn context(plan: &Plan, wall_seconds: f64) -> serde_json::Value {
             "depth_from": plan.depth_from.name(),
             "ray_budget": plan.ray_budget,
             "ray_view_size": plan.ray_view,
+            "trace": plan.trace(),
+            "bounce_seed": super::trace::BOUNCE_SEED,
+            "timing_runs": super::trace::TIMING_RUNS,
             "quick": plan.quick,
             "resume": plan.resume,
         },
         "threads": rayon::current_num_threads(),
         "cpu_model": cpu_model(),
+        "load_average": load_average(),
         "date": utc_now(),
         "wall_seconds": wall_seconds,
     })
+}
+
+/// The 1-minute load average from /proc/loadavg when the run ended (None elsewhere): how busy the machine was.
+pub fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
 }
 
 /// The CPU's model name from /proc/cpuinfo ("unknown" elsewhere).
@@ -306,6 +531,12 @@ fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<()> {
         }
     }
     head.extend(["sah_ratio", "build_ratio", "total_ratio"].map(String::from));
+    for m in TRACE_METRICS {
+        for a in ["median", "min", "max"] {
+            head.push(format!("{m}_{a}"));
+        }
+    }
+    head.extend(["measured_ratio", "seconds_per_ray_ratio", "break_even", "break_even_rays"].map(String::from));
     w.write_record(&head)?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for s in summary {
@@ -325,6 +556,17 @@ fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<()> {
             rec.push(opt(a.map(|a| a.max)));
         }
         rec.extend([opt(s.sah_ratio), opt(s.build_ratio), opt(s.total_ratio)]);
+        for (_, a) in &s.trace_metrics {
+            rec.push(opt(a.map(|a| a.median)));
+            rec.push(opt(a.map(|a| a.min)));
+            rec.push(opt(a.map(|a| a.max)));
+        }
+        rec.extend([
+            opt(s.measured_ratio),
+            opt(s.seconds_per_ray_ratio),
+            s.break_even.map_or(String::new(), |b| b.kind().to_string()),
+            opt(s.break_even.and_then(BreakEven::rays)),
+        ]);
         w.write_record(&rec)?;
     }
     write_atomic(path, &w.into_inner().context("flushing CSV")?)
@@ -346,6 +588,12 @@ fn summary_json(s: &SummaryRow) -> serde_json::Value {
     m.insert("sah_ratio".into(), json!(s.sah_ratio));
     m.insert("build_ratio".into(), json!(s.build_ratio));
     m.insert("total_ratio".into(), json!(s.total_ratio));
+    for (name, a) in &s.trace_metrics {
+        m.insert(name.clone(), json!(a));
+    }
+    m.insert("measured_ratio".into(), json!(s.measured_ratio));
+    m.insert("seconds_per_ray_ratio".into(), json!(s.seconds_per_ray_ratio));
+    m.insert("break_even".into(), json!(s.break_even));
     serde_json::Value::Object(m)
 }
 
@@ -364,6 +612,16 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64) -> Result<Vec
     let out = &plan.out;
     let summary = summarize(rows);
     let recs = recommend(&summary, plan.ray_budget);
+    let corr = correlations(&summary);
+    let heat: Vec<Heatmaps> = if plan.trace() {
+        groups(&summary)
+            .iter()
+            .filter(|(_, k)| k == "triangles")
+            .filter_map(|(s, k)| read_heatmaps(out, &format!("{}_{k}", slug(s))))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let ctx = context(plan, wall_seconds);
     let mut written = vec![out.join("results.csv").display().to_string()];
     let p = out.join("summary.csv");
@@ -374,6 +632,8 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64) -> Result<Vec
         "rows": rows,
         "summary": summary.iter().map(summary_json).collect::<Vec<_>>(),
         "recommendations": recs,
+        "correlations": corr,
+        "heatmaps": heat,
     });
     let p = out.join("results.json");
     write_atomic(&p, serde_json::to_string_pretty(&doc)?.as_bytes())?;
@@ -389,7 +649,15 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64) -> Result<Vec
         eprintln!("kdsample: warning: plots not written: {e}");
     }
     written.extend(plot_files.iter().map(|f| out.join(f).display().to_string()));
-    let md = markdown(plan, &ctx, &summary, &recs, &plot_files, plot_error.as_deref())?;
+    written.extend(heat.iter().flat_map(|h| h.images.iter().map(|i| out.join(&i.file).display().to_string())));
+    let md = markdown(
+        plan,
+        &ctx,
+        &summary,
+        &recs,
+        &Extras { corr: &corr, heat: &heat, plots: &plot_files },
+        plot_error.as_deref(),
+    )?;
     let p = out.join("report.md");
     write_atomic(&p, md.as_bytes())?;
     written.push(p.display().to_string());
@@ -422,27 +690,37 @@ fn f(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
 
-/// report.md: context, the thesis's Figures 2-8 regenerated, ratios beside the thesis's, recommendations, plots.
+/// What report.md shows besides the summary: correlations, heatmaps and plot files.
+struct Extras<'a> {
+    corr: &'a [Correlation],
+    heat: &'a [Heatmaps],
+    plots: &'a [String],
+}
+
+/// report.md: context, the thesis's Figures 2-8 regenerated, ratios beside the thesis's, measured rays,
+/// recommendations, plots.
 fn markdown(
     plan: &Plan,
     ctx: &serde_json::Value,
     summary: &[SummaryRow],
     recs: &[Recommendation],
-    plots: &[String],
+    ex: &Extras,
     plot_error: Option<&str>,
 ) -> Result<String> {
+    let plots = ex.plots;
     let th = thesis()?;
     let mut md = String::new();
     let w = &mut md;
     writeln!(w, "# Sampled construction of SAH k-d trees: the thesis's experiment\n")?;
     writeln!(
         w,
-        "kdsample {} on {} ({} threads), {}; wall time {:.1} s for this invocation.\n",
+        "kdsample {} on {} ({} threads), {}; wall time {:.1} s for this invocation; load average {} at the end.\n",
         ctx["version"].as_str().unwrap_or(""),
         ctx["cpu_model"].as_str().unwrap_or(""),
         ctx["threads"],
         ctx["date"].as_str().unwrap_or(""),
-        ctx["wall_seconds"].as_f64().unwrap_or(0.0)
+        ctx["wall_seconds"].as_f64().unwrap_or(0.0),
+        f(ctx["load_average"].as_f64(), 2)
     )?;
     writeln!(
         w,
@@ -587,6 +865,7 @@ fn markdown(
         }
         writeln!(w)?;
     }
+    measured_section(w, plan, summary, ex)?;
     // Recommendations
     writeln!(w, "## Recommendations\n")?;
     writeln!(
@@ -596,9 +875,10 @@ fn markdown(
          `(1 - T(p)/T(100)) / (C(p)/C(100) - 1)`, the build-time saving per unit of relative SAH-cost increase; \
          a p whose cost did not rise at all while time fell scores infinity (ties: larger saving).\n\
          - **(b) ray budget**: the p minimising `T(p) + R x t_ray(p)` for R = {} rays. For triangles t_ray is \
-         measured: the mean seconds per ray (all threads) of the standard view at {}x{} pixels with one shadow ray \
-         per hit, traced through that very tree. For points (no rays) t_ray = C(p) x the scene's measured seconds \
-         per SAH unit on its 100% triangle tree (\"scaled\"), or C(p) x 1 ns without one (\"nominal\").\n",
+         measured: the mean seconds per ray (all threads) over the standard view's primary rays at {}x{} pixels, \
+         one shadow ray and one diffuse bounce ray per hit, traced through that very tree (section *Real rays*). \
+         For points (no surface, no rays) t_ray = C(p) x the scene's measured seconds per SAH unit on its 100% \
+         triangle tree (\"scaled\"), or C(p) x 1 ns without one (\"nominal\", e.g. with `--no-trace`).\n",
         plan.ray_budget, plan.ray_view, plan.ray_view
     )?;
     writeln!(
@@ -625,7 +905,7 @@ fn markdown(
     if let Some(e) = plot_error {
         writeln!(w, "Plots could not be drawn: {e}\n")?;
     }
-    for p in plots.iter().filter(|p| p.ends_with(".svg")) {
+    for p in plots.iter().filter(|p| p.ends_with(".svg") && !is_ray_plot(p)) {
         writeln!(w, "![{p}]({p})\n")?;
     }
     writeln!(w, "PNG versions of every plot are beside the SVGs in `plots/`.\n")?;
@@ -642,4 +922,207 @@ pub fn groups(summary: &[SummaryRow]) -> Vec<(String, String)> {
         }
     }
     g
+}
+
+/// Whether a plot file belongs to the measured-rays section (drawn there, not in the general list).
+fn is_ray_plot(p: &str) -> bool {
+    p.contains("_measured_vs_sah") || p.contains("_trace_vs_build")
+}
+
+/// The section on real rays: per scene, SAH beside measured cost, speed, build time and break-even rays;
+/// correlations; heatmaps; the two ray plots.
+fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Extras) -> Result<()> {
+    let scenes: Vec<String> = groups(summary)
+        .into_iter()
+        .filter(|(_, k)| k == "triangles")
+        .filter(|(s, k)| summary.iter().any(|r| r.scene == *s && r.kind == *k && r.med("measured_cost").is_some()))
+        .map(|(s, _)| s)
+        .collect();
+    writeln!(w, "## Real rays through every triangle tree: measured cost beside the SAH estimate\n")?;
+    if scenes.is_empty() {
+        writeln!(
+            w,
+            "No rays were traced in this run (`--no-trace` or `--ray-view 0`): the tables above give SAH costs \
+             only. Points have no surface, so points trees are never traced.\n"
+        )?;
+        return Ok(());
+    }
+    let params = BuildParams::preset(plan.triangles_preset);
+    writeln!(
+        w,
+        "For every triangles tree (every scene x percent x seed) the standard view's primary rays at {v}x{v} \
+         pixels are traced, then one shadow ray per primary hit toward the point light and one cosine-weighted \
+         diffuse bounce ray per primary hit (directions from a fixed seed, so every tree of a scene traces the very \
+         same rays; sampling changes speed, never hits). Each ray type is traced three times: once with counters \
+         (nodes visited, triangles tested, hits), then uncounted on 1 thread and on all threads, the faster of {runs} \
+         runs each, so counting does not distort the timing. The **measured cost** per ray is \
+         `trav x nodes + isect x tests` with the preset's own costs (trav {trav}, isect {isect}), the quantity the \
+         SAH cost estimates; the SAH assumes a ray that crosses the whole tree, real rays stop at their first hit. \
+         Tables show medians over the seeds; *x* columns are ratios to 100%; *T(p)* is the total build time (sample \
+         + build + refill + cost), *trace s* the all-threads time for all the tree's rays, *ns/ray* their mean. \
+         Points have no surface: points trees keep the SAH cost only.\n",
+        v = plan.ray_view,
+        runs = super::trace::TIMING_RUNS,
+        trav = params.trav_cost,
+        isect = params.isect_cost,
+    )?;
+    writeln!(
+        w,
+        "**Break-even ray count**: below it, sampling at p beats the full build, i.e. \
+         `T(p) + R t(p) < T(100) + R t(100)` for R rays, at R < (T(100) - T(p)) / (t(p) - t(100)) with t the \
+         measured seconds per ray; *always* when the sampled tree's rays are no slower, *never* when its build is no \
+         faster (*above N*: slower build but faster rays, so only more than N rays pay). Times per ray are wall \
+         times on a possibly shared machine (see the load average above): differences of a few percent between \
+         percents are within their noise, which can turn a large break-even count into *always*; the counts \
+         (nodes, tests, measured cost) are exact and repeatable.\n"
+    )?;
+    for scene in &scenes {
+        let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == *scene && s.kind == "triangles").collect();
+        writeln!(w, "### {scene}\n")?;
+        if let Some(s) = g.iter().find(|s| s.med("primary_rays").is_some()) {
+            let n = |t: &str| s.med(&format!("{t}_rays")).unwrap_or(0.0);
+            let hf = |t: &str| 100.0 * s.med(&format!("{t}_hit_fraction")).unwrap_or(0.0);
+            let per_tree = n("primary") + n("shadow") + n("bounce");
+            let trees: usize = g.iter().filter(|s| s.med("primary_rays").is_some()).map(|s| s.seeds).sum();
+            writeln!(
+                w,
+                "Rays per tree: {:.0} primary ({:.1}% hit), {:.0} shadow ({:.1}% blocked), {:.0} bounce ({:.1}% hit) = \
+                 {:.0} rays; {} rays through the {trees} trees of this scene, each traced once counted and {} times \
+                 timed.\n",
+                n("primary"),
+                hf("primary"),
+                n("shadow"),
+                hf("shadow"),
+                n("bounce"),
+                hf("bounce"),
+                per_tree,
+                ray_count(per_tree * trees as f64),
+                2 * super::trace::TIMING_RUNS
+            )?;
+        }
+        writeln!(
+            w,
+            "| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | Mrays/s 1 thread \
+             | Mrays/s all threads | T(p) s | trace s | ns/ray | ns/ray x | break-even rays |"
+        )?;
+        writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+        for s in &g {
+            let rays: Option<f64> =
+                ["primary", "shadow", "bounce"].iter().map(|t| s.med(&format!("{t}_rays"))).sum::<Option<f64>>();
+            let mr = |secs: Option<f64>| Some(rays? / secs? * 1e-6);
+            writeln!(
+                w,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                s.percent,
+                f(s.med("sah_cost"), 1),
+                f(s.sah_ratio, 2),
+                f(s.med("measured_cost"), 1),
+                f(s.measured_ratio, 2),
+                f(s.med("primary_measured_cost"), 1),
+                f(s.med("shadow_measured_cost"), 1),
+                f(s.med("bounce_measured_cost"), 1),
+                f(mr(s.med("trace_seconds_1t")), 2),
+                f(mr(s.med("trace_seconds")), 2),
+                f(s.med("total_seconds"), 3),
+                f(s.med("trace_seconds"), 3),
+                f(s.med("seconds_per_ray").map(|v| v * 1e9), 0),
+                f(s.seconds_per_ray_ratio, 2),
+                s.break_even.map_or("-".into(), BreakEven::text)
+            )?;
+        }
+        writeln!(w)?;
+        if let Some(c) = ex.corr.iter().find(|c| c.scene == *scene && c.kind == "triangles") {
+            writeln!(
+                w,
+                "Pearson correlation with the SAH cost over the {} percents (medians): measured cost **r = {}** \
+                 (primary {}, shadow {}, bounce {}); measured seconds per ray r = {}. Measured cost with measured \
+                 seconds per ray: r = {}.\n",
+                c.percents,
+                f(c.sah_vs_measured, 3),
+                f(c.sah_vs_primary, 3),
+                f(c.sah_vs_shadow, 3),
+                f(c.sah_vs_bounce, 3),
+                f(c.sah_vs_seconds_per_ray, 3),
+                f(c.measured_vs_seconds_per_ray, 3)
+            )?;
+        }
+        writeln!(w, "Per ray type: nodes visited and triangles tested per ray, Mrays/s on 1 thread / all threads.\n")?;
+        writeln!(
+            w,
+            "| percent | primary nodes | primary tests | shadow nodes | shadow tests | bounce nodes | bounce tests | \
+             primary Mrays/s | shadow Mrays/s | bounce Mrays/s |"
+        )?;
+        writeln!(w, "|---|---|---|---|---|---|---|---|---|---|")?;
+        for s in &g {
+            let m = |t: &str, x: &str| s.med(&format!("{t}_{x}"));
+            let speed = |t: &str| format!("{} / {}", f(m(t, "mrays_1t"), 2), f(m(t, "mrays"), 2));
+            writeln!(
+                w,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                s.percent,
+                f(m("primary", "nodes_per_ray"), 1),
+                f(m("primary", "tests_per_ray"), 1),
+                f(m("shadow", "nodes_per_ray"), 1),
+                f(m("shadow", "tests_per_ray"), 1),
+                f(m("bounce", "nodes_per_ray"), 1),
+                f(m("bounce", "tests_per_ray"), 1),
+                speed("primary"),
+                speed("shadow"),
+                speed("bounce")
+            )?;
+        }
+        writeln!(w)?;
+        if let Some(h) = ex.heat.iter().find(|h| h.scene == *scene) {
+            let names: Vec<String> =
+                h.images.iter().map(|i| format!("{}% (largest pixel {})", i.percent, i.heat_max)).collect();
+            writeln!(
+                w,
+                "Heatmaps, seed 1: nodes visited + triangles tested per pixel by its primary and shadow ray, \
+                 {0}x{0}, turbo colour map on one scale from 0 to {1} for both (legend under each image): {2}.\n",
+                h.size,
+                h.scale,
+                names.join(" and ")
+            )?;
+            let cells: Vec<String> =
+                h.images.iter().map(|i| format!("![{}% tree heatmap]({})", i.percent, i.file)).collect();
+            writeln!(w, "{}\n", cells.join(" "))?;
+        }
+        let base = format!("plots/{}_triangles", slug(scene));
+        for (suffix, what) in
+            [("measured_vs_sah", "measured cost vs SAH cost"), ("trace_vs_build", "trace time vs build time")]
+        {
+            let p = format!("{base}_{suffix}.svg");
+            if ex.plots.contains(&p) {
+                writeln!(w, "![{scene}: {what}]({p})\n")?;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn break_even_cases() {
+        assert_eq!(BreakEven::new(2.0, 1e-6), BreakEven::Below(2e6));
+        assert_eq!(BreakEven::new(2.0, 0.0), BreakEven::Always);
+        assert_eq!(BreakEven::new(2.0, -1e-7), BreakEven::Always);
+        assert_eq!(BreakEven::new(-1.0, 1e-6), BreakEven::Never);
+        assert_eq!(BreakEven::new(0.0, 0.0), BreakEven::Never);
+        assert_eq!(BreakEven::new(-1.0, -1e-6), BreakEven::Above(1e6));
+        assert_eq!(BreakEven::Below(788_300.0).text(), "788.3k");
+        assert_eq!(BreakEven::Above(2.5e6).text(), "above 2.50M");
+    }
+
+    #[test]
+    fn pearson_of_lines_and_noise() {
+        let line: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, 3.0 * i as f64 + 1.0)).collect();
+        assert!((pearson(&line).unwrap() - 1.0).abs() < 1e-12);
+        let down: Vec<(f64, f64)> = line.iter().map(|&(x, y)| (x, -y)).collect();
+        assert!((pearson(&down).unwrap() + 1.0).abs() < 1e-12);
+        assert_eq!(pearson(&[(1.0, 2.0), (1.0, 3.0), (1.0, 4.0)]), None);
+        assert_eq!(pearson(&line[..2]), None);
+    }
 }

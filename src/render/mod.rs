@@ -1,5 +1,6 @@
 //! Rendering: the standard view that benchmarks and peers trace, and a diffuse renderer.
 
+pub mod rays;
 pub mod shade;
 pub mod view;
 
