@@ -288,6 +288,9 @@ fn bad_scene_fails_before_any_work() {
     }
     let o = kdsample(&["experiment", "--percents", "0,50", "--out", out.to_str().unwrap(), "builtin:tetra:3"]);
     assert_eq!(o.status.code(), Some(2));
+    let o = kdsample(&["experiment", "--ray-view", "5000", "--out", out.to_str().unwrap(), "builtin:tetra:3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--ray-view"));
 }
 
 #[test]

@@ -37,6 +37,9 @@ pub const QUICK_PERCENTS: [f64; 6] = [100.0, 50.0, 20.0, 10.0, 5.0, 1.0];
 /// Default side of the standard view (pixels) whose rays are traced through every triangle tree.
 pub const RAY_VIEW_SIZE: u32 = 192;
 
+/// Largest `--ray-view` side accepted (4096^2 primary rays per tree is already far beyond a sweep's budget).
+pub const MAX_RAY_VIEW: u32 = 4096;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum KindSel {
     Points,
@@ -301,6 +304,9 @@ impl Plan {
         }
         if a.seeds == 0 {
             bail!("--seeds must be at least 1");
+        }
+        if a.ray_view > MAX_RAY_VIEW {
+            bail!("--ray-view: {} is more than {MAX_RAY_VIEW} pixels a side", a.ray_view);
         }
         if !(a.ray_budget.is_finite() && a.ray_budget >= 0.0) {
             bail!("--ray-budget must be a finite number >= 0, got {}", a.ray_budget);

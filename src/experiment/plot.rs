@@ -81,16 +81,13 @@ where
     let log_x = c.log_x;
     let xfmt =
         move |v: &f64| if log_x { format!("{}", (10f64.powf(*v) * 100.0).round() / 100.0) } else { format!("{v:.3}") };
-    let log_y = c.log_y;
-    let yfmt = move |v: &f64| if log_y { format!("{:.0}", 10f64.powf(*v)) } else { format!("{v:.1}") };
-    chart
-        .configure_mesh()
-        .x_desc(c.x_label)
-        .y_desc(c.y_label)
-        .x_label_formatter(&xfmt)
-        .y_label_formatter(&yfmt)
-        .draw()
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let yfmt = |v: &f64| format!("{:.0}", 10f64.powf(*v));
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&xfmt);
+    if c.log_y {
+        mesh.y_label_formatter(&yfmt);
+    }
+    mesh.draw().map_err(|e| anyhow!("{e:?}"))?;
     let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
     let pts: Vec<(f64, f64)> = c.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
     chart.draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2))).map_err(|e| anyhow!("{e:?}"))?;
