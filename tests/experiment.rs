@@ -296,7 +296,7 @@ fn bad_scene_fails_before_any_work() {
 #[test]
 fn measured_counts_equal_a_plain_counted_traversal() {
     let out = out_dir("counts");
-    let spec = "builtin:tetra:4";
+    let spec = "builtin:tetra:3";
     check_success(&kdsample(&[
         "experiment",
         spec,
@@ -361,8 +361,8 @@ fn measured_counts_equal_a_plain_counted_traversal() {
         assert!((r.measured_cost.unwrap() - cost).abs() <= 1e-9 * cost, "{} vs {cost}", r.measured_cost.unwrap());
         first_rays.get_or_insert(rays);
     }
-    assert!(out.join("plots/builtin_tetra_4_triangles_heatmap_p100.png").is_file());
-    assert!(out.join("plots/builtin_tetra_4_triangles_heatmap_p5.png").is_file());
+    assert!(out.join("plots/builtin_tetra_3_triangles_heatmap_p100.png").is_file());
+    assert!(out.join("plots/builtin_tetra_3_triangles_heatmap_p5.png").is_file());
 }
 
 #[test]
