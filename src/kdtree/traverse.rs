@@ -118,16 +118,23 @@ pub fn traverse_nodes<C: Counters>(
     let mut stack = Stack::new();
     let mut sp = 0;
     let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
-    loop {
-        if *t_best < tmin {
-            // Everything left starts beyond the closest hit so far.
-            if sp == 0 {
-                return;
+    // Pops the next cell to visit, skipping cells that start beyond the closest hit so far (only a
+    // leaf lowers `t_best`, so descending needs no such check); returns when none is left.
+    macro_rules! pop_or_return {
+        () => {
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                (node, tmin, tmax) = stack.get(sp);
+                if tmin <= *t_best {
+                    break;
+                }
             }
-            sp -= 1;
-            (node, tmin, tmax) = stack.get(sp);
-            continue;
-        }
+        };
+    }
+    loop {
         let n = &nodes[node];
         counters.node();
         if !n.is_leaf() {
@@ -178,23 +185,13 @@ pub fn traverse_nodes<C: Counters>(
                         tmax = 0.0;
                     }
                 }
-                (false, false) => {
-                    if sp == 0 {
-                        return;
-                    }
-                    sp -= 1;
-                    (node, tmin, tmax) = stack.get(sp);
-                }
+                (false, false) => pop_or_return!(),
             }
         } else {
             if leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
                 return;
             }
-            if sp == 0 {
-                return;
-            }
-            sp -= 1;
-            (node, tmin, tmax) = stack.get(sp);
+            pop_or_return!();
         }
     }
 }
