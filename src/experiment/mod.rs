@@ -148,8 +148,7 @@ pub struct Row {
     pub primary_tests_per_ray: Option<f64>,
     #[serde(default)]
     pub primary_measured_cost: Option<f64>,
-    /// Shadow rays (one per primary hit; a hit is a blocked ray): count, hit fraction, Mrays/s (1 thread, all), nodes and tests per ray,
-    /// measured cost `trav * nodes + isect * tests` per ray. Empty for points and untraced rows.
+    /// Shadow rays, one per primary hit (a hit is a blocked ray): the same seven columns.
     #[serde(default)]
     pub shadow_rays: Option<usize>,
     #[serde(default)]
@@ -164,8 +163,7 @@ pub struct Row {
     pub shadow_tests_per_ray: Option<f64>,
     #[serde(default)]
     pub shadow_measured_cost: Option<f64>,
-    /// Diffuse bounce rays (one per primary hit): count, hit fraction, Mrays/s (1 thread, all), nodes and tests per ray,
-    /// measured cost `trav * nodes + isect * tests` per ray. Empty for points and untraced rows.
+    /// Cosine-weighted diffuse bounce rays, one per primary hit: the same seven columns.
     #[serde(default)]
     pub bounce_rays: Option<usize>,
     #[serde(default)]

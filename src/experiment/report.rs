@@ -1002,8 +1002,8 @@ fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Ex
         }
         writeln!(
             w,
-            "| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | Mrays/s 1 thread \
-             | Mrays/s all threads | T(p) s | trace s | ns/ray | ns/ray x | break-even rays |"
+            "| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | \
+             Mrays/s 1 thread | Mrays/s all threads | T(p) s | trace s | ns/ray | ns/ray x | break-even rays |"
         )?;
         writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
         for s in &g {
