@@ -7,12 +7,13 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use glam::Vec3;
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
 use super::StandardView;
-use crate::geometry::{Ray, triangle_normal};
+use super::rays::{bounce_ray, facing_normal};
+use crate::geometry::Ray;
 use crate::kdtree::TriangleAccel;
 use crate::kdtree::traverse::RayCounters;
 
@@ -69,21 +70,14 @@ fn trace(
     c: &mut RayCounters,
 ) -> (Vec3, Vec3) {
     let Some(hit) = accel.closest_hit(ray, c) else { return (BACKGROUND, Vec3::ZERO) };
-    let [a, b, d] = tris[hit.prim as usize];
-    let n = triangle_normal(a, b, d);
-    let n = if n.dot(ray.dir) > 0.0 { -n } else { n };
+    let n = facing_normal(&tris[hit.prim as usize], ray.dir);
     let shadow = view.shadow_ray(ray, hit.t, n);
     let lit = !accel.any_hit(&shadow, c);
     let direct = if lit { n.dot(shadow.dir).max(0.0) } else { 0.0 };
     let mut radiance = ALBEDO * (0.15 + 0.85 * direct);
     if depth > 0 {
-        // Cosine-weighted direction around n (Malley's method).
-        let (r1, r2): (f32, f32) = (rng.random(), rng.random());
-        let (s, phi) = (r1.sqrt(), std::f32::consts::TAU * r2);
-        let (t1, t2) = n.any_orthonormal_pair();
-        let dir = (t1 * (s * phi.cos()) + t2 * (s * phi.sin()) + n * (1.0 - r1).max(0.0).sqrt()).normalize();
-        let origin = ray.at(hit.t) + 1e-4 * view.diag * n;
-        let (bounce, _) = trace(accel, tris, view, &Ray::new(origin, dir), depth - 1, rng, c);
+        let bounce_ray = bounce_ray(ray, hit.t, n, view.diag, rng);
+        let (bounce, _) = trace(accel, tris, view, &bounce_ray, depth - 1, rng, c);
         if bounce != BACKGROUND {
             radiance += ALBEDO * bounce * 0.5;
         }
