@@ -273,20 +273,14 @@ impl<P: Primitives> Builder<'_, P> {
             let mut i = 0;
             let len = ev.len();
             while i < len {
+                // All events at one position, counted by type in a single pass.
                 let pk = ev_pos(ev[i]);
-                let (mut ne, mut np, mut ns) = (0usize, 0usize, 0usize);
-                while i < len && ev_pos(ev[i]) == pk && ev_type(ev[i]) == END {
-                    ne += 1;
+                let mut count = [0usize; 3];
+                while i < len && ev_pos(ev[i]) == pk {
+                    count[ev_type(ev[i]) as usize] += 1;
                     i += 1;
                 }
-                while i < len && ev_pos(ev[i]) == pk && ev_type(ev[i]) == PLANAR {
-                    np += 1;
-                    i += 1;
-                }
-                while i < len && ev_pos(ev[i]) == pk && ev_type(ev[i]) == START {
-                    ns += 1;
-                    i += 1;
-                }
+                let [ne, np, ns] = count;
                 nr -= np + ne;
                 if pk > lo_key && pk < hi_key {
                     let pos = unordered(pk);
@@ -297,8 +291,12 @@ impl<P: Primitives> Builder<'_, P> {
                         trav_cost + isect_cost * (1.0 - eb) * (pl * l as f32 + pr * r as f32)
                     };
                     let c_below = cost(nl + np, nr);
-                    let c_above = cost(nl, nr + np);
-                    let (c, planar_below) = if c_below <= c_above { (c_below, true) } else { (c_above, false) };
+                    let (c, planar_below) = if np == 0 {
+                        (c_below, true)
+                    } else {
+                        let c_above = cost(nl, nr + np);
+                        if c_below <= c_above { (c_below, true) } else { (c_above, false) }
+                    };
                     if c < best_cost {
                         best_cost = c;
                         best = Some(Split { axis: k, pos, cost: c, planar_below });
