@@ -93,8 +93,8 @@ fn sah_ratio(spec: &str) -> f64 {
 
 #[test]
 fn pbrt3_sah_cost_is_higher_than_kdsamples_on_modelled_meshes() {
-    // Measured: 5.3x (mountain:6), 2.9x (city:8), 3.1x (teapot), 1.26x (cow). On dense scans the
-    // pbrt tree is *lower* (bunny 0.78x, dragon 0.77x): see README's Performance section.
+    // Measured: 5.3x (mountain:6), 2.9x (city:8), 3.1x (teapot), 1.26x (cow). On dense scans the pbrt
+    // tree is *lower* (bunny 0.78x, dragon 0.77x): there kdsample's leaves pile up at pbrt's depth limit.
     for spec in ["builtin:mountain:6", "builtin:city:8"] {
         let r = sah_ratio(spec);
         assert!(r >= 1.0, "{spec}: pbrt3 SAH / kdsample SAH = {r}");
