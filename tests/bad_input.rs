@@ -2,8 +2,10 @@
 //!
 //! Fixtures are written at run time into a fresh directory under the system temp dir.
 
+mod common;
+
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use kdsample::scene::{Scene, SceneError};
@@ -961,10 +963,7 @@ fn ply_ascii_with_crlf_loads() {
 
 /// Where the shared scenes live, or `None` (after saying so) when they are absent.
 fn scenes_dir() -> Option<PathBuf> {
-    let dir = match std::env::var_os("KDSAMPLE_SCENES") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes"),
-    };
+    let dir = common::scenes_dir();
     if dir.is_dir() {
         Some(dir)
     } else {

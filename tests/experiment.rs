@@ -2,6 +2,8 @@
 //! percent x seed in a fixed order, 100% rows equal `kdsample build`, resume adds no duplicates, bad
 //! scenes fail before any work; measured ray counts equal a plain counted traversal; heatmaps exist.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -24,16 +26,8 @@ fn out_dir(name: &str) -> PathBuf {
 
 /// The shared mesh (if present under $KDSAMPLE_SCENES, default ../shared/scenes) plus a small built-in.
 fn scenes() -> Vec<String> {
-    let dir = std::env::var_os("KDSAMPLE_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes"));
-    let mesh = dir.join("suzanne.obj");
     let mut v = vec!["builtin:tetra:4".to_string()];
-    if mesh.exists() {
-        v.push(mesh.to_string_lossy().into_owned());
-    } else {
-        eprintln!("skipped: {} not found (set KDSAMPLE_SCENES)", mesh.display());
-    }
+    v.extend(common::shared_scene("suzanne.obj"));
     v
 }
 

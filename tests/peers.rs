@@ -1,7 +1,7 @@
 //! The peers of `kdsample bench --peers`: pbrt-v3's builder makes exact trees by pbrt's rules, the peer
 //! table's ratios and agreement line, `--peers` parsing, and (with `--features embree`) the Embree FFI.
 
-use std::path::PathBuf;
+mod common;
 
 use glam::Vec3;
 use kdsample::bench::{PeerRatios, PeerRow, PeerTable};
@@ -12,16 +12,7 @@ use kdsample::verify::{make_rays, verify};
 
 /// A shared scene's path, or `None` (reported as skipped) when `../shared/scenes` lacks it.
 fn shared(name: &str) -> Option<String> {
-    let dir = std::env::var_os("KDSAMPLE_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes"));
-    let p = dir.join(name);
-    if p.exists() {
-        Some(p.to_str().expect("utf-8 path").to_string())
-    } else {
-        eprintln!("skipped: {} not found (set KDSAMPLE_SCENES)", p.display());
-        None
-    }
+    common::shared_scene(name)
 }
 
 fn assert_exact(spec: &str, rays: usize) {

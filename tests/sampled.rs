@@ -1,7 +1,8 @@
 //! Sampled construction: p = 100 is the full build, the same seed gives the same tree, refilled trees
 //! hold every primitive and trace exactly like brute force, and the CLI reports the pipeline's fields.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
 use kdsample::kdtree::{BuildParams, KdTree, Points, TreeStats, TriangleAccel, Triangles};
@@ -13,16 +14,7 @@ const SMALL: [&str; 2] = ["builtin:tetra:5", "builtin:mountain:6"];
 
 /// The shared mesh used by these tests, or `None` (printing "skipped") when it is absent.
 fn shared_mesh() -> Option<String> {
-    let dir = std::env::var_os("KDSAMPLE_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes"));
-    let p = dir.join("cow.obj");
-    if p.exists() {
-        Some(p.to_string_lossy().into_owned())
-    } else {
-        eprintln!("skipped: {} not found (set KDSAMPLE_SCENES)", p.display());
-        None
-    }
+    common::shared_scene("cow.obj")
 }
 
 fn scenes() -> Vec<String> {

@@ -2,24 +2,11 @@
 //! `../shared/scenes`). Scenes that are absent are reported as skipped, not failed. The large scenes
 //! run only in release builds (`cargo test --release --test shared_scenes`).
 
-use std::path::PathBuf;
+mod common;
 
 use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample::verify::{make_rays, verify};
-
-fn scene_path(name: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("KDSAMPLE_SCENES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/scenes"));
-    let p = dir.join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} not found (set KDSAMPLE_SCENES)", p.display());
-        None
-    }
-}
 
 /// Builds with both presets and checks `rays` adversarial rays against brute force.
 fn check_spec(spec: &str, rays: usize) {
@@ -34,8 +21,8 @@ fn check_spec(spec: &str, rays: usize) {
 }
 
 fn check(name: &str, rays: usize) {
-    if let Some(p) = scene_path(name) {
-        check_spec(p.to_str().expect("utf-8 path"), rays);
+    if let Some(spec) = common::shared_scene(name) {
+        check_spec(&spec, rays);
     }
 }
 
