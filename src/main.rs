@@ -86,6 +86,9 @@ enum Command {
         /// Count at the top of the heatmap's colour scale (default: the image's largest).
         #[arg(long)]
         heat_max: Option<u64>,
+        /// Heatmap colours on a log(1 + count) scale.
+        #[arg(long)]
+        heat_log: bool,
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
@@ -414,6 +417,7 @@ struct RenderArgs<'a> {
     light: Option<&'a str>,
     bounces: u32,
     heat_max: Option<u64>,
+    heat_log: bool,
     quiet: bool,
 }
 
@@ -453,7 +457,13 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         view = view.with_light(glam::Vec3::new(l[0], l[1], l[2]));
     }
     let view = view.with_size(w, h);
-    let opts = RenderOptions { shade: r.shade, bounces: r.bounces, seed: r.seed, heat_scale: r.heat_max };
+    let opts = RenderOptions {
+        shade: r.shade,
+        bounces: r.bounces,
+        seed: r.seed,
+        heat_scale: r.heat_max,
+        heat_log: r.heat_log,
+    };
     let img = render(&accel, &tris, &view, &opts);
     write_png(r.out, img.width, img.height, &img.rgb)?;
     if !r.quiet {
@@ -480,21 +490,24 @@ fn run() -> Result<ExitCode> {
         }
         Command::Experiment(args) => experiment::run_cli(args),
         Command::Bench { tree, repeat, json, peers } => cmd_bench(tree, *repeat, *json, peers.as_deref()),
-        Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, quiet } => cmd_render(
-            tree,
-            RenderArgs {
-                out,
-                size,
-                sample: sample.spec(*seed),
-                seed: *seed,
-                view: view.as_deref(),
-                shade: *shade,
-                light: light.as_deref(),
-                bounces: *bounces,
-                heat_max: *heat_max,
-                quiet: *quiet,
-            },
-        ),
+        Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, heat_log, quiet } => {
+            cmd_render(
+                tree,
+                RenderArgs {
+                    out,
+                    size,
+                    sample: sample.spec(*seed),
+                    seed: *seed,
+                    view: view.as_deref(),
+                    shade: *shade,
+                    light: light.as_deref(),
+                    bounces: *bounces,
+                    heat_max: *heat_max,
+                    heat_log: *heat_log,
+                    quiet: *quiet,
+                },
+            )
+        }
     }
 }
 

@@ -11,7 +11,7 @@ use kdsample::sample::{DepthFrom, SampleSpec, sampled_triangles};
 use kdsample::scene::Scene;
 
 fn opts(shade: Shade) -> RenderOptions {
-    RenderOptions { shade, bounces: 0, seed: 1, heat_scale: None }
+    RenderOptions { shade, bounces: 0, seed: 1, heat_scale: None, heat_log: false }
 }
 
 fn accel(tris: &[[Vec3; 3]], percent: f64) -> TriangleAccel {

@@ -220,7 +220,7 @@ pub fn write_heatmaps(
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let view = scene_view(tris, size);
-    let mut opts = RenderOptions { shade: Shade::Heatmap, bounces: 0, seed: 1, heat_scale: None };
+    let mut opts = RenderOptions { shade: Shade::Heatmap, bounces: 0, seed: 1, heat_scale: None, heat_log: true };
     let maxes: Vec<u64> = trees.iter().map(|(_, _, a)| render(a, tris, &view, &opts).heat_max).collect();
     let scale = maxes.iter().copied().max().unwrap_or(0).max(1);
     opts.heat_scale = Some(scale);

@@ -39,6 +39,9 @@ pub struct RenderOptions {
     /// Top of the heatmap's scale; `None`: the image's largest per-pixel count. Give two images the
     /// same value to compare them on one scale.
     pub heat_scale: Option<u64>,
+    /// Map counts through log(1 + count), so that a cheap and a costly tree both show structure on
+    /// one scale; the legend then marks the powers of ten.
+    pub heat_log: bool,
 }
 
 /// A rendered image: RGB rows (top first) and, per pixel, the traversal count of its rays.
@@ -108,7 +111,7 @@ pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, op
     let mut rgb: Vec<u8> = Vec::with_capacity(w * h * 3);
     for (i, c) in colour.iter().enumerate() {
         let px = match opts.shade {
-            Shade::Heatmap => turbo(counts[i] as f32 / heat_scale as f32),
+            Shade::Heatmap => turbo(heat_fraction(counts[i], heat_scale, opts.heat_log)),
             Shade::Diffuse => gamma(*c),
             Shade::Normals => to_u8(*c),
         };
@@ -116,7 +119,7 @@ pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, op
     }
     let mut height = view.height;
     if opts.shade == Shade::Heatmap {
-        legend(&mut rgb, view.width, heat_scale);
+        legend(&mut rgb, view.width, heat_scale, opts.heat_log);
         height += LEGEND_ROWS;
     }
     Image { width: view.width, height, rgb, counts, heat_max, heat_scale }
@@ -141,8 +144,16 @@ pub fn turbo(x: f32) -> [u8; 3] {
     to_u8(Vec3::new(r, g, b))
 }
 
-/// Appends a legend: the colour bar from 0 to `max`, labelled with both numbers.
-fn legend(rgb: &mut Vec<u8>, width: u32, max: u64) {
+/// Where `count` falls on a scale topped by `scale`, linear or logarithmic, in [0, 1].
+fn heat_fraction(count: u64, scale: u64, log: bool) -> f32 {
+    let scale = scale.max(1);
+    let f = if log { ((1 + count) as f64).ln() / ((1 + scale) as f64).ln() } else { count as f64 / scale as f64 };
+    f.clamp(0.0, 1.0) as f32
+}
+
+/// Appends a legend: the colour bar from 0 to `max`, labelled with both numbers (and, on a log scale,
+/// the powers of ten between them).
+fn legend(rgb: &mut Vec<u8>, width: u32, max: u64, log: bool) {
     let w = width as usize;
     let mut rows = vec![[20u8, 20, 24]; w * LEGEND_ROWS as usize];
     for y in 4..14 {
@@ -152,8 +163,22 @@ fn legend(rgb: &mut Vec<u8>, width: u32, max: u64) {
     }
     draw_text(&mut rows, w, 2, 16, "0");
     let label = max.to_string();
-    let lx = w.saturating_sub(2 + label.len() * 4);
-    draw_text(&mut rows, w, lx, 16, &label);
+    let right = w.saturating_sub(2 + label.len() * 4);
+    draw_text(&mut rows, w, right, 16, &label);
+    if log {
+        let mut p = 10u64;
+        while p < max {
+            let x = (heat_fraction(p, max, true) * (w.max(2) - 1) as f32) as usize;
+            let text = p.to_string();
+            if x > 8 && x + text.len() * 4 + 4 < right {
+                for y in 2..16 {
+                    rows[y * w + x] = [255, 255, 255];
+                }
+                draw_text(&mut rows, w, x.saturating_sub(text.len() * 2), 16, &text);
+            }
+            p = p.saturating_mul(10);
+        }
+    }
     for px in rows {
         rgb.extend_from_slice(&px);
     }
