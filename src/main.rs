@@ -331,7 +331,18 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
     }
     let (scene, params, _) = args.load()?;
     if args.kind() == PrimKind::Points {
-        bail!("verify traces rays, which need --kind triangles");
+        // Points have no surface to hit: check point location instead.
+        let pts = scene.unique_points();
+        let tree = match &sample {
+            Some(spec) => kdsample::sample::sampled_points(&pts, &params, spec)?.tree,
+            None => KdTree::build(&Points(&pts), &params),
+        };
+        let bad = verify::verify_points(&tree, &pts);
+        for &i in bad.iter().take(10) {
+            println!("mismatch: point {i} at {:?} is not in exactly one leaf that contains it", pts[i].to_array());
+        }
+        println!("verified {} points, {} mismatches", pts.len(), bad.len());
+        return Ok(if bad.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) });
     }
     let tris = scene.triangle_soup();
     let tree = match &sample {

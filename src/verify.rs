@@ -154,3 +154,17 @@ pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]
     out.sort_by_key(|m| m.index);
     out
 }
+
+/// Checks a tree over points: every point is referenced by exactly one leaf, and that leaf's cell
+/// contains it. Returns the indices of the points that fail.
+pub fn verify_points(tree: &crate::kdtree::KdTree, pts: &[Vec3]) -> Vec<usize> {
+    let mut refs = vec![0u32; pts.len()];
+    let mut outside = vec![false; pts.len()];
+    for (node, cell) in tree.leaf_cells() {
+        for &p in tree.leaf_prims(&tree.nodes[node]) {
+            refs[p as usize] += 1;
+            outside[p as usize] |= !cell.contains(pts[p as usize]);
+        }
+    }
+    (0..pts.len()).filter(|&i| refs[i] != 1 || outside[i]).collect()
+}

@@ -106,7 +106,7 @@ proptest! {
     #[test]
     fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
-        for (node, cell) in leaf_cells(&tree) {
+        for (node, cell) in tree.leaf_cells() {
             let e = cell.extent();
             if e.min_element() <= 0.0 { continue; }
             // Shrink by a relative margin: touching the boundary does not oblige a leaf.
@@ -163,35 +163,11 @@ proptest! {
     ) {
         let pts: Vec<Vec3> = pts.into_iter().map(|(x, y, z)| Vec3::new(x as f32, y as f32, z as f32)).collect();
         let tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: leaf, ..BuildParams::thesis() });
-        let mut count = vec![0; pts.len()];
-        for &i in &tree.prim_indices { count[i as usize] += 1; }
-        prop_assert!(count.iter().all(|&c| c == 1), "each point referenced exactly once");
-        for (node, cell) in leaf_cells(&tree) {
-            for &i in tree.leaf_prims(&tree.nodes[node]) {
-                prop_assert!(cell.contains(pts[i as usize]));
-            }
-        }
+        prop_assert_eq!(kdsample::verify::verify_points(&tree, &pts), Vec::<usize>::new());
         let mut refilled = tree.clone();
         refilled.refill(&Points(&pts));
         prop_assert_eq!(&refilled.prim_indices, &tree.prim_indices);
     }
-}
-
-/// Leaf node indices with their cells.
-fn leaf_cells(tree: &KdTree) -> Vec<(usize, Aabb)> {
-    let mut out = Vec::new();
-    let mut stack = vec![(0usize, tree.bounds)];
-    while let Some((i, cell)) = stack.pop() {
-        let n = tree.nodes[i];
-        if n.is_leaf() {
-            out.push((i, cell));
-        } else {
-            let (b, a) = cell.split(n.axis(), n.split());
-            stack.push((i + 1, b));
-            stack.push((n.above_child() as usize, a));
-        }
-    }
-    out
 }
 
 /// Exact-enough triangle/box overlap by the separating axis theorem (Akenine-Moller), in f64.
@@ -225,4 +201,16 @@ fn triangle_meets_box(t: &[Vec3; 3], b: &Aabb) -> bool {
         }
     }
     true
+}
+
+#[test]
+fn point_verification_flags_a_point_moved_to_the_wrong_leaf() {
+    let pts: Vec<Vec3> = (0..64).map(|i| Vec3::new((i % 4) as f32, ((i / 4) % 4) as f32, (i / 16) as f32)).collect();
+    let mut tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: 2, ..BuildParams::thesis() });
+    assert!(kdsample::verify::verify_points(&tree, &pts).is_empty());
+    // Swap the first and last references: the two points now sit in leaves whose cells miss them.
+    let n = tree.prim_indices.len();
+    tree.prim_indices.swap(0, n - 1);
+    let bad = kdsample::verify::verify_points(&tree, &pts);
+    assert_eq!(bad.len(), 2, "{bad:?}");
 }

@@ -66,6 +66,23 @@ impl KdTree {
         &self.prim_indices[self.leaf_range(node)]
     }
 
+    /// Every leaf's node index with its cell, in depth-first order.
+    pub fn leaf_cells(&self) -> Vec<(usize, Aabb)> {
+        let mut out = Vec::new();
+        let mut stack = vec![(0usize, self.bounds)];
+        while let Some((i, cell)) = stack.pop() {
+            let n = self.nodes[i];
+            if n.is_leaf() {
+                out.push((i, cell));
+            } else {
+                let (below, above) = cell.split(n.axis(), n.split());
+                stack.push((n.above_child() as usize, above));
+                stack.push((i + 1, below));
+            }
+        }
+        out
+    }
+
     /// Bytes held by the node and index arrays.
     pub fn memory_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<KdNode>() + self.prim_indices.len() * 4
