@@ -9,6 +9,7 @@ pub mod bench;
 pub mod experiment;
 pub mod geometry;
 pub mod kdtree;
+pub mod output;
 pub mod peers;
 pub mod render;
 pub mod sample;

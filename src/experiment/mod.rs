@@ -24,6 +24,8 @@ pub const THESIS_PERCENTS: [f64; 11] = [100.0, 50.0, 40.0, 30.0, 20.0, 10.0, 5.0
 
 /// Default scenes: four built-ins of graded size and different character, sized so the default run
 /// (11 percents x 3 seeds x 2 kinds) takes a few minutes on a 2-core machine.
+pub use crate::output::{tmp_path, write_atomic};
+
 pub const DEFAULT_SCENES: [&str; 4] =
     ["builtin:mountain:9", "builtin:sphereflake:3", "builtin:tetra:9", "builtin:city:60"];
 
@@ -376,23 +378,6 @@ pub fn check_scene_spec(spec: &str) -> Result<()> {
         bail!("scene {spec}: unknown format (expected .obj, .ply, optionally .gz, or builtin:NAME[:SIZE])");
     }
     Ok(())
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = tmp_path(path);
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
-}
-
-/// `dir/.name.tmp.ext`: a temporary name that keeps the extension (plotters picks formats by it).
-pub fn tmp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = match name.rsplit_once('.') {
-        Some((stem, ext)) => format!(".{stem}.tmp.{ext}"),
-        None => format!(".{name}.tmp"),
-    };
-    path.with_file_name(tmp)
 }
 
 /// Reads results.csv rows.

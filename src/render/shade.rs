@@ -2,7 +2,6 @@
 //! ray per hit toward a point light (and optionally one diffuse bounce), Lambert shading, rows traced in
 //! parallel. The heatmap mode shows the traversal cost per pixel instead of the surface.
 
-use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::{Context, Result};
@@ -16,6 +15,7 @@ use super::rays::{bounce_ray, facing_normal};
 use crate::geometry::Ray;
 use crate::kdtree::TriangleAccel;
 use crate::kdtree::traverse::RayCounters;
+use crate::output::write_atomic;
 
 /// What a pixel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -213,15 +213,13 @@ fn draw_text(rows: &mut [[u8; 3]], w: usize, x: usize, y: usize, text: &str) {
 
 /// Writes an RGB image as PNG, via a temporary file renamed into place (never half-written).
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("png.tmp");
+    let mut bytes = Vec::new();
     {
-        let file = std::fs::File::create(&tmp).with_context(|| format!("{}: cannot create", tmp.display()))?;
-        let mut enc = png::Encoder::new(BufWriter::new(file), width, height);
+        let mut enc = png::Encoder::new(&mut bytes, width, height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().with_context(|| format!("{}: cannot write", tmp.display()))?;
-        writer.write_image_data(rgb).with_context(|| format!("{}: cannot write", tmp.display()))?;
+        let mut writer = enc.write_header().with_context(|| format!("{}: cannot encode", path.display()))?;
+        writer.write_image_data(rgb).with_context(|| format!("{}: cannot encode", path.display()))?;
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(())
+    write_atomic(path, &bytes)
 }
