@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, Preset, TreeStats, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Preset, TreeStats, TriangleAccel, Triangles};
 use kdsample::render::StandardView;
 use kdsample::render::shade::{RenderOptions, Shade, render, write_png};
 use kdsample::sample::{DepthFrom, PrimSet, SampleInfo, SampleSpec};
@@ -227,23 +227,6 @@ struct BuildOutput<'a> {
     sample: Option<SampleInfo>,
 }
 
-fn build_tree(scene: &Scene, kind: PrimKind, params: &BuildParams) -> (KdTree, TreeStats) {
-    match kind {
-        PrimKind::Triangles => {
-            let tris = scene.triangle_soup();
-            let tree = KdTree::build(&Triangles(&tris), params);
-            let stats = tree.stats(tris.len(), scene.degenerate_skipped);
-            (tree, stats)
-        }
-        PrimKind::Points => {
-            let pts = scene.unique_points();
-            let tree = KdTree::build(&Points(&pts), params);
-            let stats = tree.stats(pts.len(), scene.degenerate_skipped);
-            (tree, stats)
-        }
-    }
-}
-
 fn cmd_scenes() {
     println!("{:<12} {:>6} {:>12}  {:<10}  description", "name", "size", "triangles", "sizes");
     for b in builtin::list() {
@@ -281,16 +264,8 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<
     }
     let (scene, params, load_seconds) = args.load()?;
     let kind = args.kind();
-    let (tree, stats, sample) = match &sample {
-        Some(spec) => {
-            let b = PrimSet::from_scene(&scene, kind).sampled(&params, spec, scene.degenerate_skipped)?;
-            (b.tree, b.stats, Some(b.info))
-        }
-        None => {
-            let (tree, stats) = build_tree(&scene, kind, &params);
-            (tree, stats, None)
-        }
-    };
+    let (tree, stats, sample) =
+        PrimSet::from_scene(&scene, kind).tree(&params, sample.as_ref(), scene.degenerate_skipped)?;
     if json {
         let out = BuildOutput {
             stats: &stats,
@@ -330,28 +305,23 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
         spec.validate()?;
     }
     let (scene, params, _) = args.load()?;
-    if args.kind() == PrimKind::Points {
-        // Points have no surface to hit: check point location instead.
-        let pts = scene.unique_points();
-        let tree = match &sample {
-            Some(spec) => kdsample::sample::sampled_points(&pts, &params, spec)?.tree,
-            None => KdTree::build(&Points(&pts), &params),
-        };
-        let bad = verify::verify_points(&tree, &pts);
-        for &i in bad.iter().take(10) {
-            println!("mismatch: point {i} at {:?} is not in exactly one leaf that contains it", pts[i].to_array());
+    let set = PrimSet::from_scene(&scene, args.kind());
+    let (tree, _, _) = set.tree(&params, sample.as_ref(), 0)?;
+    let tris = match &set {
+        PrimSet::Points(pts) => {
+            // Points have no surface to hit: check point location instead.
+            let bad = verify::verify_points(&tree, pts);
+            for &i in bad.iter().take(10) {
+                println!("mismatch: point {i} at {:?} is not in exactly one leaf that contains it", pts[i].to_array());
+            }
+            println!("verified {} points, {} mismatches", pts.len(), bad.len());
+            return Ok(if bad.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) });
         }
-        println!("verified {} points, {} mismatches", pts.len(), bad.len());
-        return Ok(if bad.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) });
-    }
-    let tris = scene.triangle_soup();
-    let tree = match &sample {
-        Some(spec) => kdsample::sample::sampled_triangles(&tris, &params, spec)?.tree,
-        None => KdTree::build(&Triangles(&tris), &params),
+        PrimSet::Triangles(tris) => tris,
     };
-    let accel = TriangleAccel::new(tree, &tris);
-    let rays = verify::make_rays(&tris, &scene.bounds, n, seed);
-    let mismatches = verify::verify(&accel, &tris, &rays);
+    let accel = TriangleAccel::new(tree, tris);
+    let rays = verify::make_rays(tris, &scene.bounds, n, seed);
+    let mismatches = verify::verify(&accel, tris, &rays);
     for m in mismatches.iter().take(10) {
         println!("mismatch: {}", serde_json::to_string(m)?);
     }
@@ -454,7 +424,7 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     let (scene, params, _) = args.load()?;
     let tris = scene.triangle_soup();
     let tree = match &r.sample {
-        Some(spec) => PrimSet::from_scene(&scene, PrimKind::Triangles).sampled(&params, spec, 0)?.tree,
+        Some(spec) => kdsample::sample::sampled_triangles(&tris, &params, spec)?.tree,
         None => KdTree::build(&Triangles(&tris), &params),
     };
     let accel = TriangleAccel::new(tree, &tris);

@@ -226,6 +226,27 @@ impl PrimSet {
         }
     }
 
+    /// The tree every command builds: the sampled pipeline's with `spec`, else the full build, with its
+    /// statistics (`degenerate_skipped` copied in) and, when sampled, the pipeline's fields.
+    pub fn tree(
+        &self,
+        params: &BuildParams,
+        spec: Option<&SampleSpec>,
+        degenerate_skipped: usize,
+    ) -> Result<(KdTree, TreeStats, Option<SampleInfo>)> {
+        Ok(match spec {
+            Some(spec) => {
+                let b = self.sampled(params, spec, degenerate_skipped)?;
+                (b.tree, b.stats, Some(b.info))
+            }
+            None => {
+                let tree = self.build_full(params);
+                let stats = tree.stats(self.len(), degenerate_skipped);
+                (tree, stats, None)
+            }
+        })
+    }
+
     /// Runs the sampled pipeline on this set; `degenerate_skipped` is copied into the statistics.
     pub fn sampled(&self, params: &BuildParams, spec: &SampleSpec, degenerate_skipped: usize) -> Result<SampledBuild> {
         let mut b = match self {
