@@ -10,6 +10,7 @@ use crate::geometry::{Ray, triangle_normal};
 use crate::kdtree::traverse::{NoCounters, RayCounters};
 use crate::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
 use crate::render::StandardView;
+use crate::sample::{SampleInfo, SampleSpec};
 
 /// What `kdsample bench --json` prints. Field names are a stable interface.
 #[derive(Clone, Debug, Serialize)]
@@ -42,6 +43,10 @@ pub struct BenchReport {
     pub nodes: usize,
     pub memory_bytes: usize,
     pub sah_cost: f64,
+    /// The sampled pipeline's fields (of the last build) with `--sample`; `build_seconds` is then the
+    /// whole pipeline's median wall time.
+    #[serde(flatten)]
+    pub sample: Option<SampleInfo>,
 }
 
 /// The standard view's rays for a tree: primary rays, and one shadow ray per primary hit.
@@ -87,17 +92,18 @@ fn time_median(runs: usize, mut f: impl FnMut()) -> f64 {
     median(&t)
 }
 
-/// Builds `repeat` times and measures trace throughput on the standard view (median of `repeat` runs).
-pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize) -> BenchReport {
+/// Builds `repeat` times (the full build, or the sampled pipeline with `sample`) and measures trace
+/// throughput on the standard view through the last tree (median of `repeat` runs).
+pub fn run(
+    scene: &str,
+    tris: &[[Vec3; 3]],
+    params: &BuildParams,
+    repeat: usize,
+    sample: Option<&SampleSpec>,
+) -> anyhow::Result<BenchReport> {
     let repeat = repeat.max(1);
-    let mut builds = Vec::with_capacity(repeat);
-    let mut tree = None;
-    for _ in 0..repeat {
-        let t = KdTree::build(&Triangles(tris), params);
-        builds.push(t.build_seconds);
-        tree = Some(t);
-    }
-    let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
+    let (builds, tree, info) = build_repeated(tris, params, repeat, sample)?;
+    let accel = TriangleAccel::new(tree, tris);
     let rays = ViewRays::new(&accel, tris);
     let closest = |r: &Ray| accel.closest_hit(r, &mut NoCounters).is_some() as usize;
     let occluded = |r: &Ray| accel.any_hit(r, &mut NoCounters) as usize;
@@ -119,7 +125,7 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
     let per = |x: u64, n: usize| if n == 0 { 0.0 } else { x as f64 / n as f64 };
     let stats = accel.tree.stats(tris.len(), 0);
     let mrays = |n: usize, s: f64| n as f64 / s * 1e-6;
-    BenchReport {
+    Ok(BenchReport {
         scene: scene.to_string(),
         triangles: tris.len(),
         build_seconds: median(&builds),
@@ -143,7 +149,36 @@ pub fn run(scene: &str, tris: &[[Vec3; 3]], params: &BuildParams, repeat: usize)
         nodes: stats.nodes,
         memory_bytes: accel.memory_bytes(),
         sah_cost: stats.sah_cost,
+        sample: info,
+    })
+}
+
+/// Builds `repeat` times; returns every build's wall time (the whole pipeline's when sampled: sample,
+/// build, refill, refine), the last tree, and the last pipeline's fields.
+pub fn build_repeated(
+    tris: &[[Vec3; 3]],
+    params: &BuildParams,
+    repeat: usize,
+    sample: Option<&SampleSpec>,
+) -> anyhow::Result<(Vec<f64>, KdTree, Option<SampleInfo>)> {
+    let mut builds = Vec::with_capacity(repeat);
+    let mut last = None;
+    for _ in 0..repeat.max(1) {
+        match sample {
+            Some(spec) => {
+                let b = crate::sample::sampled_triangles(tris, params, spec)?;
+                builds.push(b.info.total_seconds);
+                last = Some((b.tree, Some(b.info)));
+            }
+            None => {
+                let t = KdTree::build(&Triangles(tris), params);
+                builds.push(t.build_seconds);
+                last = Some((t, None));
+            }
+        }
     }
+    let (tree, info) = last.expect("repeat >= 1");
+    Ok((builds, tree, info))
 }
 
 /// One structure's row of `kdsample bench --peers`: its build and its throughput on the standard

@@ -5,10 +5,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Preset, TreeStats, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, MaxDepth, Preset, TreeStats, TriangleAccel};
 use kdsample::render::StandardView;
 use kdsample::render::shade::{RenderOptions, Shade, render, write_png};
-use kdsample::sample::{DepthFrom, PrimSet, SampleInfo, SampleSpec};
+use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleInfo, SampleSpec, TopRule};
 use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::{bench, experiment, verify};
 use serde::Serialize;
@@ -107,6 +107,11 @@ enum Command {
         /// --features embree), embree-medium, embree-high, pbrt3-kd; prints a table (rows with --json).
         #[arg(long, value_name = "LIST")]
         peers: Option<String>,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
 }
 
@@ -150,11 +155,29 @@ struct SampleArgs {
     /// Primitive count for count-dependent depth rules: the sample's or the full set's.
     #[arg(long, value_enum, default_value_t = DepthFrom::Sample)]
     depth_from: DepthFrom,
+    /// After the refill, build on every leaf that the full set's stopping rules would still split
+    /// (with --sample): the build time of a sample, the tree of a full build.
+    #[arg(long)]
+    refine: bool,
+    /// How far the tree on the sample goes before refining takes over: sample (the preset's rules),
+    /// expected:LEAF_FULL:MIN_SAMPLE (splits for the expected full counts, leaf at LEAF_FULL expected
+    /// primitives but no fewer than MIN_SAMPLE sampled ones) or levels:K.
+    #[arg(long, value_name = "RULE", default_value = "expected:4096:64")]
+    refine_top: String,
 }
 
 impl SampleArgs {
-    fn spec(&self, seed: u64) -> Option<SampleSpec> {
-        self.sample.map(|percent| SampleSpec { percent, seed, depth_from: self.depth_from })
+    /// The sampled pipeline's settings, or `None` without `--sample`; errors name the bad flag.
+    fn spec(&self, seed: u64) -> Result<Option<SampleSpec>> {
+        if self.refine && self.sample.is_none() {
+            bail!("--refine refines a sampled build: give --sample P too");
+        }
+        let Some(percent) = self.sample else { return Ok(None) };
+        let top = TopRule::parse(&self.refine_top).context("--refine-top")?;
+        let mode = if self.refine { Mode::Refine } else { Mode::Refill };
+        let spec = SampleSpec { depth_from: self.depth_from, mode, top, ..SampleSpec::new(percent, seed) };
+        spec.validate()?;
+        Ok(Some(spec))
     }
 }
 
@@ -329,17 +352,23 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
     Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) -> Result<ExitCode> {
+fn cmd_bench(
+    args: &TreeArgs,
+    repeat: usize,
+    json: bool,
+    peers: Option<&str>,
+    sample: Option<SampleSpec>,
+) -> Result<ExitCode> {
     let peers = peers.map(kdsample::peers::parse_list).transpose()?;
     let (scene, params, _) = args.load()?;
     if args.kind() == PrimKind::Points {
         bail!("bench traces rays, which need --kind triangles");
     }
     let tris = scene.triangle_soup();
-    let r = bench::run(&scene.name, &tris, &params, repeat);
+    let r = bench::run(&scene.name, &tris, &params, repeat, sample.as_ref())?;
     let table = match &peers {
         Some(p) => {
-            let rows = kdsample::peers::run(&scene, &tris, &params, repeat, &r, p)?;
+            let rows = kdsample::peers::run(&scene, &tris, &params, repeat, &r, p, sample.as_ref())?;
             Some(bench::PeerTable::new(r.clone(), rows))
         }
         None => None,
@@ -351,6 +380,9 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) ->
     } else {
         println!("{}: {} triangles, {} threads, median of {}", r.scene, r.triangles, r.threads, r.repeat);
         println!("  build            {:>8.3} s   ({} nodes, SAH {:.2})", r.build_seconds, r.nodes, r.sah_cost);
+        if let Some(s) = &r.sample {
+            println!("{}", kdsample::sample::describe(s));
+        }
         println!(
             "  primary rays     {:>8.2} Mrays/s 1 thread, {:.2} all threads (hit fraction {:.3})",
             r.primary_mrays_1t, r.primary_mrays, r.hit_fraction
@@ -422,11 +454,9 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         bail!("render traces rays, which need --kind triangles");
     }
     let (scene, params, _) = args.load()?;
-    let tris = scene.triangle_soup();
-    let tree = match &r.sample {
-        Some(spec) => kdsample::sample::sampled_triangles(&tris, &params, spec)?.tree,
-        None => KdTree::build(&Triangles(&tris), &params),
-    };
+    let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
+    let (tree, _, _) = set.tree(&params, r.sample.as_ref(), 0)?;
+    let PrimSet::Triangles(tris) = set else { unreachable!("a triangle set") };
     let accel = TriangleAccel::new(tree, &tris);
     let mut view = StandardView::new(&scene.bounds);
     if let Some(c) = camera {
@@ -465,19 +495,21 @@ fn run() -> Result<ExitCode> {
             cmd_scenes();
             Ok(ExitCode::SUCCESS)
         }
-        Command::Build { tree, json, sample, seed } => cmd_build(tree, *json, sample.spec(*seed)),
+        Command::Build { tree, json, sample, seed } => cmd_build(tree, *json, sample.spec(*seed)?),
         Command::Verify { tree, rays, seed, sample, sample_seed } => {
-            cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed)))
+            cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed))?)
         }
         Command::Experiment(args) => experiment::run_cli(args),
-        Command::Bench { tree, repeat, json, peers } => cmd_bench(tree, *repeat, *json, peers.as_deref()),
+        Command::Bench { tree, repeat, json, peers, sample, seed } => {
+            cmd_bench(tree, *repeat, *json, peers.as_deref(), sample.spec(*seed)?)
+        }
         Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, heat_log, quiet } => {
             cmd_render(
                 tree,
                 RenderArgs {
                     out,
                     size,
-                    sample: sample.spec(*seed),
+                    sample: sample.spec(*seed)?,
                     seed: *seed,
                     view: view.as_deref(),
                     shade: *shade,

@@ -32,21 +32,118 @@ impl DepthFrom {
     }
 }
 
-/// What to sample: percent p in (0, 100], the shuffle's seed and the depth rule's count.
+/// What the pipeline does after refilling the sample's tree with every primitive.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Nothing more: the thesis's method (leaves sized for the sample hold about 1/p too many).
+    Refill,
+    /// Build on every refilled leaf that the full set's stopping rules would still split.
+    Refine,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Refill => "refill",
+            Mode::Refine => "refine",
+        }
+    }
+}
+
+/// How far the tree built on the sample goes before refining takes over (refine mode only).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TopRule {
+    /// The sample's tree with the preset's own rules, as in refill mode (deep, decided on few samples).
+    Sample,
+    /// Splits chosen for the expected full counts (the traversal cost scaled by p/100, so each sampled
+    /// primitive stands for 100/p), and a leaf once a node holds at most
+    /// `max(min_sample, leaf_full * p/100)` sampled primitives.
+    Expected { leaf_full: u32, min_sample: u32 },
+    /// The sample's tree cut at this many levels.
+    Levels(u32),
+}
+
+impl TopRule {
+    /// The default, chosen by measurement (`examples/refine_sweep.rs`, docs/ARCHITECTURE.md).
+    pub const DEFAULT: TopRule = TopRule::Expected { leaf_full: 4096, min_sample: 64 };
+
+    /// Parses `sample`, `expected:LEAF_FULL:MIN_SAMPLE` or `levels:K`.
+    pub fn parse(s: &str) -> Result<TopRule> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let num = |t: &str| t.parse::<u32>().map_err(|_| anyhow::anyhow!("refine top rule {s}: '{t}' is not a count"));
+        Ok(match parts.as_slice() {
+            ["sample"] => TopRule::Sample,
+            ["expected", a, b] => TopRule::Expected { leaf_full: num(a)?, min_sample: num(b)? },
+            ["levels", k] => TopRule::Levels(num(k)?),
+            _ => bail!("refine top rule {s}: expected sample, expected:LEAF_FULL:MIN_SAMPLE or levels:K"),
+        })
+    }
+
+    /// The rule in the syntax [`Self::parse`] reads.
+    pub fn name(&self) -> String {
+        match self {
+            TopRule::Sample => "sample".into(),
+            TopRule::Expected { leaf_full, min_sample } => format!("expected:{leaf_full}:{min_sample}"),
+            TopRule::Levels(k) => format!("levels:{k}"),
+        }
+    }
+}
+
+/// What to sample: percent p in (0, 100], the shuffle's seed, the depth rule's count, and what follows
+/// the refill.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SampleSpec {
     pub percent: f64,
     pub seed: u64,
     pub depth_from: DepthFrom,
+    pub mode: Mode,
+    /// How the top part is sized in refine mode.
+    pub top: TopRule,
 }
 
 impl SampleSpec {
+    /// The thesis's method at `percent` with `seed`: refill only, depth rule from the sample.
+    pub fn new(percent: f64, seed: u64) -> Self {
+        SampleSpec { percent, seed, depth_from: DepthFrom::Sample, mode: Mode::Refill, top: TopRule::DEFAULT }
+    }
+
+    /// The same with refining after the refill.
+    pub fn refined(self) -> Self {
+        SampleSpec { mode: Mode::Refine, ..self }
+    }
+
     /// Checks that the percent lies in (0, 100]; the error names the value.
     pub fn validate(&self) -> Result<()> {
         if !(self.percent.is_finite() && self.percent > 0.0 && self.percent <= 100.0) {
             bail!("sample percent must be in (0, 100], got {}", self.percent);
         }
         Ok(())
+    }
+
+    /// The builder's settings for the tree on the sample of `sample_n` out of `n`, and its depth limit.
+    fn top_params(&self, params: &BuildParams, sample_n: usize, n: usize) -> (BuildParams, u32) {
+        let depth_n = match self.depth_from {
+            DepthFrom::Sample => sample_n,
+            DepthFrom::Full => n,
+        };
+        if self.mode == Mode::Refill {
+            return (*params, params.max_depth_for(depth_n));
+        }
+        let full_depth = params.max_depth_for(n);
+        let eb = std::env::var("KD_TOP_EB").ok().and_then(|s| s.parse().ok()).unwrap_or(params.empty_bonus);
+        let no_bonus = BuildParams { empty_bonus: eb, ..*params };
+        match self.top {
+            TopRule::Sample => (*params, params.max_depth_for(depth_n)),
+            TopRule::Expected { leaf_full, min_sample } => {
+                let frac = sample_n as f64 / n as f64;
+                let leaf = ((leaf_full as f64 * frac).ceil() as u32).max(min_sample).max(params.leaf_size);
+                let p = BuildParams { trav_cost: params.trav_cost * frac as f32, leaf_size: leaf, ..no_bonus };
+                (p, full_depth)
+            }
+            TopRule::Levels(k) => (no_bonus, k.min(full_depth)),
+        }
     }
 }
 
@@ -59,9 +156,19 @@ pub struct SampleInfo {
     pub depth_from: DepthFrom,
     /// Drawing the sample and gathering its primitives.
     pub sample_seconds: f64,
+    /// The builder's time on the sample (the statistics' `build_seconds`).
+    pub sample_build_seconds: f64,
     /// Growing the root cell to all primitives' box, emptying the leaves and refilling them with all
     /// primitives (0 at 100%: nothing to refill).
     pub refill_seconds: f64,
+    /// Whether the refilled leaves were refined (built on with the full set's rules).
+    pub refine: bool,
+    /// Building on the refilled leaves (0 without `refine` and at 100%).
+    pub refine_seconds: f64,
+    /// Leaves handed to the builder by the refine stage.
+    pub refined_leaves: usize,
+    /// The top part's rule in refine mode (`TopRule::name`), empty in refill mode.
+    pub top_rule: String,
     /// Statistics and bottom-up SAH cost of the refilled tree.
     pub cost_seconds: f64,
     /// Wall time of all stages together (`build_seconds` in the stats is the builder's own).
@@ -70,14 +177,20 @@ pub struct SampleInfo {
 
 /// The pipeline's fields as lines for `kdsample build` without `--json`.
 pub fn describe(s: &SampleInfo) -> String {
+    let refine = if s.refine {
+        format!(", refine {:.3} s ({} leaves, top {})", s.refine_seconds, s.refined_leaves, s.top_rule)
+    } else {
+        String::new()
+    };
     format!(
         "  sample           {:>12}   ({}% , seed {}, depth rule from {})\n  stages           sample {:.3} s, \
-         refill {:.3} s, cost {:.3} s, total {:.3} s",
+         build {:.3} s, refill {:.3} s{refine}, cost {:.3} s, total {:.3} s",
         s.sample_size,
         s.sample_percent,
         s.seed,
         s.depth_from.name(),
         s.sample_seconds,
+        s.sample_build_seconds,
         s.refill_seconds,
         s.cost_seconds,
         s.total_seconds
@@ -150,22 +263,30 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     let full = idx.len() == n;
     let subset: Vec<T> = if full { Vec::new() } else { idx.iter().map(|&i| items[i as usize]).collect() };
     let sample_seconds = t0.elapsed().as_secs_f64();
-    let depth_n = match spec.depth_from {
-        DepthFrom::Sample => idx.len(),
-        DepthFrom::Full => n,
-    };
     let mut tree = if full {
+        // p = 100 is the full build, whatever the mode: its leaves already are the builder's own.
+        let depth_n = if spec.depth_from == DepthFrom::Sample { idx.len() } else { n };
         KdTree::build_with_depth_n(&wrap(items), params, depth_n)
     } else {
-        KdTree::build_with_depth_n(&wrap(&subset), params, depth_n)
+        let (top, max_depth) = spec.top_params(params, idx.len(), n);
+        let mut t = KdTree::build_with_max_depth(&wrap(&subset), &top, max_depth);
+        t.params = *params;
+        t
     };
     drop(subset);
     let t1 = Instant::now();
-    if !full {
-        // Refilling grows the root cell to the full set's box (a sample's may be smaller).
-        tree.refill(&wrap(items));
-    }
+    // Refilling grows the root cell to the full set's box (a sample's may be smaller).
+    let refine = spec.mode == Mode::Refine;
+    let counts = match (full, refine) {
+        (true, _) => Vec::new(),
+        (false, false) => tree.refill(&wrap(items)),
+        (false, true) => tree.refill_tightening(&wrap(items)),
+    };
     let refill_seconds = if full { 0.0 } else { t1.elapsed().as_secs_f64() };
+    let t_refine = Instant::now();
+    let refined_leaves =
+        if refine && !full { tree.refine(&wrap(items), params, params.max_depth_for(n), &counts) } else { 0 };
+    let refine_seconds = if refine && !full { t_refine.elapsed().as_secs_f64() } else { 0.0 };
     let t2 = Instant::now();
     let stats = tree.stats(n, 0);
     let cost_seconds = t2.elapsed().as_secs_f64();
@@ -175,7 +296,12 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
         seed: spec.seed,
         depth_from: spec.depth_from,
         sample_seconds,
+        sample_build_seconds: tree.build_seconds,
         refill_seconds,
+        refine,
+        refine_seconds,
+        refined_leaves,
+        top_rule: if refine { spec.top.name() } else { String::new() },
         cost_seconds,
         total_seconds: t0.elapsed().as_secs_f64(),
     };
@@ -284,7 +410,7 @@ mod tests {
     #[test]
     fn percent_out_of_range_is_an_error() {
         for p in [0.0, -1.0, 100.5, f64::NAN] {
-            let spec = SampleSpec { percent: p, seed: 1, depth_from: DepthFrom::Sample };
+            let spec = SampleSpec::new(p, 1);
             assert!(spec.validate().is_err(), "{p}");
         }
     }

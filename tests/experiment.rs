@@ -315,7 +315,7 @@ fn measured_counts_equal_a_plain_counted_traversal() {
     let view = scene_view(tris, 24);
     let mut first_rays: Option<TraceRays> = None;
     for r in &rows {
-        let spec = SampleSpec { percent: r.percent, seed: r.seed, depth_from: DepthFrom::Sample };
+        let spec = SampleSpec::new(r.percent, r.seed);
         let b = set.sampled(&params, &spec, scene.degenerate_skipped).unwrap();
         assert_eq!(b.stats.nodes, r.nodes);
         let accel = TriangleAccel::new(b.tree, tris);

@@ -132,7 +132,7 @@ fn row(name: &str, build: f64, primary: f64, hit: f64) -> PeerRow {
 
 fn bench_report() -> kdsample::bench::BenchReport {
     let tris = Scene::load("builtin:mountain:2").unwrap().triangle_soup();
-    kdsample::bench::run("builtin:mountain:2", &tris, &BuildParams::pbrt(), 1)
+    kdsample::bench::run("builtin:mountain:2", &tris, &BuildParams::pbrt(), 1, None).unwrap()
 }
 
 #[test]

@@ -15,7 +15,7 @@ fn opts(shade: Shade) -> RenderOptions {
 }
 
 fn accel(tris: &[[Vec3; 3]], percent: f64) -> TriangleAccel {
-    let spec = SampleSpec { percent, seed: 3, depth_from: DepthFrom::Sample };
+    let spec = SampleSpec::new(percent, 3);
     TriangleAccel::new(sampled_triangles(tris, &BuildParams::pbrt(), &spec).expect("sampled build").tree, tris)
 }
 

@@ -24,7 +24,7 @@ fn scenes() -> Vec<String> {
 }
 
 fn spec(percent: f64, seed: u64) -> SampleSpec {
-    SampleSpec { percent, seed, depth_from: DepthFrom::Sample }
+    SampleSpec::new(percent, seed)
 }
 
 fn without_time(mut s: TreeStats) -> TreeStats {

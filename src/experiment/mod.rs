@@ -411,7 +411,7 @@ fn run_row(
 ) -> Result<(Row, KdTree)> {
     let preset = plan.preset(kind);
     let params = BuildParams::preset(preset);
-    let spec = SampleSpec { percent, seed, depth_from: plan.depth_from };
+    let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(percent, seed) };
     let b = set.sampled(&params, &spec, scene.degenerate_skipped)?;
     let (s, i) = (&b.stats, &b.info);
     let mut row = Row {
@@ -479,7 +479,7 @@ fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: V
         let tree = match kept.iter().position(|(q, _)| *q == p) {
             Some(i) => kept.swap_remove(i).1,
             None => {
-                let spec = SampleSpec { percent: p, seed: 1, depth_from: plan.depth_from };
+                let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(p, 1) };
                 crate::sample::sampled_triangles(tris, &params, &spec)?.tree
             }
         };

@@ -161,12 +161,11 @@ impl Output {
     }
 }
 
-/// Builds an SAH k-d tree over `prims`. `depth_n` is the primitive count the depth rule is evaluated
-/// for (normally `prims.len()`).
-pub fn build<P: Primitives>(prims: &P, params: &BuildParams, depth_n: usize) -> BuiltTree {
+/// Builds an SAH k-d tree over `prims` whose nodes at depth `max_depth` become leaves.
+pub fn build<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> BuiltTree {
     let n = prims.len();
     assert!(n <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
-    let max_depth = params.max_depth_for(depth_n);
+    let max_depth = max_depth.min(super::params::MAX_SUPPORTED_DEPTH);
     let bounds = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
     let builder = Builder { prims, params: *params, max_depth };
     let mut out = Output::default();
@@ -184,14 +183,59 @@ pub fn build<P: Primitives>(prims: &P, params: &BuildParams, depth_n: usize) -> 
 
 /// The root's event lists, sorted in parallel.
 fn initial_events<P: Primitives>(prims: &P) -> [Vec<u64>; 3] {
+    events_of((0..prims.len() as u32).map(|i| prims.bounds(i)), prims.len())
+}
+
+/// Sorted event lists of `n` boxes, numbered 0.. in order (sorted in parallel when large).
+fn events_of(boxes: impl Iterator<Item = Aabb>, n: usize) -> [Vec<u64>; 3] {
     use rayon::prelude::*;
-    let n = prims.len();
     let mut lists: [Vec<u64>; 3] = std::array::from_fn(|_| Vec::with_capacity(2 * n));
-    for i in 0..n as u32 {
-        push_events(&mut lists, &prims.bounds(i), i);
+    for (i, b) in boxes.enumerate() {
+        push_events(&mut lists, &b, i as u32);
     }
-    lists.par_iter_mut().for_each(|l| l.par_sort_unstable());
+    if n > PARALLEL_PRIMS {
+        lists.par_iter_mut().for_each(|l| l.par_sort_unstable());
+    } else {
+        lists.iter_mut().for_each(|l| l.sort_unstable());
+    }
     lists
+}
+
+/// A subtree built inside one cell: nodes depth-first from its root, and its leaves' primitives
+/// (global indices). Child and primitive offsets are local to the subtree (see [`KdNode::shifted`]).
+pub struct Subtree {
+    pub nodes: Vec<KdNode>,
+    pub prim_indices: Vec<u32>,
+}
+
+/// Where a node sits in the tree being built: its depth, the depth limit, and the splits on its path
+/// that cost more than a leaf (pbrt's bad refines).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NodePlace {
+    pub depth: u32,
+    pub max_depth: u32,
+    pub bad_refines: u32,
+}
+
+/// Builds the subtree that the builder makes for a node at `place` with cell `cell` holding primitives
+/// `items`: (global index, bounds clipped to `cell`). This is how a leaf of a sampled tree is refined,
+/// exactly as the full builder would continue from it. Empty-child bits are left unset: the caller
+/// marks them once the tree is whole.
+pub fn build_in_cell<P: Primitives>(
+    prims: &P,
+    params: &BuildParams,
+    cell: Aabb,
+    items: &[(u32, Aabb)],
+    place: NodePlace,
+) -> Subtree {
+    let NodePlace { depth, max_depth, bad_refines } = place;
+    assert!(items.len() <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
+    let builder = Builder { prims, params: *params, max_depth };
+    let mut out = Output::default();
+    let events = events_of(items.iter().map(|&(_, b)| b), items.len());
+    let work = Work { cell, prims: items.iter().map(|&(p, _)| p).collect(), events, depth, bad_refines };
+    builder.build_node(work, &mut out);
+    Subtree { nodes: out.nodes, prim_indices: out.prim_indices }
 }
 
 impl<P: Primitives> Builder<'_, P> {

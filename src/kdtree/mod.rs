@@ -5,12 +5,13 @@ pub mod node;
 pub mod params;
 pub mod query;
 pub mod refill;
+pub mod refine;
 pub mod stats;
 pub mod traverse;
 
 use std::time::Instant;
 
-pub use build::{Points, Primitives, Triangles};
+pub use build::{NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell};
 pub use node::KdNode;
 pub use params::{BuildParams, MaxDepth, Preset};
 pub use query::TriangleAccel;
@@ -41,8 +42,13 @@ impl KdTree {
     /// Builds a tree whose depth rule is evaluated for `depth_n` primitives (sampled builds may use the
     /// full count).
     pub fn build_with_depth_n<P: Primitives>(prims: &P, params: &BuildParams, depth_n: usize) -> KdTree {
+        Self::build_with_max_depth(prims, params, params.max_depth_for(depth_n))
+    }
+
+    /// Builds a tree whose nodes at depth `max_depth` become leaves.
+    pub fn build_with_max_depth<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> KdTree {
         let t0 = Instant::now();
-        let b = build::build(prims, params, depth_n);
+        let b = build::build(prims, params, max_depth);
         KdTree {
             nodes: b.nodes,
             prim_indices: b.prim_indices,

@@ -18,7 +18,21 @@ impl KdTree {
     /// reaches, with the builder's rule for boxes touching a plane (end at the plane: below; start at
     /// it: above; lying in it: the side the builder chose for that plane). The root cell first grows to
     /// hold every primitive (a sample's box may be smaller than the full set's); the splits stay.
-    pub fn refill<P: Primitives>(&mut self, prims: &P) {
+    ///
+    /// Returns how many primitives reached each node (indexed like `nodes`), which refining needs.
+    pub fn refill<P: Primitives>(&mut self, prims: &P) -> Vec<u32> {
+        self.refill_with(prims, false)
+    }
+
+    /// [`Self::refill`], moving every split that cut off an empty child to the full set's extreme in
+    /// that node, so the child is empty again. A sample cannot see where the full set ends: the plane
+    /// it put just past its own primitives leaves the full set's outliers in the "empty" child, a large
+    /// cell with a few primitives. The full builder cuts at the true extreme; so does this.
+    pub fn refill_tightening<P: Primitives>(&mut self, prims: &P) -> Vec<u32> {
+        self.refill_with(prims, true)
+    }
+
+    fn refill_with<P: Primitives>(&mut self, prims: &P, tighten: bool) -> Vec<u32> {
         self.grow_bounds(prims);
         let root = self.bounds;
         let items: Vec<(u32, Aabb)> = (0..prims.len() as u32)
@@ -27,7 +41,10 @@ impl KdTree {
             .filter_map(|p| prims.clip(p, &root).map(|b| (p, b)))
             .collect();
         let mut out = Filled::default();
-        fill(&self.nodes, prims, 0, root, items, &mut out);
+        fill(&self.nodes, prims, tighten, 0, root, items, &mut out);
+        for &(node, moved) in &out.moved {
+            self.nodes[node as usize] = moved;
+        }
         let mut offset = 0u32;
         for &(node, count) in &out.leaves {
             self.nodes[node as usize] = KdNode::leaf(count, offset);
@@ -35,6 +52,14 @@ impl KdTree {
         }
         self.prim_indices = out.prims;
         mark_empty_children(&mut self.nodes);
+        let mut counts = vec![0u32; self.nodes.len()];
+        for &(node, count) in &out.inner {
+            counts[node as usize] = count;
+        }
+        for &(node, count) in &out.leaves {
+            counts[node as usize] = count;
+        }
+        counts
     }
 
     /// Grows the root cell to hold every primitive of `prims`.
@@ -123,23 +148,38 @@ impl KdTree {
 struct Filled {
     leaves: Vec<(u32, u32)>,
     prims: Vec<u32>,
+    /// Inner nodes (node index, primitives that reached it).
+    inner: Vec<(u32, u32)>,
+    /// Inner nodes whose plane moved (node index, the node with its new plane).
+    moved: Vec<(u32, KdNode)>,
 }
 
 /// Distributes `items` (primitive, box clipped to `cell`) over the subtree at `node`, appending to `out`.
+/// With `tighten`, splits that cut off an empty leaf move to the items' extreme (see `refill_tightening`).
 fn fill<P: Primitives>(
     nodes: &[KdNode],
     prims: &P,
+    tighten: bool,
     node: usize,
     cell: Aabb,
     items: Vec<(u32, Aabb)>,
     out: &mut Filled,
 ) {
-    let n = &nodes[node];
+    let mut n = nodes[node];
     if n.is_leaf() {
         out.leaves.push((node as u32, items.len() as u32));
         out.prims.extend(items.iter().map(|&(p, _)| p));
         return;
     }
+    out.inner.push((node as u32, items.len() as u32));
+    if tighten
+        && n.below_empty() != n.above_empty()
+        && let Some(m) = tightened(&n, &cell, &items)
+    {
+        n = m;
+        out.moved.push((node as u32, m));
+    }
+    let n = &n;
     let (axis, s) = (n.axis(), n.split());
     let (bc, ac) = cell.split(axis, s);
     let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
@@ -156,13 +196,36 @@ fn fill<P: Primitives>(
     let (bi, ai) = (node + 1, n.above_child() as usize);
     if below.len() + above.len() >= PARALLEL_REFILL {
         let mut right = Filled::default();
-        rayon::join(|| fill(nodes, prims, bi, bc, below, out), || fill(nodes, prims, ai, ac, above, &mut right));
+        rayon::join(
+            || fill(nodes, prims, tighten, bi, bc, below, out),
+            || fill(nodes, prims, tighten, ai, ac, above, &mut right),
+        );
         out.leaves.append(&mut right.leaves);
         out.prims.append(&mut right.prims);
+        out.inner.append(&mut right.inner);
+        out.moved.append(&mut right.moved);
     } else {
-        fill(nodes, prims, bi, bc, below, out);
-        fill(nodes, prims, ai, ac, above, out);
+        fill(nodes, prims, tighten, bi, bc, below, out);
+        fill(nodes, prims, tighten, ai, ac, above, out);
     }
+}
+
+/// The node `n` (one child an empty leaf) with its plane moved to the items' extreme on the empty
+/// side, so that every item goes to the other child; `None` when that extreme is not strictly inside
+/// `cell` (the items reach the far face: no empty cut is possible) or there are no items.
+fn tightened(n: &KdNode, cell: &Aabb, items: &[(u32, Aabb)]) -> Option<KdNode> {
+    let axis = n.axis();
+    let (lo, hi) = (cell.lo[axis], cell.hi[axis]);
+    if items.is_empty() {
+        return None;
+    }
+    let (pos, planar_below) = if n.above_empty() {
+        // Everything ends at or below the plane; primitives lying in it go below.
+        (items.iter().map(|(_, b)| b.hi[axis]).fold(f32::NEG_INFINITY, f32::max), true)
+    } else {
+        (items.iter().map(|(_, b)| b.lo[axis]).fold(f32::INFINITY, f32::min), false)
+    };
+    (pos > lo && pos < hi && pos != n.split()).then(|| KdNode::inner(axis, pos, n.above_child(), planar_below))
 }
 
 enum Side {

@@ -17,7 +17,8 @@ use rayon::prelude::*;
 use crate::bench::{BenchReport, PeerRatios, PeerRow, ViewRays, median};
 use crate::geometry::Ray;
 use crate::kdtree::traverse::NoCounters;
-use crate::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
+use crate::kdtree::{BuildParams, TriangleAccel, Triangles};
+use crate::sample::SampleSpec;
 use crate::scene::Scene;
 
 /// A structure to compare with kdsample.
@@ -170,18 +171,15 @@ pub fn run(
     repeat: usize,
     bench: &BenchReport,
     peers: &[Peer],
+    sample: Option<&SampleSpec>,
 ) -> Result<Vec<PeerRow>> {
     let repeat = repeat.max(1);
-    // kdsample on one thread: the same deterministic tree as the all-thread builds, built in a pool of one.
+    // kdsample on one thread: the same deterministic tree as the all-thread builds (the sampled pipeline's
+    // with `sample`), built in a pool of one.
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("one-thread pool")?;
-    let mut tree = None;
-    let kd_1t = median_of(repeat, || {
-        let t = pool.install(|| KdTree::build(&Triangles(tris), params));
-        let s = t.build_seconds;
-        tree = Some(t);
-        Ok(s)
-    })?;
-    let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
+    let (times, tree, _) = pool.install(|| crate::bench::build_repeated(tris, params, repeat, sample))?;
+    let kd_1t = median(&times);
+    let accel = TriangleAccel::new(tree, tris);
     let rays = ViewRays::new(&accel, tris);
     let n = tris.len();
     let mut rows = vec![kd_row("kdsample", &accel, n, &rays, repeat, (bench.build_seconds, kd_1t))];

@@ -1,0 +1,128 @@
+//! Refining a refilled tree: every leaf that the stopping rules, applied to its full primitive count and
+//! the full set's depth budget, would still split is handed to the builder, inside its cell, with the
+//! depth left; the subtrees are built in parallel (largest first) and spliced in depth-first, so the
+//! result is one flat tree like any other.
+
+use rayon::prelude::*;
+
+use super::build::{NodePlace, Primitives, Subtree, build_in_cell};
+use super::node::{MAX_NODES, mark_empty_children};
+use super::{BuildParams, KdNode, KdTree};
+use crate::geometry::Aabb;
+
+/// A leaf of a tree with its cell and its place: depth (the root is at depth 0) and bad refines on its
+/// path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LeafCell {
+    pub node: usize,
+    pub cell: Aabb,
+    pub depth: u32,
+    pub bad_refines: u32,
+}
+
+impl KdTree {
+    /// Every leaf with its cell, depth and the number of splits on its path that cost more than a leaf
+    /// under `params` with `counts[i]` primitives in node `i` (as [`Self::refill`] returns), in
+    /// depth-first order.
+    pub fn leaf_places(&self, params: &BuildParams, counts: &[u32]) -> Vec<LeafCell> {
+        let mut out = Vec::new();
+        let mut stack = vec![(0usize, self.bounds, 0u32, 0u32)];
+        let (trav, isect, eb) = (params.trav_cost as f64, params.isect_cost as f64, params.empty_bonus as f64);
+        while let Some((i, cell, depth, bad)) = stack.pop() {
+            let n = self.nodes[i];
+            if n.is_leaf() {
+                out.push(LeafCell { node: i, cell, depth, bad_refines: bad });
+                continue;
+            }
+            let (below, above) = cell.split(n.axis(), n.split());
+            let (bi, ai) = (i + 1, n.above_child() as usize);
+            // The builder's test at this node: does its split cost more than a leaf?
+            let (nb, na) = (counts[bi] as f64, counts[ai] as f64);
+            let (pb, pa) = super::stats::child_fractions(&cell, &below, &above, n.axis());
+            let bonus = if nb == 0.0 || na == 0.0 { eb } else { 0.0 };
+            let cost = trav + isect * (1.0 - bonus) * (pb * nb + pa * na);
+            let bad = bad + (cost > isect * counts[i] as f64) as u32;
+            stack.push((ai, above, depth + 1, bad));
+            stack.push((bi, below, depth + 1, bad));
+        }
+        out
+    }
+
+    /// Whether the builder, with `params` and depth limit `max_depth`, would try to split a node of
+    /// `count` primitives at `depth` after `bad_refines` bad refines (rather than stop at once).
+    pub fn would_split(params: &BuildParams, count: usize, depth: u32, max_depth: u32, bad_refines: u32) -> bool {
+        count > params.leaf_size as usize && depth < max_depth && bad_refines < params.max_bad_refines
+    }
+
+    /// Builds on every leaf that [`Self::would_split`] with `params` and the depth limit `max_depth`,
+    /// with the leaf's primitives (from `prims`, the set the tree was refilled with, which put
+    /// `counts[i]` primitives in node `i`) clipped to its cell. Sets `params` and `max_depth_limit` to the
+    /// ones applied; returns the number of leaves built on.
+    pub fn refine<P: Primitives>(&mut self, prims: &P, params: &BuildParams, max_depth: u32, counts: &[u32]) -> usize {
+        let mut todo: Vec<LeafCell> = self
+            .leaf_places(params, counts)
+            .into_iter()
+            .filter(|l| {
+                let n = self.nodes[l.node].prim_count() as usize;
+                Self::would_split(params, n, l.depth, max_depth, l.bad_refines)
+            })
+            .collect();
+        // Largest first, one task each, so the big leaves start early and the small ones fill the gaps.
+        todo.sort_by_key(|l| std::cmp::Reverse(self.nodes[l.node].prim_count()));
+        let built: Vec<(usize, Subtree)> = todo
+            .par_iter()
+            .with_max_len(1)
+            .map(|l| {
+                let items = self.leaf_items(prims, l);
+                let place = NodePlace { depth: l.depth, max_depth, bad_refines: l.bad_refines };
+                (l.node, build_in_cell(prims, params, l.cell, &items, place))
+            })
+            .collect();
+        let refined = built.len();
+        let mut subtrees: Vec<Option<Subtree>> = (0..self.nodes.len()).map(|_| None).collect();
+        for (node, sub) in built {
+            subtrees[node] = Some(sub);
+        }
+        let mut nodes = Vec::with_capacity(self.nodes.len());
+        let mut prim_indices = Vec::with_capacity(self.prim_indices.len());
+        self.splice(0, &mut subtrees, &mut nodes, &mut prim_indices);
+        assert!(nodes.len() <= MAX_NODES, "tree exceeds {MAX_NODES} nodes");
+        mark_empty_children(&mut nodes);
+        self.nodes = nodes;
+        self.prim_indices = prim_indices;
+        self.params = *params;
+        self.max_depth_limit = max_depth;
+        refined
+    }
+
+    /// A leaf's primitives with their bounds clipped to its cell (the plain bounds cut to the cell when
+    /// rounding empties a clip, as the builder does: a primitive is never dropped).
+    fn leaf_items<P: Primitives>(&self, prims: &P, l: &LeafCell) -> Vec<(u32, Aabb)> {
+        self.leaf_prims(&self.nodes[l.node])
+            .iter()
+            .map(|&p| (p, prims.clip(p, &l.cell).unwrap_or_else(|| prims.bounds(p).intersect(l.cell))))
+            .collect()
+    }
+
+    /// Appends the subtree at `node` to `nodes` depth-first, with refined leaves replaced by their subtrees.
+    fn splice(&self, node: usize, subtrees: &mut [Option<Subtree>], nodes: &mut Vec<KdNode>, prims: &mut Vec<u32>) {
+        let n = self.nodes[node];
+        if n.is_leaf() {
+            if let Some(sub) = subtrees[node].take() {
+                let (node_base, prim_base) = (nodes.len() as u32, prims.len() as u32);
+                nodes.extend(sub.nodes.into_iter().map(|s| s.shifted(node_base, prim_base)));
+                prims.extend(sub.prim_indices);
+            } else {
+                nodes.push(KdNode::leaf(n.prim_count(), prims.len() as u32));
+                prims.extend_from_slice(self.leaf_prims(&n));
+            }
+            return;
+        }
+        let here = nodes.len();
+        nodes.push(n);
+        self.splice(node + 1, subtrees, nodes, prims);
+        let above = nodes.len() as u32;
+        self.splice(n.above_child() as usize, subtrees, nodes, prims);
+        nodes[here] = KdNode::inner(n.axis(), n.split(), above, n.planar_below());
+    }
+}
