@@ -132,17 +132,15 @@ impl SampleSpec {
             return (*params, params.max_depth_for(depth_n));
         }
         let full_depth = params.max_depth_for(n);
-        let eb = std::env::var("KD_TOP_EB").ok().and_then(|s| s.parse().ok()).unwrap_or(params.empty_bonus);
-        let no_bonus = BuildParams { empty_bonus: eb, ..*params };
         match self.top {
             TopRule::Sample => (*params, params.max_depth_for(depth_n)),
             TopRule::Expected { leaf_full, min_sample } => {
                 let frac = sample_n as f64 / n as f64;
                 let leaf = ((leaf_full as f64 * frac).ceil() as u32).max(min_sample).max(params.leaf_size);
-                let p = BuildParams { trav_cost: params.trav_cost * frac as f32, leaf_size: leaf, ..no_bonus };
+                let p = BuildParams { trav_cost: params.trav_cost * frac as f32, leaf_size: leaf, ..*params };
                 (p, full_depth)
             }
-            TopRule::Levels(k) => (no_bonus, k.min(full_depth)),
+            TopRule::Levels(k) => (*params, k.min(full_depth)),
         }
     }
 }

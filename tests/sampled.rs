@@ -6,7 +6,7 @@ mod common;
 use std::process::Command;
 
 use kdsample::kdtree::{BuildParams, KdTree, Points, TreeStats, TriangleAccel, Triangles};
-use kdsample::sample::{DepthFrom, PrimSet, SampleSpec, sampled_points, sampled_triangles};
+use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec, sampled_points, sampled_triangles};
 use kdsample::scene::{PrimKind, Scene};
 use kdsample::verify::{make_rays, verify};
 
@@ -33,7 +33,7 @@ fn without_time(mut s: TreeStats) -> TreeStats {
 }
 
 #[test]
-fn full_percent_equals_full_build_for_both_kinds_and_presets() {
+fn full_percent_equals_full_build_for_both_kinds_presets_and_modes() {
     for name in scenes() {
         let scene = Scene::load(&name).unwrap();
         for kind in [PrimKind::Triangles, PrimKind::Points] {
@@ -41,11 +41,14 @@ fn full_percent_equals_full_build_for_both_kinds_and_presets() {
             for params in [BuildParams::pbrt(), BuildParams::thesis()] {
                 let full = set.build_full(&params);
                 let full_stats = full.stats(set.len(), scene.degenerate_skipped);
-                let s = set.sampled(&params, &spec(100.0, 5), scene.degenerate_skipped).unwrap();
-                assert_eq!(without_time(s.stats), without_time(full_stats), "{name} {kind}");
-                assert_eq!(s.tree.nodes, full.nodes, "{name} {kind}");
-                assert_eq!(s.tree.prim_indices, full.prim_indices, "{name} {kind}");
-                assert_eq!(s.info.sample_size, set.len());
+                for spec in [spec(100.0, 5), spec(100.0, 5).refined()] {
+                    let s = set.sampled(&params, &spec, scene.degenerate_skipped).unwrap();
+                    assert_eq!(without_time(s.stats), without_time(full_stats.clone()), "{name} {kind} {:?}", spec.mode);
+                    assert_eq!(s.tree.nodes, full.nodes, "{name} {kind} {:?}", spec.mode);
+                    assert_eq!(s.tree.prim_indices, full.prim_indices, "{name} {kind} {:?}", spec.mode);
+                    assert_eq!(s.info.sample_size, set.len());
+                    assert_eq!((s.info.refine, s.info.refined_leaves), (spec.mode == Mode::Refine, 0));
+                }
             }
         }
     }
@@ -77,6 +80,29 @@ fn sampled_trees_verify_with_zero_mismatches() {
                 let accel = TriangleAccel::new(b.tree, &tris);
                 let bad = verify(&accel, &tris, &rays);
                 assert!(bad.is_empty(), "{name} at {percent}%: {} mismatches, first {:?}", bad.len(), bad.first());
+            }
+        }
+    }
+}
+
+#[test]
+fn refined_trees_verify_and_cost_about_the_full_build() {
+    for name in scenes() {
+        let scene = Scene::load(&name).unwrap();
+        let tris = scene.triangle_soup();
+        let rays = make_rays(&tris, &scene.bounds, 400, 12);
+        for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+            let full = KdTree::build(&Triangles(&tris), &params).stats(tris.len(), 0).sah_cost;
+            for percent in [30.0, 1.0] {
+                let refill = sampled_triangles(&tris, &params, &spec(percent, 2)).unwrap();
+                let b = sampled_triangles(&tris, &params, &spec(percent, 2).refined()).unwrap();
+                assert!(b.info.refine && b.info.refined_leaves > 0, "{name} at {percent}%: nothing refined");
+                // Refining brings the SAH back near the full build's (a seed-dependent top; generous bound).
+                let (s, r) = (b.stats.sah_cost, refill.stats.sah_cost);
+                assert!(s <= 1.5 * full && s <= r, "{name} at {percent}%: SAH {s} vs full {full}, refill {r}");
+                let accel = TriangleAccel::new(b.tree, &tris);
+                let bad = verify(&accel, &tris, &rays);
+                assert!(bad.is_empty(), "{name} at {percent}% refined: {} mismatches, first {:?}", bad.len(), bad.first());
             }
         }
     }

@@ -6,9 +6,15 @@ use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds, is_degenerate};
 use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Points, TriangleAccel, Triangles};
+use kdsample::kdtree::node::mark_empty_children;
+use kdsample::kdtree::{
+    BuildParams, KdNode, KdTree, MaxDepth, NodePlace, Points, Primitives, Subtree, TriangleAccel, Triangles,
+    build_in_cell,
+};
+use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
+use proptest::test_runner::TestCaseError;
 
 /// Coordinates on a coarse grid, so that vertices are shared, faces are coplanar and axis-aligned,
 /// and rays can run exactly along planes, edges and through vertices.
@@ -106,22 +112,107 @@ proptest! {
     #[test]
     fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
-        for (node, cell) in tree.leaf_cells() {
-            let e = cell.extent();
-            if e.min_element() <= 0.0 { continue; }
-            // Shrink by a relative margin: touching the boundary does not oblige a leaf.
-            let m = e * 1e-4;
-            let next_up = |v: Vec3| Vec3::from_array(v.to_array().map(f32::next_up));
-            let next_down = |v: Vec3| Vec3::from_array(v.to_array().map(f32::next_down));
-            let interior = Aabb::new((cell.lo + m).max(next_up(cell.lo)), (cell.hi - m).min(next_down(cell.hi)));
-            if interior.is_empty() { continue; }
-            let prims = tree.leaf_prims(&tree.nodes[node]);
-            for (i, t) in tris.iter().enumerate() {
-                if clip_triangle_bounds(t, &interior).is_some() && triangle_meets_box(t, &interior) {
-                    prop_assert!(prims.contains(&(i as u32)), "triangle {} missing from leaf {} {:?}", i, node, cell);
-                }
+        check_leaf_membership(&tree, &tris)?;
+    }
+
+    #[test]
+    fn refined_sampled_tree_hits_equal_brute_force_hits(
+        tris in soup(),
+        p in params(),
+        (percent, seed, top) in sample_strategy(),
+        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3(),
+            prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..40),
+    ) {
+        let spec = SampleSpec { top, ..SampleSpec::new(percent, seed).refined() };
+        let b = sampled_triangles(&tris, &p, &spec).unwrap();
+        prop_assert_eq!(b.info.refine, true);
+        let accel = TriangleAccel::new(b.tree, &tris);
+        for (kind, i, j, o, d, t_max) in rays {
+            let ray = ray_for(&tris, kind, i, j, o * 2.0, d, t_max);
+            let (a, want) = (accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray));
+            prop_assert!(hits_agree(a, want), "closest: tree {:?} brute {:?} ray {:?} at {}%", a, want, ray, percent);
+            prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any_hit(&tris, &ray), "any: ray {:?}", ray);
+        }
+    }
+
+    #[test]
+    fn refined_trees_keep_the_builder_invariants(tris in soup(), p in params(), (percent, seed, top) in sample_strategy()) {
+        let spec = SampleSpec { top, ..SampleSpec::new(percent, seed).refined() };
+        let b = sampled_triangles(&tris, &p, &spec).unwrap();
+        let (tree, s) = (&b.tree, &b.stats);
+        prop_assert_eq!(s.nodes, s.inner_nodes + s.leaves);
+        prop_assert_eq!(s.leaves, s.inner_nodes + 1);
+        prop_assert_eq!(s.prim_refs, tree.prim_indices.len());
+        prop_assert!(s.max_depth <= tree.max_depth_limit);
+        prop_assert_eq!(tree.max_depth_limit, p.max_depth_for(tris.len()));
+        check_leaf_membership(tree, &tris)?;
+        // Empty-child bits agree with the leaves (refine splices subtrees, then marks them).
+        for (i, n) in tree.nodes.iter().enumerate().filter(|(_, n)| !n.is_leaf()) {
+            let empty = |k: usize| tree.nodes[k].is_leaf() && tree.nodes[k].prim_count() == 0;
+            prop_assert_eq!(n.below_empty(), empty(i + 1));
+            prop_assert_eq!(n.above_empty(), empty(n.above_child() as usize));
+        }
+    }
+
+    #[test]
+    fn refining_a_leaf_equals_building_its_primitives_alone_in_its_cell(
+        tris in soup(),
+        p in params(),
+        levels in 0u32..6,
+        take in 1usize..4,
+    ) {
+        // A top built on every `take`-th triangle, cut at `levels`, refilled with all of them.
+        let subset: Vec<[Vec3; 3]> = tris.iter().step_by(take).copied().collect();
+        let mut top = KdTree::build_with_max_depth(&Triangles(&subset), &p, levels);
+        let counts = top.refill_tightening(&Triangles(&tris));
+        let max_depth = p.max_depth_for(tris.len());
+        let places = top.leaf_places(&p, &counts);
+        let mut refined = top.clone();
+        refined.refine(&Triangles(&tris), &p, max_depth, &counts);
+        // Walk both trees together: each top leaf sits where its subtree starts in the refined tree.
+        let mut at = vec![0usize; top.nodes.len()];
+        let mut stack = vec![(0usize, 0usize)];
+        while let Some((t, r)) = stack.pop() {
+            at[t] = r;
+            let n = top.nodes[t];
+            if !n.is_leaf() {
+                stack.push((t + 1, r + 1));
+                stack.push((n.above_child() as usize, refined.nodes[r].above_child() as usize));
             }
         }
+        for l in places {
+            let leaf = top.nodes[l.node];
+            let items: Vec<(u32, Aabb)> = top.leaf_prims(&leaf).iter().map(|&i| {
+                let b = Triangles(&tris).clip(i, &l.cell).unwrap_or_else(|| Triangles(&tris).bounds(i).intersect(l.cell));
+                (i, b)
+            }).collect();
+            let place = NodePlace { depth: l.depth, max_depth, bad_refines: l.bad_refines };
+            let mut sub = build_in_cell(&Triangles(&tris), &p, l.cell, &items, place);
+            if !KdTree::would_split(&p, items.len(), l.depth, max_depth, l.bad_refines) {
+                sub = Subtree { nodes: vec![KdNode::leaf(items.len() as u32, 0)], prim_indices: top.leaf_prims(&leaf).to_vec() };
+            }
+            mark_empty_children(&mut sub.nodes);
+            let r = at[l.node];
+            let base = refined.nodes[r..].iter().find(|n| n.is_leaf()).map(|n| n.prim_offset()).unwrap();
+            let want: Vec<KdNode> = sub.nodes.iter().map(|n| n.shifted(r as u32, base)).collect();
+            prop_assert_eq!(&refined.nodes[r..r + want.len()], &want[..], "leaf {} at depth {}", l.node, l.depth);
+            let refs = sub.prim_indices.len();
+            prop_assert_eq!(&refined.prim_indices[base as usize..base as usize + refs], &sub.prim_indices[..]);
+        }
+    }
+
+    #[test]
+    fn refined_point_trees_hold_every_point_in_exactly_one_leaf(
+        pts in prop::collection::hash_set((-4i32..=4, -4i32..=4, -4i32..=4), 1..200),
+        leaf in 1u32..40,
+        (percent, seed, top) in sample_strategy(),
+    ) {
+        let pts: Vec<Vec3> = pts.into_iter().map(|(x, y, z)| Vec3::new(x as f32, y as f32, z as f32)).collect();
+        let params = BuildParams { leaf_size: leaf, ..BuildParams::thesis() };
+        let spec = SampleSpec { top, ..SampleSpec::new(percent, seed).refined() };
+        let b = sampled_points(&pts, &params, &spec).unwrap();
+        prop_assert_eq!(kdsample::verify::verify_points(&b.tree, &pts), Vec::<usize>::new());
+        prop_assert_eq!(b.stats.prim_refs, pts.len());
     }
 
     #[test]
@@ -168,6 +259,42 @@ proptest! {
         refilled.refill(&Points(&pts));
         prop_assert_eq!(&refilled.prim_indices, &tree.prim_indices);
     }
+}
+
+/// A sampled build's percent, seed and top rule.
+fn sample_strategy() -> impl Strategy<Value = (f64, u64, TopRule)> {
+    let top = prop_oneof![
+        Just(TopRule::DEFAULT),
+        Just(TopRule::Sample),
+        (0u32..8).prop_map(TopRule::Levels),
+        (1u32..64, 1u32..16).prop_map(|(leaf_full, min_sample)| TopRule::Expected { leaf_full, min_sample }),
+    ];
+    (prop_oneof![Just(100.0), 1.0f64..100.0], 0u64..1000, top)
+}
+
+/// Every triangle is in every leaf whose interior (shrunk by a relative margin: touching the boundary
+/// does not oblige a leaf) it meets.
+fn check_leaf_membership(tree: &KdTree, tris: &[[Vec3; 3]]) -> Result<(), TestCaseError> {
+    for (node, cell) in tree.leaf_cells() {
+        let e = cell.extent();
+        if e.min_element() <= 0.0 {
+            continue;
+        }
+        let m = e * 1e-4;
+        let next_up = |v: Vec3| Vec3::from_array(v.to_array().map(f32::next_up));
+        let next_down = |v: Vec3| Vec3::from_array(v.to_array().map(f32::next_down));
+        let interior = Aabb::new((cell.lo + m).max(next_up(cell.lo)), (cell.hi - m).min(next_down(cell.hi)));
+        if interior.is_empty() {
+            continue;
+        }
+        let prims = tree.leaf_prims(&tree.nodes[node]);
+        for (i, t) in tris.iter().enumerate() {
+            if clip_triangle_bounds(t, &interior).is_some() && triangle_meets_box(t, &interior) {
+                prop_assert!(prims.contains(&(i as u32)), "triangle {} missing from leaf {} {:?}", i, node, cell);
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Exact-enough triangle/box overlap by the separating axis theorem (Akenine-Moller), in f64.
