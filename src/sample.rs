@@ -275,15 +275,21 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     let t1 = Instant::now();
     // Refilling grows the root cell to the full set's box (a sample's may be smaller).
     let refine = spec.mode == Mode::Refine;
-    let counts = match (full, refine) {
-        (true, _) => Vec::new(),
-        (false, false) => tree.refill(&wrap(items)),
-        (false, true) => tree.refill_tightening(&wrap(items)),
+    let filled = match (full, refine) {
+        (true, _) => None,
+        (false, false) => {
+            tree.refill(&wrap(items));
+            None
+        }
+        (false, true) => Some(tree.refill_tightening(&wrap(items))),
     };
     let refill_seconds = if full { 0.0 } else { t1.elapsed().as_secs_f64() };
     let t_refine = Instant::now();
-    let refined_leaves =
-        if refine && !full { tree.refine(&wrap(items), params, params.max_depth_for(n), &counts) } else { 0 };
+    let refined_leaves = match &filled {
+        Some(f) => tree.refine(&wrap(items), params, params.max_depth_for(n), f),
+        None => 0,
+    };
+    drop(filled);
     let refine_seconds = if refine && !full { t_refine.elapsed().as_secs_f64() } else { 0.0 };
     let t2 = Instant::now();
     let stats = tree.stats(n, 0);

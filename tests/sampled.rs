@@ -43,7 +43,12 @@ fn full_percent_equals_full_build_for_both_kinds_presets_and_modes() {
                 let full_stats = full.stats(set.len(), scene.degenerate_skipped);
                 for spec in [spec(100.0, 5), spec(100.0, 5).refined()] {
                     let s = set.sampled(&params, &spec, scene.degenerate_skipped).unwrap();
-                    assert_eq!(without_time(s.stats), without_time(full_stats.clone()), "{name} {kind} {:?}", spec.mode);
+                    assert_eq!(
+                        without_time(s.stats),
+                        without_time(full_stats.clone()),
+                        "{name} {kind} {:?}",
+                        spec.mode
+                    );
                     assert_eq!(s.tree.nodes, full.nodes, "{name} {kind} {:?}", spec.mode);
                     assert_eq!(s.tree.prim_indices, full.prim_indices, "{name} {kind} {:?}", spec.mode);
                     assert_eq!(s.info.sample_size, set.len());
@@ -102,7 +107,12 @@ fn refined_trees_verify_and_cost_about_the_full_build() {
                 assert!(s <= 1.5 * full && s <= r, "{name} at {percent}%: SAH {s} vs full {full}, refill {r}");
                 let accel = TriangleAccel::new(b.tree, &tris);
                 let bad = verify(&accel, &tris, &rays);
-                assert!(bad.is_empty(), "{name} at {percent}% refined: {} mismatches, first {:?}", bad.len(), bad.first());
+                assert!(
+                    bad.is_empty(),
+                    "{name} at {percent}% refined: {} mismatches, first {:?}",
+                    bad.len(),
+                    bad.first()
+                );
             }
         }
     }
@@ -230,6 +240,29 @@ fn partitioned_refill_equals_refill_by_descent_exactly() {
                 check(&name, &Triangles(&tris), &Triangles(&ti), &params);
                 check(&name, &Points(&pts), &Points(&pi), &params);
             }
+        }
+    }
+}
+
+#[test]
+fn cutting_a_full_build_refilling_and_refining_reproduces_it() {
+    for name in scenes() {
+        let tris = Scene::load(&name).unwrap().triangle_soup();
+        for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+            let full = KdTree::build(&Triangles(&tris), &params);
+            let mut differ = Vec::new();
+            for levels in [0, 1, 3, 6, 10, 14, 20] {
+                let mut t = KdTree::build_with_max_depth(&Triangles(&tris), &params, levels);
+                let filled = t.refill_tightening(&Triangles(&tris));
+                t.refine(&Triangles(&tris), &params, full.max_depth_limit, &filled);
+                if (&t.nodes, &t.prim_indices) != (&full.nodes, &full.prim_indices) {
+                    differ.push((levels, t.nodes.len(), full.nodes.len()));
+                }
+            }
+            assert!(
+                differ.is_empty(),
+                "{name}: cut at (levels, nodes, full nodes) {differ:?} differs from the full build"
+            );
         }
     }
 }

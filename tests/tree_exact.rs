@@ -3,13 +3,12 @@
 
 use glam::Vec3;
 use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds, is_degenerate};
+use kdsample::kdtree::node::mark_empty_children;
 use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
-use kdsample::kdtree::node::mark_empty_children;
 use kdsample::kdtree::{
-    BuildParams, KdNode, KdTree, MaxDepth, NodePlace, Points, Primitives, Subtree, TriangleAccel, Triangles,
-    build_in_cell,
+    BuildParams, KdNode, KdTree, MaxDepth, NodePlace, Points, Subtree, TriangleAccel, Triangles, build_in_cell,
 };
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
@@ -164,11 +163,11 @@ proptest! {
         // A top built on every `take`-th triangle, cut at `levels`, refilled with all of them.
         let subset: Vec<[Vec3; 3]> = tris.iter().step_by(take).copied().collect();
         let mut top = KdTree::build_with_max_depth(&Triangles(&subset), &p, levels);
-        let counts = top.refill_tightening(&Triangles(&tris));
+        let filled = top.refill_tightening(&Triangles(&tris));
         let max_depth = p.max_depth_for(tris.len());
-        let places = top.leaf_places(&p, &counts);
+        let places = top.leaf_places(&p, &filled.counts);
         let mut refined = top.clone();
-        refined.refine(&Triangles(&tris), &p, max_depth, &counts);
+        refined.refine(&Triangles(&tris), &p, max_depth, &filled);
         // Walk both trees together: each top leaf sits where its subtree starts in the refined tree.
         let mut at = vec![0usize; top.nodes.len()];
         let mut stack = vec![(0usize, 0usize)];
@@ -182,10 +181,12 @@ proptest! {
         }
         for l in places {
             let leaf = top.nodes[l.node];
-            let items: Vec<(u32, Aabb)> = top.leaf_prims(&leaf).iter().map(|&i| {
-                let b = Triangles(&tris).clip(i, &l.cell).unwrap_or_else(|| Triangles(&tris).bounds(i).intersect(l.cell));
-                (i, b)
-            }).collect();
+            // The leaf's primitives with their boxes as the refill clipped them (at the last split that
+            // straddled them, as the builder clips), each inside the cell.
+            let items: Vec<(u32, Aabb)> = top.leaf_items(&filled.boxes, &l);
+            for &(_, b) in &items {
+                prop_assert!(b.lo.cmpge(l.cell.lo).all() && b.hi.cmple(l.cell.hi).all(), "{:?} outside {:?}", b, l.cell);
+            }
             let place = NodePlace { depth: l.depth, max_depth, bad_refines: l.bad_refines };
             let mut sub = build_in_cell(&Triangles(&tris), &p, l.cell, &items, place);
             if !KdTree::would_split(&p, items.len(), l.depth, max_depth, l.bad_refines) {

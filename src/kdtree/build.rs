@@ -139,6 +139,25 @@ struct Split {
 /// Nodes with more primitives than this have their children built as parallel tasks.
 const PARALLEL_PRIMS: usize = 8 * 1024;
 
+/// The builder's SAH cost of splitting `cell` at `pos` on `axis` with `nl` primitives below and `nr`
+/// above, in the sweep's own f32 arithmetic, so that other stages (refine's bad refines) decide
+/// exactly as the builder does.
+pub fn split_cost(params: &BuildParams, cell: &Aabb, axis: usize, pos: f32, nl: usize, nr: usize) -> f32 {
+    let ext = cell.extent();
+    let area = cell.area();
+    let (e1, e2) = (ext[(axis + 1) % 3], ext[(axis + 2) % 3]);
+    let (face, rim, inv_area) = if area > 0.0 { (e1 * e2, e1 + e2, 2.0 / area) } else { (0.0, 1.0, 0.5 / ext[axis]) };
+    let pl = (face + (pos - cell.lo[axis]) * rim) * inv_area;
+    let pr = (face + (cell.hi[axis] - pos) * rim) * inv_area;
+    let eb = if nl == 0 || nr == 0 { params.empty_bonus } else { 0.0 };
+    params.trav_cost + params.isect_cost * (1.0 - eb) * (pl * nl as f32 + pr * nr as f32)
+}
+
+/// Whether the builder counts a split of `cost` at a node of `n` primitives as a bad refine.
+pub fn is_bad_refine(params: &BuildParams, cost: f32, n: usize) -> bool {
+    cost > params.isect_cost * n as f32
+}
+
 struct Builder<'a, P: Primitives> {
     prims: &'a P,
     params: BuildParams,
@@ -249,7 +268,7 @@ impl<P: Primitives> Builder<'_, P> {
         let leaf_cost = self.params.isect_cost * n as f32;
         let mut bad_refines = work.bad_refines;
         let split = split.filter(|s| {
-            if s.cost > leaf_cost {
+            if is_bad_refine(&self.params, s.cost, n) {
                 bad_refines += 1;
             }
             !((s.cost > 4.0 * leaf_cost && n < 16) || bad_refines >= self.params.max_bad_refines)

@@ -15,6 +15,7 @@ pub use build::{NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell
 pub use node::KdNode;
 pub use params::{BuildParams, MaxDepth, Preset};
 pub use query::TriangleAccel;
+pub use refill::Refilled;
 pub use stats::TreeStats;
 
 use crate::geometry::Aabb;

@@ -21,18 +21,21 @@ impl KdTree {
     ///
     /// Returns how many primitives reached each node (indexed like `nodes`), which refining needs.
     pub fn refill<P: Primitives>(&mut self, prims: &P) -> Vec<u32> {
-        self.refill_with(prims, false)
+        self.refill_with(prims, false, false).counts
     }
 
     /// [`Self::refill`], moving every split that cut off an empty child to the full set's extreme in
     /// that node, so the child is empty again. A sample cannot see where the full set ends: the plane
     /// it put just past its own primitives leaves the full set's outliers in the "empty" child, a large
     /// cell with a few primitives. The full builder cuts at the true extreme; so does this.
-    pub fn refill_tightening<P: Primitives>(&mut self, prims: &P) -> Vec<u32> {
-        self.refill_with(prims, true)
+    ///
+    /// Also returns each reference's box (clipped as the builder clips: at the last split that
+    /// straddled it), which [`Self::refine`] builds from.
+    pub fn refill_tightening<P: Primitives>(&mut self, prims: &P) -> Refilled {
+        self.refill_with(prims, true, true)
     }
 
-    fn refill_with<P: Primitives>(&mut self, prims: &P, tighten: bool) -> Vec<u32> {
+    fn refill_with<P: Primitives>(&mut self, prims: &P, tighten: bool, keep_boxes: bool) -> Refilled {
         self.grow_bounds(prims);
         let root = self.bounds;
         let items: Vec<(u32, Aabb)> = (0..prims.len() as u32)
@@ -40,7 +43,7 @@ impl KdTree {
             .with_min_len(4096)
             .filter_map(|p| prims.clip(p, &root).map(|b| (p, b)))
             .collect();
-        let mut out = Filled::default();
+        let mut out = Filled { keep_boxes, ..Filled::default() };
         fill(&self.nodes, prims, tighten, 0, root, items, &mut out);
         for &(node, moved) in &out.moved {
             self.nodes[node as usize] = moved;
@@ -59,7 +62,7 @@ impl KdTree {
         for &(node, count) in &out.leaves {
             counts[node as usize] = count;
         }
-        counts
+        Refilled { counts, boxes: out.boxes }
     }
 
     /// Grows the root cell to hold every primitive of `prims`.
@@ -143,9 +146,19 @@ impl KdTree {
     }
 }
 
+/// What a refill found: primitives per node (indexed like `nodes`) and, when asked for, each leaf
+/// reference's box (parallel to `prim_indices`).
+#[derive(Clone, Debug, Default)]
+pub struct Refilled {
+    pub counts: Vec<u32>,
+    pub boxes: Vec<Aabb>,
+}
+
 /// Leaves in node order (node index, count) and their primitives, concatenated.
 #[derive(Default)]
 struct Filled {
+    keep_boxes: bool,
+    boxes: Vec<Aabb>,
     leaves: Vec<(u32, u32)>,
     prims: Vec<u32>,
     /// Inner nodes (node index, primitives that reached it).
@@ -169,6 +182,9 @@ fn fill<P: Primitives>(
     if n.is_leaf() {
         out.leaves.push((node as u32, items.len() as u32));
         out.prims.extend(items.iter().map(|&(p, _)| p));
+        if out.keep_boxes {
+            out.boxes.extend(items.iter().map(|&(_, b)| b));
+        }
         return;
     }
     out.inner.push((node as u32, items.len() as u32));
@@ -195,7 +211,7 @@ fn fill<P: Primitives>(
     }
     let (bi, ai) = (node + 1, n.above_child() as usize);
     if below.len() + above.len() >= PARALLEL_REFILL {
-        let mut right = Filled::default();
+        let mut right = Filled { keep_boxes: out.keep_boxes, ..Filled::default() };
         rayon::join(
             || fill(nodes, prims, tighten, bi, bc, below, out),
             || fill(nodes, prims, tighten, ai, ac, above, &mut right),
@@ -204,6 +220,7 @@ fn fill<P: Primitives>(
         out.prims.append(&mut right.prims);
         out.inner.append(&mut right.inner);
         out.moved.append(&mut right.moved);
+        out.boxes.append(&mut right.boxes);
     } else {
         fill(nodes, prims, tighten, bi, bc, below, out);
         fill(nodes, prims, tighten, ai, ac, above, out);

@@ -5,8 +5,9 @@
 
 use rayon::prelude::*;
 
-use super::build::{NodePlace, Primitives, Subtree, build_in_cell};
+use super::build::{NodePlace, Primitives, Subtree, build_in_cell, is_bad_refine, split_cost};
 use super::node::{MAX_NODES, mark_empty_children};
+use super::refill::Refilled;
 use super::{BuildParams, KdNode, KdTree};
 use crate::geometry::Aabb;
 
@@ -27,7 +28,6 @@ impl KdTree {
     pub fn leaf_places(&self, params: &BuildParams, counts: &[u32]) -> Vec<LeafCell> {
         let mut out = Vec::new();
         let mut stack = vec![(0usize, self.bounds, 0u32, 0u32)];
-        let (trav, isect, eb) = (params.trav_cost as f64, params.isect_cost as f64, params.empty_bonus as f64);
         while let Some((i, cell, depth, bad)) = stack.pop() {
             let n = self.nodes[i];
             if n.is_leaf() {
@@ -37,11 +37,9 @@ impl KdTree {
             let (below, above) = cell.split(n.axis(), n.split());
             let (bi, ai) = (i + 1, n.above_child() as usize);
             // The builder's test at this node: does its split cost more than a leaf?
-            let (nb, na) = (counts[bi] as f64, counts[ai] as f64);
-            let (pb, pa) = super::stats::child_fractions(&cell, &below, &above, n.axis());
-            let bonus = if nb == 0.0 || na == 0.0 { eb } else { 0.0 };
-            let cost = trav + isect * (1.0 - bonus) * (pb * nb + pa * na);
-            let bad = bad + (cost > isect * counts[i] as f64) as u32;
+            let (nb, na) = (counts[bi] as usize, counts[ai] as usize);
+            let cost = split_cost(params, &cell, n.axis(), n.split(), nb, na);
+            let bad = bad + is_bad_refine(params, cost, counts[i] as usize) as u32;
             stack.push((ai, above, depth + 1, bad));
             stack.push((bi, below, depth + 1, bad));
         }
@@ -55,12 +53,20 @@ impl KdTree {
     }
 
     /// Builds on every leaf that [`Self::would_split`] with `params` and the depth limit `max_depth`,
-    /// with the leaf's primitives (from `prims`, the set the tree was refilled with, which put
-    /// `counts[i]` primitives in node `i`) clipped to its cell. Sets `params` and `max_depth_limit` to the
-    /// ones applied; returns the number of leaves built on.
-    pub fn refine<P: Primitives>(&mut self, prims: &P, params: &BuildParams, max_depth: u32, counts: &[u32]) -> usize {
+    /// from the leaf's primitives (of `prims`, the set the tree was refilled with) and their boxes as the
+    /// refill left them (`filled`, from [`Self::refill_tightening`]), so that the builder continues
+    /// exactly as it would have from that node. Sets `params` and `max_depth_limit` to the ones
+    /// applied; returns the number of leaves built on.
+    pub fn refine<P: Primitives>(
+        &mut self,
+        prims: &P,
+        params: &BuildParams,
+        max_depth: u32,
+        filled: &Refilled,
+    ) -> usize {
+        assert_eq!(filled.boxes.len(), self.prim_indices.len(), "refine needs the refill's boxes");
         let mut todo: Vec<LeafCell> = self
-            .leaf_places(params, counts)
+            .leaf_places(params, &filled.counts)
             .into_iter()
             .filter(|l| {
                 let n = self.nodes[l.node].prim_count() as usize;
@@ -73,7 +79,7 @@ impl KdTree {
             .par_iter()
             .with_max_len(1)
             .map(|l| {
-                let items = self.leaf_items(prims, l);
+                let items = self.leaf_items(&filled.boxes, l);
                 let place = NodePlace { depth: l.depth, max_depth, bad_refines: l.bad_refines };
                 (l.node, build_in_cell(prims, params, l.cell, &items, place))
             })
@@ -95,13 +101,10 @@ impl KdTree {
         refined
     }
 
-    /// A leaf's primitives with their bounds clipped to its cell (the plain bounds cut to the cell when
-    /// rounding empties a clip, as the builder does: a primitive is never dropped).
-    fn leaf_items<P: Primitives>(&self, prims: &P, l: &LeafCell) -> Vec<(u32, Aabb)> {
-        self.leaf_prims(&self.nodes[l.node])
-            .iter()
-            .map(|&p| (p, prims.clip(p, &l.cell).unwrap_or_else(|| prims.bounds(p).intersect(l.cell))))
-            .collect()
+    /// A leaf's primitives with their boxes.
+    pub fn leaf_items(&self, boxes: &[Aabb], l: &LeafCell) -> Vec<(u32, Aabb)> {
+        let range = self.leaf_range(&self.nodes[l.node]);
+        self.prim_indices[range.clone()].iter().copied().zip(boxes[range].iter().copied()).collect()
     }
 
     /// Appends the subtree at `node` to `nodes` depth-first, with refined leaves replaced by their subtrees.
