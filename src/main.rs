@@ -162,7 +162,7 @@ struct SampleArgs {
     /// How far the tree on the sample goes before refining takes over: sample (the preset's rules),
     /// expected:LEAF_FULL:MIN_SAMPLE (splits for the expected full counts, leaf at LEAF_FULL expected
     /// primitives but no fewer than MIN_SAMPLE sampled ones) or levels:K.
-    #[arg(long, value_name = "RULE", default_value = "expected:4096:64")]
+    #[arg(long, value_name = "RULE", default_value_t = TopRule::DEFAULT.name())]
     refine_top: String,
 }
 

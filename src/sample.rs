@@ -67,7 +67,7 @@ pub enum TopRule {
 
 impl TopRule {
     /// The default, chosen by measurement (`examples/refine_sweep.rs`, docs/ARCHITECTURE.md).
-    pub const DEFAULT: TopRule = TopRule::Expected { leaf_full: 4096, min_sample: 64 };
+    pub const DEFAULT: TopRule = TopRule::Expected { leaf_full: 16384, min_sample: 512 };
 
     /// Parses `sample`, `expected:LEAF_FULL:MIN_SAMPLE` or `levels:K`.
     pub fn parse(s: &str) -> Result<TopRule> {
