@@ -1,7 +1,8 @@
 //! Measures how the top of a refined tree should be sized: for each rule and percent, the pipeline's
 //! median wall time, its SAH cost and its measured primary + shadow time per ray on the standard view
 //! (one thread), each divided by the full build's in the same run. E.g.
-//! `cargo run --release --example refine_sweep -- ../shared/scenes/dragon_vrip.ply.gz 10,1 sample,expected:4096:64,levels:12 5`
+//! `cargo run --release --example refine_sweep -- ../shared/scenes/dragon_vrip.ply.gz 10,1 refill,refine,levels:12 5`
+//! (`refill`: the thesis's method; `refine`: the default top rule; any other: a `--refine-top` rule).
 use std::time::Instant;
 
 use kdsample::bench::{ViewRays, median};
@@ -38,8 +39,7 @@ fn main() -> anyhow::Result<()> {
     let scene = Scene::load(args.first().map_or("builtin:mountain", |s| s.as_str()))?;
     let percents: Vec<f64> =
         args.get(1).map_or("10,1", |s| s.as_str()).split(',').map(|p| p.parse()).collect::<Result<_, _>>()?;
-    let rules: Vec<String> =
-        args.get(2).map_or("refill,sample,expected:4096:64", |s| s.as_str()).split(',').map(String::from).collect();
+    let rules: Vec<String> = args.get(2).map_or("refill,refine", |s| s.as_str()).split(',').map(String::from).collect();
     let repeat: usize = args.get(3).map_or(Ok(5), |s| s.parse())?;
     let tris = scene.triangle_soup();
     let params = BuildParams::pbrt();
@@ -74,6 +74,8 @@ fn main() -> anyhow::Result<()> {
         for rule in &rules {
             let spec = if rule == "refill" {
                 SampleSpec::new(*p, 1)
+            } else if rule == "refine" {
+                SampleSpec::new(*p, 1).refined()
             } else {
                 SampleSpec { mode: Mode::Refine, top: TopRule::parse(rule)?, ..SampleSpec::new(*p, 1) }
             };

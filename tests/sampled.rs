@@ -266,3 +266,58 @@ fn cutting_a_full_build_refilling_and_refining_reproduces_it() {
         }
     }
 }
+
+#[test]
+fn build_refine_json_reports_refine_stage_and_matches_the_library() {
+    let out = kdsample(&["build", "builtin:mountain:6", "--sample", "5", "--refine", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["refine"], true);
+    assert!(v["refined_leaves"].as_u64().unwrap() > 0);
+    let stages = ["sample_seconds", "sample_build_seconds", "refill_seconds", "refine_seconds", "cost_seconds"];
+    let sum: f64 = stages.iter().map(|f| v[f].as_f64().unwrap_or_else(|| panic!("missing {f}"))).sum();
+    assert!(v["total_seconds"].as_f64().unwrap() >= sum * 0.999, "total covers every stage");
+    let tris = Scene::load("builtin:mountain:6").unwrap().triangle_soup();
+    let lib = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(5.0, 1).refined()).unwrap();
+    assert_eq!((v["nodes"].as_u64(), v["sah_cost"].as_f64()), (Some(lib.stats.nodes as u64), Some(lib.stats.sah_cost)));
+    let plain = kdsample(&["build", "builtin:mountain:6", "--sample", "5", "--json"]);
+    let p: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
+    assert_eq!((p["refine"].as_bool(), p["refine_seconds"].as_f64()), (Some(false), Some(0.0)));
+}
+
+#[test]
+fn refine_without_sample_and_bad_top_rule_are_clear_errors() {
+    let out = kdsample(&["build", "builtin:tetra:3", "--refine"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--refine refines a sampled build"));
+    let out = kdsample(&["verify", "builtin:tetra:3", "--sample", "10", "--refine", "--refine-top", "levels:x"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("refine top rule"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn bench_with_sample_and_refine_traces_the_refined_tree() {
+    let out = kdsample(&["bench", "builtin:mountain:5", "--sample", "10", "--refine", "--repeat", "1", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((v["refine"].as_bool(), v["sample_percent"].as_f64()), (Some(true), Some(10.0)));
+    assert_eq!(v["build_seconds"], v["total_seconds"], "one build: its pipeline's wall time");
+    let full = kdsample(&["bench", "builtin:mountain:5", "--repeat", "1", "--json"]);
+    let f: serde_json::Value = serde_json::from_slice(&full.stdout).unwrap();
+    assert_eq!(v["hit_fraction"], f["hit_fraction"], "the refined tree finds the same hits");
+}
+
+#[test]
+fn verify_refine_reports_zero_mismatches_for_both_kinds() {
+    for kind in ["triangles", "points"] {
+        let out =
+            kdsample(&["verify", "builtin:tetra:4", "--kind", kind, "--sample", "3", "--refine", "--rays", "2000"]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains(" 0 mismatches"), "{stdout}");
+    }
+}
