@@ -1,5 +1,5 @@
-//! The thesis's experiment as one command: sampled builds over scenes x kinds x percents x seeds, written
-//! as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then a report with plots.
+//! The thesis's experiment as one command: sampled builds over scenes x kinds x modes (refill, refine) x
+//! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then a report with plots.
 
 pub mod plot;
 pub mod report;
@@ -15,7 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use crate::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
-use crate::sample::{DepthFrom, PrimSet, SampleSpec};
+use crate::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
 use crate::scene::{PrimKind, Scene, builtin, detect_format};
 use trace::TraceRays;
 
@@ -67,6 +67,10 @@ pub struct ExperimentArgs {
     /// Primitive kinds to run.
     #[arg(long, value_enum, default_value_t = KindSel::Both)]
     pub kind: KindSel,
+    /// What follows the refill: `refill` alone is the thesis's method, `refine` builds on every leaf the
+    /// full set's rules would still split; each row of the plan runs once per mode, in this order.
+    #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values = ["refill", "refine"])]
+    pub modes: Vec<Mode>,
     /// Sample percentages, each in (0, 100] (default: the thesis's 11).
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     pub percents: Vec<f64>,
@@ -191,11 +195,33 @@ pub struct Row {
     /// Measured mean seconds per ray (all threads) over all three types: the recommendation's t_ray.
     #[serde(default)]
     pub seconds_per_ray: Option<f64>,
+    /// The pipeline's mode, `refill` or `refine` (a results.csv written before modes existed reads as
+    /// `refill`, the only method it could hold).
+    #[serde(default = "refill_name")]
+    pub mode: String,
+    /// Building on the refilled leaves, and how many leaves were built on (0 in refill mode and at 100%).
+    #[serde(default)]
+    pub refine_seconds: f64,
+    #[serde(default)]
+    pub refined_leaves: usize,
+    /// The refine mode's top rule (`TopRule::name`), empty in refill mode.
+    #[serde(default)]
+    pub top_rule: String,
+}
+
+/// The mode of a row written before the `mode` column existed.
+fn refill_name() -> String {
+    Mode::Refill.name().into()
+}
+
+/// A mode by its name in results.csv.
+pub fn mode_named(name: &str) -> Option<Mode> {
+    [Mode::Refill, Mode::Refine].into_iter().find(|m| m.name() == name)
 }
 
 impl Row {
     fn key(&self) -> RowKey {
-        (self.scene.clone(), self.kind.clone(), self.preset.clone(), self.percent.to_bits(), self.seed)
+        (self.scene.clone(), self.kind.clone(), self.preset.clone(), self.mode.clone(), self.percent.to_bits(), self.seed)
     }
 
     /// Whether the row has everything `plan` measures (a resumed row without rays is run again).
@@ -248,13 +274,15 @@ impl Row {
     }
 }
 
-type RowKey = (String, String, String, u64, u64);
+/// scene, kind, preset, mode, percent's bits, seed.
+type RowKey = (String, String, String, String, u64, u64);
 
-/// The resolved run: scenes, kinds, percents, seeds, presets and where to write.
+/// The resolved run: scenes, kinds, modes, percents, seeds, presets and where to write.
 #[derive(Clone, Debug, Serialize)]
 pub struct Plan {
     pub scenes: Vec<String>,
     pub kinds: Vec<PrimKind>,
+    pub modes: Vec<Mode>,
     pub percents: Vec<f64>,
     pub seeds: u64,
     pub points_preset: Preset,
@@ -302,6 +330,11 @@ impl Plan {
         if let Some(dup) = percents.iter().find(|p| !seen.insert(p.to_bits())) {
             bail!("--percents: {dup} is given twice");
         }
+        let modes = if a.modes.is_empty() { vec![Mode::Refill, Mode::Refine] } else { a.modes.clone() };
+        let mut seen = HashSet::new();
+        if let Some(dup) = modes.iter().find(|m| !seen.insert(**m)) {
+            bail!("--modes: {} is given twice", dup.name());
+        }
         if a.seeds == 0 {
             bail!("--seeds must be at least 1");
         }
@@ -314,6 +347,7 @@ impl Plan {
         Ok(Plan {
             scenes,
             kinds: a.kind.kinds(),
+            modes,
             percents,
             seeds: a.seeds,
             points_preset: a.preset.unwrap_or(Preset::Thesis),
@@ -343,15 +377,23 @@ impl Plan {
 
     /// Number of rows a complete run has.
     pub fn row_count(&self) -> usize {
-        self.scenes.len() * self.kinds.len() * self.percents.len() * self.seeds as usize
+        self.scenes.len() * self.kinds.len() * self.modes.len() * self.percents.len() * self.seeds as usize
     }
 
-    /// Position of a row in the deterministic output order, if the plan contains it.
-    fn order(&self, r: &Row) -> Option<(usize, usize, usize, u64)> {
+    /// The mode whose trees get heatmaps and whose rows fill the thesis's tables: refill when the plan
+    /// runs it, else the first mode.
+    pub fn thesis_mode(&self) -> Mode {
+        if self.modes.contains(&Mode::Refill) { Mode::Refill } else { self.modes[0] }
+    }
+
+    /// Position of a row in the deterministic output order (scene, kind, mode, percent, seed), if the plan
+    /// contains it.
+    fn order(&self, r: &Row) -> Option<(usize, usize, usize, usize, u64)> {
         let s = self.scenes.iter().position(|x| *x == r.scene)?;
         let k = self.kinds.iter().position(|k| k.to_string() == r.kind && self.preset(*k).name() == r.preset)?;
+        let m = self.modes.iter().position(|m| m.name() == r.mode)?;
         let p = self.percents.iter().position(|p| p.to_bits() == r.percent.to_bits())?;
-        (1..=self.seeds).contains(&r.seed).then_some((s, k, p, r.seed))
+        (1..=self.seeds).contains(&r.seed).then_some((s, k, m, p, r.seed))
     }
 }
 
@@ -406,12 +448,12 @@ fn run_row(
     set: &PrimSet,
     kind: PrimKind,
     plan: &Plan,
-    (percent, seed): (f64, u64),
+    (mode, percent, seed): (Mode, f64, u64),
     rays: &mut Option<TraceRays>,
 ) -> Result<(Row, KdTree)> {
     let preset = plan.preset(kind);
     let params = BuildParams::preset(preset);
-    let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(percent, seed) };
+    let spec = SampleSpec { depth_from: plan.depth_from, mode, ..SampleSpec::new(percent, seed) };
     let b = set.sampled(&params, &spec, scene.degenerate_skipped)?;
     let (s, i) = (&b.stats, &b.info);
     let mut row = Row {
@@ -438,6 +480,10 @@ fn run_row(
         refill_seconds: i.refill_seconds,
         cost_seconds: i.cost_seconds,
         total_seconds: i.total_seconds,
+        mode: mode.name().into(),
+        refine_seconds: i.refine_seconds,
+        refined_leaves: i.refined_leaves,
+        top_rule: i.top_rule.clone(),
         ..Row::default()
     };
     let mut tree = b.tree;
@@ -479,7 +525,8 @@ fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: V
         let tree = match kept.iter().position(|(q, _)| *q == p) {
             Some(i) => kept.swap_remove(i).1,
             None => {
-                let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(p, 1) };
+                let spec =
+                    SampleSpec { depth_from: plan.depth_from, mode: plan.thesis_mode(), ..SampleSpec::new(p, 1) };
                 crate::sample::sampled_triangles(tris, &params, &spec)?.tree
             }
         };
@@ -521,12 +568,14 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         .progress_chars("=> ");
     let heat = heatmap_percents(plan);
     for scene_spec in &plan.scenes {
-        let todo: Vec<(PrimKind, f64, u64)> = plan
+        let todo: Vec<(PrimKind, Mode, f64, u64)> = plan
             .kinds
             .iter()
-            .flat_map(|&k| plan.percents.iter().flat_map(move |&p| (1..=plan.seeds).map(move |s| (k, p, s))))
-            .filter(|&(k, p, s)| {
-                !done.contains(&(scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), p.to_bits(), s))
+            .flat_map(|&k| plan.modes.iter().map(move |&m| (k, m)))
+            .flat_map(|(k, m)| plan.percents.iter().flat_map(move |&p| (1..=plan.seeds).map(move |s| (k, m, p, s))))
+            .filter(|&(k, m, p, s)| {
+                let key = (scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), m.name().into(), p.to_bits(), s);
+                !done.contains(&key)
             })
             .collect();
         let base = format!("{}_triangles", report::slug(scene_spec));
@@ -543,14 +592,19 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();
-        for (kind, percent, seed) in todo {
+        for (kind, mode, percent, seed) in todo {
             if current.as_ref().is_none_or(|(k, _)| *k != kind) {
                 current = Some((kind, PrimSet::from_scene(&scene, kind)));
             }
             let set = &current.as_ref().expect("set just made").1;
-            bar.set_message(format!("{kind} {percent}% seed {seed}"));
-            let (row, tree) = run_row(&scene, set, kind, plan, (percent, seed), &mut rays)?;
-            if need_heat && kind == PrimKind::Triangles && seed == 1 && heat.contains(&percent) {
+            bar.set_message(format!("{kind} {} {percent}% seed {seed}", mode.name()));
+            let (row, tree) = run_row(&scene, set, kind, plan, (mode, percent, seed), &mut rays)?;
+            if need_heat
+                && kind == PrimKind::Triangles
+                && mode == plan.thesis_mode()
+                && seed == 1
+                && heat.contains(&percent)
+            {
                 kept.push((percent, tree));
             }
             rows.push(row);

@@ -1,5 +1,6 @@
 //! The experiment's outputs besides results.csv: summary over seeds, recommendations, results.json, and
-//! report.md with the thesis's tables regenerated and set beside the thesis's own figures.
+//! report.md with the thesis's tables regenerated and set beside the thesis's own figures, and the two
+//! modes (refill, refine) side by side.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -67,8 +68,13 @@ pub const TRACE_METRICS: [&str; 25] = [
     "seconds_per_ray",
 ];
 
+/// The refine stage's columns aggregated over seeds in summary.csv (after everything above and the mode).
+pub const REFINE_METRICS: [&str; 2] = ["refine_seconds", "refined_leaves"];
+
 fn metric(r: &Row, name: &str) -> Option<f64> {
     Some(match name {
+        "refine_seconds" => r.refine_seconds,
+        "refined_leaves" => r.refined_leaves as f64,
         "nodes" => r.nodes as f64,
         "inner_nodes" => r.inner_nodes as f64,
         "leaves" => r.leaves as f64,
@@ -132,12 +138,14 @@ fn agg(v: &[f64]) -> Option<Agg> {
     Some(Agg { median, min: s[0], max: s[n - 1] })
 }
 
-/// One line of summary.csv: a scene x kind x percent over its seeds, with ratios to the 100% line.
+/// One line of summary.csv: a scene x kind x mode x percent over its seeds, with ratios to the full build
+/// (the scene and kind's 100% line, refill mode's when there is one: both modes build the same tree there).
 #[derive(Clone, Debug, Serialize)]
 pub struct SummaryRow {
     pub scene: String,
     pub kind: String,
     pub preset: String,
+    pub mode: String,
     pub percent: f64,
     pub seeds: usize,
     pub primitives: usize,
@@ -156,12 +164,43 @@ pub struct SummaryRow {
     pub seconds_per_ray_ratio: Option<f64>,
     /// Ray count below which this percent beats the full build (None at 100% or without measurements).
     pub break_even: Option<BreakEven>,
+    /// The [`REFINE_METRICS`] over the seeds.
+    pub refine_metrics: Vec<(String, Option<Agg>)>,
 }
 
 impl SummaryRow {
     pub fn med(&self, name: &str) -> Option<f64> {
-        self.metrics.iter().chain(&self.trace_metrics).find(|(n, _)| n == name).and_then(|(_, a)| a.map(|a| a.median))
+        self.metrics
+            .iter()
+            .chain(&self.trace_metrics)
+            .chain(&self.refine_metrics)
+            .find(|(n, _)| n == name)
+            .and_then(|(_, a)| a.map(|a| a.median))
     }
+
+    /// Median measured nanoseconds per ray of one type (`primary`, `shadow`, `bounce`; all threads).
+    pub fn ns_per_ray(&self, ray_type: &str) -> Option<f64> {
+        let m = self.med(&format!("{ray_type}_mrays"))?;
+        (m > 0.0).then(|| 1e3 / m)
+    }
+}
+
+/// The full build of a scene and kind: its 100% line, refill mode's when present (the thesis's
+/// baseline), else any mode's (at 100% every mode is the full build).
+pub fn full_line<'a>(summary: &'a [SummaryRow], scene: &str, kind: &str) -> Option<&'a SummaryRow> {
+    let full = |s: &&SummaryRow| s.scene == scene && s.kind == kind && s.percent == 100.0;
+    summary.iter().filter(full).find(|s| s.mode == "refill").or_else(|| summary.iter().find(full))
+}
+
+/// The modes present in the summary, in its order.
+pub fn modes(summary: &[SummaryRow]) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for s in summary {
+        if !v.contains(&s.mode) {
+            v.push(s.mode.clone());
+        }
+    }
+    v
 }
 
 /// Where sampling at p beats the full build, for R rays: it does when
@@ -255,6 +294,7 @@ pub fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
 pub struct Correlation {
     pub scene: String,
     pub kind: String,
+    pub mode: String,
     /// Percents with both numbers.
     pub percents: usize,
     /// Pearson r of SAH cost with the measured cost per ray over all rays, and per ray type.
@@ -268,12 +308,14 @@ pub struct Correlation {
     pub measured_vs_seconds_per_ray: Option<f64>,
 }
 
-/// Correlations for every scene x kind with measured rays.
+/// Correlations for every scene x kind x mode with measured rays.
 pub fn correlations(summary: &[SummaryRow]) -> Vec<Correlation> {
     groups(summary)
         .into_iter()
-        .filter_map(|(scene, kind)| {
-            let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
+        .flat_map(|(scene, kind)| modes(summary).into_iter().map(move |m| (scene.clone(), kind.clone(), m)))
+        .filter_map(|(scene, kind, mode)| {
+            let g: Vec<&SummaryRow> =
+                summary.iter().filter(|s| s.scene == scene && s.kind == kind && s.mode == mode).collect();
             let pairs = |x: &str, y: &str| -> Vec<(f64, f64)> {
                 g.iter().filter_map(|s| Some((s.med(x)?, s.med(y)?))).collect()
             };
@@ -288,12 +330,13 @@ pub fn correlations(summary: &[SummaryRow]) -> Vec<Correlation> {
                 measured_vs_seconds_per_ray: pearson(&pairs("measured_cost", "seconds_per_ray")),
                 scene,
                 kind,
+                mode,
             })
         })
         .collect()
 }
 
-/// Groups rows (in plan order) by scene x kind x percent.
+/// Groups rows (in plan order) by scene x kind x mode x percent.
 pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
     let mut out: Vec<SummaryRow> = Vec::new();
     let mut i = 0;
@@ -301,7 +344,7 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
         let r0 = &rows[i];
         let j = i + rows[i..]
             .iter()
-            .take_while(|r| r.scene == r0.scene && r.kind == r0.kind && r.percent == r0.percent)
+            .take_while(|r| r.scene == r0.scene && r.kind == r0.kind && r.mode == r0.mode && r.percent == r0.percent)
             .count();
         let g = &rows[i..j];
         let metrics = METRICS
@@ -312,10 +355,15 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             .iter()
             .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
             .collect();
+        let refine_metrics = REFINE_METRICS
+            .iter()
+            .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
+            .collect();
         out.push(SummaryRow {
             scene: r0.scene.clone(),
             kind: r0.kind.clone(),
             preset: r0.preset.clone(),
+            mode: r0.mode.clone(),
             percent: r0.percent,
             seeds: g.len(),
             primitives: r0.primitives,
@@ -329,20 +377,21 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             measured_ratio: None,
             seconds_per_ray_ratio: None,
             break_even: None,
+            refine_metrics,
         });
         i = j;
     }
     let base: Vec<Option<(f64, f64, f64)>> = out
         .iter()
         .map(|s| {
-            let b = out.iter().find(|b| b.scene == s.scene && b.kind == s.kind && b.percent == 100.0)?;
+            let b = full_line(&out, &s.scene, &s.kind)?;
             Some((b.med("sah_cost")?, b.med("build_seconds")?, b.med("total_seconds")?))
         })
         .collect();
     let traced: Vec<Option<(f64, f64, f64)>> = out
         .iter()
         .map(|s| {
-            let b = out.iter().find(|b| b.scene == s.scene && b.kind == s.kind && b.percent == 100.0)?;
+            let b = full_line(&out, &s.scene, &s.kind)?;
             Some((b.med("measured_cost")?, b.med("seconds_per_ray")?, b.med("total_seconds")?))
         })
         .collect();
@@ -365,38 +414,77 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
     out
 }
 
-/// The recommended percent for a scene and kind by both criteria.
+/// The recommended mode and percent for a scene and kind by both criteria, chosen over every (mode,
+/// percent) pair of the run.
 #[derive(Clone, Debug, Serialize)]
 pub struct Recommendation {
     pub scene: String,
     pub kind: String,
-    /// (a) The knee: the percent < 100 with the largest time saving per unit of SAH-cost increase.
+    /// (a) The knee: the pair with p < 100 with the largest time saving per unit of SAH-cost increase.
     pub knee_percent: Option<f64>,
+    pub knee_mode: Option<String>,
     /// (1 - T(p)/T(100)) / (C(p)/C(100) - 1) at the knee (infinite when the cost did not rise).
     pub knee_score: Option<f64>,
-    /// (b) The percent minimising T(p) + R * t_ray(p).
+    /// (b) The pair minimising T + R * t_ray.
     pub budget_percent: Option<f64>,
-    /// T(p) + R * t_ray(p) at that percent, in seconds.
+    pub budget_mode: Option<String>,
+    /// T + R * t_ray of that pair, in seconds.
     pub budget_seconds: Option<f64>,
+    /// T + R * t_ray of the full build, in seconds.
+    pub full_budget_seconds: Option<f64>,
+    /// The chosen pair's T and t_ray as ratios to the full build's.
+    pub budget_time_ratio: Option<f64>,
+    pub budget_ray_ratio: Option<f64>,
+    /// The ray counts R between which the chosen pair has the least T + R * t_ray of all pairs
+    /// (`best_to_rays` None: no upper end).
+    pub best_from_rays: Option<f64>,
+    pub best_to_rays: Option<f64>,
     pub ray_budget: f64,
     /// Where t_ray came from: "measured" (traced rays: mean seconds per primary, shadow and bounce ray, all
     /// threads), "scaled" (SAH x the scene's measured seconds per SAH unit on triangles) or "nominal" (SAH x 1 ns).
     pub ray_cost_source: String,
+    /// The choice (b) in one plain sentence.
+    pub sentence: String,
+}
+
+/// The ray counts R >= 0 over which line `c` of `lines` (T, t) has the least `T + R t` (inclusive; the
+/// upper end None when unbounded), or None when it never does.
+pub fn best_range(lines: &[(f64, f64)], c: usize) -> Option<(f64, Option<f64>)> {
+    let (tc, rc) = lines[c];
+    let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
+    for (j, &(tj, rj)) in lines.iter().enumerate() {
+        if j == c {
+            continue;
+        }
+        let (dr, dt) = (rc - rj, tj - tc);
+        if dr > 0.0 {
+            hi = hi.min(dt / dr);
+        } else if dr < 0.0 {
+            lo = lo.max(dt / dr);
+        } else if dt < 0.0 {
+            return None;
+        }
+    }
+    (lo <= hi).then_some((lo, hi.is_finite().then_some(hi)))
+}
+
+/// "0..1.2M rays", "from 3.4M rays up" or "any ray count".
+fn range_text(from: f64, to: Option<f64>) -> String {
+    match (from > 0.0, to) {
+        (false, None) => "any ray count".into(),
+        (false, Some(t)) => format!("0..{} rays", ray_count(t)),
+        (true, None) => format!("{} rays and more", ray_count(from)),
+        (true, Some(t)) => format!("{}..{} rays", ray_count(from), ray_count(t)),
+    }
 }
 
 /// Both recommendations for every scene x kind in the summary.
 pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
     let mut out = Vec::new();
-    let mut groups: Vec<(String, String)> = Vec::new();
-    for s in summary {
-        if !groups.iter().any(|(a, b)| *a == s.scene && *b == s.kind) {
-            groups.push((s.scene.clone(), s.kind.clone()));
-        }
-    }
-    for (scene, kind) in groups {
+    for (scene, kind) in groups(summary) {
         let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
         // (a) knee
-        let mut knee: Option<(f64, f64, f64)> = None; // (score, saving, percent)
+        let mut knee: Option<(f64, f64, &SummaryRow)> = None; // (score, saving, line)
         for s in g.iter().filter(|s| s.percent < 100.0) {
             let (Some(cr), Some(tr)) = (s.sah_ratio, s.total_ratio) else { continue };
             let saving = 1.0 - tr;
@@ -413,13 +501,11 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
                 Some((bs, bsave, _)) => score > bs || (score == bs && saving > bsave),
             };
             if better {
-                knee = Some((score, saving, s.percent));
+                knee = Some((score, saving, s));
             }
         }
         // (b) build time + R x cost per ray
-        let tri_unit = summary
-            .iter()
-            .find(|s| s.scene == scene && s.kind == "triangles" && s.percent == 100.0)
+        let tri_unit = full_line(summary, &scene, "triangles")
             .and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
         let source = if kind == "triangles" && g.iter().all(|s| s.med("seconds_per_ray").is_some()) {
             "measured"
@@ -428,28 +514,64 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
         } else {
             "nominal"
         };
-        let mut best: Option<(f64, f64)> = None;
-        for s in &g {
-            let (Some(t), Some(c)) = (s.med("total_seconds"), s.med("sah_cost")) else { continue };
-            let per_ray = match source {
-                "measured" => s.med("seconds_per_ray").unwrap_or(f64::NAN),
+        let per_ray = |s: &SummaryRow| -> Option<f64> {
+            let c = s.med("sah_cost")?;
+            Some(match source {
+                "measured" => s.med("seconds_per_ray")?,
                 "scaled" => c * tri_unit.unwrap_or(NOMINAL_SECONDS_PER_SAH),
                 _ => c * NOMINAL_SECONDS_PER_SAH,
-            };
-            let v = t + ray_budget * per_ray;
-            if best.is_none_or(|(bv, _)| v < bv) {
-                best = Some((v, s.percent));
+            })
+        };
+        // (line, T, t_ray) of every pair with both numbers.
+        let cands: Vec<(&SummaryRow, f64, f64)> =
+            g.iter().filter_map(|s| Some((*s, s.med("total_seconds")?, per_ray(s)?))).collect();
+        let best = (0..cands.len()).fold(None, |b: Option<usize>, i| {
+            let v = |i: usize| cands[i].1 + ray_budget * cands[i].2;
+            if b.is_none_or(|b| v(i) < v(b)) { Some(i) } else { b }
+        });
+        let full = full_line(summary, &scene, &kind).and_then(|s| Some((s.med("total_seconds")?, per_ray(s)?)));
+        let lines: Vec<(f64, f64)> = cands.iter().map(|c| (c.1, c.2)).collect();
+        let range = best.and_then(|b| best_range(&lines, b));
+        let b = best.map(|i| cands[i]);
+        let time_ratio = b.zip(full).map(|(b, f)| b.1 / f.0);
+        let ray_ratio = b.zip(full).map(|(b, f)| b.2 / f.1);
+        let sentence = match b {
+            None => format!("{scene} ({kind}): no pair with both a build time and a ray cost."),
+            Some((s, t, r)) => {
+                let what = if s.percent == 100.0 {
+                    "the full build (100%)".to_string()
+                } else {
+                    format!("{} at {}%", s.mode, s.percent)
+                };
+                let rays = if source == "measured" { "rays" } else { "rays (estimated from the SAH cost)" };
+                let ratios = match (time_ratio, ray_ratio) {
+                    (Some(tr), Some(rr)) => format!(" — {tr:.2}x the full build's time, {rays} x{rr:.2}"),
+                    _ => String::new(),
+                };
+                let range = range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
+                let vs = full.map_or(String::new(), |(ft, fr)| {
+                    format!(" (at {} rays: {:.3} s against the full build's {:.3} s)", ray_count(ray_budget), t + ray_budget * r, ft + ray_budget * fr)
+                });
+                format!("{scene} ({kind}): {what}{ratios}{range}{vs}.")
             }
-        }
+        };
         out.push(Recommendation {
             scene,
             kind,
-            knee_percent: knee.map(|k| k.2),
+            knee_percent: knee.map(|k| k.2.percent),
+            knee_mode: knee.map(|k| k.2.mode.clone()),
             knee_score: knee.map(|k| k.0),
-            budget_percent: best.map(|b| b.1),
-            budget_seconds: best.map(|b| b.0),
+            budget_percent: b.map(|b| b.0.percent),
+            budget_mode: b.map(|b| b.0.mode.clone()),
+            budget_seconds: b.map(|b| b.1 + ray_budget * b.2),
+            full_budget_seconds: full.map(|f| f.0 + ray_budget * f.1),
+            budget_time_ratio: time_ratio,
+            budget_ray_ratio: ray_ratio,
+            best_from_rays: range.map(|r| r.0),
+            best_to_rays: range.and_then(|r| r.1),
             ray_budget,
             ray_cost_source: source.into(),
+            sentence,
         });
     }
     out
@@ -462,6 +584,8 @@ pub fn context(plan: &Plan, wall_seconds: f64) -> serde_json::Value {
         "parameters": {
             "scenes": plan.scenes,
             "kinds": plan.kinds,
+            "modes": plan.modes.iter().map(|m| m.name()).collect::<Vec<_>>(),
+            "refine_top_rule": crate::sample::TopRule::DEFAULT.name(),
             "percents": plan.percents,
             "seeds": plan.seeds,
             "points_preset": plan.points_preset.name(),
@@ -537,6 +661,13 @@ fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<()> {
         }
     }
     head.extend(["measured_ratio", "seconds_per_ray_ratio", "break_even", "break_even_rays"].map(String::from));
+    // Added with the modes: at the end, so the columns before keep their positions.
+    head.push("mode".into());
+    for m in REFINE_METRICS {
+        for a in ["median", "min", "max"] {
+            head.push(format!("{m}_{a}"));
+        }
+    }
     w.write_record(&head)?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for s in summary {
@@ -567,6 +698,12 @@ fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<()> {
             s.break_even.map_or(String::new(), |b| b.kind().to_string()),
             opt(s.break_even.and_then(BreakEven::rays)),
         ]);
+        rec.push(s.mode.clone());
+        for (_, a) in &s.refine_metrics {
+            rec.push(opt(a.map(|a| a.median)));
+            rec.push(opt(a.map(|a| a.min)));
+            rec.push(opt(a.map(|a| a.max)));
+        }
         w.write_record(&rec)?;
     }
     write_atomic(path, &w.into_inner().context("flushing CSV")?)
@@ -577,6 +714,7 @@ fn summary_json(s: &SummaryRow) -> serde_json::Value {
     m.insert("scene".into(), json!(s.scene));
     m.insert("kind".into(), json!(s.kind));
     m.insert("preset".into(), json!(s.preset));
+    m.insert("mode".into(), json!(s.mode));
     m.insert("percent".into(), json!(s.percent));
     m.insert("seeds".into(), json!(s.seeds));
     m.insert("primitives".into(), json!(s.primitives));
@@ -594,6 +732,9 @@ fn summary_json(s: &SummaryRow) -> serde_json::Value {
     m.insert("measured_ratio".into(), json!(s.measured_ratio));
     m.insert("seconds_per_ray_ratio".into(), json!(s.seconds_per_ray_ratio));
     m.insert("break_even".into(), json!(s.break_even));
+    for (name, a) in &s.refine_metrics {
+        m.insert(name.clone(), json!(a));
+    }
     serde_json::Value::Object(m)
 }
 
@@ -747,6 +888,24 @@ fn markdown(
             if plan.quick { "`--quick`" } else { "default" }
         )?;
     }
+    let all = summary;
+    let all_modes = modes(all);
+    let thesis_mode = plan.thesis_mode().name();
+    if all_modes.iter().any(|m| m != "refill") {
+        writeln!(
+            w,
+            "Modes: **refill** is the method above, the thesis's; **refine** then builds, exactly and with the same \
+             builder, on every refilled leaf that the preset's stopping rules, applied to its full primitive count \
+             and the full set's depth budget, would still split (the tree on the sample is sized by the top rule \
+             `{}`), so the leaves are the full build's kind again. At 100% both modes are the full build. The \
+             thesis's tables below show the **{thesis_mode}** mode; section *Refill and refine side by side* \
+             compares the modes, and the recommendation chooses mode and percent together. Ratios (*x*) are to \
+             the full build, the {thesis_mode} mode's 100% line.\n",
+            crate::sample::TopRule::DEFAULT.name()
+        )?;
+    }
+    let thesis_lines: Vec<SummaryRow> = all.iter().filter(|s| s.mode == thesis_mode).cloned().collect();
+    let summary = &thesis_lines[..];
     let groups = groups(summary);
     for kind in [PrimKind::Points, PrimKind::Triangles] {
         let kname = kind.to_string();
@@ -865,16 +1024,20 @@ fn markdown(
         }
         writeln!(w)?;
     }
-    measured_section(w, plan, summary, ex)?;
+    measured_section(w, plan, all, ex)?;
+    if all_modes.len() > 1 {
+        side_by_side(w, all, &all_modes)?;
+    }
     // Recommendations
     writeln!(w, "## Recommendations\n")?;
     writeln!(
         w,
-        "With T(p) the median total time (sample + build + refill + cost) and C(p) the median SAH cost at p%:\n\n\
-         - **(a) knee** (the thesis's criterion made explicit): among p < 100, the p maximising \
+        "With T(p) the median total time (sample + build + refill + refine + cost) and C(p) the median SAH cost \
+         at p%, both chosen over every mode and percent of the run:\n\n\
+         - **(a) knee** (the thesis's criterion made explicit): among p < 100, the mode and p maximising \
          `(1 - T(p)/T(100)) / (C(p)/C(100) - 1)`, the build-time saving per unit of relative SAH-cost increase; \
          a p whose cost did not rise at all while time fell scores infinity (ties: larger saving).\n\
-         - **(b) ray budget**: the p minimising `T(p) + R x t_ray(p)` for R = {} rays. For triangles t_ray is \
+         - **(b) ray budget**: the mode and p minimising `T(p) + R x t_ray(p)` for R = {} rays. For triangles t_ray is \
          measured: the mean seconds per ray (all threads) over the standard view's primary rays at {}x{} pixels, \
          one shadow ray and one diffuse bounce ray per hit, traced through that very tree (section *Real rays*). \
          For points (no surface, no rays) t_ray = C(p) x the scene's measured seconds per SAH unit on its 100% \
@@ -883,21 +1046,33 @@ fn markdown(
     )?;
     writeln!(
         w,
-        "| scene | kind | (a) knee percent | knee score | (b) budget percent | T + R x t_ray (s) | t_ray from |"
+        "| scene | kind | (a) knee mode | (a) knee percent | knee score | (b) budget mode | (b) budget percent | \
+         T + R x t_ray (s) | full build's T + R x t_ray (s) | t_ray from |"
     )?;
-    writeln!(w, "|---|---|---|---|---|---|---|")?;
+    writeln!(w, "|---|---|---|---|---|---|---|---|---|---|")?;
     for r in recs {
         writeln!(
             w,
-            "| {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.scene,
             r.kind,
+            r.knee_mode.as_deref().unwrap_or("-"),
             r.knee_percent.map_or("-".into(), |p| p.to_string()),
             f(r.knee_score, 2),
+            r.budget_mode.as_deref().unwrap_or("-"),
             r.budget_percent.map_or("-".into(), |p| p.to_string()),
             f(r.budget_seconds, 3),
+            f(r.full_budget_seconds, 3),
             r.ray_cost_source
         )?;
+    }
+    writeln!(
+        w,
+        "\n(b) in words, with the ray counts over which the chosen mode and percent stay the best of all pairs \
+         (the lower envelope of the lines `T + R x t_ray`):\n"
+    )?;
+    for r in recs {
+        writeln!(w, "- {}", r.sentence)?;
     }
     writeln!(w, "\nThe thesis concluded that 50% is the best trade-off for its scenes.\n")?;
     // Plots
@@ -948,6 +1123,8 @@ fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Ex
         return Ok(());
     }
     let params = BuildParams::preset(plan.triangles_preset);
+    let all_modes = modes(summary);
+    let multi = all_modes.len() > 1;
     writeln!(
         w,
         "For every triangles tree (every scene x percent x seed) the standard view's primary rays at {v}x{v} \
@@ -1000,19 +1177,23 @@ fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Ex
                 2 * super::trace::TIMING_RUNS
             )?;
         }
+        // With several modes, a first column names each line's mode (lines in plan order: mode, percent).
+        let (mode_head, mode_sep) = if multi { ("| mode ", "|---") } else { ("", "") };
+        let mode_cell = |s: &SummaryRow| if multi { format!("| {} ", s.mode) } else { String::new() };
         writeln!(
             w,
-            "| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | \
+            "{mode_head}| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | \
              Mrays/s 1 thread | Mrays/s all threads | T(p) s | trace s | ns/ray | ns/ray x | break-even rays |"
         )?;
-        writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+        writeln!(w, "{mode_sep}|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
         for s in &g {
             let rays: Option<f64> =
                 ["primary", "shadow", "bounce"].iter().map(|t| s.med(&format!("{t}_rays"))).sum::<Option<f64>>();
             let mr = |secs: Option<f64>| Some(rays? / secs? * 1e-6);
             writeln!(
                 w,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "{}| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                mode_cell(s),
                 s.percent,
                 f(s.med("sah_cost"), 1),
                 f(s.sah_ratio, 2),
@@ -1031,13 +1212,14 @@ fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Ex
             )?;
         }
         writeln!(w)?;
-        if let Some(c) = ex.corr.iter().find(|c| c.scene == *scene && c.kind == "triangles") {
+        for c in ex.corr.iter().filter(|c| c.scene == *scene && c.kind == "triangles") {
             writeln!(
                 w,
-                "Pearson correlation with the SAH cost over the {} percents (medians): measured cost **r = {}** \
+                "Pearson correlation with the SAH cost over the {} percents{} (medians): measured cost **r = {}** \
                  (primary {}, shadow {}, bounce {}); measured seconds per ray r = {}. Measured cost with measured \
                  seconds per ray: r = {}.\n",
                 c.percents,
+                if multi { format!(" of the {} mode", c.mode) } else { String::new() },
                 f(c.sah_vs_measured, 3),
                 f(c.sah_vs_primary, 3),
                 f(c.sah_vs_shadow, 3),
@@ -1049,16 +1231,17 @@ fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Ex
         writeln!(w, "Per ray type: nodes visited and triangles tested per ray, Mrays/s on 1 thread / all threads.\n")?;
         writeln!(
             w,
-            "| percent | primary nodes | primary tests | shadow nodes | shadow tests | bounce nodes | bounce tests | \
-             primary Mrays/s | shadow Mrays/s | bounce Mrays/s |"
+            "{mode_head}| percent | primary nodes | primary tests | shadow nodes | shadow tests | bounce nodes | \
+             bounce tests | primary Mrays/s | shadow Mrays/s | bounce Mrays/s |"
         )?;
-        writeln!(w, "|---|---|---|---|---|---|---|---|---|---|")?;
+        writeln!(w, "{mode_sep}|---|---|---|---|---|---|---|---|---|---|")?;
         for s in &g {
             let m = |t: &str, x: &str| s.med(&format!("{t}_{x}"));
             let speed = |t: &str| format!("{} / {}", f(m(t, "mrays_1t"), 2), f(m(t, "mrays"), 2));
             writeln!(
                 w,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "{}| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                mode_cell(s),
                 s.percent,
                 f(m("primary", "nodes_per_ray"), 1),
                 f(m("primary", "tests_per_ray"), 1),
@@ -1096,6 +1279,67 @@ fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Ex
                 writeln!(w, "![{scene}: {what}]({p})\n")?;
             }
         }
+    }
+    Ok(())
+}
+
+/// The modes side by side per scene, kind and percent: each cell holds one value per mode, in `modes`
+/// order, against the same full build, so a reader compares refill and refine at a glance.
+fn side_by_side(w: &mut String, summary: &[SummaryRow], modes: &[String]) -> Result<()> {
+    let order = modes.join(" / ");
+    writeln!(w, "## Refill and refine side by side\n")?;
+    writeln!(
+        w,
+        "Every cell holds one value per mode: **{order}**. *total s* is T(p), the whole pipeline's wall time \
+         (sample + build + refill + refine + cost), *time x* its ratio to the full build's, *SAH x* the SAH \
+         cost's; *ns/ray* the measured mean time per primary, shadow and bounce ray (all threads), *rays x* the \
+         mean over all three types as a ratio to the full build's; *break-even rays*: below this many rays that \
+         mode and percent beats the full build in build + trace time (*always*: faster build and rays no slower; \
+         *never*: build no faster). At 100% both modes build the full build's tree.\n"
+    )?;
+    for (scene, kind) in groups(summary) {
+        let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
+        let rays = g.iter().any(|s| s.med("seconds_per_ray").is_some());
+        let mut percents: Vec<f64> = Vec::new();
+        for s in &g {
+            if !percents.contains(&s.percent) {
+                percents.push(s.percent);
+            }
+        }
+        writeln!(w, "### {scene} ({kind})\n")?;
+        let mut head = vec!["percent", "total s", "time x", "SAH x", "refined leaves"];
+        if rays {
+            head.extend(["primary ns/ray", "shadow ns/ray", "bounce ns/ray", "rays x", "break-even rays"]);
+        }
+        writeln!(w, "| {} |", head.join(" | "))?;
+        writeln!(w, "|{}", "---|".repeat(head.len()))?;
+        for p in percents {
+            let cell = |val: &dyn Fn(&SummaryRow) -> String| -> String {
+                modes
+                    .iter()
+                    .map(|m| g.iter().find(|s| s.mode == *m && s.percent == p).map_or("-".into(), |s| val(s)))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            };
+            let mut cells = vec![
+                p.to_string(),
+                cell(&|s| f(s.med("total_seconds"), 3)),
+                cell(&|s| f(s.total_ratio, 2)),
+                cell(&|s| f(s.sah_ratio, 3)),
+                cell(&|s| f(s.med("refined_leaves"), 0)),
+            ];
+            if rays {
+                cells.extend([
+                    cell(&|s| f(s.ns_per_ray("primary"), 0)),
+                    cell(&|s| f(s.ns_per_ray("shadow"), 0)),
+                    cell(&|s| f(s.ns_per_ray("bounce"), 0)),
+                    cell(&|s| f(s.seconds_per_ray_ratio, 2)),
+                    cell(&|s| s.break_even.map_or("-".into(), BreakEven::text)),
+                ]);
+            }
+            writeln!(w, "| {} |", cells.join(" | "))?;
+        }
+        writeln!(w)?;
     }
     Ok(())
 }
