@@ -221,7 +221,14 @@ pub fn mode_named(name: &str) -> Option<Mode> {
 
 impl Row {
     fn key(&self) -> RowKey {
-        (self.scene.clone(), self.kind.clone(), self.preset.clone(), self.mode.clone(), self.percent.to_bits(), self.seed)
+        (
+            self.scene.clone(),
+            self.kind.clone(),
+            self.preset.clone(),
+            self.mode.clone(),
+            self.percent.to_bits(),
+            self.seed,
+        )
     }
 
     /// Whether the row has everything `plan` measures (a resumed row without rays is run again).
@@ -574,7 +581,8 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
             .flat_map(|&k| plan.modes.iter().map(move |&m| (k, m)))
             .flat_map(|(k, m)| plan.percents.iter().flat_map(move |&p| (1..=plan.seeds).map(move |s| (k, m, p, s))))
             .filter(|&(k, m, p, s)| {
-                let key = (scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), m.name().into(), p.to_bits(), s);
+                let key =
+                    (scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), m.name().into(), p.to_bits(), s);
                 !done.contains(&key)
             })
             .collect();

@@ -1,6 +1,7 @@
 //! The experiment's plots (plotters, SVG and PNG): per scene and kind, SAH cost against total time with
 //! each point labelled by its percent (the thesis's Figures 9-12), SAH cost and time against percent; for
 //! traced triangle trees, measured cost against SAH cost (with Pearson's r) and trace time against build time.
+//! Each mode (refill, refine) is one series, in its own colour, named in the legend.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -9,7 +10,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::report::{SummaryRow, groups, pearson, slug};
+use super::report::{SummaryRow, groups, modes, pearson, slug};
 use super::{tmp_path, write_atomic};
 
 /// Font files tried, in order, for the plots' text (plotters' pure-Rust ab_glyph backend needs one).
@@ -40,14 +41,34 @@ fn ensure_font() -> Result<()> {
     .map_err(|e| anyhow!(e))
 }
 
-/// One series of (x, y, label) points.
+/// A chart of named series of (x, y, label) points.
 struct Chart<'a> {
     title: String,
     x_label: &'a str,
     y_label: &'a str,
-    points: Vec<(f64, f64, String)>,
+    series: Vec<Series>,
     log_x: bool,
     log_y: bool,
+}
+
+/// One mode's points, joined by a line in the order given; `label` is its legend text.
+struct Series {
+    name: String,
+    label: String,
+    points: Vec<(f64, f64, String)>,
+}
+
+/// Line and marker colours per series: refill blue, refine orange, then more (colour-blind safe, Okabe-Ito).
+const SERIES_COLOURS: [RGBColor; 4] =
+    [RGBColor(0, 114, 178), RGBColor(230, 120, 0), RGBColor(0, 158, 115), RGBColor(204, 121, 167)];
+
+/// Colour of the series named `name` at position `i`: fixed for the two modes, so every plot agrees.
+fn series_colour(name: &str, i: usize) -> RGBColor {
+    match name {
+        "refill" => SERIES_COLOURS[0],
+        "refine" => SERIES_COLOURS[1],
+        _ => SERIES_COLOURS[(i + 2) % SERIES_COLOURS.len()],
+    }
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<()>
@@ -55,8 +76,9 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
-    let (mut x0, mut x1) = c.points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-    let (mut y0, mut y1) = c.points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let all = || c.series.iter().flat_map(|s| &s.points);
+    let (mut x0, mut x1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (mut y0, mut y1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
     if c.log_x {
         x0 = x0.max(1e-9).log10();
         x1 = x1.max(1e-9).log10();
@@ -71,17 +93,52 @@ where
     };
     (x0, x1) = pad(x0, x1);
     (y0, y1) = pad(y0, y1);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(&c.title, ("sans-serif", 20))
+    // Several series: a legend strip under the title, outside the plotting area, so it hides no point.
+    let legend = c.series.len() > 1;
+    let body = if legend {
+        let titled = root.titled(&c.title, ("sans-serif", 20)).map_err(|e| anyhow!("{e:?}"))?;
+        let (strip, body) = titled.split_vertically(30);
+        let entry = c.series.iter().map(|s| 60 + 9 * s.label.len() as i32).max().unwrap_or(130);
+        let mut x = (strip.dim_in_pixel().0 as i32 - entry * c.series.len() as i32) / 2;
+        for (i, s) in c.series.iter().enumerate() {
+            let colour = series_colour(&s.name, i);
+            strip
+                .draw(&PathElement::new(vec![(x, 15), (x + 28, 15)], colour.stroke_width(3)))
+                .map_err(|e| anyhow!("{e:?}"))?;
+            strip.draw(&Circle::new((x + 14, 15), 4, colour.filled())).map_err(|e| anyhow!("{e:?}"))?;
+            strip
+                .draw(&Text::new(s.label.clone(), (x + 36, 6), ("sans-serif", 16).into_font()))
+                .map_err(|e| anyhow!("{e:?}"))?;
+            x += entry;
+        }
+        body
+    } else {
+        root.clone()
+    };
+    let mut builder = ChartBuilder::on(&body);
+    if !legend {
+        builder.caption(&c.title, ("sans-serif", 20));
+    }
+    let mut chart = builder
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow!("{e:?}"))?;
     let log_x = c.log_x;
-    let xfmt =
-        move |v: &f64| if log_x { format!("{}", (10f64.powf(*v) * 100.0).round() / 100.0) } else { format!("{v:.3}") };
-    let yfmt = |v: &f64| format!("{:.0}", 10f64.powf(*v));
+    // A log axis's tick (its exponent) as the value: whole numbers from 100 up, else two or three decimals.
+    let log_tick = |v: &f64| {
+        let y = 10f64.powf(*v);
+        if y >= 100.0 {
+            format!("{y:.0}")
+        } else if y >= 1.0 {
+            format!("{}", (y * 100.0).round() / 100.0)
+        } else {
+            format!("{y:.3}")
+        }
+    };
+    let xfmt = move |v: &f64| if log_x { log_tick(v) } else { format!("{v:.3}") };
+    let yfmt = log_tick;
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&xfmt);
     if c.log_y {
@@ -89,15 +146,21 @@ where
     }
     mesh.draw().map_err(|e| anyhow!("{e:?}"))?;
     let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
-    let pts: Vec<(f64, f64)> = c.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
-    chart.draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2))).map_err(|e| anyhow!("{e:?}"))?;
-    chart
-        .draw_series(pts.iter().zip(&c.points).map(|(&(x, y), p)| {
-            EmptyElement::at((x, y))
-                + Circle::new((0, 0), 4, RED.filled())
-                + Text::new(p.2.clone(), (6, -14), ("sans-serif", 14).into_font())
-        }))
-        .map_err(|e| anyhow!("{e:?}"))?;
+    for (i, s) in c.series.iter().enumerate() {
+        let colour = series_colour(&s.name, i);
+        let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
+        chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2))).map_err(|e| anyhow!("{e:?}"))?;
+        // Labels above the line for the first series, below it for the second, so two modes at the same
+        // percent do not print over each other.
+        let dy = if i % 2 == 0 { -16 } else { 4 };
+        chart
+            .draw_series(pts.iter().zip(&s.points).map(|(&(x, y), p)| {
+                EmptyElement::at((x, y))
+                    + Circle::new((0, 0), 4, colour.filled())
+                    + Text::new(p.2.clone(), (6, dy), ("sans-serif", 13).into_font().color(&colour))
+            }))
+            .map_err(|e| anyhow!("{e:?}"))?;
+    }
     root.present().map_err(|e| anyhow!("{e:?}"))?;
     Ok(())
 }
@@ -122,29 +185,53 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
     ensure_font()?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut files = Vec::new();
+    let mode_names = modes(summary);
     for (scene, kind) in groups(summary) {
         let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
-        let pick = |m: &str| -> Vec<(f64, f64, String)> {
-            g.iter().filter_map(|s| Some((s.percent, s.med(m)?, format!("{}%", s.percent)))).collect()
+        // One series per mode of (x, y) pairs of the named medians, each point labelled by its percent.
+        let pair = |x: &str, y: &str| -> Vec<Series> {
+            mode_names
+                .iter()
+                .map(|m| Series {
+                    name: m.clone(),
+                    label: m.clone(),
+                    points: g
+                        .iter()
+                        .filter(|s| s.mode == *m)
+                        .filter_map(|s| {
+                            let xv = if x == "percent" { s.percent } else { s.med(x)? };
+                            Some((xv, s.med(y)?, format!("{}%", s.percent)))
+                        })
+                        .collect(),
+                })
+                .filter(|s| !s.points.is_empty())
+                .collect()
         };
+        let pick = |m: &str| pair("percent", m);
         let base = format!("{}_{kind}", slug(&scene));
-        let cost_vs_time: Vec<(f64, f64, String)> = g
-            .iter()
-            .filter_map(|s| Some((s.med("total_seconds")?, s.med("sah_cost")?, format!("{}%", s.percent))))
-            .collect();
+        let cost_vs_time = pair("total_seconds", "sah_cost");
         if cost_vs_time.is_empty() {
             bail!("no data to plot for {scene} {kind}");
         }
+        // Refined SAH costs sit near the full build's, refilled ones grow as 1/p: on one chart only a log
+        // scale shows both.
+        let log_cost = cost_vs_time.len() > 1;
+        let cost_label = if log_cost { "SAH cost (log scale)" } else { "SAH cost" };
+        let time_label = if log_cost {
+            "total time: sample + build + refill + refine + cost (s)"
+        } else {
+            "total time: sample + build + refill + cost (s)"
+        };
         let charts = [
             (
                 "cost_vs_time",
                 Chart {
                     title: format!("{scene} ({kind}): SAH cost vs total time"),
-                    x_label: "total time: sample + build + refill + cost (s)",
-                    y_label: "SAH cost",
-                    points: cost_vs_time,
+                    x_label: time_label,
+                    y_label: cost_label,
+                    series: cost_vs_time,
                     log_x: false,
-                    log_y: false,
+                    log_y: log_cost,
                 },
             ),
             (
@@ -152,10 +239,10 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                 Chart {
                     title: format!("{scene} ({kind}): SAH cost vs sample percent"),
                     x_label: "sample percent (log scale)",
-                    y_label: "SAH cost",
-                    points: pick("sah_cost"),
+                    y_label: cost_label,
+                    series: pick("sah_cost"),
                     log_x: true,
-                    log_y: false,
+                    log_y: log_cost,
                 },
             ),
             (
@@ -164,7 +251,7 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                     title: format!("{scene} ({kind}): total time vs sample percent"),
                     x_label: "sample percent (log scale)",
                     y_label: "total time (s)",
-                    points: pick("total_seconds"),
+                    series: pick("total_seconds"),
                     log_x: true,
                     log_y: false,
                 },
@@ -173,15 +260,21 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
         for (suffix, c) in &charts {
             files.extend(write_chart(dir, &format!("{base}_{suffix}"), c)?);
         }
-        let pair = |x: &str, y: &str| -> Vec<(f64, f64, String)> {
-            g.iter().filter_map(|s| Some((s.med(x)?, s.med(y)?, format!("{}%", s.percent)))).collect()
-        };
-        let measured = pair("sah_cost", "measured_cost");
+        let mut measured = pair("sah_cost", "measured_cost");
         if measured.is_empty() {
             continue;
         }
-        let r = pearson(&measured.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>());
-        let r = r.map_or("-".to_string(), |r| format!("{r:.3}"));
+        // Pearson's r over every mode's points together, and per mode when there are several.
+        let r_of = |pts: &[(f64, f64, String)]| {
+            pearson(&pts.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>()).map_or("-".to_string(), |r| format!("{r:.3}"))
+        };
+        let every: Vec<(f64, f64, String)> = measured.iter().flat_map(|s| s.points.iter().cloned()).collect();
+        let r = r_of(&every);
+        if measured.len() > 1 {
+            for s in &mut measured {
+                s.label = format!("{} (r = {})", s.name, r_of(&s.points));
+            }
+        }
         let ray_charts = [
             (
                 "measured_vs_sah",
@@ -189,7 +282,7 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                     title: format!("{scene}: measured vs SAH cost per ray (Pearson r = {r})"),
                     x_label: "SAH cost (log scale)",
                     y_label: "measured cost per ray: trav x nodes + isect x tests (log scale)",
-                    points: measured,
+                    series: measured,
                     log_x: true,
                     log_y: true,
                 },
@@ -198,9 +291,9 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
                 "trace_vs_build",
                 Chart {
                     title: format!("{scene}: trace time vs build time"),
-                    x_label: "total build time: sample + build + refill + cost (s)",
+                    x_label: time_label,
                     y_label: "trace time, all rays, all threads (s)",
-                    points: pair("total_seconds", "trace_seconds"),
+                    series: pair("total_seconds", "trace_seconds"),
                     log_x: false,
                     log_y: false,
                 },

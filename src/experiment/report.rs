@@ -505,8 +505,8 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
             }
         }
         // (b) build time + R x cost per ray
-        let tri_unit = full_line(summary, &scene, "triangles")
-            .and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
+        let tri_unit =
+            full_line(summary, &scene, "triangles").and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
         let source = if kind == "triangles" && g.iter().all(|s| s.med("seconds_per_ray").is_some()) {
             "measured"
         } else if tri_unit.is_some() {
@@ -550,7 +550,12 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
                 };
                 let range = range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
                 let vs = full.map_or(String::new(), |(ft, fr)| {
-                    format!(" (at {} rays: {:.3} s against the full build's {:.3} s)", ray_count(ray_budget), t + ray_budget * r, ft + ray_budget * fr)
+                    format!(
+                        " (at {} rays: {:.3} s against the full build's {:.3} s)",
+                        ray_count(ray_budget),
+                        t + ray_budget * r,
+                        ft + ray_budget * fr
+                    )
                 });
                 format!("{scene} ({kind}): {what}{ratios}{range}{vs}.")
             }
