@@ -1,6 +1,8 @@
 //! `kdsample experiment` end to end on small scenes: every output parses, one row per scene x kind x
-//! percent x seed in a fixed order, 100% rows equal `kdsample build`, resume adds no duplicates, bad
-//! scenes fail before any work; measured ray counts equal a plain counted traversal; heatmaps exist.
+//! mode x percent x seed in a fixed order, 100% rows equal `kdsample build`, resume adds no duplicates,
+//! bad scenes fail before any work; measured ray counts equal a plain counted traversal; heatmaps exist;
+//! refill and refine agree at 100%, `--modes refill` is the thesis's method alone, and a results.csv
+//! from before the mode column resumes as refill.
 
 mod common;
 
@@ -8,10 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use kdsample::experiment::trace::{TraceRays, scene_view};
-use kdsample::experiment::{Row, read_rows};
+use kdsample::experiment::{Row, mode_named, read_rows, write_rows};
 use kdsample::kdtree::traverse::RayCounters;
 use kdsample::kdtree::{BuildParams, Preset, TriangleAccel};
-use kdsample::sample::{DepthFrom, PrimSet, SampleSpec};
+use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
 
 fn kdsample(args: &[&str]) -> Output {
@@ -33,6 +35,8 @@ fn scenes() -> Vec<String> {
 
 const PERCENTS: [f64; 3] = [100.0, 20.0, 2.0];
 const SEEDS: u64 = 2;
+/// The default `--modes`, in order.
+const MODES: [&str; 2] = ["refill", "refine"];
 
 fn run(out: &Path, scenes: &[String], extra: &[&str]) -> Output {
     let mut args = vec!["experiment", "--percents", "100,20,2", "--seeds", "2", "--ray-view", "24", "--quiet", "--out"];
@@ -58,19 +62,22 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
     let scenes = scenes();
     check_success(&run(&out, &scenes, &[]));
     let rows = read_rows(&out.join("results.csv")).unwrap();
-    assert_eq!(rows.len(), scenes.len() * 2 * PERCENTS.len() * SEEDS as usize);
-    // Deterministic order: scene, kind (points, triangles), percent as given, seed.
+    assert_eq!(rows.len(), scenes.len() * 2 * MODES.len() * PERCENTS.len() * SEEDS as usize);
+    // Deterministic order: scene, kind (points, triangles), mode (refill, refine), percent as given, seed.
     let mut expect = Vec::new();
     for s in &scenes {
         for k in ["points", "triangles"] {
-            for p in PERCENTS {
-                for seed in 1..=SEEDS {
-                    expect.push((s.clone(), k.to_string(), p, seed));
+            for m in MODES {
+                for p in PERCENTS {
+                    for seed in 1..=SEEDS {
+                        expect.push((s.clone(), k.to_string(), m.to_string(), p, seed));
+                    }
                 }
             }
         }
     }
-    let got: Vec<_> = rows.iter().map(|r| (r.scene.clone(), r.kind.clone(), r.percent, r.seed)).collect();
+    let got: Vec<_> =
+        rows.iter().map(|r| (r.scene.clone(), r.kind.clone(), r.mode.clone(), r.percent, r.seed)).collect();
     assert_eq!(got, expect);
     for r in &rows {
         assert_eq!(r.preset, if r.kind == "points" { "thesis" } else { "pbrt" });
@@ -91,6 +98,9 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         "measured_ratio",
         "break_even",
         "break_even_rays",
+        "mode",
+        "refine_seconds_median",
+        "refined_leaves_median",
     ] {
         assert!(head.iter().any(|h| h == col), "summary.csv lacks {col}: {head:?}");
     }
@@ -105,7 +115,7 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         }
     }
     let summary = summary.len();
-    assert_eq!(summary, scenes.len() * 2 * PERCENTS.len());
+    assert_eq!(summary, scenes.len() * 2 * MODES.len() * PERCENTS.len());
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     for f in ["version", "parameters", "threads", "cpu_model", "date"] {
@@ -118,7 +128,7 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
             assert_eq!(rec["ray_cost_source"], "measured", "{rec}");
         }
     }
-    assert_eq!(json["correlations"].as_array().unwrap().len(), scenes.len());
+    assert_eq!(json["correlations"].as_array().unwrap().len(), scenes.len() * MODES.len());
     let tri_row = json["rows"].as_array().unwrap().iter().find(|r| r["kind"] == "triangles").unwrap();
     for f in ["primary_rays", "shadow_hit_fraction", "bounce_mrays", "primary_measured_cost", "seconds_per_ray"] {
         assert!(tri_row[f].is_number(), "results.json rows lack {f}");
@@ -246,7 +256,7 @@ fn resume_does_not_duplicate_rows_and_fills_missing_ones() {
     check_success(&run(&out, &scenes, &["--kind", "triangles"]));
     let csv = out.join("results.csv");
     let first = read_rows(&csv).unwrap();
-    assert_eq!(first.len(), PERCENTS.len() * SEEDS as usize);
+    assert_eq!(first.len(), MODES.len() * PERCENTS.len() * SEEDS as usize);
     // Resuming a complete run changes nothing.
     check_success(&run(&out, &scenes, &["--kind", "triangles", "--resume"]));
     assert_eq!(read_rows(&csv).unwrap(), first);
@@ -258,8 +268,8 @@ fn resume_does_not_duplicate_rows_and_fills_missing_ones() {
     let again = read_rows(&csv).unwrap();
     assert_eq!(again.len(), first.len());
     assert_eq!(again[..first.len() - 2], first[..first.len() - 2]);
-    let keys: Vec<_> = again.iter().map(|r| (r.percent, r.seed)).collect();
-    let firsts: Vec<_> = first.iter().map(|r| (r.percent, r.seed)).collect();
+    let keys: Vec<_> = again.iter().map(|r| (r.mode.clone(), r.percent, r.seed)).collect();
+    let firsts: Vec<_> = first.iter().map(|r| (r.mode.clone(), r.percent, r.seed)).collect();
     assert_eq!(keys, firsts);
     // Same seed, same tree.
     for (a, b) in again.iter().zip(&first) {
@@ -307,7 +317,7 @@ fn measured_counts_equal_a_plain_counted_traversal() {
         out.to_str().unwrap(),
     ]));
     let rows = read_rows(&out.join("results.csv")).unwrap();
-    assert_eq!(rows.len(), 2);
+    assert_eq!(rows.len(), 2 * MODES.len());
     let scene = Scene::load(spec).unwrap();
     let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
     let PrimSet::Triangles(tris) = &set else { unreachable!() };
@@ -315,7 +325,7 @@ fn measured_counts_equal_a_plain_counted_traversal() {
     let view = scene_view(tris, 24);
     let mut first_rays: Option<TraceRays> = None;
     for r in &rows {
-        let spec = SampleSpec::new(r.percent, r.seed);
+        let spec = SampleSpec { mode: mode_named(&r.mode).unwrap(), ..SampleSpec::new(r.percent, r.seed) };
         let b = set.sampled(&params, &spec, scene.degenerate_skipped).unwrap();
         assert_eq!(b.stats.nodes, r.nodes);
         let accel = TriangleAccel::new(b.tree, tris);
@@ -368,7 +378,7 @@ fn no_trace_and_ray_view_zero_make_a_build_only_sweep() {
         args.extend(flag);
         check_success(&kdsample(&args));
         let rows = read_rows(&out.join("results.csv")).unwrap();
-        assert_eq!(rows.len(), 2);
+        assert_eq!(rows.len(), 2 * MODES.len());
         for r in &rows {
             assert!(r.ray_seconds.is_none() && r.primary_rays.is_none() && r.seconds_per_ray.is_none(), "{r:?}");
         }
@@ -378,4 +388,173 @@ fn no_trace_and_ray_view_zero_make_a_build_only_sweep() {
             .map_or(0, |d| d.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("heatmap")).count());
         assert_eq!(heat, 0, "{flag:?}");
     }
+}
+
+/// `Row` with every timing column (wall times and speeds, which differ run to run) and the mode's own
+/// columns cleared, so two builds of the same tree compare equal.
+fn without_timing(r: &Row) -> Row {
+    Row {
+        mode: String::new(),
+        top_rule: String::new(),
+        sample_seconds: 0.0,
+        build_seconds: 0.0,
+        refill_seconds: 0.0,
+        refine_seconds: 0.0,
+        cost_seconds: 0.0,
+        total_seconds: 0.0,
+        ray_seconds: None,
+        primary_mrays_1t: None,
+        primary_mrays: None,
+        shadow_mrays_1t: None,
+        shadow_mrays: None,
+        bounce_mrays_1t: None,
+        bounce_mrays: None,
+        trace_seconds_1t: None,
+        trace_seconds: None,
+        seconds_per_ray: None,
+        ..r.clone()
+    }
+}
+
+/// A small traced run of both kinds: `builtin:tetra:4`, 100% and 10%, one seed, a 16-pixel view.
+fn small_run(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["experiment", "builtin:tetra:4", "--percents", "100,10", "--seeds", "1", "--ray-view", "16"];
+    args.extend(["--quiet", "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    kdsample(&args)
+}
+
+#[test]
+fn both_modes_make_rows_that_agree_at_100_percent_and_the_report_compares_them() {
+    let out = out_dir("modes");
+    check_success(&small_run(&out, &[]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 2 * MODES.len() * 2);
+    for kind in ["points", "triangles"] {
+        let of = |mode: &str, p: f64| rows.iter().find(|r| r.kind == kind && r.mode == mode && r.percent == p).unwrap();
+        // At 100% both modes are the full build: the same tree, the same rays, only the clock differs.
+        let (fill, fine) = (of("refill", 100.0), of("refine", 100.0));
+        assert_eq!(without_timing(fill), without_timing(fine), "{kind}");
+        assert_eq!((fine.refined_leaves, fine.refine_seconds), (0, 0.0));
+        // Below 100% refine adds its own stage, and refill has none.
+        let (fill, fine) = (of("refill", 10.0), of("refine", 10.0));
+        assert_eq!((fill.refined_leaves, fill.refine_seconds, fill.top_rule.as_str()), (0, 0.0, ""));
+        assert!(!fine.top_rule.is_empty() && fine.total_seconds >= fine.refine_seconds, "{fine:?}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let modes: Vec<&str> = json["summary"].as_array().unwrap().iter().map(|s| s["mode"].as_str().unwrap()).collect();
+    assert_eq!(modes, ["refill", "refill", "refine", "refine", "refill", "refill", "refine", "refine"]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Refill and refine side by side"), "report.md lacks the side-by-side section");
+    assert!(md.contains("### builtin:tetra:4 (triangles)\n"), "no side-by-side table for the triangles");
+    assert!(md.contains("| percent | total s | time x | SAH x |"), "side-by-side table header");
+    // Every side-by-side cell of the 10% lines (points, triangles) holds one value per mode.
+    let section = md.split("## Refill and refine side by side").nth(1).unwrap().split("## Recommendations").next();
+    let lines: Vec<&str> = section.unwrap().lines().filter(|l| l.starts_with("| 10 | ")).collect();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    for l in lines {
+        let cells: Vec<&str> = l.trim_matches('|').split(" | ").skip(1).collect();
+        assert!(cells.iter().all(|c| c.split(" / ").count() == MODES.len()), "cells without both modes: {l}");
+    }
+    for rec in json["recommendations"].as_array().unwrap() {
+        let mode = rec["budget_mode"].as_str().unwrap();
+        assert!(MODES.contains(&mode), "{rec}");
+        let percent = rec["budget_percent"].as_f64().unwrap();
+        let sentence = rec["sentence"].as_str().unwrap();
+        let named = if percent == 100.0 { "the full build".to_string() } else { format!("{mode} at {percent}%") };
+        assert!(sentence.contains(&named) && sentence.contains("best for"), "{sentence}");
+        assert!(md.contains(&format!("- {sentence}")), "report.md lacks the recommendation {sentence}");
+    }
+}
+
+#[test]
+fn modes_refill_alone_is_the_thesis_method_with_no_refine_rows() {
+    let out = out_dir("refill-only");
+    check_success(&small_run(&out, &["--modes", "refill"]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 2 * 2);
+    let scene = Scene::load("builtin:tetra:4").unwrap();
+    for r in &rows {
+        assert_eq!((r.mode.as_str(), r.refined_leaves, r.refine_seconds, r.top_rule.as_str()), ("refill", 0, 0.0, ""));
+        // The very tree the thesis's pipeline builds (SampleSpec::new: refill, depth rule from the sample).
+        let kind = if r.kind == "points" { PrimKind::Points } else { PrimKind::Triangles };
+        let preset = if kind == PrimKind::Points { Preset::Thesis } else { Preset::Pbrt };
+        let set = PrimSet::from_scene(&scene, kind);
+        let b = set.sampled(&BuildParams::preset(preset), &SampleSpec::new(r.percent, r.seed), 0).unwrap();
+        let s = &b.stats;
+        assert_eq!((r.nodes, r.leaves, r.prim_refs, r.max_depth), (s.nodes, s.leaves, s.prim_refs, s.max_depth));
+        assert_eq!((r.sample_size, r.sah_cost), (b.info.sample_size, s.sah_cost), "{r:?}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!md.contains("side by side") && !md.contains("| refine |"), "a refill-only report shows refine");
+    for needle in ["Figure 3", "Ratios to 100%", "Break-even ray count", "knee", "Recommendations"] {
+        assert!(md.contains(needle), "report.md lacks {needle}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    for rec in json["recommendations"].as_array().unwrap() {
+        assert_eq!(rec["budget_mode"], "refill", "{rec}");
+    }
+    let o = kdsample(&["experiment", "builtin:tetra:3", "--modes", "refill,refill", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "a mode given twice is an error");
+}
+
+#[test]
+fn mode_column_round_trips_through_csv() {
+    let dir = out_dir("roundtrip");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("results.csv");
+    let row = |mode: &str, refined_leaves: usize| Row {
+        scene: "builtin:tetra:4".into(),
+        kind: "triangles".into(),
+        preset: "pbrt".into(),
+        percent: 10.0,
+        seed: 1,
+        mode: mode.into(),
+        refine_seconds: 0.25 * refined_leaves as f64,
+        refined_leaves,
+        top_rule: if mode == "refine" { "expected:4096:64".into() } else { String::new() },
+        ..Row::default()
+    };
+    let rows = vec![row("refill", 0), row("refine", 7)];
+    write_rows(&path, &rows).unwrap();
+    let head = std::fs::read_to_string(&path).unwrap().lines().next().unwrap().to_string();
+    for col in ["mode", "refine_seconds", "refined_leaves", "top_rule"] {
+        assert!(head.split(',').any(|c| c == col), "results.csv header lacks {col}: {head}");
+    }
+    assert_eq!(read_rows(&path).unwrap(), rows);
+}
+
+#[test]
+fn results_without_a_mode_column_resume_as_refill_and_only_refine_rows_run() {
+    let out = out_dir("oldcsv");
+    let triangles = ["--kind", "triangles"];
+    check_success(&small_run(&out, &[&triangles[..], &["--modes", "refill"]].concat()));
+    let csv_path = out.join("results.csv");
+    let refill = read_rows(&csv_path).unwrap();
+    assert_eq!(refill.len(), 2);
+    // Rewrite results.csv as a version before modes wrote it: without the mode's columns.
+    let new_cols = ["mode", "refine_seconds", "refined_leaves", "top_rule"];
+    let mut rd = csv::Reader::from_path(&csv_path).unwrap();
+    let head = rd.headers().unwrap().clone();
+    let keep: Vec<usize> = (0..head.len()).filter(|&i| !new_cols.contains(&&head[i])).collect();
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(keep.iter().map(|&i| &head[i])).unwrap();
+    for rec in rd.records() {
+        let rec = rec.unwrap();
+        w.write_record(keep.iter().map(|&i| &rec[i])).unwrap();
+    }
+    std::fs::write(&csv_path, w.into_inner().unwrap()).unwrap();
+    assert!(!std::fs::read_to_string(&csv_path).unwrap().contains("mode"));
+    // The old rows read as refill.
+    assert_eq!(read_rows(&csv_path).unwrap(), refill);
+    check_success(&small_run(&out, &[&triangles[..], &["--resume"]].concat()));
+    let rows = read_rows(&csv_path).unwrap();
+    assert_eq!(rows.len(), 4);
+    // The refill rows are kept as they were (their wall times too: they did not run again) ...
+    assert_eq!(rows[..2], refill[..]);
+    // ... and only the refine rows ran.
+    assert!(rows[2..].iter().all(|r| r.mode == "refine" && !r.top_rule.is_empty()), "{:?}", &rows[2..]);
+    assert_eq!(rows[2..].iter().map(|r| r.percent).collect::<Vec<_>>(), [100.0, 10.0]);
 }
