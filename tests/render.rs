@@ -7,7 +7,7 @@ use kdsample::kdtree::traverse::RayCounters;
 use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
 use kdsample::render::StandardView;
 use kdsample::render::shade::{LEGEND_ROWS, RenderOptions, Shade, render};
-use kdsample::sample::{DepthFrom, SampleSpec, sampled_triangles};
+use kdsample::sample::{SampleSpec, sampled_triangles};
 use kdsample::scene::Scene;
 
 fn opts(shade: Shade) -> RenderOptions {
