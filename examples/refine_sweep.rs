@@ -36,14 +36,14 @@ fn ray_seconds(accel: &TriangleAccel, rays: &ViewRays, runs: usize) -> f64 {
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let scene = Scene::load(args.first().map_or("builtin:mountain", |s| s.as_str()))?;
-    let percents: Vec<f64> =
-        args.get(1).map_or("10,1", |s| s.as_str()).split(',').map(|p| p.parse()).collect::<Result<_, _>>()?;
+    let percents: Vec<f64> = args.get(1).map_or("10,1", |s| s.as_str()).split(',').map(|p| p.parse()).collect::<Result<_, _>>()?;
     let rules: Vec<String> =
         args.get(2).map_or("refill,sample,expected:4096:64", |s| s.as_str()).split(',').map(String::from).collect();
     let repeat: usize = args.get(3).map_or(Ok(5), |s| s.parse())?;
     let tris = scene.triangle_soup();
     let params = BuildParams::pbrt();
-    let full_times: Vec<f64> = (0..repeat).map(|_| KdTree::build(&Triangles(&tris), &params).build_seconds).collect();
+    let full_times: Vec<f64> =
+        (0..repeat).map(|_| KdTree::build(&Triangles(&tris), &params).build_seconds).collect();
     let full = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
     let full_sah = full.tree.stats(tris.len(), 0).sah_cost;
     let rays = ViewRays::new(&full, &tris);
@@ -56,18 +56,7 @@ fn main() -> anyhow::Result<()> {
     );
     println!(
         "{:<22} {:>5} {:>8} {:>6} {:>8} {:>8} {:>8} {:>9} {:>7} {:>8} {:>8} {:>7} {:>7}",
-        "rule",
-        "p",
-        "total s",
-        "x full",
-        "refill s",
-        "refine s",
-        "SAH",
-        "x SAH",
-        "ns/ray",
-        "x ray",
-        "nodes",
-        "tests",
+        "rule", "p", "total s", "x full", "refill s", "refine s", "SAH", "x SAH", "ns/ray", "x ray", "nodes", "tests",
         "x nodes"
     );
     for p in &percents {

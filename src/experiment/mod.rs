@@ -1,5 +1,6 @@
 //! The thesis's experiment as one command: sampled builds over scenes x kinds x modes (refill, refine) x
-//! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then a report with plots.
+//! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then
+//! a report with plots.
 
 pub mod plot;
 pub mod report;
