@@ -1365,6 +1365,25 @@ mod tests {
         assert_eq!(BreakEven::Above(2.5e6).text(), "above 2.50M");
     }
 
+    /// Each line of T + R t is the best over the stretch of R where it forms the lower envelope.
+    #[test]
+    fn best_range_is_the_lower_envelope_stretch() {
+        let lines = [(1.0, 1e-6), (0.5, 2e-6), (2.0, 0.5e-6), (3.0, 1e-6), (1.5, 1.5e-6)];
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        let (lo, hi) = best_range(&lines, 1).unwrap();
+        assert!(lo == 0.0 && close(hi.unwrap(), 5e5), "{lo} {hi:?}");
+        let (lo, hi) = best_range(&lines, 0).unwrap();
+        assert!(close(lo, 5e5) && close(hi.unwrap(), 2e6), "{lo} {hi:?}");
+        let (lo, hi) = best_range(&lines, 2).unwrap();
+        assert!(close(lo, 2e6) && hi.is_none(), "{lo} {hi:?}");
+        // Dominated (same slope, slower build) and never on the envelope.
+        assert_eq!(best_range(&lines, 3), None);
+        assert_eq!(best_range(&lines, 4), None);
+        assert_eq!(range_text(0.0, None), "any ray count");
+        assert_eq!(range_text(0.0, Some(5e5)), "0..500.0k rays");
+        assert_eq!(range_text(2e6, None), "2.00M rays and more");
+    }
+
     #[test]
     fn pearson_of_lines_and_noise() {
         let line: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, 3.0 * i as f64 + 1.0)).collect();
