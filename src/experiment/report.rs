@@ -522,14 +522,19 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
                 _ => c * NOMINAL_SECONDS_PER_SAH,
             })
         };
-        // (line, T, t_ray) of every pair with both numbers.
-        let cands: Vec<(&SummaryRow, f64, f64)> =
-            g.iter().filter_map(|s| Some((*s, s.med("total_seconds")?, per_ray(s)?))).collect();
+        // (line, T, t_ray) of every pair with both numbers; the full build once, as its baseline line (the
+        // other modes' 100% lines build the same tree and differ from it only by timing noise).
+        let full_ref = full_line(summary, &scene, &kind);
+        let cands: Vec<(&SummaryRow, f64, f64)> = g
+            .iter()
+            .filter(|s| s.percent < 100.0 || full_ref.is_some_and(|f| std::ptr::eq(f, **s)))
+            .filter_map(|s| Some((*s, s.med("total_seconds")?, per_ray(s)?)))
+            .collect();
         let best = (0..cands.len()).fold(None, |b: Option<usize>, i| {
             let v = |i: usize| cands[i].1 + ray_budget * cands[i].2;
             if b.is_none_or(|b| v(i) < v(b)) { Some(i) } else { b }
         });
-        let full = full_line(summary, &scene, &kind).and_then(|s| Some((s.med("total_seconds")?, per_ray(s)?)));
+        let full = full_ref.and_then(|s| Some((s.med("total_seconds")?, per_ray(s)?)));
         let lines: Vec<(f64, f64)> = cands.iter().map(|c| (c.1, c.2)).collect();
         let range = best.and_then(|b| best_range(&lines, b));
         let b = best.map(|i| cands[i]);
@@ -545,18 +550,25 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
                 };
                 let rays = if source == "measured" { "rays" } else { "rays (estimated from the SAH cost)" };
                 let ratios = match (time_ratio, ray_ratio) {
-                    (Some(tr), Some(rr)) => format!(" — {tr:.2}x the full build's time, {rays} x{rr:.2}"),
+                    (Some(tr), Some(rr)) if s.percent < 100.0 => {
+                        format!(" — {tr:.2}x the full build's time, {rays} x{rr:.2}")
+                    }
                     _ => String::new(),
                 };
                 let range = range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
-                let vs = full.map_or(String::new(), |(ft, fr)| {
-                    format!(
+                let vs = match full {
+                    Some((ft, fr)) if s.percent < 100.0 => format!(
                         " (at {} rays: {:.3} s against the full build's {:.3} s)",
                         ray_count(ray_budget),
                         t + ray_budget * r,
                         ft + ray_budget * fr
-                    )
-                });
+                    ),
+                    _ => format!(
+                        " (at {} rays: {:.3} s; no sampled pair beats it)",
+                        ray_count(ray_budget),
+                        t + ray_budget * r
+                    ),
+                };
                 format!("{scene} ({kind}): {what}{ratios}{range}{vs}.")
             }
         };
