@@ -1,6 +1,12 @@
-//! Profiling harness: builds once, then traces the standard view's primary or shadow rays repeatedly.
-use kdsample::bench::ViewRays;
-use kdsample::kdtree::traverse::NoCounters;
+//! Profiling and A/B harness: builds once, then traces the standard view's primary or shadow rays with
+//! each named variant in turn, five rounds (`ROUNDS`), and prints each variant's median (in rays per
+//! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
+//!
+//! `cargo run --release --example trace_prof -- SCENE primary|shadow [VARIANT...]`, a variant being a
+//! kernel (`sse4`, `avx2`, `avx512`), optionally prefixed `legacy-` for the previous traversal loop.
+use kdsample::bench::{ViewRays, median};
+use kdsample::kdtree::query::Kernel;
+use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use std::time::Instant;
@@ -9,17 +15,63 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let scene = Scene::load(&args.next().expect("SCENE")).expect("scene loads");
     let which = args.next().unwrap_or_else(|| "shadow".into());
-    let tris = scene.triangle_soup();
-    let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
-    let rays = ViewRays::new(&accel, &tris);
-    for _ in 0..5 {
-        let t0 = Instant::now();
-        let n = if which == "shadow" {
-            rays.shadow.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count()
-        } else {
-            rays.primary.iter().filter(|r| accel.closest_hit(r, &mut NoCounters).is_some()).count()
-        };
-        let len = if which == "shadow" { rays.shadow.len() } else { rays.primary.len() };
-        println!("{which}: {:.2} Mrays/s ({n} hits)", len as f64 / t0.elapsed().as_secs_f64() * 1e-6);
+    let mut variants: Vec<String> = args.collect();
+    if variants.is_empty() {
+        variants.push(Kernel::best().name().into());
     }
+    let rounds: usize = std::env::var("ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    let tris = scene.triangle_soup();
+    let mut accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
+    let rays = ViewRays::new(&accel, &tris);
+    let rays = if which == "shadow" { &rays.shadow } else { &rays.primary };
+    let mut times = vec![Vec::new(); variants.len()];
+    for round in 0..rounds {
+        for k in 0..variants.len() {
+            // Rotate the order each round so that no variant always runs first.
+            let i = (k + round) % variants.len();
+            let name = variants[i].as_str();
+            let (legacy, kernel) = match name.strip_prefix("legacy-") {
+                Some(k) => (true, k),
+                None => (false, name),
+            };
+            let kernel = *Kernel::ALL.iter().find(|k| k.name() == kernel).expect("known kernel");
+            accel.set_kernel(kernel);
+            accel.legacy_traversal = legacy;
+            let (t0, c0) = (Instant::now(), cpu_seconds());
+            let n = if which == "shadow" {
+                rays.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count()
+            } else {
+                rays.iter().filter(|r| accel.closest_hit(r, &mut NoCounters).is_some()).count()
+            };
+            let wall = rays.len() as f64 / t0.elapsed().as_secs_f64() * 1e-6;
+            let mrays = rays.len() as f64 / (cpu_seconds() - c0) * 1e-6;
+            println!("{which} {name}: {mrays:.3} Mrays/s per CPU second, {wall:.3} per wall second ({n} hits)");
+            times[i].push(mrays);
+        }
+    }
+    for name in &variants {
+        accel.legacy_traversal = name.starts_with("legacy-");
+        let mut c = RayCounters::default();
+        for r in rays {
+            if which == "shadow" {
+                accel.any_hit(r, &mut c);
+            } else {
+                accel.closest_hit(r, &mut c);
+            }
+        }
+        let n = rays.len() as f64;
+        println!("{which} {name}: {:.2} nodes, {:.2} tests per ray", c.nodes as f64 / n, c.tests as f64 / n);
+    }
+    let base = median(&times[0]);
+    for (name, t) in variants.iter().zip(&times) {
+        let m = median(t);
+        println!("median {which} {name}: {m:.3} Mrays/s per CPU second, {:.3}x {}", m / base, variants[0]);
+    }
+}
+
+/// CPU time of this thread so far, from `/proc/thread-self/schedstat` (nanoseconds on the CPU), so
+/// that time the noisy shared machine gives to other processes is not counted.
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").expect("schedstat");
+    s.split_whitespace().next().and_then(|x| x.parse::<f64>().ok()).expect("schedstat run time") * 1e-9
 }

@@ -5,6 +5,8 @@
 
 use glam::{Vec3, Vec4};
 
+pub mod wide;
+
 /// Axis-aligned bounding box, closed on both ends. `EMPTY` has `lo > hi`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
@@ -220,10 +222,7 @@ impl WatertightRay {
         let mut w = bx * ay - by * ax;
         if u == 0.0 || v == 0.0 || w == 0.0 {
             // Fall back to double precision on edges, as the paper prescribes.
-            let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
-            u = (cx * by - cy * bx) as f32;
-            v = (ax * cy - ay * cx) as f32;
-            w = (bx * ay - by * ax) as f32;
+            (u, v, w) = edge_uvw(ax, ay, bx, by, cx, cy);
         }
         if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
             return None;
@@ -282,11 +281,17 @@ impl WatertightRay {
     /// bit-identical to the scalar test's, which the brute-force reference uses.
     #[inline(always)]
     pub fn intersect4_axis<const KZ: usize>(&self, pack: &TrianglePack, t_min: f32, t_max: f32) -> PackHits {
+        self.intersect4_lanes::<KZ>(&pack.v, t_min, t_max)
+    }
+
+    /// [`Self::intersect4_axis`] on four lanes given as `v[corner][axis]`, wherever they were loaded from.
+    #[inline(always)]
+    pub fn intersect4_lanes<const KZ: usize>(&self, v: &[[Vec4; 3]; 3], t_min: f32, t_max: f32) -> PackHits {
         debug_assert_eq!(KZ, self.kz);
         let (kx, ky, kz) = ((KZ + 1) % 3, (KZ + 2) % 3, KZ);
         let (ox, oy, oz) = (Vec4::splat(self.origin[kx]), Vec4::splat(self.origin[ky]), Vec4::splat(self.origin[kz]));
         let (sx, sy, sz) = (Vec4::splat(self.sx), Vec4::splat(self.sy), Vec4::splat(self.sz));
-        let [p0, p1, p2] = &pack.v;
+        let [p0, p1, p2] = v;
         let (a_x, a_y, a_z) = (p0[kx] - ox, p0[ky] - oy, p0[kz] - oz);
         let (b_x, b_y, b_z) = (p1[kx] - ox, p1[ky] - oy, p1[kz] - oz);
         let (c_x, c_y, c_z) = (p2[kx] - ox, p2[ky] - oy, p2[kz] - oz);
@@ -305,11 +310,7 @@ impl WatertightRay {
             // Double precision on edges, lane by lane, as in the scalar test.
             for lane in 0..4 {
                 if on_edge & (1 << lane) != 0 {
-                    let f = |x: Vec4| x[lane] as f64;
-                    let (ax, ay, bx, by, cx, cy) = (f(ax), f(ay), f(bx), f(by), f(cx), f(cy));
-                    u[lane] = (cx * by - cy * bx) as f32;
-                    v[lane] = (ax * cy - ay * cx) as f32;
-                    w[lane] = (bx * ay - by * ax) as f32;
+                    (u[lane], v[lane], w[lane]) = edge_uvw(ax[lane], ay[lane], bx[lane], by[lane], cx[lane], cy[lane]);
                 }
             }
         }
@@ -323,6 +324,15 @@ impl WatertightRay {
         let ok = inside & det.cmpne(zero) & t.cmpge(Vec4::splat(t_min)) & t.cmple(Vec4::splat(t_max));
         PackHits { mask: ok.bitmask(), t, u: v * inv_det, v: w * inv_det }
     }
+}
+
+/// The edge functions U, V, W recomputed in double precision from the sheared vertices, for a ray
+/// through an edge or vertex of the triangle (one of them is 0 in single precision). Every kernel
+/// width calls this one function, so their lanes agree with the scalar test bit for bit.
+#[inline]
+pub(crate) fn edge_uvw(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (f32, f32, f32) {
+    let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
+    ((cx * by - cy * bx) as f32, (ax * cy - ay * cx) as f32, (bx * ay - by * ax) as f32)
 }
 
 /// Unit geometric normal of a triangle (right-handed winding), zero for a degenerate one.

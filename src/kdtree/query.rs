@@ -1,134 +1,441 @@
 //! Ray queries over triangles: closest hit and any hit through the tree, and brute force.
 //!
-//! `TriangleAccel` stores each leaf's triangles contiguously in leaf order, four to a SIMD pack
-//! (one copy per reference), so a leaf's tests read one run of memory and test four at a time.
+//! `TriangleAccel` stores each leaf's triangles contiguously in leaf order as one lane block (strided
+//! SoA, see [`crate::geometry::wide`]; one copy per reference), so a leaf's tests read one run of
+//! memory, 4, 8 or 16 triangles at a time depending on the [`Kernel`].
+
+use std::marker::PhantomData;
 
 use glam::Vec3;
 
-use super::traverse::{Counters, traverse_nodes};
+use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_nodes_legacy};
 use super::{KdNode, KdTree};
+use crate::geometry::wide::{WideHits, push_lane_block};
 use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
 
-/// A k-d tree over triangles with the triangles laid out in leaf order, in packs of four.
+/// Which leaf-test width a [`TriangleAccel`] uses. All answer bit for bit alike; they differ in speed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// Four lanes through glam's `Vec4` (SSE on x86-64): the portable path.
+    Sse4,
+    /// Eight lanes with AVX2, four for a leaf's last four.
+    Avx2,
+    /// Sixteen lanes with AVX-512F (masked past a leaf's end), AVX2 for leaves of at most eight.
+    Avx512,
+}
+
+impl Kernel {
+    /// Every kernel, narrowest first.
+    pub const ALL: [Kernel; 3] = [Kernel::Sse4, Kernel::Avx2, Kernel::Avx512];
+
+    /// Whether this CPU runs the kernel (detected at run time).
+    pub fn is_available(self) -> bool {
+        match self {
+            Kernel::Sse4 => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The kernels this CPU runs.
+    pub fn available() -> Vec<Kernel> {
+        Kernel::ALL.into_iter().filter(|k| k.is_available()).collect()
+    }
+
+    /// The fastest kernel this CPU runs.
+    pub fn best() -> Kernel {
+        *Kernel::available().last().expect("Sse4 is always available")
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Sse4 => "sse4",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+}
+
+/// A k-d tree over triangles with the triangles laid out in leaf order, one lane block per leaf.
 #[derive(Clone, Debug)]
 pub struct TriangleAccel {
     pub tree: KdTree,
-    /// The tree's nodes with each leaf's offset pointing at its first pack instead of `prim_indices`,
+    /// The tree's nodes with each leaf's offset pointing at its first lane instead of `prim_indices`,
     /// so a leaf's triangles are one load away.
     nodes: Vec<KdNode>,
-    packs: Vec<TrianglePack>,
-    /// The primitive in each pack lane (`u32::MAX` for padding).
-    pack_prims: Vec<u32>,
+    /// Lane blocks of the leaves in node order: a leaf at lane `o` with `n` triangles owns
+    /// `lanes[9 * o..9 * (o + n.div_ceil(4) * 4)]`.
+    lanes: Vec<f32>,
+    /// The primitive in each lane (`u32::MAX` for padding).
+    lane_prims: Vec<u32>,
+    kernel: Kernel,
+    /// Temporary A/B switch: trace with the previous traversal loop.
+    #[doc(hidden)]
+    pub legacy_traversal: bool,
 }
 
 impl TriangleAccel {
-    /// Lays out `tris` (indexed by primitive) in the leaf order of `tree`.
+    /// Lays out `tris` (indexed by primitive) in the leaf order of `tree`, tested with [`Kernel::best`].
     pub fn new(tree: KdTree, tris: &[[Vec3; 3]]) -> Self {
-        let mut packs = Vec::new();
-        let mut pack_prims = Vec::new();
+        let mut lanes = Vec::new();
+        let mut lane_prims = Vec::new();
         let mut nodes = tree.nodes.clone();
         for node in nodes.iter_mut() {
             if !node.is_leaf() {
                 continue;
             }
             let prims = tree.leaf_prims(node);
-            *node = KdNode::leaf(node.prim_count(), packs.len() as u32);
-            for chunk in prims.chunks(4) {
-                let t: Vec<[Vec3; 3]> = chunk.iter().map(|&p| tris[p as usize]).collect();
-                packs.push(TrianglePack::new(&t));
-                pack_prims.extend(chunk.iter().copied().chain(std::iter::repeat(u32::MAX)).take(4));
-            }
+            *node = KdNode::leaf(node.prim_count(), lane_prims.len() as u32);
+            let t: Vec<[Vec3; 3]> = prims.iter().map(|&p| tris[p as usize]).collect();
+            let stride = push_lane_block(&t, &mut lanes);
+            lane_prims.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
         }
-        TriangleAccel { tree, nodes, packs, pack_prims }
+        assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
+        TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best(), legacy_traversal: false }
+    }
+
+    /// The kernel the queries use.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Selects the leaf-test kernel (tests force each width through this). Panics if the CPU lacks it.
+    pub fn set_kernel(&mut self, kernel: Kernel) {
+        assert!(kernel.is_available(), "this CPU cannot run the {} kernel", kernel.name());
+        self.kernel = kernel;
     }
 
     /// Bytes of the tree plus the packed triangles.
     pub fn memory_bytes(&self) -> usize {
         self.tree.memory_bytes()
-            + self.packs.len() * std::mem::size_of::<TrianglePack>()
-            + self.pack_prims.len() * 4
+            + self.lanes.len() * 4
+            + self.lane_prims.len() * 4
             + self.nodes.len() * std::mem::size_of::<KdNode>()
     }
 
-    /// Traverses the accelerator's own nodes; `leaf` gets (first pack, triangle count).
+    /// Traverses the accelerator's own nodes; `leaf` gets (first lane, triangle count).
     #[inline(always)]
-    fn traverse<C: Counters>(
-        &self,
-        ray: &Ray,
-        t_best: &mut f32,
-        counters: &mut C,
-        leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
-    ) {
-        traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
+    fn traverse<C: Counters>(&self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: impl LeafVisitor<C>) {
+        if self.legacy_traversal {
+            traverse_nodes_legacy(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
+        } else {
+            traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
+        }
+    }
+
+    /// A leaf's lane block, its stride and its lanes' primitives.
+    #[inline(always)]
+    fn leaf_block(&self, first: usize, count: usize) -> (&[f32], usize, &[u32]) {
+        let stride = count.div_ceil(4) * 4;
+        (&self.lanes[9 * first..9 * (first + stride)], stride, &self.lane_prims[first..first + stride])
     }
 
     /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
     #[inline]
     pub fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
-        let wt = WatertightRay::new(ray);
-        match wt.dominant_axis() {
-            0 => self.closest_hit_axis::<0, C>(ray, &wt, counters),
-            1 => self.closest_hit_axis::<1, C>(ray, &wt, counters),
-            _ => self.closest_hit_axis::<2, C>(ray, &wt, counters),
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
+            Kernel::Avx2 => unsafe { self.closest_hit_avx2(ray, counters) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above (AVX-512F and AVX2 detected).
+            Kernel::Avx512 => unsafe { self.closest_hit_avx512(ray, counters) },
+            _ => self.closest_hit_w::<Sse4, C>(ray, counters),
         }
     }
 
     /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
     #[inline]
     pub fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
+            Kernel::Avx2 => unsafe { self.any_hit_avx2(ray, counters) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above (AVX-512F and AVX2 detected).
+            Kernel::Avx512 => unsafe { self.any_hit_avx512(ray, counters) },
+            _ => self.any_hit_w::<Sse4, C>(ray, counters),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn closest_hit_avx2<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+        self.closest_hit_w::<Avx2, C>(ray, counters)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    fn closest_hit_avx512<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+        self.closest_hit_w::<Avx512, C>(ray, counters)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn any_hit_avx2<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        self.any_hit_w::<Avx2, C>(ray, counters)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    fn any_hit_avx512<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        self.any_hit_w::<Avx512, C>(ray, counters)
+    }
+
+    #[inline(always)]
+    fn closest_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
         let wt = WatertightRay::new(ray);
         match wt.dominant_axis() {
-            0 => self.any_hit_axis::<0, C>(ray, &wt, counters),
-            1 => self.any_hit_axis::<1, C>(ray, &wt, counters),
-            _ => self.any_hit_axis::<2, C>(ray, &wt, counters),
+            0 => self.closest_hit_axis::<0, W, C>(ray, &wt, counters),
+            1 => self.closest_hit_axis::<1, W, C>(ray, &wt, counters),
+            _ => self.closest_hit_axis::<2, W, C>(ray, &wt, counters),
         }
     }
 
     #[inline(always)]
-    fn closest_hit_axis<const KZ: usize, C: Counters>(
+    fn any_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        let wt = WatertightRay::new(ray);
+        match wt.dominant_axis() {
+            0 => self.any_hit_axis::<0, W, C>(ray, &wt, counters),
+            1 => self.any_hit_axis::<1, W, C>(ray, &wt, counters),
+            _ => self.any_hit_axis::<2, W, C>(ray, &wt, counters),
+        }
+    }
+
+    #[inline(always)]
+    fn closest_hit_axis<const KZ: usize, W: LeafTest, C: Counters>(
         &self,
         ray: &Ray,
         wt: &WatertightRay,
         counters: &mut C,
     ) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
         let mut t_best = ray.t_max;
-        self.traverse(ray, &mut t_best, counters, |first, count, t_best, c| {
-            c.tests(count);
-            for k in first..first + count.div_ceil(4) {
-                let h = wt.intersect4_axis::<KZ>(&self.packs[k], ray.t_min, *t_best);
-                let mut mask = h.mask;
-                while mask != 0 {
-                    let lane = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    let (t, prim) = (h.t[lane], self.pack_prims[4 * k + lane]);
-                    if t <= *t_best && better(t, prim, &best) {
-                        *t_best = t;
-                        best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
-                    }
-                }
-            }
-            false
-        });
-        best
+        let mut leaf = ClosestLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, best: None, width: PhantomData };
+        self.traverse(ray, &mut t_best, counters, &mut leaf);
+        leaf.best
     }
 
     #[inline(always)]
-    fn any_hit_axis<const KZ: usize, C: Counters>(&self, ray: &Ray, wt: &WatertightRay, counters: &mut C) -> bool {
-        let mut hit = false;
+    fn any_hit_axis<const KZ: usize, W: LeafTest, C: Counters>(
+        &self,
+        ray: &Ray,
+        wt: &WatertightRay,
+        counters: &mut C,
+    ) -> bool {
         let mut t_best = ray.t_max;
-        self.traverse(ray, &mut t_best, counters, |first, count, _, c| {
-            for (i, k) in (first..first + count.div_ceil(4)).enumerate() {
-                if wt.intersect4_axis::<KZ>(&self.packs[k], ray.t_min, ray.t_max).mask != 0 {
-                    c.tests((4 * (i + 1)).min(count));
-                    hit = true;
-                    return true;
-                }
+        let mut leaf =
+            AnyLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, t_max: ray.t_max, hit: false, width: PhantomData };
+        self.traverse(ray, &mut t_best, counters, &mut leaf);
+        leaf.hit
+    }
+}
+
+/// The closest-hit leaf test: folds each leaf's hits into `best`.
+struct ClosestLeaf<'a, const KZ: usize, W> {
+    accel: &'a TriangleAccel,
+    wt: &'a WatertightRay,
+    t_min: f32,
+    best: Option<Hit>,
+    width: PhantomData<W>,
+}
+
+impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut ClosestLeaf<'_, KZ, W> {
+    #[inline(always)]
+    fn leaf(&mut self, first: usize, count: usize, t_best: &mut f32, c: &mut C) -> bool {
+        c.tests(count);
+        let (block, stride, prims) = self.accel.leaf_block(first, count);
+        W::closest::<KZ>(self.wt, block, stride, prims, self.t_min, t_best, &mut self.best);
+        false
+    }
+}
+
+/// The any-hit leaf test: ends the walk at the first leaf with a hit.
+struct AnyLeaf<'a, const KZ: usize, W> {
+    accel: &'a TriangleAccel,
+    wt: &'a WatertightRay,
+    t_min: f32,
+    t_max: f32,
+    hit: bool,
+    width: PhantomData<W>,
+}
+
+impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut AnyLeaf<'_, KZ, W> {
+    #[inline(always)]
+    fn leaf(&mut self, first: usize, count: usize, _: &mut f32, c: &mut C) -> bool {
+        let (block, stride, _) = self.accel.leaf_block(first, count);
+        match W::any::<KZ>(self.wt, block, stride, self.t_min, self.t_max) {
+            Some(tested) => {
+                c.tests(tested.min(count));
+                self.hit = true;
+                true
             }
-            c.tests(count);
-            false
-        });
-        hit
+            None => {
+                c.tests(count);
+                false
+            }
+        }
+    }
+}
+
+/// Folds the hits of lanes `j..` of a leaf into the closest hit so far.
+#[inline(always)]
+fn take_hits<const W: usize>(h: &WideHits<W>, prims: &[u32], j: usize, t_best: &mut f32, best: &mut Option<Hit>) {
+    let mut mask = h.mask;
+    while mask != 0 {
+        let lane = mask.trailing_zeros() as usize;
+        mask &= mask - 1;
+        let (t, prim) = (h.t[lane], prims[j + lane]);
+        if t <= *t_best && better(t, prim, best) {
+            *t_best = t;
+            *best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
+        }
+    }
+}
+
+/// A leaf-test width: tests a whole leaf's lane block for the closest hit or for any hit.
+trait LeafTest {
+    /// Folds the leaf's hits within `[t_min, *t_best]` into `best`, lowering `t_best`.
+    fn closest<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        prims: &[u32],
+        t_min: f32,
+        t_best: &mut f32,
+        best: &mut Option<Hit>,
+    );
+    /// The number of lanes tested up to and including the first hit, if any hits.
+    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize>;
+}
+
+/// Four lanes at a time through glam.
+struct Sse4;
+
+impl LeafTest for Sse4 {
+    #[inline(always)]
+    fn closest<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        prims: &[u32],
+        t_min: f32,
+        t_best: &mut f32,
+        best: &mut Option<Hit>,
+    ) {
+        let mut j = 0;
+        while j < stride {
+            let h = wt.intersect_block4::<KZ>(block, stride, j, t_min, *t_best);
+            take_hits(&h, prims, j, t_best, best);
+            j += 4;
+        }
+    }
+
+    #[inline(always)]
+    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
+        // Plain loops, not iterator adapters: those are not always inlined, and out of line they lose
+        // the caller's target features.
+        let mut j = 0;
+        while j < stride {
+            if wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0 {
+                return Some(j + 4);
+            }
+            j += 4;
+        }
+        None
+    }
+}
+
+/// Eight lanes at a time with AVX2; only instantiated inside `#[target_feature(enable = "avx2")]`
+/// functions, which are only called after the feature was detected.
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl LeafTest for Avx2 {
+    #[inline(always)]
+    fn closest<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        prims: &[u32],
+        t_min: f32,
+        t_best: &mut f32,
+        best: &mut Option<Hit>,
+    ) {
+        let mut j = 0;
+        while j + 8 <= stride {
+            // SAFETY: this is only reached from `closest_hit_avx2` / `closest_hit_avx512`, which are
+            // only called once AVX2 was detected (see `Kernel::is_available`).
+            let h = unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, *t_best) };
+            take_hits(&h, prims, j, t_best, best);
+            j += 8;
+        }
+        if j < stride {
+            let h = wt.intersect_block4::<KZ>(block, stride, j, t_min, *t_best);
+            take_hits(&h, prims, j, t_best, best);
+        }
+    }
+
+    #[inline(always)]
+    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
+        let mut j = 0;
+        while j + 8 <= stride {
+            // SAFETY: as in `closest`: AVX2 was detected before any caller could get here.
+            if unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, t_max) }.mask != 0 {
+                return Some(j + 8);
+            }
+            j += 8;
+        }
+        (j < stride && wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0).then_some(stride)
+    }
+}
+
+/// Sixteen lanes at a time with AVX-512F for leaves of more than eight triangles, else as [`Avx2`].
+#[cfg(target_arch = "x86_64")]
+struct Avx512;
+
+#[cfg(target_arch = "x86_64")]
+impl LeafTest for Avx512 {
+    #[inline(always)]
+    fn closest<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        prims: &[u32],
+        t_min: f32,
+        t_best: &mut f32,
+        best: &mut Option<Hit>,
+    ) {
+        if stride <= 8 {
+            return Avx2::closest::<KZ>(wt, block, stride, prims, t_min, t_best, best);
+        }
+        let mut j = 0;
+        while j < stride {
+            // SAFETY: only reached from `*_avx512`, called once AVX-512F was detected.
+            let h = unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, *t_best) };
+            take_hits(&h, prims, j, t_best, best);
+            j += 16;
+        }
+    }
+
+    #[inline(always)]
+    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
+        if stride <= 8 {
+            return Avx2::any::<KZ>(wt, block, stride, t_min, t_max);
+        }
+        let mut j = 0;
+        while j < stride {
+            // SAFETY: only reached from `any_hit_avx512`, called once AVX-512F was detected.
+            if unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, t_max) }.mask != 0 {
+                return Some(j + 16);
+            }
+            j += 16;
+        }
+        None
     }
 }
 
