@@ -3,7 +3,7 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), optionally prefixed `legacy-` for the previous traversal loop.
+//! kernel (`sse4`, `avx2`, `avx512`); `ISECT` / `TRAV` override the pbrt preset's costs.
 use kdsample::bench::{ViewRays, median};
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
@@ -21,7 +21,20 @@ fn main() {
     }
     let rounds: usize = std::env::var("ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
     let tris = scene.triangle_soup();
-    let mut accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
+    // `ISECT` / `TRAV` override pbrt's costs, e.g. for trees with larger leaves.
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f32>().ok());
+    let mut params = BuildParams::pbrt();
+    params.isect_cost = env("ISECT").unwrap_or(params.isect_cost);
+    params.trav_cost = env("TRAV").unwrap_or(params.trav_cost);
+    let tree = KdTree::build(&Triangles(&tris), &params);
+    let s = tree.stats(tris.len(), 0);
+    println!(
+        "tree: {} nodes, {} leaves, {:.2} refs per nonempty leaf",
+        s.nodes,
+        s.leaves,
+        tree.prim_indices.len() as f64 / tree.nodes.iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
+    );
+    let mut accel = TriangleAccel::new(tree, &tris);
     let rays = ViewRays::new(&accel, &tris);
     let rays = if which == "shadow" { &rays.shadow } else { &rays.primary };
     let mut times = vec![Vec::new(); variants.len()];
@@ -30,13 +43,8 @@ fn main() {
             // Rotate the order each round so that no variant always runs first.
             let i = (k + round) % variants.len();
             let name = variants[i].as_str();
-            let (legacy, kernel) = match name.strip_prefix("legacy-") {
-                Some(k) => (true, k),
-                None => (false, name),
-            };
-            let kernel = *Kernel::ALL.iter().find(|k| k.name() == kernel).expect("known kernel");
+            let kernel = *Kernel::ALL.iter().find(|k| k.name() == name).expect("known kernel");
             accel.set_kernel(kernel);
-            accel.legacy_traversal = legacy;
             let (t0, c0) = (Instant::now(), cpu_seconds());
             let n = if which == "shadow" {
                 rays.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count()
@@ -50,7 +58,6 @@ fn main() {
         }
     }
     for name in &variants {
-        accel.legacy_traversal = name.starts_with("legacy-");
         let mut c = RayCounters::default();
         for r in rays {
             if which == "shadow" {
@@ -63,9 +70,15 @@ fn main() {
         println!("{which} {name}: {:.2} nodes, {:.2} tests per ray", c.nodes as f64 / n, c.tests as f64 / n);
     }
     let base = median(&times[0]);
+    let base_best = times[0].iter().cloned().fold(0.0, f64::max);
     for (name, t) in variants.iter().zip(&times) {
-        let m = median(t);
-        println!("median {which} {name}: {m:.3} Mrays/s per CPU second, {:.3}x {}", m / base, variants[0]);
+        let (m, best) = (median(t), t.iter().cloned().fold(0.0, f64::max));
+        println!(
+            "median {which} {name}: {m:.3} Mrays/s per CPU second, {:.3}x {} (best {best:.3}, {:.3}x)",
+            m / base,
+            variants[0],
+            best / base_best
+        );
     }
 }
 

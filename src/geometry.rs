@@ -91,6 +91,13 @@ impl Aabb {
     /// Exact for direction components of zero (no 0 * inf NaNs): such a ray is inside the slab iff its
     /// origin is. Returns `None` when the ray misses.
     pub fn clip_ray(&self, ray: &Ray) -> Option<(f32, f32)> {
+        self.clip_ray_inv(ray, ray.dir.recip())
+    }
+
+    /// [`Self::clip_ray`] given the reciprocal direction `inv` (`1 / ray.dir` per component), which
+    /// traversal computes anyway; the same result bit for bit.
+    #[inline(always)]
+    pub fn clip_ray_inv(&self, ray: &Ray, inv: Vec3) -> Option<(f32, f32)> {
         let mut t0 = ray.t_min;
         let mut t1 = ray.t_max;
         for a in 0..3 {
@@ -102,7 +109,7 @@ impl Aabb {
                 }
                 continue;
             }
-            let inv = 1.0 / d;
+            let inv = inv[a];
             let mut tn = (self.lo[a] - o) * inv;
             let mut tf = (self.hi[a] - o) * inv;
             if tn > tf {

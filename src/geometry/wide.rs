@@ -307,7 +307,7 @@ mod tests {
         out.push(w4);
         #[cfg(target_arch = "x86_64")]
         {
-            if is_x86_feature_detected!("avx2") && stride % 8 == 0 {
+            if is_x86_feature_detected!("avx2") && stride.is_multiple_of(8) {
                 // SAFETY: AVX2 was detected just above.
                 let w8 =
                     (0..stride).step_by(8).flat_map(|j| lanes(&unsafe { avx2(wt, block, stride, j, t_min, t_max) }, 8));

@@ -73,16 +73,6 @@ impl KdNode {
         self.flags & ABOVE_EMPTY != 0
     }
 
-    /// Whether the (near, far) children are empty leaves, where near is the below child when
-    /// `above_first` is 0 and the above child when it is 1.
-    #[inline(always)]
-    pub fn empty_children_ordered(&self, above_first: u32) -> (bool, bool) {
-        debug_assert!(above_first <= 1);
-        let near = (self.flags >> (3 + above_first)) & 1 != 0;
-        let far = (self.flags >> (4 - above_first)) & 1 != 0;
-        (near, far)
-    }
-
     #[inline(always)]
     pub fn prim_count(&self) -> u32 {
         self.flags >> 2

@@ -8,7 +8,7 @@ use std::marker::PhantomData;
 
 use glam::Vec3;
 
-use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_nodes_legacy};
+use super::traverse::{Counters, LeafVisitor, traverse_nodes};
 use super::{KdNode, KdTree};
 use crate::geometry::wide::{WideHits, push_lane_block};
 use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
@@ -46,9 +46,16 @@ impl Kernel {
         Kernel::ALL.into_iter().filter(|k| k.is_available()).collect()
     }
 
-    /// The fastest kernel this CPU runs.
+    /// The kernel [`TriangleAccel::new`] selects: `$KDSAMPLE_KERNEL` (`sse4`, `avx2`, `avx512`) when
+    /// set and available, so that `verify` and `bench` can run every path, else AVX2 when present,
+    /// else SSE. AVX-512 is opt-in: on the pbrt preset's small leaves it measured 4-6% slower than
+    /// AVX2 (examples/trace_prof.rs, dragon), as only leaves of more than eight triangles use it.
     pub fn best() -> Kernel {
-        *Kernel::available().last().expect("Sse4 is always available")
+        let forced = std::env::var("KDSAMPLE_KERNEL").ok();
+        if let Some(k) = Kernel::ALL.into_iter().find(|k| forced.as_deref() == Some(k.name()) && k.is_available()) {
+            return k;
+        }
+        if Kernel::Avx2.is_available() { Kernel::Avx2 } else { Kernel::Sse4 }
     }
 
     pub fn name(self) -> &'static str {
@@ -73,9 +80,6 @@ pub struct TriangleAccel {
     /// The primitive in each lane (`u32::MAX` for padding).
     lane_prims: Vec<u32>,
     kernel: Kernel,
-    /// Temporary A/B switch: trace with the previous traversal loop.
-    #[doc(hidden)]
-    pub legacy_traversal: bool,
 }
 
 impl TriangleAccel {
@@ -95,7 +99,7 @@ impl TriangleAccel {
             lane_prims.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
         }
         assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
-        TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best(), legacy_traversal: false }
+        TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best() }
     }
 
     /// The kernel the queries use.
@@ -120,11 +124,7 @@ impl TriangleAccel {
     /// Traverses the accelerator's own nodes; `leaf` gets (first lane, triangle count).
     #[inline(always)]
     fn traverse<C: Counters>(&self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: impl LeafVisitor<C>) {
-        if self.legacy_traversal {
-            traverse_nodes_legacy(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
-        } else {
-            traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
-        }
+        traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
     }
 
     /// A leaf's lane block, its stride and its lanes' primitives.

@@ -114,11 +114,8 @@ impl KdTree {
 /// back, calling `leaf(data, count, t_best)` with each leaf's offset and primitive count. Stops when
 /// `leaf` returns true or when every remaining cell starts beyond `*t_best`.
 ///
-/// The near child of each split is fixed per ray by the sign of the direction on its axis (the sign
-/// bit, so that -0 goes with its reciprocal -inf), and the parameter ranges decide which children to
-/// visit. Robust by construction: a ray lying in a split plane (`t_split` NaN) visits both children
-/// over the whole range, an axis-parallel ray off the plane (`t_split` infinite) only its own side,
-/// and a plane distance within rounding error of the cell's range visits both children.
+/// Robust by construction: rays parallel to a split plane (including lying in it) visit the correct
+/// side(s); plane distances within rounding error of a cell's range visit both children.
 #[inline(always)]
 pub fn traverse_nodes<C: Counters>(
     nodes: &[KdNode],
@@ -128,111 +125,17 @@ pub fn traverse_nodes<C: Counters>(
     counters: &mut C,
     mut leaf: impl LeafVisitor<C>,
 ) {
-    let Some((t0, t1)) = bounds.clip_ray(ray) else { return };
     // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
     let inv_v = ray.dir.recip();
-    let (inv, origin) = (inv_v.to_array(), ray.origin.to_array());
-    // The origin's share of a plane distance's rounding error, largest over the axes the ray is not
-    // parallel to (on those, t_split is infinite or NaN and needs no tolerance).
+    let Some((t0, t1)) = bounds.clip_ray_inv(ray, inv_v) else { return };
+    // The rounding bound of every plane distance that matters: those inside the clipped range
+    // [t0, t1] (or within `tol` of it) have |t_split| <= max(|t0|, |t1|) + tol, and their error is
+    // below `TOL` of that plus the origin's share |o| / |d|, largest over the axes the ray is not
+    // parallel to (on those t_split is infinite or NaN and needs none). One constant per ray instead
+    // of a bound per node measured 3-4% faster (examples/trace_prof.rs, dragon).
     let err = (ray.origin.abs() * inv_v.abs()).to_array();
-    let err = (0..3).fold(0.0f32, |m, a| if inv[a].is_finite() && err[a] > m { err[a] } else { m });
-    // 1 where the ray runs toward -axis (sign bit, so -0 goes with its reciprocal -inf): then the
-    // above child is the near one.
-    let neg = ray.dir.to_array().map(|d| d.is_sign_negative() as u32);
-    let mut stack = Stack::new();
-    let mut sp = 0;
-    let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
-    // Pops the next cell to visit, skipping cells that start beyond the closest hit so far (only a
-    // leaf lowers `t_best`, so descending needs no such check); returns when none is left.
-    macro_rules! pop_or_return {
-        () => {
-            loop {
-                if sp == 0 {
-                    return;
-                }
-                sp -= 1;
-                (node, tmin, tmax) = stack.get(sp);
-                if tmin <= *t_best {
-                    break;
-                }
-            }
-        };
-    }
-    loop {
-        // The rounding bound of any plane distance that matters in this cell: those within the range
-        // [tmin, tmax] (or within `tol` of it) have |t_split| <= max(|tmin|, |tmax|) + tol, and their
-        // error is below `TOL` of that. It depends only on the range, not on the node, so it is
-        // computed while the node loads.
-        let tol = (max_or_second(tmin.abs(), tmax.abs()) + err) * TOL;
-        let (lo, hi) = (tmin - tol, tmax + tol);
-        let n = nodes[node];
-        counters.node();
-        if n.is_leaf() {
-            if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
-                return;
-            }
-            pop_or_return!();
-            continue;
-        }
-        let axis = n.axis();
-        let t_split = (n.split() - origin[axis]) * inv[axis];
-        let ng = neg[axis];
-        let (below, above) = (node + 1, n.above_child() as usize);
-        let (near, far) = if ng != 0 { (above, below) } else { (below, above) };
-        let (near_empty, far_empty) = n.empty_children_ordered(ng);
-        // Comparisons with a NaN t_split are false: a ray in the plane visits both children, over
-        // the whole range (the min / max below then return their second operand).
-        let visit_near = !(t_split < lo) && !near_empty;
-        let visit_far = !(t_split > hi) && !far_empty;
-        // Branches, not selects: a predicted branch lets the next node's load start before t_split
-        // is known (conditional moves made the loop a third slower).
-        if visit_near {
-            if visit_far {
-                stack.set(sp, far, max_or_second(t_split - tol, tmin), tmax);
-                sp += 1;
-            }
-            node = near;
-            tmax = min_or_second(t_split + tol, tmax);
-        } else if visit_far {
-            node = far;
-            tmin = max_or_second(t_split - tol, tmin);
-        } else {
-            pop_or_return!();
-        }
-    }
-}
-
-/// `min(a, b)`, or `b` when either is NaN (one `minss`).
-#[inline(always)]
-fn min_or_second(a: f32, b: f32) -> f32 {
-    if a < b { a } else { b }
-}
-
-/// `max(a, b)`, or `b` when either is NaN (one `maxss`).
-#[inline(always)]
-fn max_or_second(a: f32, b: f32) -> f32 {
-    if a > b { a } else { b }
-}
-
-/// The previous traversal (origin-side child order), kept for A/B measurement. Visits the leaves of the tree `nodes` (root cell `bounds`) that the ray passes through, front to
-/// back, calling `leaf(data, count, t_best)` with each leaf's offset and primitive count. Stops when
-/// `leaf` returns true or when every remaining cell starts beyond `*t_best`.
-///
-/// Robust by construction: rays parallel to a split plane (including lying in it) visit the correct
-/// side(s); plane distances within rounding error of a cell's range visit both children.
-#[inline(always)]
-pub fn traverse_nodes_legacy<C: Counters>(
-    nodes: &[KdNode],
-    bounds: &Aabb,
-    ray: &Ray,
-    t_best: &mut f32,
-    counters: &mut C,
-    mut leaf: impl LeafVisitor<C>,
-) {
-    let Some((t0, t1)) = bounds.clip_ray(ray) else { return };
-    // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
-    let inv_v = ray.dir.recip();
-    let err = (ray.origin.abs() * inv_v.abs()).to_array();
+    let err = (0..3).fold(0.0f32, |m, a| if inv_v[a].is_finite() && err[a] > m { err[a] } else { m });
+    let tol = (max_or_second(t0.abs(), t1.abs()) + err) * TOL;
     let (inv, origin, dir) = (inv_v.to_array(), ray.origin.to_array(), ray.dir.to_array());
     let mut stack = Stack::new();
     let mut sp = 0;
@@ -269,7 +172,6 @@ pub fn traverse_nodes_legacy<C: Counters>(
                 (above, below, n.above_empty(), n.below_empty())
             };
             // Which children to visit, and over which parameter ranges.
-            let tol = (t_split.abs() + err[axis]) * TOL;
             let (visit_first, visit_second, first_end, second_start) = if t_split.is_nan() {
                 (true, true, tmax, tmin) // the ray lies in the plane: both cells hold it
             } else if t_split < 0.0 || t_split > tmax + tol {
@@ -313,4 +215,10 @@ pub fn traverse_nodes_legacy<C: Counters>(
             pop_or_return!();
         }
     }
+}
+
+/// `max(a, b)`, or `b` when either is NaN (one `maxss`).
+#[inline(always)]
+fn max_or_second(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
 }
