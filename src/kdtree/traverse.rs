@@ -47,6 +47,21 @@ impl std::ops::AddAssign for RayCounters {
     }
 }
 
+/// What traversal does at a leaf: `leaf(data, count, t_best, counters)` with the leaf's offset and
+/// primitive count; returning true ends the walk. Closures implement it; the queries use structs
+/// whose `#[inline(always)]` method is sure to be inlined into the traversal loop (a closure's body
+/// may be left out of line, and then also misses the caller's `#[target_feature]`s).
+pub trait LeafVisitor<C> {
+    fn leaf(&mut self, data: usize, count: usize, t_best: &mut f32, counters: &mut C) -> bool;
+}
+
+impl<C, F: FnMut(usize, usize, &mut f32, &mut C) -> bool> LeafVisitor<C> for F {
+    #[inline(always)]
+    fn leaf(&mut self, data: usize, count: usize, t_best: &mut f32, counters: &mut C) -> bool {
+        self(data, count, t_best, counters)
+    }
+}
+
 const STACK: usize = 64;
 /// Relative slack on plane distances: a cell the ray passes within rounding error of is visited.
 const TOL: f32 = 4.0 * f32::EPSILON;
@@ -108,12 +123,19 @@ pub fn traverse_nodes<C: Counters>(
     ray: &Ray,
     t_best: &mut f32,
     counters: &mut C,
-    mut leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
+    mut leaf: impl LeafVisitor<C>,
 ) {
-    let Some((t0, t1)) = bounds.clip_ray(ray) else { return };
     // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
     let inv_v = ray.dir.recip();
+    let Some((t0, t1)) = bounds.clip_ray_inv(ray, inv_v) else { return };
+    // The rounding bound of every plane distance that matters: those inside the clipped range
+    // [t0, t1] (or within `tol` of it) have |t_split| <= max(|t0|, |t1|) + tol, and their error is
+    // below `TOL` of that plus the origin's share |o| / |d|, largest over the axes the ray is not
+    // parallel to (on those t_split is infinite or NaN and needs none). One constant per ray instead
+    // of a bound per node measured 3-4% faster (examples/trace_prof.rs, dragon).
     let err = (ray.origin.abs() * inv_v.abs()).to_array();
+    let err = (0..3).fold(0.0f32, |m, a| if inv_v[a].is_finite() && err[a] > m { err[a] } else { m });
+    let tol = (max_or_second(t0.abs(), t1.abs()) + err) * TOL;
     let (inv, origin, dir) = (inv_v.to_array(), ray.origin.to_array(), ray.dir.to_array());
     let mut stack = Stack::new();
     let mut sp = 0;
@@ -150,7 +172,6 @@ pub fn traverse_nodes<C: Counters>(
                 (above, below, n.above_empty(), n.below_empty())
             };
             // Which children to visit, and over which parameter ranges.
-            let tol = (t_split.abs() + err[axis]) * TOL;
             let (visit_first, visit_second, first_end, second_start) = if t_split.is_nan() {
                 (true, true, tmax, tmin) // the ray lies in the plane: both cells hold it
             } else if t_split < 0.0 || t_split > tmax + tol {
@@ -188,10 +209,16 @@ pub fn traverse_nodes<C: Counters>(
                 (false, false) => pop_or_return!(),
             }
         } else {
-            if leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
+            if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
                 return;
             }
             pop_or_return!();
         }
     }
+}
+
+/// `max(a, b)`, or `b` when either is NaN (one `maxss`).
+#[inline(always)]
+fn max_or_second(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
 }
