@@ -2,10 +2,11 @@
 //!
 //! Layout: [`geometry`] (boxes, rays, the watertight test), [`scene`] (loaders and built-in scenes),
 //! [`kdtree`] (parameters, builder, nodes, traversal, statistics), [`render`] (views and rays),
-//! [`verify`] (tree against brute force), [`bench`] (build and trace throughput), [`peers`] (Embree and
+//! [`verify`] (tree against brute force), [`bench`] (build and trace throughput), [`calibrate`] (the kernel's cost per node and per test), [`peers`] (Embree and
 //! pbrt-v3 baselines beside it).
 
 pub mod bench;
+pub mod calibrate;
 pub mod experiment;
 pub mod geometry;
 pub mod kdtree;

@@ -93,6 +93,28 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Fit the kernel's seconds per node visit and per triangle test on this machine: trees of
+    /// several shapes per scene, standard-view primary and shadow rays on one thread.
+    Calibrate {
+        /// Mesh files or builtin:NAME[:SIZE] (default: builtin:mountain:8, builtin:gears:8 and the small
+        /// dragon from $KDSAMPLE_SCENES or ../shared/scenes if present).
+        scenes: Vec<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Trace the standard view at N x N pixels.
+        #[arg(long, value_name = "N", default_value_t = 512)]
+        view: u32,
+        /// Timed one-thread runs per tree and ray type (the median counts).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Worker threads for the builds (default: all cores; tracing is timed on one).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Median build time and trace throughput on the standard view.
     Bench {
         #[command(flatten)]
@@ -118,9 +140,9 @@ struct TreeArgs {
     /// Primitives to build over.
     #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
     kind: KindArg,
-    /// Parameter preset; the flags below override single fields.
-    #[arg(long, value_enum, default_value_t = Preset::Pbrt)]
-    preset: Preset,
+    /// Parameter preset; the flags below override single fields. bench takes a comma list (fast,pbrt).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "pbrt")]
+    preset: Vec<Preset>,
     #[arg(long)]
     isect_cost: Option<f32>,
     #[arg(long)]
@@ -165,8 +187,35 @@ enum KindArg {
 }
 
 impl TreeArgs {
+    /// The presets named, repeats dropped, in order.
+    fn presets(&self) -> Vec<Preset> {
+        let mut v: Vec<Preset> = Vec::new();
+        for &p in &self.preset {
+            if !v.contains(&p) {
+                v.push(p);
+            }
+        }
+        v
+    }
+
+    /// The one preset of a command that builds one tree.
+    fn single_preset(&self) -> Result<Preset> {
+        match self.presets()[..] {
+            [p] => Ok(p),
+            _ => bail!(
+                "--preset {}: this command builds one tree and takes one preset (only bench takes a list)",
+                self.preset.iter().map(|p| p.name()).collect::<Vec<_>>().join(",")
+            ),
+        }
+    }
+
     fn params(&self) -> Result<BuildParams> {
-        let mut p = BuildParams::preset(self.preset);
+        self.params_for(self.single_preset()?)
+    }
+
+    /// Preset `preset` with the single-field flags applied, validated.
+    fn params_for(&self, preset: Preset) -> Result<BuildParams> {
+        let mut p = BuildParams::preset(preset);
         if let Some(v) = self.isect_cost {
             p.isect_cost = v;
         }
@@ -199,6 +248,12 @@ impl TreeArgs {
     /// Sets up the thread pool, validates the flags and loads the scene.
     fn load(&self) -> Result<(Scene, BuildParams, f64)> {
         let params = self.params()?;
+        let (scene, seconds) = self.load_scene()?;
+        Ok((scene, params, seconds))
+    }
+
+    /// Sets up the thread pool and loads the scene.
+    fn load_scene(&self) -> Result<(Scene, f64)> {
         if let Some(t) = self.threads {
             if t == 0 {
                 bail!("--threads must be at least 1");
@@ -207,7 +262,7 @@ impl TreeArgs {
         }
         let t0 = Instant::now();
         let scene = Scene::load(&self.scene)?;
-        Ok((scene, params, t0.elapsed().as_secs_f64()))
+        Ok((scene, t0.elapsed().as_secs_f64()))
     }
 }
 
@@ -271,7 +326,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<
             stats: &stats,
             scene: &scene.name,
             kind,
-            preset: args.preset.name(),
+            preset: args.single_preset()?.name(),
             params,
             max_depth_limit: tree.max_depth_limit,
             load_seconds,
@@ -280,7 +335,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene.name, args.preset.name());
+        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene.name, args.single_preset()?.name());
         println!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
         println!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
         println!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
@@ -291,6 +346,11 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<
             stats.prim_refs as f64 / stats.primitives as f64
         );
         println!("  SAH cost         {:>12.3}", stats.sah_cost);
+        let c = &stats.sah_costs;
+        println!(
+            "  SAH under models {:>12}   pbrt-v3 {:.1}, pbrt-v4 {:.1}, Mitsuba {:.1}, calibrated {:.1} ns",
+            "", c.pbrt_v3, c.pbrt_v4, c.mitsuba, c.calibrated
+        );
         println!("  memory           {:>12}   bytes", stats.memory_bytes);
         println!("  build            {:>12.3}   s, {} threads", stats.build_seconds, rayon::current_num_threads());
         if let Some(s) = &sample {
@@ -329,27 +389,61 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
     Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
+/// `kdsample bench --json` with several presets: one report (or peer table) per preset.
+#[derive(Serialize)]
+struct MultiBench<'a, T: Serialize> {
+    scene: &'a str,
+    triangles: usize,
+    presets: Vec<T>,
+}
+
 fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) -> Result<ExitCode> {
     let peers = peers.map(kdsample::peers::parse_list).transpose()?;
-    let (scene, params, _) = args.load()?;
+    let presets = args.presets();
+    let params: Vec<BuildParams> = presets.iter().map(|&p| args.params_for(p)).collect::<Result<_>>()?;
     if args.kind() == PrimKind::Points {
         bail!("bench traces rays, which need --kind triangles");
     }
+    let (scene, _) = args.load_scene()?;
     let tris = scene.triangle_soup();
-    let r = bench::run(&scene.name, &tris, &params, repeat);
-    let table = match &peers {
-        Some(p) => {
-            let rows = kdsample::peers::run(&scene, &tris, &params, repeat, &r, p)?;
-            Some(bench::PeerTable::new(r.clone(), rows))
+    let multi = presets.len() > 1;
+    let mut reports = Vec::new();
+    for (preset, p) in presets.iter().zip(&params) {
+        let mut r = bench::run(&scene.name, &tris, p, repeat);
+        if multi {
+            r.preset = Some(preset.name().to_string());
+        }
+        reports.push(r);
+    }
+    let tables = match &peers {
+        Some(list) => {
+            let pairs: Vec<(&BuildParams, &bench::BenchReport)> = params.iter().zip(&reports).collect();
+            let rows = kdsample::peers::run_presets(&scene, &tris, &pairs, repeat, list)?;
+            Some(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect::<Vec<_>>())
         }
         None => None,
     };
-    if let (true, Some(t)) = (json, &table) {
-        println!("{}", serde_json::to_string_pretty(t)?);
-    } else if json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
-    } else {
-        println!("{}: {} triangles, {} threads, median of {}", r.scene, r.triangles, r.threads, r.repeat);
+    if json {
+        let text = match (&tables, multi) {
+            (Some(t), false) => serde_json::to_string_pretty(&t[0])?,
+            (None, false) => serde_json::to_string_pretty(&reports[0])?,
+            (Some(t), true) => serde_json::to_string_pretty(&MultiBench {
+                scene: &scene.name,
+                triangles: tris.len(),
+                presets: t.clone(),
+            })?,
+            (None, true) => serde_json::to_string_pretty(&MultiBench {
+                scene: &scene.name,
+                triangles: tris.len(),
+                presets: reports.clone(),
+            })?,
+        };
+        println!("{text}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    for r in &reports {
+        let which = r.preset.as_ref().map_or(String::new(), |p| format!(", preset {p}"));
+        println!("{}: {} triangles, {} threads, median of {}{which}", r.scene, r.triangles, r.threads, r.repeat);
         println!("  build            {:>8.3} s   ({} nodes, SAH {:.2})", r.build_seconds, r.nodes, r.sah_cost);
         println!(
             "  primary rays     {:>8.2} Mrays/s 1 thread, {:.2} all threads (hit fraction {:.3})",
@@ -360,6 +454,10 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) ->
             r.shadow_mrays_1t, r.shadow_mrays, r.shadow_rays
         );
         println!(
+            "  bounce rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays, hit fraction {:.3})",
+            r.bounce_mrays_1t, r.bounce_mrays, r.bounce_rays, r.bounce_hit_fraction
+        );
+        println!(
             "  per ray          {:>8.1} nodes, {:.1} triangle tests (primary {:.1} / {:.1}, shadow {:.1} / {:.1})",
             r.nodes_per_ray,
             r.tests_per_ray,
@@ -368,9 +466,50 @@ fn cmd_bench(args: &TreeArgs, repeat: usize, json: bool, peers: Option<&str>) ->
             r.shadow_nodes_per_ray,
             r.shadow_tests_per_ray
         );
-        if let Some(t) = &table {
-            print!("{}", t.render());
+        println!(
+            "  per bounce ray   {:>8.1} nodes, {:.1} triangle tests",
+            r.bounce_nodes_per_ray, r.bounce_tests_per_ray
+        );
+    }
+    if multi && tables.is_none() {
+        print!("{}", bench::render_presets(&reports));
+    }
+    if let Some(t) = &tables {
+        print!("{}", bench::render_tables(t));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The default scenes of `kdsample calibrate`: two mid-size built-ins, and the decimated dragon when the
+/// shared scenes are at hand.
+fn default_calibration_scenes() -> Vec<String> {
+    let mut v = vec!["builtin:mountain:8".to_string(), "builtin:gears:8".to_string()];
+    let dir = std::env::var_os("KDSAMPLE_SCENES").map_or_else(|| "../shared/scenes".into(), std::path::PathBuf::from);
+    let dragon = dir.join("dragon_vrip_res4.ply.gz");
+    if dragon.is_file() {
+        v.push(dragon.to_string_lossy().into_owned());
+    }
+    v
+}
+
+fn cmd_calibrate(
+    scenes: &[String],
+    json: bool,
+    opts: &kdsample::calibrate::Options,
+    threads: Option<usize>,
+) -> Result<ExitCode> {
+    if let Some(t) = threads {
+        if t == 0 {
+            bail!("--threads must be at least 1");
         }
+        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
+    }
+    let scenes = if scenes.is_empty() { default_calibration_scenes() } else { scenes.to_vec() };
+    let c = kdsample::calibrate::run(&scenes, opts)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+    } else {
+        print!("{}", c.render());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -470,6 +609,12 @@ fn run() -> Result<ExitCode> {
             cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed)))
         }
         Command::Experiment(args) => experiment::run_cli(args),
+        Command::Calibrate { scenes, json, view, runs, threads, quiet } => cmd_calibrate(
+            scenes,
+            *json,
+            &kdsample::calibrate::Options { view: *view, runs: *runs, quiet: *quiet },
+            *threads,
+        ),
         Command::Bench { tree, repeat, json, peers } => cmd_bench(tree, *repeat, *json, peers.as_deref()),
         Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, heat_log, quiet } => {
             cmd_render(

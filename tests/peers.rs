@@ -127,6 +127,9 @@ fn row(name: &str, build: f64, primary: f64, hit: f64) -> PeerRow {
         hit_fraction: hit,
         occluded_fraction: 0.1,
         ratios: PeerRatios::default(),
+        bounce_mrays_1t: 0.5 * primary,
+        bounce_mrays: primary,
+        bounce_hit_fraction: 0.5,
     }
 }
 

@@ -43,6 +43,8 @@ pub enum Preset {
     /// The thesis's builder: pbrt's costs, max depth 50, leaf at <= 32 primitives, leaf as soon as no
     /// split on any axis beats a leaf.
     Thesis,
+    /// Tuned to our kernel (see [`BuildParams::preset`] for how the numbers were chosen).
+    Fast,
 }
 
 impl Preset {
@@ -50,6 +52,7 @@ impl Preset {
         match self {
             Preset::Pbrt => "pbrt",
             Preset::Thesis => "thesis",
+            Preset::Fast => "fast",
         }
     }
 }
@@ -70,6 +73,15 @@ impl BuildParams {
                 leaf_size: 32,
                 max_bad_refines: 1,
                 ..BuildParams::preset(Preset::Pbrt)
+            },
+            // PROVISIONAL: to be set from the sweep.
+            Preset::Fast => BuildParams {
+                trav_cost: 1.0,
+                isect_cost: 2.0,
+                empty_bonus: 0.5,
+                max_depth: MaxDepth::Pbrt,
+                leaf_size: 4,
+                max_bad_refines: 1,
             },
         }
     }

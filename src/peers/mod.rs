@@ -141,10 +141,12 @@ fn median_of(repeat: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
 fn kd_row(name: &str, accel: &TriangleAccel, n: usize, rays: &ViewRays, repeat: usize, build: (f64, f64)) -> PeerRow {
     let p = trace(&rays.primary, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
     let s = trace(&rays.shadow, repeat, || (), |_, r| accel.any_hit(r, &mut NoCounters));
-    row(name, build, Some(accel.memory_bytes()), Some(accel.tree.stats(n, 0).sah_cost), p, s)
+    let b = trace(&rays.bounce, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
+    row(name, build, Some(accel.memory_bytes()), Some(accel.tree.stats(n, 0).sah_cost), [p, s, b])
 }
 
-fn row(name: &str, build: (f64, f64), memory: Option<usize>, sah: Option<f64>, p: Trace, s: Trace) -> PeerRow {
+/// A row from its build times and its primary, shadow and bounce traces.
+fn row(name: &str, build: (f64, f64), memory: Option<usize>, sah: Option<f64>, [p, s, b]: [Trace; 3]) -> PeerRow {
     PeerRow {
         name: name.to_string(),
         build_seconds: build.0,
@@ -158,6 +160,9 @@ fn row(name: &str, build: (f64, f64), memory: Option<usize>, sah: Option<f64>, p
         hit_fraction: p.fraction(),
         occluded_fraction: s.fraction(),
         ratios: PeerRatios::default(),
+        bounce_mrays_1t: b.mrays_1t,
+        bounce_mrays: b.mrays,
+        bounce_hit_fraction: b.fraction(),
     }
 }
 
@@ -171,51 +176,79 @@ pub fn run(
     bench: &BenchReport,
     peers: &[Peer],
 ) -> Result<Vec<PeerRow>> {
+    let mut rows = run_presets(scene, tris, &[(params, bench)], repeat, peers)?;
+    Ok(rows.swap_remove(0))
+}
+
+/// [`run`] for several presets on one set of rays (the first preset's tree places them; every exact
+/// tree places the same): per preset its `kdsample` row and non-Embree peers, each followed by the
+/// Embree rows, which are built and traced once and shared.
+pub fn run_presets(
+    scene: &Scene,
+    tris: &[[Vec3; 3]],
+    presets: &[(&BuildParams, &BenchReport)],
+    repeat: usize,
+    peers: &[Peer],
+) -> Result<Vec<Vec<PeerRow>>> {
     let repeat = repeat.max(1);
     // kdsample on one thread: the same deterministic tree as the all-thread builds, built in a pool of one.
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("one-thread pool")?;
-    let mut tree = None;
-    let kd_1t = median_of(repeat, || {
-        let t = pool.install(|| KdTree::build(&Triangles(tris), params));
-        let s = t.build_seconds;
-        tree = Some(t);
-        Ok(s)
-    })?;
-    let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
-    let rays = ViewRays::new(&accel, tris);
+    let mut rays: Option<ViewRays> = None;
     let n = tris.len();
-    let mut rows = vec![kd_row("kdsample", &accel, n, &rays, repeat, (bench.build_seconds, kd_1t))];
-    for &peer in peers.iter().filter(|p| !p.is_embree()) {
-        // pbrt-v3's builder is single-threaded: its one-thread time is its all-thread time.
-        debug_assert_eq!(peer, Peer::Pbrt3Kd);
+    let mut tables = Vec::new();
+    for &(params, bench) in presets {
         let mut tree = None;
-        let b = median_of(repeat, || {
-            let t = pbrt3::build(&Triangles(tris), params);
+        let kd_1t = median_of(repeat, || {
+            let t = pool.install(|| KdTree::build(&Triangles(tris), params));
             let s = t.build_seconds;
             tree = Some(t);
             Ok(s)
         })?;
         let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
-        rows.push(kd_row(peer.name(), &accel, n, &rays, repeat, (b, b)));
+        let rays = rays.get_or_insert_with(|| ViewRays::new(&accel, tris));
+        let mut rows = vec![kd_row("kdsample", &accel, n, rays, repeat, (bench.build_seconds, kd_1t))];
+        drop(accel);
+        for &peer in peers.iter().filter(|p| !p.is_embree()) {
+            // pbrt-v3's builder is single-threaded: its one-thread time is its all-thread time.
+            debug_assert_eq!(peer, Peer::Pbrt3Kd);
+            let mut tree = None;
+            let b = median_of(repeat, || {
+                let t = pbrt3::build(&Triangles(tris), params);
+                let s = t.build_seconds;
+                tree = Some(t);
+                Ok(s)
+            })?;
+            let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
+            rows.push(kd_row(peer.name(), &accel, n, rays, repeat, (b, b)));
+        }
+        tables.push(rows);
     }
     let embree: Vec<Peer> = peers.iter().copied().filter(|p| p.is_embree()).collect();
     if !embree.is_empty() {
+        let rays = rays.as_ref().context("no preset to measure")?;
         #[cfg(feature = "embree")]
-        rows.extend(embree_rows(scene, &rays, repeat, &embree)?);
+        {
+            let e = embree_rows(scene, rays, repeat, &embree)?;
+            for rows in &mut tables {
+                rows.extend(e.iter().cloned());
+            }
+        }
         #[cfg(not(feature = "embree"))]
         {
-            let _ = scene;
+            let _ = (scene, rays);
             bail!("this kdsample was built without Embree; rebuild with `--features embree`");
         }
     }
     // The order: kdsample, embree-medium, embree-high, pbrt3-kd.
     let rank = |name: &str| ["kdsample", "embree-medium", "embree-high", "pbrt3-kd"].iter().position(|n| *n == name);
-    rows.sort_by_key(|r| rank(&r.name));
-    Ok(rows)
+    for rows in &mut tables {
+        rows.sort_by_key(|r| rank(&r.name));
+    }
+    Ok(tables)
 }
 
 /// Embree's rows: BVH builds (rtcCommitScene) on a one-thread device and a device with kdsample's
-/// thread count, then rtcIntersect1 / rtcOccluded1 over `rays` on the latter's scene.
+/// thread count, then rtcIntersect1 (primary, bounce) / rtcOccluded1 (shadow) over `rays` on the latter's scene.
 #[cfg(feature = "embree")]
 fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) -> Result<Vec<PeerRow>> {
     use embree::{Context as Ctx, Device, Mesh, Quality, Scene as EScene};
@@ -249,7 +282,8 @@ fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) ->
         let memory = usize::try_from(dev.bytes() - before).ok();
         let pt = trace(&rays.primary, repeat, Ctx::new, |c, r| s.intersect(c, r).is_some());
         let st = trace(&rays.shadow, repeat, Ctx::new, |c, r| s.occluded(c, r));
-        rows.push(row(p.name(), (b, b1), memory, None, pt, st));
+        let bt = trace(&rays.bounce, repeat, Ctx::new, |c, r| s.intersect(c, r).is_some());
+        rows.push(row(p.name(), (b, b1), memory, None, [pt, st, bt]));
     }
     Ok(rows)
 }
