@@ -372,8 +372,8 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
     let Some(first) = tables.first() else { return s };
     let _ = writeln!(
         s,
-        "peers on the standard view: {} primary + {} shadow + {} bounce rays, the same for every row; medians of \
-         {}; {} threads (\"1t\": one)",
+        "peers on the standard view: {} primary + {} shadow + {} bounce rays, the same for every row;\n  \
+         medians of {}; {} threads (\"1t\": one)",
         first.primary_rays, first.shadow_rays, first.bounce_rays, first.repeat, first.threads
     );
     let head = |s: &mut String, what: &str| {

@@ -43,7 +43,13 @@ pub enum Preset {
     /// The thesis's builder: pbrt's costs, max depth 50, leaf at <= 32 primitives, leaf as soon as no
     /// split on any axis beats a leaf.
     Thesis,
-    /// Tuned to our kernel (see [`BuildParams::preset`] for how the numbers were chosen).
+    /// Tuned to our kernel: isect 0.25, trav 1, empty bonus 0.5, leaf at <= 16 primitives, pbrt's depth
+    /// rule, leaf as soon as no split beats a leaf. `kdsample calibrate` measured a node visit at about
+    /// 4.6x a triangle test (4-wide SIMD leaf test, so a leaf of a few triangles costs about one), hence a low
+    /// isect cost and fat leaves; `examples/preset_sweep.rs` then picked the setting among isect
+    /// {0.25, 1, 4} x leaf {4..32} x bad refines {1, 3} with the least primary + shadow time per ray on
+    /// dragon, mansion, mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the
+    /// `pbrt` preset's time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x). README has the table.
     Fast,
 }
 
@@ -74,13 +80,13 @@ impl BuildParams {
                 max_bad_refines: 1,
                 ..BuildParams::preset(Preset::Pbrt)
             },
-            // PROVISIONAL: to be set from the sweep.
+            // See `Preset::Fast` for how these were chosen.
             Preset::Fast => BuildParams {
                 trav_cost: 1.0,
-                isect_cost: 2.0,
+                isect_cost: 0.25,
                 empty_bonus: 0.5,
                 max_depth: MaxDepth::Pbrt,
-                leaf_size: 4,
+                leaf_size: 16,
                 max_bad_refines: 1,
             },
         }

@@ -49,14 +49,16 @@ pub const PBRT_V4: CostModel = CostModel { name: "pbrt_v4", trav: 1.0, isect: 5.
 pub const MITSUBA: CostModel = CostModel { name: "mitsuba", trav: 15.0, isect: 20.0 };
 /// Our kernel, measured: nanoseconds per node visit and per triangle test from the no-intercept fit of
 /// `kdsample calibrate` (see [`crate::calibrate`]), so this SAH reads as predicted nanoseconds per ray
-/// through the root box. Run of 2026-12-14 on this project's 2-vCPU Xeon (AVX-512), 4-wide leaf test:
-/// `kdsample calibrate ../shared/scenes/dragon_vrip.ply.gz builtin:mountain ../shared/scenes/stk_ravenbridge_mansion.ply.gz --view 512`.
+/// through the root box. Run of 2026-12-14 on this project's 2-vCPU Xeon (4-wide leaf test), thread CPU
+/// time, 66 samples, R^2 = 0.938 (with an intercept: c = -8.8 ns per ray, R^2 unchanged):
+/// `kdsample calibrate builtin:mountain:8 ../shared/scenes/dragon_vrip_res4.ply.gz
+/// ../shared/scenes/stk_ravenbridge_mansion.ply.gz --view 256`.
 pub const CALIBRATED: CostModel =
     CostModel { name: "calibrated", trav: CALIBRATED_NS_PER_NODE, isect: CALIBRATED_NS_PER_TEST };
 /// Nanoseconds per node visit measured by `kdsample calibrate` (see [`CALIBRATED`]).
-pub const CALIBRATED_NS_PER_NODE: f64 = 1.0;
-/// Nanoseconds per triangle test measured by `kdsample calibrate` (see [`CALIBRATED`]).
-pub const CALIBRATED_NS_PER_TEST: f64 = 1.0;
+pub const CALIBRATED_NS_PER_NODE: f64 = 10.66;
+/// Nanoseconds per triangle test measured by `kdsample calibrate` (see [`CALIBRATED`]): trav:isect 1:0.22.
+pub const CALIBRATED_NS_PER_TEST: f64 = 2.33;
 
 /// The named cost models of [`SahCosts`], in its field order.
 pub const COST_MODELS: [CostModel; 4] = [PBRT_V3, PBRT_V4, MITSUBA, CALIBRATED];
