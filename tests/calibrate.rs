@@ -137,7 +137,7 @@ fn bench_rays_are_the_experiments_rays() {
 #[test]
 fn bench_reports_bounce_rays_and_keeps_its_fields() {
     let tris = soup("builtin:mountain:4");
-    let r = bench::run("builtin:mountain:4", &tris, &BuildParams::pbrt(), 1);
+    let r = bench::run("builtin:mountain:4", &tris, &BuildParams::pbrt(), 1, None).unwrap();
     assert!(r.bounce_rays > 0 && r.bounce_mrays_1t > 0.0 && r.bounce_nodes_per_ray > 0.0);
     assert!((0.0..=1.0).contains(&r.bounce_hit_fraction));
     let v = serde_json::to_value(&r).unwrap();
