@@ -4,15 +4,15 @@
 
 mod common;
 
-use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, Preset, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample::verify::{make_rays, verify};
 
-/// Builds with both presets and checks `rays` adversarial rays against brute force.
+/// Builds with every preset and checks `rays` adversarial rays against brute force.
 fn check_spec(spec: &str, rays: usize) {
     let scene = Scene::load(spec).unwrap_or_else(|e| panic!("{e}"));
     let tris = scene.triangle_soup();
-    for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+    for params in [BuildParams::pbrt(), BuildParams::thesis(), BuildParams::preset(Preset::Fast)] {
         let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
         let rs = make_rays(&tris, &scene.bounds, rays, 7);
         let bad = verify(&accel, &tris, &rs);
