@@ -263,8 +263,8 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     let sample_seconds = t0.elapsed().as_secs_f64();
     let mut tree = if full {
         // p = 100 is the full build, whatever the mode: its leaves already are the builder's own.
-        let depth_n = if spec.depth_from == DepthFrom::Sample { idx.len() } else { n };
-        KdTree::build_with_depth_n(&wrap(items), params, depth_n)
+        // The sample is the whole set, so either depth rule counts all n.
+        KdTree::build(&wrap(items), params)
     } else {
         let (top, max_depth) = spec.top_params(params, idx.len(), n);
         let mut t = KdTree::build_with_max_depth(&wrap(&subset), &top, max_depth);
