@@ -2,8 +2,8 @@
 //! each named variant in turn, five rounds (`ROUNDS`), and prints each variant's median (in rays per
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
-//! `cargo run --release --example trace_prof -- SCENE primary|shadow [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`); `ISECT` / `TRAV` override the pbrt preset's costs.
+//! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
+//! kernel (`sse4`, `avx2`, `avx512`); `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` override its costs and leaf rules.
 use kdsample::bench::{ViewRays, median};
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
@@ -23,9 +23,14 @@ fn main() {
     let tris = scene.triangle_soup();
     // `ISECT` / `TRAV` override pbrt's costs, e.g. for trees with larger leaves.
     let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f32>().ok());
-    let mut params = BuildParams::pbrt();
+    let mut params = match std::env::var("PRESET").as_deref() {
+        Ok("fast") => BuildParams::preset(kdsample::kdtree::Preset::Fast),
+        _ => BuildParams::pbrt(),
+    };
     params.isect_cost = env("ISECT").unwrap_or(params.isect_cost);
     params.trav_cost = env("TRAV").unwrap_or(params.trav_cost);
+    params.leaf_size = env("LEAF").map_or(params.leaf_size, |l| l as u32);
+    params.max_bad_refines = env("BAD").map_or(params.max_bad_refines, |b| b as u32);
     let tree = KdTree::build(&Triangles(&tris), &params);
     let s = tree.stats(tris.len(), 0);
     println!(
@@ -36,7 +41,11 @@ fn main() {
     );
     let mut accel = TriangleAccel::new(tree, &tris);
     let rays = ViewRays::new(&accel, &tris);
-    let rays = if which == "shadow" { &rays.shadow } else { &rays.primary };
+    let rays = match which.as_str() {
+        "shadow" => &rays.shadow,
+        "bounce" => &rays.bounce,
+        _ => &rays.primary,
+    };
     let mut times = vec![Vec::new(); variants.len()];
     for round in 0..rounds {
         for k in 0..variants.len() {
