@@ -6,8 +6,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use kdsample::kdtree::{BuildParams, MaxDepth, Preset, TreeStats, TriangleAccel};
+use kdsample::progress::Progress;
 use kdsample::render::StandardView;
-use kdsample::render::shade::{RenderOptions, Shade, render, write_png};
+use kdsample::render::shade::{ImageFormat, Legend, RenderOptions, Shade, render_with, write_image};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleInfo, SampleSpec, TopRule};
 use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::{bench, experiment, verify};
@@ -36,6 +37,9 @@ enum Command {
         /// Seed of the sample's shuffle (with --sample).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// No progress bar or progress lines (results and errors still print).
+        #[arg(long)]
+        quiet: bool,
     },
     /// Trace random rays through the tree and by brute force; exit 1 on any mismatch.
     Verify {
@@ -52,6 +56,9 @@ enum Command {
         /// Seed of the sample's shuffle (with --sample; default: --seed).
         #[arg(long)]
         sample_seed: Option<u64>,
+        /// No progress bar or progress lines (results and errors still print).
+        #[arg(long)]
+        quiet: bool,
     },
     /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
     Experiment(experiment::ExperimentArgs),
@@ -60,7 +67,7 @@ enum Command {
     Render {
         #[command(flatten)]
         tree: TreeArgs,
-        /// Output PNG.
+        /// Output image: .png, .jpg or .jpeg (the extension picks the format).
         #[arg(short = 'o', long = "out")]
         out: std::path::PathBuf,
         /// Image size as WxH.
@@ -89,6 +96,9 @@ enum Command {
         /// Heatmap colours on a log(1 + count) scale.
         #[arg(long)]
         heat_log: bool,
+        /// Where the heatmap's legend goes: inside keeps the requested size.
+        #[arg(long, value_enum, default_value_t = Legend::Inside)]
+        legend: Legend,
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
@@ -134,6 +144,9 @@ enum Command {
         /// Seed of the sample's shuffle (with --sample).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// No progress bar or progress lines (results and errors still print).
+        #[arg(long)]
+        quiet: bool,
     },
 }
 
@@ -148,10 +161,13 @@ struct TreeArgs {
     /// Parameter preset; the flags below override single fields. bench takes a comma list (fast,pbrt).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "pbrt")]
     preset: Vec<Preset>,
+    /// Cost of one primitive test in the SAH (overrides the preset's; pbrt 80, fast 0.25).
     #[arg(long)]
     isect_cost: Option<f32>,
+    /// Cost of one node traversal step in the SAH (overrides the preset's; 1 in every preset).
     #[arg(long)]
     trav_cost: Option<f32>,
+    /// SAH discount, in [0, 1], for a split with one empty child (overrides the preset's 0.5).
     #[arg(long)]
     empty_bonus: Option<f32>,
     /// Fixed depth limit (default: the preset's rule).
@@ -336,14 +352,18 @@ fn cmd_scenes() {
     }
 }
 
-fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<ExitCode> {
+fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: bool) -> Result<ExitCode> {
     if let Some(spec) = &sample {
         spec.validate()?;
     }
+    let progress = Progress::new("build: load, build", 2, "stages", quiet);
     let (scene, params, load_seconds) = args.load()?;
+    progress.inc(1);
     let kind = args.kind();
     let (tree, stats, sample) =
         PrimSet::from_scene(&scene, kind).tree(&params, sample.as_ref(), scene.degenerate_skipped)?;
+    progress.inc(1);
+    progress.finish();
     if json {
         let out = BuildOutput {
             stats: &stats,
@@ -383,13 +403,16 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>) -> Result<
     Ok(ExitCode::SUCCESS)
 }
 
-fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) -> Result<ExitCode> {
+fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>, quiet: bool) -> Result<ExitCode> {
     if let Some(spec) = &sample {
         spec.validate()?;
     }
+    let progress = Progress::new("verify: load, build", 2, "stages", quiet);
     let (scene, params, _) = args.load()?;
+    progress.inc(1);
     let set = PrimSet::from_scene(&scene, args.kind());
     let (tree, _, _) = set.tree(&params, sample.as_ref(), 0)?;
+    progress.finish();
     let tris = match &set {
         PrimSet::Points(pts) => {
             // Points have no surface to hit: check point location instead.
@@ -404,7 +427,9 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>) 
     };
     let accel = TriangleAccel::new(tree, tris);
     let rays = verify::make_rays(tris, &scene.bounds, n, seed);
-    let mismatches = verify::verify(&accel, tris, &rays);
+    let progress = Progress::new("verify: rays", rays.len() as u64, "rays", quiet);
+    let mismatches = verify::verify_with(&accel, tris, &rays, &progress.tick());
+    progress.finish();
     for m in mismatches.iter().take(10) {
         println!("mismatch: {}", serde_json::to_string(m)?);
     }
@@ -426,6 +451,7 @@ fn cmd_bench(
     json: bool,
     peers: Option<&str>,
     sample: Option<SampleSpec>,
+    quiet: bool,
 ) -> Result<ExitCode> {
     let peers = peers.map(kdsample::peers::parse_list).transpose()?;
     let presets = args.presets();
@@ -433,7 +459,11 @@ fn cmd_bench(
     if args.kind() == PrimKind::Points {
         bail!("bench traces rays, which need --kind triangles");
     }
+    // Stages: loading, each preset's builds and rays, then the peers (one stage).
+    let stages = 1 + presets.len() as u64 + peers.is_some() as u64;
+    let progress = Progress::new("bench: load, presets, peers", stages, "stages", quiet);
     let (scene, _) = args.load_scene()?;
+    progress.inc(1);
     let tris = scene.triangle_soup();
     let multi = presets.len() > 1;
     let mut reports = Vec::new();
@@ -443,15 +473,18 @@ fn cmd_bench(
             r.preset = Some(preset.name().to_string());
         }
         reports.push(r);
+        progress.inc(1);
     }
     let tables = match &peers {
         Some(list) => {
             let pairs: Vec<(&BuildParams, &bench::BenchReport)> = params.iter().zip(&reports).collect();
             let rows = kdsample::peers::run_presets(&scene, &tris, &pairs, repeat, list, sample.as_ref())?;
+            progress.inc(1);
             Some(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect::<Vec<_>>())
         }
         None => None,
     };
+    progress.finish();
     if json {
         let text = match (&tables, multi) {
             (Some(t), false) => serde_json::to_string_pretty(&t[0])?,
@@ -570,6 +603,7 @@ struct RenderArgs<'a> {
     bounces: u32,
     heat_max: Option<u64>,
     heat_log: bool,
+    legend: Legend,
     quiet: bool,
 }
 
@@ -584,6 +618,9 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     if r.bounces > 1 {
         bail!("--bounces {}: only 0 or 1 is supported", r.bounces);
     }
+    // Where and how the image goes is checked before any work.
+    ImageFormat::of(r.out)?;
+    kdsample::output::check_folder(r.out)?;
     if let Some(spec) = &r.sample {
         spec.validate()?;
     }
@@ -592,9 +629,12 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     if args.kind() == PrimKind::Points {
         bail!("render traces rays, which need --kind triangles");
     }
+    let progress = Progress::new("render: load, build", 2, "stages", r.quiet);
     let (scene, params, _) = args.load()?;
+    progress.inc(1);
     let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
     let (tree, _, _) = set.tree(&params, r.sample.as_ref(), 0)?;
+    progress.finish();
     let PrimSet::Triangles(tris) = set else { unreachable!("a triangle set") };
     let accel = TriangleAccel::new(tree, &tris);
     let mut view = StandardView::new(&scene.bounds);
@@ -613,9 +653,12 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         seed: r.seed,
         heat_scale: r.heat_max,
         heat_log: r.heat_log,
+        legend: r.legend,
     };
-    let img = render(&accel, &tris, &view, &opts);
-    write_png(r.out, img.width, img.height, &img.rgb)?;
+    let progress = Progress::new("render: rows", u64::from(h), "rows", r.quiet);
+    let img = render_with(&accel, &tris, &view, &opts, &progress.tick());
+    progress.finish();
+    write_image(r.out, img.width, img.height, &img.rgb)?;
     if !r.quiet {
         let extra = if r.shade == Shade::Heatmap {
             format!(", heatmap scale 0..{}, largest pixel {}", img.heat_scale, img.heat_max)
@@ -634,9 +677,9 @@ fn run() -> Result<ExitCode> {
             cmd_scenes();
             Ok(ExitCode::SUCCESS)
         }
-        Command::Build { tree, json, sample, seed } => cmd_build(tree, *json, sample.spec(*seed)?),
-        Command::Verify { tree, rays, seed, sample, sample_seed } => {
-            cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed))?)
+        Command::Build { tree, json, sample, seed, quiet } => cmd_build(tree, *json, sample.spec(*seed)?, *quiet),
+        Command::Verify { tree, rays, seed, sample, sample_seed, quiet } => {
+            cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed))?, *quiet)
         }
         Command::Experiment(args) => experiment::run_cli(args),
         Command::Calibrate { scenes, json, view, runs, threads, quiet } => cmd_calibrate(
@@ -645,27 +688,40 @@ fn run() -> Result<ExitCode> {
             &kdsample::calibrate::Options { view: *view, runs: *runs, quiet: *quiet },
             *threads,
         ),
-        Command::Bench { tree, repeat, json, peers, sample, seed } => {
-            cmd_bench(tree, *repeat, *json, peers.as_deref(), sample.spec(*seed)?)
+        Command::Bench { tree, repeat, json, peers, sample, seed, quiet } => {
+            cmd_bench(tree, *repeat, *json, peers.as_deref(), sample.spec(*seed)?, *quiet)
         }
-        Command::Render { tree, out, size, sample, seed, view, shade, light, bounces, heat_max, heat_log, quiet } => {
-            cmd_render(
-                tree,
-                RenderArgs {
-                    out,
-                    size,
-                    sample: sample.spec(*seed)?,
-                    seed: *seed,
-                    view: view.as_deref(),
-                    shade: *shade,
-                    light: light.as_deref(),
-                    bounces: *bounces,
-                    heat_max: *heat_max,
-                    heat_log: *heat_log,
-                    quiet: *quiet,
-                },
-            )
-        }
+        Command::Render {
+            tree,
+            out,
+            size,
+            sample,
+            seed,
+            view,
+            shade,
+            light,
+            bounces,
+            heat_max,
+            heat_log,
+            legend,
+            quiet,
+        } => cmd_render(
+            tree,
+            RenderArgs {
+                out,
+                size,
+                sample: sample.spec(*seed)?,
+                seed: *seed,
+                view: view.as_deref(),
+                shade: *shade,
+                light: light.as_deref(),
+                bounces: *bounces,
+                heat_max: *heat_max,
+                heat_log: *heat_log,
+                legend: *legend,
+                quiet: *quiet,
+            },
+        ),
     }
 }
 

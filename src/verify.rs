@@ -122,6 +122,16 @@ pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
 
 /// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
 pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
+    verify_with(accel, tris, rays, &|_| {})
+}
+
+/// As [`verify`], calling `done(n)` as rays are checked (for progress).
+pub fn verify_with(
+    accel: &TriangleAccel,
+    tris: &[[Vec3; 3]],
+    rays: &[(RayKind, Ray)],
+    done: &(dyn Fn(u64) + Sync),
+) -> Vec<Mismatch> {
     let brute = BruteForce::new(tris);
     let mut out: Vec<Mismatch> = rays
         .par_iter()
@@ -148,6 +158,7 @@ pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]
                 let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
                 m.push(mk("any", f(any_t), f(any_b)));
             }
+            done(1);
             m
         })
         .collect();

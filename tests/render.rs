@@ -6,12 +6,12 @@ use kdsample::geometry::Aabb;
 use kdsample::kdtree::traverse::RayCounters;
 use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
 use kdsample::render::StandardView;
-use kdsample::render::shade::{LEGEND_ROWS, RenderOptions, Shade, render};
+use kdsample::render::shade::{LEGEND_ROWS, Legend, RenderOptions, Shade, render};
 use kdsample::sample::{SampleSpec, sampled_triangles};
 use kdsample::scene::Scene;
 
 fn opts(shade: Shade) -> RenderOptions {
-    RenderOptions { shade, bounces: 0, seed: 1, heat_scale: None, heat_log: false }
+    RenderOptions { shade, bounces: 0, seed: 1, heat_scale: None, heat_log: false, legend: Legend::Below }
 }
 
 fn accel(tris: &[[Vec3; 3]], percent: f64) -> TriangleAccel {

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+use crate::progress::Progress;
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use crate::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
@@ -571,9 +571,6 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         }
     }
     let done: HashSet<RowKey> = rows.iter().map(Row::key).collect();
-    let style = ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
-        .expect("valid template")
-        .progress_chars("=> ");
     let heat = heatmap_percents(plan);
     for scene_spec in &plan.scenes {
         let todo: Vec<(PrimKind, Mode, f64, u64)> = plan
@@ -593,9 +590,7 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         if todo.is_empty() && !need_heat {
             continue;
         }
-        let bar = if plan.quiet { ProgressBar::hidden() } else { ProgressBar::new(todo.len() as u64) };
-        bar.set_style(style.clone());
-        bar.set_prefix(scene_spec.clone());
+        let bar = Progress::new(scene_spec, todo.len() as u64, "rows", plan.quiet);
         bar.set_message("loading");
         let scene = Scene::load(scene_spec).with_context(|| format!("loading scene {scene_spec}"))?;
         let mut current: Option<(PrimKind, PrimSet)> = None;
@@ -626,7 +621,7 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
             let set = current.as_ref().map(|c| &c.1);
             scene_heatmaps(&scene, plan, set, kept).with_context(|| format!("heatmaps of {scene_spec}"))?;
         }
-        bar.finish_with_message("done");
+        bar.finish();
     }
     rows.sort_by_key(|r| plan.order(r));
     Ok(rows)
@@ -642,12 +637,23 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
     }
     let t0 = Instant::now();
+    // A resumed run keeps the time its earlier invocations took.
+    let before = if plan.resume { report::previous_wall_seconds(&plan.out) } else { 0.0 };
     let rows = run_rows(&plan)?;
-    let out = report::write_outputs(&plan, &rows, t0.elapsed().as_secs_f64())?;
+    let out = report::write_outputs(&plan, &rows, t0.elapsed().as_secs_f64(), before)?;
     if !plan.quiet {
-        for line in out {
-            eprintln!("wrote {line}");
+        let in_plots =
+            |f: &&String| std::path::Path::new(f).parent().and_then(|d| d.file_name()) == Some("plots".as_ref());
+        let plots = out.written.iter().filter(in_plots).count();
+        eprintln!(
+            "wrote {} files to {} (report.md, results.csv, summary.csv, results.json, {plots} plots)",
+            out.written.len(),
+            plan.out.display()
+        );
+        for line in &out.verdict {
+            eprintln!("{line}");
         }
+        eprintln!("read {}", plan.out.join("report.md").display());
     }
     Ok(ExitCode::SUCCESS)
 }

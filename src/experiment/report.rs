@@ -595,7 +595,7 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
 }
 
 /// The run's context for results.json and report.md.
-pub fn context(plan: &Plan, wall_seconds: f64) -> serde_json::Value {
+pub fn context(plan: &Plan, wall_seconds: f64, wall_seconds_before: f64) -> serde_json::Value {
     json!({
         "version": env!("CARGO_PKG_VERSION"),
         "parameters": {
@@ -623,6 +623,7 @@ pub fn context(plan: &Plan, wall_seconds: f64) -> serde_json::Value {
         "load_average": load_average(),
         "date": utc_now(),
         "wall_seconds": wall_seconds,
+        "wall_seconds_total": wall_seconds_before + wall_seconds,
     })
 }
 
@@ -765,8 +766,48 @@ pub fn slug(scene: &str) -> String {
     base.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect()
 }
 
-/// Writes summary.csv, results.json, plots/ and report.md; returns the paths written.
-pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64) -> Result<Vec<String>> {
+/// The wall time of the run so far in OUT/results.json (all its invocations), 0 when there is none.
+pub fn previous_wall_seconds(out: &Path) -> f64 {
+    let Ok(text) = std::fs::read_to_string(out.join("results.json")) else { return 0.0 };
+    let Ok(doc) = serde_json::from_str::<serde_json::Value>(&text) else { return 0.0 };
+    let c = &doc["context"];
+    c["wall_seconds_total"].as_f64().or_else(|| c["wall_seconds"].as_f64()).unwrap_or(0.0)
+}
+
+/// What `write_outputs` wrote, and the verdict in a few lines for the terminal.
+pub struct Outputs {
+    pub written: Vec<String>,
+    pub verdict: Vec<String>,
+}
+
+/// One line per scene and kind: the recommended mode and percent for the ray budget and what it saves.
+pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
+    recs.iter()
+        .map(|r| {
+            let head = format!("{} ({})", r.scene, r.kind);
+            match (r.budget_percent, r.budget_seconds, r.full_budget_seconds) {
+                (Some(p), Some(t), Some(full)) => {
+                    let mode = r.budget_mode.as_deref().unwrap_or("refill");
+                    let what = if p >= 100.0 { "the full build".to_string() } else { format!("{mode} at {p}%") };
+                    let saving = if full > 0.0 { 100.0 * (1.0 - t / full) } else { 0.0 };
+                    let source = match r.ray_cost_source.as_str() {
+                        "measured" => String::new(),
+                        s => format!("; ray time {s} from the SAH, not traced"),
+                    };
+                    format!(
+                        "{head}: for {:.0} rays use {what}: {t:.2} s build + trace against {full:.2} s at 100% \
+                         ({saving:.0}% less{source})",
+                        r.ray_budget
+                    )
+                }
+                _ => format!("{head}: no recommendation (no full build in the plan)"),
+            }
+        })
+        .collect()
+}
+
+/// Writes summary.csv, results.json, plots/ and report.md; returns the paths written and the verdict.
+pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_before: f64) -> Result<Outputs> {
     let out = &plan.out;
     let summary = summarize(rows);
     let recs = recommend(&summary, plan.ray_budget);
@@ -780,7 +821,7 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64) -> Result<Vec
     } else {
         Vec::new()
     };
-    let ctx = context(plan, wall_seconds);
+    let ctx = context(plan, wall_seconds, wall_seconds_before);
     let mut written = vec![out.join("results.csv").display().to_string()];
     let p = out.join("summary.csv");
     write_summary_csv(&p, &summary)?;
@@ -819,7 +860,7 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64) -> Result<Vec
     let p = out.join("report.md");
     write_atomic(&p, md.as_bytes())?;
     written.push(p.display().to_string());
-    Ok(written)
+    Ok(Outputs { written, verdict: verdict_lines(&recs) })
 }
 
 /// The thesis's data file, parsed.
@@ -842,6 +883,17 @@ pub struct ThesisScene {
 
 pub fn thesis() -> Result<Thesis> {
     serde_json::from_str(THESIS_JSON).context("parsing data/thesis.json")
+}
+
+/// `12.3 s`, or `40.0 s in all (12.3 s in this invocation, resumed)` after a resume.
+fn wall_time_text(ctx: &serde_json::Value) -> String {
+    let now = ctx["wall_seconds"].as_f64().unwrap_or(0.0);
+    let total = ctx["wall_seconds_total"].as_f64().unwrap_or(now);
+    if total > now + 0.05 {
+        format!("{total:.1} s in all ({now:.1} s in this invocation, resumed)")
+    } else {
+        format!("{now:.1} s")
+    }
 }
 
 fn f(v: Option<f64>, digits: usize) -> String {
@@ -872,12 +924,12 @@ fn markdown(
     writeln!(w, "# Sampled construction of SAH k-d trees: the thesis's experiment\n")?;
     writeln!(
         w,
-        "kdsample {} on {} ({} threads), {}; wall time {:.1} s for this invocation; load average {} at the end.\n",
+        "kdsample {} on {} ({} threads), {}; wall time {}; load average {} at the end.\n",
         ctx["version"].as_str().unwrap_or(""),
         ctx["cpu_model"].as_str().unwrap_or(""),
         ctx["threads"],
         ctx["date"].as_str().unwrap_or(""),
-        ctx["wall_seconds"].as_f64().unwrap_or(0.0),
+        wall_time_text(ctx),
         f(ctx["load_average"].as_f64(), 2)
     )?;
     writeln!(

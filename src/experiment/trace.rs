@@ -16,7 +16,7 @@ use crate::kdtree::TriangleAccel;
 use crate::kdtree::traverse::{Counters, NoCounters, RayCounters};
 use crate::render::StandardView;
 use crate::render::rays::{bounce_ray, facing_normal};
-use crate::render::shade::{RenderOptions, Shade, render, write_png};
+use crate::render::shade::{Legend, RenderOptions, Shade, render, write_png};
 
 /// The three ray types, in column order.
 pub const RAY_TYPES: [RayType; 3] = [RayType::Primary, RayType::Shadow, RayType::Bounce];
@@ -220,7 +220,14 @@ pub fn write_heatmaps(
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let view = scene_view(tris, size);
-    let mut opts = RenderOptions { shade: Shade::Heatmap, bounces: 0, seed: 1, heat_scale: None, heat_log: true };
+    let mut opts = RenderOptions {
+        shade: Shade::Heatmap,
+        bounces: 0,
+        seed: 1,
+        heat_scale: None,
+        heat_log: true,
+        legend: Legend::Below,
+    };
     let maxes: Vec<u64> = trees.iter().map(|(_, _, a)| render(a, tris, &view, &opts).heat_max).collect();
     let scale = maxes.iter().copied().max().unwrap_or(0).max(1);
     opts.heat_scale = Some(scale);

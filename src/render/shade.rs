@@ -28,6 +28,17 @@ pub enum Shade {
     Heatmap,
 }
 
+/// Where a heatmap's legend bar (colour scale and its counts) goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Legend {
+    /// Over the image's bottom rows: the image keeps the requested size.
+    Inside,
+    /// Under the image, [`LEGEND_ROWS`] rows taller than requested.
+    Below,
+    /// No legend.
+    None,
+}
+
 /// Render settings besides the view.
 #[derive(Clone, Copy, Debug)]
 pub struct RenderOptions {
@@ -42,6 +53,8 @@ pub struct RenderOptions {
     /// Map counts through log(1 + count), so that a cheap and a costly tree both show structure on
     /// one scale; the legend then marks the powers of ten.
     pub heat_log: bool,
+    /// Where a heatmap's legend goes.
+    pub legend: Legend,
 }
 
 /// A rendered image: RGB rows (top first) and, per pixel, the traversal count of its rays.
@@ -88,8 +101,20 @@ fn trace(
     (radiance, n)
 }
 
-/// Renders `view` with `opts`. Heatmaps get a legend bar of [`LEGEND_ROWS`] rows below the image.
+/// Renders `view` with `opts`. Heatmaps get a legend bar of [`LEGEND_ROWS`] rows where
+/// `opts.legend` puts it.
 pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, opts: &RenderOptions) -> Image {
+    render_with(accel, tris, view, opts, &|_| {})
+}
+
+/// As [`render`], calling `rows_done(n)` as rows are finished (for progress).
+pub fn render_with(
+    accel: &TriangleAccel,
+    tris: &[[Vec3; 3]],
+    view: &StandardView,
+    opts: &RenderOptions,
+    rows_done: &(dyn Fn(u64) + Sync),
+) -> Image {
     let (w, h) = (view.width as usize, view.height as usize);
     let mut colour = vec![Vec3::ZERO; w * h];
     let mut counts = vec![0u64; w * h];
@@ -105,6 +130,7 @@ pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, op
             };
             nrow[x] = c.nodes + c.tests;
         }
+        rows_done(1);
     });
     let heat_max = counts.iter().copied().max().unwrap_or(0);
     let heat_scale = opts.heat_scale.unwrap_or(heat_max).max(1);
@@ -118,9 +144,18 @@ pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, op
         rgb.extend_from_slice(&px);
     }
     let mut height = view.height;
-    if opts.shade == Shade::Heatmap {
-        legend(&mut rgb, view.width, heat_scale, opts.heat_log);
-        height += LEGEND_ROWS;
+    if opts.shade == Shade::Heatmap && opts.legend != Legend::None {
+        let mut bar = Vec::new();
+        legend(&mut bar, view.width, heat_scale, opts.heat_log);
+        if opts.legend == Legend::Below {
+            rgb.extend_from_slice(&bar);
+            height += LEGEND_ROWS;
+        } else {
+            // The bar's last rows over the image's last rows (all of it once the image is tall enough).
+            let n = bar.len().min(rgb.len());
+            let at = rgb.len() - n;
+            rgb[at..].copy_from_slice(&bar[bar.len() - n..]);
+        }
     }
     Image { width: view.width, height, rgb, counts, heat_max, heat_scale }
 }
@@ -212,6 +247,45 @@ fn draw_text(rows: &mut [[u8; 3]], w: usize, x: usize, y: usize, text: &str) {
 }
 
 /// Writes an RGB image as PNG, via a temporary file renamed into place (never half-written).
+/// Image formats `render` writes, chosen by the output's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    Png,
+    Jpeg,
+}
+
+impl ImageFormat {
+    /// The format `path`'s extension names (`.png`, `.jpg`, `.jpeg`, any case), or an error that
+    /// names the file and the extensions known.
+    pub fn of(path: &Path) -> Result<ImageFormat> {
+        let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("png") => Ok(ImageFormat::Png),
+            Some("jpg" | "jpeg") => Ok(ImageFormat::Jpeg),
+            _ => anyhow::bail!(
+                "{}: unknown image format {} (use .png, .jpg or .jpeg)",
+                path.display(),
+                ext.map_or("(no extension)".to_string(), |e| format!("'.{e}'"))
+            ),
+        }
+    }
+}
+
+/// Writes an RGB image in the format its extension names (see [`ImageFormat::of`]), whole.
+pub fn write_image(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    match ImageFormat::of(path)? {
+        ImageFormat::Png => write_png(path, width, height, rgb),
+        ImageFormat::Jpeg => {
+            let mut bytes = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, 92)
+                .encode(rgb, width, height, image::ColorType::Rgb8)
+                .with_context(|| format!("{}: cannot encode", path.display()))?;
+            write_atomic(path, &bytes)
+        }
+    }
+}
+
+/// Writes an RGB image as PNG, whole.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     let mut bytes = Vec::new();
     {

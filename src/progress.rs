@@ -1,0 +1,216 @@
+//! Progress of long commands: an indicatif bar on a terminal; plain lines on stderr otherwise (piped,
+//! CI), one when the work starts and then one every [`LINE_EVERY`] while it runs, so a log never goes
+//! silent for long and never gets more than one line a second. `quiet` silences both.
+
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// How often a plain progress line is printed when stderr is not a terminal.
+pub const LINE_EVERY: Duration = Duration::from_secs(10);
+
+/// Counts work done out of a total and reports it; finish it with [`Progress::finish`] (dropping it
+/// finishes it too).
+pub struct Progress {
+    state: Arc<State>,
+    bar: Option<ProgressBar>,
+    ticker: Option<JoinHandle<()>>,
+}
+
+struct State {
+    what: String,
+    unit: &'static str,
+    total: u64,
+    done: AtomicU64,
+    message: Mutex<String>,
+    start: Instant,
+    stopped: Mutex<bool>,
+    wake: Condvar,
+}
+
+impl State {
+    /// `what: done / total unit (pct%), elapsed, about N s left`.
+    fn line(&self) -> String {
+        let done = self.done.load(Ordering::Relaxed).min(self.total);
+        let elapsed = self.start.elapsed().as_secs_f64();
+        let mut s = format!(
+            "{}: {done} / {} {} ({:.0}%), {}",
+            self.what,
+            self.total,
+            self.unit,
+            self.percent(done),
+            secs(elapsed)
+        );
+        if done > 0 && done < self.total {
+            let left = elapsed * (self.total - done) as f64 / done as f64;
+            s += &format!(", about {} left", secs(left));
+        }
+        let msg = self.message.lock().unwrap_or_else(|e| e.into_inner());
+        if !msg.is_empty() && done < self.total {
+            s += &format!(" ({msg})");
+        }
+        s
+    }
+
+    fn percent(&self, done: u64) -> f64 {
+        if self.total == 0 { 100.0 } else { 100.0 * done as f64 / self.total as f64 }
+    }
+}
+
+/// `12.3 s`, or `4 min 05 s` from a minute on.
+fn secs(s: f64) -> String {
+    if s < 60.0 { format!("{s:.1} s") } else { format!("{} min {:02} s", (s / 60.0) as u64, (s % 60.0) as u64) }
+}
+
+impl Progress {
+    /// Starts reporting `total` units of `what` (e.g. "verify", 20000, "rays").
+    pub fn new(what: &str, total: u64, unit: &'static str, quiet: bool) -> Self {
+        Self::with_mode(what, total, unit, if quiet { Mode::Quiet } else { Mode::detect() })
+    }
+
+    /// As [`Progress::new`] with the output mode given (tests use [`Mode::Lines`]).
+    pub fn with_mode(what: &str, total: u64, unit: &'static str, mode: Mode) -> Self {
+        let state = Arc::new(State {
+            what: what.to_string(),
+            unit,
+            total,
+            done: AtomicU64::new(0),
+            message: Mutex::new(String::new()),
+            start: Instant::now(),
+            stopped: Mutex::new(false),
+            wake: Condvar::new(),
+        });
+        let (bar, ticker) = match mode {
+            Mode::Quiet => (None, None),
+            Mode::Bar => {
+                let bar = ProgressBar::new(total);
+                let template = format!("{what} [{{bar:30}}] {{pos}}/{{len}} {unit} {{elapsed}}<{{eta}} {{msg}}");
+                if let Ok(style) = ProgressStyle::with_template(&template) {
+                    bar.set_style(style.progress_chars("=> "));
+                }
+                (Some(bar), None)
+            }
+            Mode::Lines(every) => {
+                eprintln!("{what}: started, {total} {unit}");
+                let s = Arc::clone(&state);
+                let ticker = std::thread::spawn(move || {
+                    let mut stopped = s.stopped.lock().unwrap_or_else(|e| e.into_inner());
+                    // Checked before every wait: a stop that came before the first wait is not lost.
+                    while !*stopped {
+                        let (guard, timeout) = s.wake.wait_timeout(stopped, every).unwrap_or_else(|e| e.into_inner());
+                        stopped = guard;
+                        if !*stopped && timeout.timed_out() {
+                            eprintln!("{}", s.line());
+                        }
+                    }
+                });
+                (None, Some(ticker))
+            }
+        };
+        Progress { state, bar, ticker }
+    }
+
+    /// Adds `n` units done (callable from any thread).
+    pub fn inc(&self, n: u64) {
+        self.state.done.fetch_add(n, Ordering::Relaxed);
+        if let Some(bar) = &self.bar {
+            bar.inc(n);
+        }
+    }
+
+    /// What is being done now: shown beside the bar, and in the next progress line.
+    pub fn set_message(&self, msg: impl Into<String>) {
+        let msg = msg.into();
+        if let Some(bar) = &self.bar {
+            bar.set_message(msg.clone());
+        }
+        *self.state.message.lock().unwrap_or_else(|e| e.into_inner()) = msg;
+    }
+
+    /// A callback that adds units done, for library functions that take one.
+    pub fn tick(&self) -> impl Fn(u64) + Sync + '_ {
+        move |n| self.inc(n)
+    }
+
+    /// Units done so far.
+    pub fn done(&self) -> u64 {
+        self.state.done.load(Ordering::Relaxed)
+    }
+
+    /// Stops reporting; in line mode prints the final line (`what: done ... in T`).
+    pub fn finish(mut self) {
+        self.stop();
+    }
+
+    fn stop(&mut self) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
+        }
+        if let Some(t) = self.ticker.take() {
+            *self.state.stopped.lock().unwrap_or_else(|e| e.into_inner()) = true;
+            self.state.wake.notify_all();
+            let _ = t.join();
+            eprintln!("{}", self.state.line());
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// How progress is shown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Quiet,
+    /// An indicatif bar (stderr is a terminal).
+    Bar,
+    /// Plain lines on stderr, one at the start and one per interval.
+    Lines(Duration),
+}
+
+impl Mode {
+    /// A bar when stderr is a terminal, else lines every [`LINE_EVERY`].
+    pub fn detect() -> Mode {
+        if std::io::stderr().is_terminal() { Mode::Bar } else { Mode::Lines(LINE_EVERY) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_reports_done_total_and_an_estimate() {
+        let p = Progress::with_mode("verify", 200, "rays", Mode::Quiet);
+        p.inc(50);
+        let line = p.state.line();
+        assert!(line.starts_with("verify: 50 / 200 rays (25%), "), "{line}");
+        assert!(line.contains("left"), "{line}");
+        p.set_message("seed 2");
+        assert!(p.state.line().ends_with(" (seed 2)"), "{}", p.state.line());
+        p.inc(150);
+        assert!(!p.state.line().contains("left"));
+        assert_eq!(p.done(), 200);
+    }
+
+    #[test]
+    fn seconds_read_as_minutes_from_a_minute_on() {
+        assert_eq!(secs(12.34), "12.3 s");
+        assert_eq!(secs(125.0), "2 min 05 s");
+    }
+
+    #[test]
+    fn line_mode_stops_its_ticker_promptly() {
+        let p = Progress::with_mode("test", 10, "items", Mode::Lines(Duration::from_secs(3600)));
+        let t0 = Instant::now();
+        p.finish();
+        assert!(t0.elapsed() < Duration::from_secs(5));
+    }
+}

@@ -1,0 +1,86 @@
+//! The command line as a user meets it: every flag described in `--help`, progress lines when stderr
+//! is piped, output formats chosen by extension, and errors that name the missing folder.
+
+use std::process::Command;
+
+fn kdsample(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_kdsample")).args(args).output().expect("kdsample runs")
+}
+
+const COMMANDS: [&str; 7] = ["scenes", "build", "verify", "experiment", "render", "calibrate", "bench"];
+
+#[test]
+fn every_flag_of_every_command_has_a_description() {
+    for cmd in COMMANDS {
+        let o = kdsample(&[cmd, "-h"]);
+        assert!(o.status.success(), "{cmd} -h");
+        let help = String::from_utf8_lossy(&o.stdout);
+        for line in help.lines() {
+            let t = line.trim_start();
+            if !t.starts_with('-') {
+                continue;
+            }
+            // `  -o, --out <OUT>  Output image` : the flag column, then at least one word.
+            let rest = t.split("  ").skip(1).map(str::trim).find(|s| !s.is_empty());
+            assert!(rest.is_some(), "`kdsample {cmd}`: flag without a description: {line:?}");
+        }
+    }
+}
+
+#[test]
+fn verify_prints_progress_lines_to_a_pipe_and_none_with_quiet() {
+    let o = kdsample(&["verify", "builtin:tetra:3", "--rays", "200"]);
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("verify: rays: started, 200 rays"), "{err}");
+    assert!(err.contains("verify: rays: 200 / 200 rays (100%)"), "{err}");
+    let o = kdsample(&["verify", "builtin:tetra:3", "--rays", "200", "--quiet"]);
+    assert!(o.status.success());
+    assert!(o.stderr.is_empty(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("verified 200 rays, 0 mismatches"));
+}
+
+#[test]
+fn render_writes_the_format_its_extension_names() {
+    let dir = std::env::temp_dir().join(format!("kdsample-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, magic) in [("a.png", &b"\x89PNG"[..]), ("a.jpg", &b"\xff\xd8\xff"[..]), ("a.JPEG", &b"\xff\xd8\xff"[..])]
+    {
+        let out = dir.join(name);
+        let o = kdsample(&["render", "builtin:tetra:3", "--size", "32x24", "--quiet", "-o", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(bytes.starts_with(magic), "{name} starts with {:?}", &bytes[..4]);
+    }
+    let o = kdsample(&["render", "builtin:tetra:3", "--size", "8x8", "-o", dir.join("a.tga").to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("a.tga") && err.contains(".png") && err.contains(".jpg"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn render_into_a_missing_folder_names_the_folder_before_any_work() {
+    let o = kdsample(&["render", "builtin:tetra:3", "-o", "/nonexistent-kdsample/dir/y.png"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("folder /nonexistent-kdsample/dir does not exist"), "{err}");
+    assert!(!err.contains(".tmp"), "{err}");
+}
+
+#[test]
+fn heatmap_keeps_the_requested_size_unless_the_legend_goes_below() {
+    let dir = std::env::temp_dir().join(format!("kdsample-heat-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (legend, height) in [("inside", 40u32), ("none", 40), ("below", 40 + 24)] {
+        let out = dir.join(format!("{legend}.png"));
+        let args =
+            ["render", "builtin:tetra:3", "--shade", "heatmap", "--size", "64x40", "--legend", legend, "--quiet"];
+        let o = Command::new(env!("CARGO_BIN_EXE_kdsample")).args(args).arg("-o").arg(&out).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&out).unwrap()));
+        let info = decoder.read_info().unwrap();
+        assert_eq!((info.info().width, info.info().height), (64, height), "--legend {legend}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
