@@ -140,7 +140,7 @@ enum Command {
 /// The scene and the builder's settings, shared by every command that builds a tree.
 #[derive(Args, Clone)]
 struct TreeArgs {
-    /// A mesh file (.obj, .ply, optionally .gz) or builtin:NAME[:SIZE].
+    /// A mesh file (.obj, .ply), a pbrt scene (.pbrt), optionally .gz, or builtin:NAME[:SIZE].
     scene: String,
     /// Primitives to build over.
     #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
@@ -206,7 +206,10 @@ impl SampleArgs {
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum KindArg {
     Triangles,
+    /// Distinct vertex positions.
     Points,
+    /// Three points per triangle, duplicates kept (the thesis's point set).
+    Corners,
 }
 
 impl TreeArgs {
@@ -265,6 +268,7 @@ impl TreeArgs {
         match self.kind {
             KindArg::Triangles => PrimKind::Triangles,
             KindArg::Points => PrimKind::Points,
+            KindArg::Corners => PrimKind::Corners,
         }
     }
 
@@ -285,7 +289,11 @@ impl TreeArgs {
         }
         let t0 = Instant::now();
         let scene = Scene::load(&self.scene)?;
-        Ok((scene, t0.elapsed().as_secs_f64()))
+        let seconds = t0.elapsed().as_secs_f64();
+        for note in &scene.notes {
+            eprintln!("kdsample: {}: {note}", scene.name);
+        }
+        Ok((scene, seconds))
     }
 }
 
@@ -430,7 +438,7 @@ fn cmd_bench(
     let peers = peers.map(kdsample::peers::parse_list).transpose()?;
     let presets = args.presets();
     let params: Vec<BuildParams> = presets.iter().map(|&p| args.params_for(p)).collect::<Result<_>>()?;
-    if args.kind() == PrimKind::Points {
+    if args.kind().is_points() {
         bail!("bench traces rays, which need --kind triangles");
     }
     let (scene, _) = args.load_scene()?;
@@ -589,7 +597,7 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     }
     let light = r.light.map(|l| parse_numbers("--light", l, 3)).transpose()?;
     let camera = r.view.map(|v| parse_numbers("--view", v, 10)).transpose()?;
-    if args.kind() == PrimKind::Points {
+    if args.kind().is_points() {
         bail!("render traces rays, which need --kind triangles");
     }
     let (scene, params, _) = args.load()?;

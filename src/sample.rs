@@ -329,11 +329,12 @@ pub enum PrimSet {
 }
 
 impl PrimSet {
-    /// The scene's triangles, or its unique vertices for points.
+    /// The scene's triangles, its distinct vertices for points, or every triangle's corners for corners.
     pub fn from_scene(scene: &Scene, kind: PrimKind) -> PrimSet {
         match kind {
             PrimKind::Triangles => PrimSet::Triangles(scene.triangle_soup()),
             PrimKind::Points => PrimSet::Points(scene.unique_points()),
+            PrimKind::Corners => PrimSet::Points(scene.corners()),
         }
     }
 

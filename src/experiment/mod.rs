@@ -47,7 +47,10 @@ pub const MAX_RAY_VIEW: u32 = 4096;
 pub enum KindSel {
     Points,
     Triangles,
+    /// Points and triangles.
     Both,
+    /// Three points per triangle, duplicates kept (the thesis's point set).
+    Corners,
 }
 
 impl KindSel {
@@ -56,6 +59,7 @@ impl KindSel {
             KindSel::Points => vec![PrimKind::Points],
             KindSel::Triangles => vec![PrimKind::Triangles],
             KindSel::Both => vec![PrimKind::Points, PrimKind::Triangles],
+            KindSel::Corners => vec![PrimKind::Corners],
         }
     }
 }
@@ -378,7 +382,7 @@ impl Plan {
 
     pub fn preset(&self, kind: PrimKind) -> Preset {
         match kind {
-            PrimKind::Points => self.points_preset,
+            PrimKind::Points | PrimKind::Corners => self.points_preset,
             PrimKind::Triangles => self.triangles_preset,
         }
     }
@@ -425,7 +429,7 @@ pub fn check_scene_spec(spec: &str) -> Result<()> {
         bail!("scene {spec}: no such file");
     }
     if detect_format(path).is_none() {
-        bail!("scene {spec}: unknown format (expected .obj, .ply, optionally .gz, or builtin:NAME[:SIZE])");
+        bail!("scene {spec}: unknown format (expected .obj, .ply, .pbrt, optionally .gz, or builtin:NAME[:SIZE])");
     }
     Ok(())
 }

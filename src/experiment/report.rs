@@ -924,7 +924,7 @@ fn markdown(
     let thesis_lines: Vec<SummaryRow> = all.iter().filter(|s| s.mode == thesis_mode).cloned().collect();
     let summary = &thesis_lines[..];
     let groups = groups(summary);
-    for kind in [PrimKind::Points, PrimKind::Triangles] {
+    for kind in [PrimKind::Points, PrimKind::Corners, PrimKind::Triangles] {
         let kname = kind.to_string();
         let scenes: Vec<&str> = groups.iter().filter(|(_, k)| *k == kname).map(|(s, _)| s.as_str()).collect();
         if scenes.is_empty() {

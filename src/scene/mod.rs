@@ -1,10 +1,12 @@
-//! Scene input: meshes from OBJ and PLY files (optionally gzipped) and built-in procedural scenes.
+//! Scene input: meshes from OBJ and PLY files and pbrt scene files (optionally gzipped) and built-in
+//! procedural scenes.
 //!
 //! Every loader produces a [`Mesh`] of triangles (polygons fan-triangulated); [`Scene::from_mesh`]
 //! then drops zero-area triangles and counts them.
 
 pub mod builtin;
 pub mod obj;
+pub mod pbrt;
 pub mod ply;
 
 use std::fs::File;
@@ -32,6 +34,8 @@ pub struct Scene {
     /// Zero-area triangles left out of `triangles`.
     pub degenerate_skipped: usize,
     pub bounds: Aabb,
+    /// What the loader wants the user told (skipped shapes, flattened instances); empty for meshes.
+    pub notes: Vec<String>,
 }
 
 /// Which primitives a tree is built over.
@@ -40,8 +44,18 @@ pub struct Scene {
 pub enum PrimKind {
     /// The scene's triangles (default).
     Triangles,
-    /// The scene's unique vertices as zero-size primitives, as the thesis used.
+    /// The scene's distinct vertex positions as zero-size primitives.
     Points,
+    /// Three zero-size points per triangle, in triangle order, duplicates kept: the thesis's point set
+    /// (its BMW's 2,378,178 primitives are about 3 x 792,746 triangles).
+    Corners,
+}
+
+impl PrimKind {
+    /// Whether the primitives are points (no surface: no rays can be traced through the tree).
+    pub fn is_points(self) -> bool {
+        matches!(self, PrimKind::Points | PrimKind::Corners)
+    }
 }
 
 impl std::fmt::Display for PrimKind {
@@ -49,6 +63,7 @@ impl std::fmt::Display for PrimKind {
         f.write_str(match self {
             PrimKind::Triangles => "triangles",
             PrimKind::Points => "points",
+            PrimKind::Corners => "corners",
         })
     }
 }
@@ -76,7 +91,7 @@ impl std::fmt::Display for Location {
 pub enum SceneError {
     #[error("{path}: cannot read: {err}")]
     Io { path: PathBuf, err: std::io::Error },
-    #[error("{path}: unknown scene format (expected .obj, .ply, .obj.gz or .ply.gz)")]
+    #[error("{path}: unknown scene format (expected .obj, .ply, .pbrt, optionally .gz)")]
     UnknownFormat { path: PathBuf },
     #[error("{path}{loc}: {msg}")]
     Parse { path: PathBuf, loc: Location, msg: String },
@@ -99,6 +114,7 @@ pub enum SceneError {
 pub enum Format {
     Obj,
     Ply,
+    Pbrt,
 }
 
 /// Detects the format and compression from the file name.
@@ -112,6 +128,8 @@ pub fn detect_format(path: &Path) -> Option<(Format, bool)> {
         Some((Format::Obj, gz))
     } else if stem.ends_with(".ply") {
         Some((Format::Ply, gz))
+    } else if stem.ends_with(".pbrt") {
+        Some((Format::Pbrt, gz))
     } else {
         None
     }
@@ -137,12 +155,20 @@ impl Scene {
         }
         let path = Path::new(spec);
         let (format, gz) = detect_format(path).ok_or_else(|| SceneError::UnknownFormat { path: path.to_path_buf() })?;
-        let reader = open_reader(path, gz)?;
+        let mut notes = Vec::new();
         let mesh = match format {
-            Format::Obj => obj::load(path, reader)?,
-            Format::Ply => ply::load(path, reader)?,
+            Format::Obj => obj::load(path, open_reader(path, gz)?)?,
+            Format::Ply => ply::load(path, open_reader(path, gz)?)?,
+            Format::Pbrt => {
+                let (mesh, summary) = pbrt::load(path, gz)?;
+                notes.extend(summary.skipped_warning());
+                notes.extend(summary.instance_note());
+                mesh
+            }
         };
-        Scene::from_mesh(spec, mesh, path)
+        let mut scene = Scene::from_mesh(spec, mesh, path)?;
+        scene.notes = notes;
+        Ok(scene)
     }
 
     /// Validates a mesh (indices in range, coordinates finite, at least one face) and drops zero-area
@@ -182,6 +208,7 @@ impl Scene {
             positions: mesh.positions,
             triangles,
             bounds,
+            notes: Vec::new(),
         })
     }
 
@@ -195,6 +222,11 @@ impl Scene {
     /// All triangles as corner triples, in index order.
     pub fn triangle_soup(&self) -> Vec<[Vec3; 3]> {
         (0..self.triangles.len()).map(|i| self.triangle(i)).collect()
+    }
+
+    /// Every triangle's three corners in triangle order, duplicates kept (the `corners` kind).
+    pub fn corners(&self) -> Vec<Vec3> {
+        self.triangles.iter().flat_map(|t| t.map(|i| self.positions[i as usize])).collect()
     }
 
     /// The distinct vertices used by some triangle (bitwise-equal positions merged), in first-use order.
