@@ -4,6 +4,7 @@
 
 pub mod plot;
 pub mod report;
+pub mod thesis_table;
 pub mod trace;
 
 use std::collections::HashSet;

@@ -378,10 +378,12 @@ impl Parser {
                     let placed: Vec<Piece> =
                         obj.iter().map(|p| Piece { source: p.source, xf: self.state.ctm * p.xf }).collect();
                     self.summary.instances += 1;
-                    self.summary.shapes += placed.len();
                     match &mut self.object {
                         Some((_, v)) => v.extend(placed),
-                        None => self.pieces.extend(placed),
+                        None => {
+                            self.summary.shapes += placed.len();
+                            self.pieces.extend(placed);
+                        }
                     }
                 }
                 "Identity" => self.apply(|_| DMat4::IDENTITY),
@@ -499,10 +501,12 @@ impl Parser {
 
     fn add(&mut self, source: usize) {
         let piece = Piece { source, xf: self.state.ctm };
-        self.summary.shapes += 1;
         match &mut self.object {
             Some((_, v)) => v.push(piece),
-            None => self.pieces.push(piece),
+            None => {
+                self.summary.shapes += 1;
+                self.pieces.push(piece);
+            }
         }
     }
 
@@ -747,9 +751,7 @@ impl<'a> Cursor<'_, 'a> {
     fn token(&mut self, what: &str) -> Result<(Tok<'a>, usize), SceneError> {
         match self.lx.next() {
             Ok(Some(t)) => Ok(t),
-            Ok(None) => {
-                Err(self.at(self.lx.line, format!("{}: unexpected end of file, expected {what}", self.directive)))
-            }
+            Ok(None) => Err(self.err(format!("{}: unexpected end of file, expected {what}", self.directive))),
             Err(e) => Err(self.lex_err(e)),
         }
     }
@@ -770,7 +772,7 @@ impl<'a> Cursor<'_, 'a> {
         match self.lx.next().map_err(|e| self.lex_err(e))? {
             Some((Tok::Bare(w), _)) => Ok(w),
             Some((t, l)) => Err(self.at(l, format!("{d}: expected a word, got {}", shown(&t)))),
-            None => Err(self.at(self.lx.line, format!("{d}: unexpected end of file"))),
+            None => Err(self.err(format!("{d}: unexpected end of file"))),
         }
     }
 
