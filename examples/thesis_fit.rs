@@ -9,7 +9,8 @@
 //! and of the SAH's ratio to 100%.
 
 use kdsample::experiment::THESIS_PERCENTS;
-use kdsample::experiment::thesis_table::thesis_bmw;
+use kdsample::experiment::report::thesis;
+use kdsample::experiment::thesis_table::scene_lines;
 use kdsample::kdtree::BuildParams;
 use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
@@ -38,6 +39,8 @@ fn main() {
         }
     }
     let scene = Scene::load(&scene.expect("give the BMW's .pbrt")).unwrap_or_else(|e| panic!("{e}"));
+    let lines = scene_lines(&thesis().expect("data/thesis.json"), "bmw");
+    let thesis_bmw = |p: f64| lines.iter().find(|l| l.percent == p);
     let mut summary = Vec::new();
     for kind in kinds.split(',') {
         let kind = match kind {
@@ -96,8 +99,8 @@ fn main() {
                             tr.map_or("-".into(), |r| format!("{r:.3}")),
                         );
                         es += (sah / t.sah_cost).ln().abs();
-                        en += (nodes / t.nodes as f64).ln().abs();
-                        el += (levels / t.levels as f64).ln().abs();
+                        en += (nodes / t.nodes).ln().abs();
+                        el += (levels / t.levels).ln().abs();
                         if let (Some(r), Some(tr)) = (r, tr) {
                             er += (r / tr).ln().abs();
                         }

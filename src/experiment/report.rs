@@ -831,6 +831,11 @@ pub struct Thesis {
     pub percents: Vec<f64>,
     pub sah_cost: std::collections::BTreeMap<String, Vec<f64>>,
     pub build_seconds: std::collections::BTreeMap<String, Vec<f64>>,
+    /// Figures 5-8: total nodes and levels per percent (absent from older copies of the file).
+    #[serde(default)]
+    pub nodes: std::collections::BTreeMap<String, Vec<f64>>,
+    #[serde(default)]
+    pub levels: std::collections::BTreeMap<String, Vec<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -1041,6 +1046,7 @@ fn markdown(
         }
         writeln!(w)?;
     }
+    super::thesis_table::section(w, &th, all, thesis_mode)?;
     measured_section(w, plan, all, ex)?;
     if all_modes.len() > 1 {
         side_by_side(w, all, &all_modes)?;

@@ -1,46 +1,141 @@
-//! The thesis's BMW column (Figures 3-8 of `../shared/thesis/README.md`) and the report's side-by-side
-//! table of our BMW rows against it, with ratios to 100% and relative differences.
+//! The thesis's own scene side by side: our BMW rows beside the thesis's BMW column (Figures 3-8 from
+//! `data/thesis.json`), with ratios to 100% and relative differences, for report.md.
 
-/// One percent of the thesis's BMW column: its SAH cost, nodes, levels and build time (its machine).
+use std::fmt::Write as _;
+
+use anyhow::Result;
+
+use super::report::{SummaryRow, Thesis};
+
+/// One percent of one of the thesis's scenes: SAH cost, nodes, levels and build time (its machine).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ThesisLine {
     pub percent: f64,
     pub sah_cost: f64,
-    pub nodes: usize,
-    pub levels: u32,
+    pub nodes: f64,
+    pub levels: f64,
     pub build_seconds: f64,
 }
 
-/// The thesis's BMW primitives (Figure 2): about 3 x its 792,746 triangles, so triangle corners.
-pub const THESIS_BMW_PRIMITIVES: usize = 2_378_178;
-
-/// The thesis's BMW column at its 11 percents (Figures 3, 4 and 5-8).
-pub const THESIS_BMW: [ThesisLine; 11] = [
-    line(100.0, 20.3705, 95_684, 17, 267.0),
-    line(50.0, 21.8756, 95_566, 17, 138.0),
-    line(40.0, 23.3739, 82_932, 17, 115.0),
-    line(30.0, 26.2615, 134_353, 18, 90.0),
-    line(20.0, 28.2949, 88_615, 17, 56.0),
-    line(10.0, 30.2203, 57_849, 17, 27.0),
-    line(5.0, 31.6427, 45_630, 16, 13.0),
-    line(4.0, 32.889, 38_245, 16, 10.0),
-    line(3.0, 35.2765, 37_297, 16, 7.0),
-    line(2.0, 37.9099, 30_093, 15, 4.0),
-    line(1.0, 39.3723, 21_028, 15, 2.0),
-];
-
-const fn line(percent: f64, sah_cost: f64, nodes: usize, levels: u32, build_seconds: f64) -> ThesisLine {
-    ThesisLine { percent, sah_cost, nodes, levels, build_seconds }
+/// The thesis's lines for scene `name` ("bmw", "dragon", ...), one per percent it has every figure for.
+pub fn scene_lines(th: &Thesis, name: &str) -> Vec<ThesisLine> {
+    let col = |m: &std::collections::BTreeMap<String, Vec<f64>>, i: usize| m.get(name).and_then(|v| v.get(i)).copied();
+    th.percents
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &percent)| {
+            Some(ThesisLine {
+                percent,
+                sah_cost: col(&th.sah_cost, i)?,
+                nodes: col(&th.nodes, i)?,
+                levels: col(&th.levels, i)?,
+                build_seconds: col(&th.build_seconds, i)?,
+            })
+        })
+        .collect()
 }
 
-/// The thesis's BMW line at `percent`, if it has one.
-pub fn thesis_bmw(percent: f64) -> Option<&'static ThesisLine> {
-    THESIS_BMW.iter().find(|l| l.percent == percent)
-}
-
-/// Whether a scene spec names the BMW (`bmw-m6.pbrt`, anywhere).
+/// Whether a scene spec is the thesis's BMW (a file named `bmw-m6*`, as in `../shared/scenes/bmw-m6/`).
 pub fn is_bmw(scene: &str) -> bool {
     std::path::Path::new(scene)
         .file_name()
         .is_some_and(|f| f.to_string_lossy().to_ascii_lowercase().starts_with("bmw-m6"))
+}
+
+/// `ours / thesis - 1` as a signed percentage.
+fn rel(ours: Option<f64>, thesis: f64) -> String {
+    ours.filter(|_| thesis != 0.0).map_or("-".into(), |o| format!("{:+.0}%", 100.0 * (o / thesis - 1.0)))
+}
+
+fn num(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The section "The thesis's BMW beside ours": one table per BMW scene and kind of the `mode` rows, or
+/// nothing when the run has no BMW.
+pub fn section(w: &mut String, th: &Thesis, summary: &[SummaryRow], mode: &str) -> Result<()> {
+    let lines = scene_lines(th, "bmw");
+    let mut groups: Vec<(&str, &str, &str)> = Vec::new();
+    for s in summary.iter().filter(|s| s.mode == mode && is_bmw(&s.scene)) {
+        let g = (s.scene.as_str(), s.kind.as_str(), s.preset.as_str());
+        if !groups.contains(&g) {
+            groups.push(g);
+        }
+    }
+    if groups.is_empty() || lines.is_empty() {
+        return Ok(());
+    }
+    writeln!(w, "## The thesis's BMW beside ours\n")?;
+    let t100 = lines.iter().find(|l| l.percent == 100.0).copied();
+    for (scene, kind, preset) in groups {
+        let rows: Vec<&SummaryRow> =
+            summary.iter().filter(|s| s.mode == mode && s.scene == scene && s.kind == kind).collect();
+        let first = rows[0];
+        writeln!(
+            w,
+            "`{scene}`, {kind} ({} primitives; the thesis's: {}), preset `{preset}`, {mode} mode, medians over \
+             {} seed(s). *x* is the ratio to the same column's 100% line; *diff* is ours / thesis - 1. Build \
+             times: ours are the builder's wall seconds here, the thesis's are on its machine, so compare \
+             their ratios.\n",
+            first.primitives,
+            th.scenes.iter().find(|t| t.name == "bmw").map_or(0, |t| t.primitives),
+            first.seeds
+        )?;
+        writeln!(
+            w,
+            "| percent | SAH | thesis | diff | SAH x | thesis x | nodes | thesis | diff | levels | thesis | diff | \
+             build s | thesis s | build x | thesis x |"
+        )?;
+        writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+        let mut worst: Option<(f64, f64)> = None;
+        for l in &lines {
+            let Some(r) = rows.iter().find(|r| r.percent == l.percent) else { continue };
+            let (sah, nodes, levels, build) =
+                (r.med("sah_cost"), r.med("nodes"), r.med("max_depth"), r.med("build_seconds"));
+            let tx = |v: f64, f: fn(&ThesisLine) -> f64| t100.map(|t| v / f(&t));
+            if let Some(s) = sah {
+                let d = (s / l.sah_cost).ln().abs();
+                if worst.is_none_or(|(_, wd)| d > wd) {
+                    worst = Some((l.percent, d));
+                }
+            }
+            writeln!(
+                w,
+                "| {} | {} | {:.2} | {} | {} | {} | {} | {:.0} | {} | {} | {:.0} | {} | {} | {:.0} | {} | {} |",
+                l.percent,
+                num(sah, 2),
+                l.sah_cost,
+                rel(sah, l.sah_cost),
+                num(r.sah_ratio, 2),
+                num(tx(l.sah_cost, |t| t.sah_cost), 2),
+                num(nodes, 0),
+                l.nodes,
+                rel(nodes, l.nodes),
+                num(levels, 0),
+                l.levels,
+                rel(levels, l.levels),
+                num(build, 2),
+                l.build_seconds,
+                num(r.build_ratio, 3),
+                num(tx(l.build_seconds, |t| t.build_seconds), 3),
+            )?;
+        }
+        writeln!(w)?;
+        if let Some((p, _)) = worst {
+            writeln!(w, "The SAH differs most at {p}%.")?;
+        }
+        writeln!(
+            w,
+            "Why they differ: the thesis's trees stop at 15-18 levels; ours reach the depth limit. For \
+             zero-size primitives a plane at a cluster's edge cuts off empty space, and with the empty bonus \
+             that always beats a leaf (cost 1 + 0.5 p n < n), so clusters of more than 32 points are shaved \
+             down to the limit (many empty leaves); exact duplicate corners (a BMW position appears about 5.8 \
+             times) cannot be separated at all. At low percents the tree on a p% sample stops at 32 sampled \
+             primitives a leaf, so a refilled leaf holds about 3200/p: our SAH grows far faster than the \
+             thesis's, whose trees kept more, smaller leaves (its node count falls only 4.6x from 100% to \
+             1%). The thesis states neither its cost constants nor how it treats coincident points; build \
+             times are its machine's and its builder's.\n"
+        )?;
+    }
+    Ok(())
 }

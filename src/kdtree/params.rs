@@ -40,8 +40,9 @@ pub enum Preset {
     /// pbrt-v3's KdTreeAccel defaults: isect 80, trav 1, empty bonus 0.5, 1 primitive per leaf,
     /// max depth 8 + 1.3 log2 N, 3 bad refines.
     Pbrt,
-    /// The thesis's builder: pbrt's costs, max depth 50, leaf at <= 32 primitives, leaf as soon as no
-    /// split on any axis beats a leaf.
+    /// The thesis's builder: max depth 50, leaf at <= 32 primitives, leaf as soon as no split on any axis
+    /// beats a leaf; isect 1, trav 1, empty bonus 0.5, the constants that reproduce its BMW best among
+    /// isect {1, 80} x empty bonus {0.5, 0} (`examples/thesis_fit.rs`, README "The thesis's BMW").
     Thesis,
     /// Tuned to our kernel: isect 0.25, trav 1, empty bonus 0.5, leaf at <= 16 primitives, pbrt's depth
     /// rule, leaf as soon as no split beats a leaf. `kdsample calibrate` measured a node visit at about
@@ -74,7 +75,9 @@ impl BuildParams {
                 leaf_size: 1,
                 max_bad_refines: 3,
             },
+            // See `Preset::Thesis` for how the costs were chosen (until 2026-12-14: pbrt's isect 80).
             Preset::Thesis => BuildParams {
+                isect_cost: 1.0,
                 max_depth: MaxDepth::Fixed(50),
                 leaf_size: 32,
                 max_bad_refines: 1,
