@@ -64,3 +64,9 @@ fn builtin_scenes_tree_hits_equal_brute_force() {
         check_spec(spec, 2000);
     }
 }
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release only: cargo test --release --test shared_scenes")]
+fn bmw_pbrt_scene_tree_hits_equal_brute_force() {
+    check("bmw-m6/bmw-m6.pbrt", 1500);
+}

@@ -83,7 +83,7 @@ pub struct ExperimentArgs {
     /// Seeds per percentage (seeds 1..=K).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
-    /// Parameter preset for both kinds (default: thesis for points, pbrt for triangles).
+    /// Parameter preset for every kind (default: thesis for points and corners, pbrt for triangles).
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
     /// Primitive count for count-dependent depth rules.

@@ -888,7 +888,7 @@ fn markdown(
     writeln!(
         w,
         "Method: for each scene, kind, percent p and seed: shuffle the primitives with a seeded PCG generator \
-         (points: the unique vertices), take the first ceil(p% x N), build the SAH tree on them, empty its leaves, \
+         (points: the distinct vertices; corners: three per triangle, duplicates kept), take the first ceil(p% x N), build the SAH tree on them, empty its leaves, \
          refill them with all N primitives and compute the SAH cost bottom-up (leaf `isect x n`, inner \
          `trav + SA_L/SA x C(L) + SA_R/SA x C(R)`). Presets: points `{}`, triangles `{}`; depth rule from the {} \
          count; {} seeds (1..={}); tables show medians over the seeds. Times are wall seconds with all threads: \
