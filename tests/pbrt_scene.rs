@@ -455,3 +455,16 @@ fn bmw_loads_with_its_792746_triangles_when_shared_scenes_are_present() {
     assert_eq!(s.corners().len(), 3 * s.triangles.len());
     assert!(s.notes.is_empty(), "{:?}", s.notes);
 }
+
+#[test]
+fn instances_doubling_per_line_end_in_an_error_not_out_of_memory() {
+    let dir = TempDir::new();
+    let mut text = format!("WorldBegin\nObjectBegin \"o0\"\n{TRI}ObjectEnd\n");
+    for i in 1..40 {
+        let p = i - 1;
+        text += &format!("ObjectBegin \"o{i}\"\nObjectInstance \"o{p}\"\nObjectInstance \"o{p}\"\nObjectEnd\n");
+    }
+    text += "ObjectInstance \"o39\"\n";
+    let msg = dir.load_err("bomb.pbrt", &text);
+    assert_contains(&msg, &["bomb.pbrt:", "ObjectInstance", "after flattening instances"]);
+}

@@ -18,6 +18,10 @@ use super::{Location, Mesh, SceneError, open_reader};
 /// Deepest Include/Import nesting accepted (a guard beside the cycle check).
 const MAX_INCLUDE_DEPTH: usize = 64;
 
+/// Most placed shapes after flattening instances: objects that instance objects can double the count per
+/// line of input, and the guard turns that into an error instead of an out-of-memory abort.
+const MAX_PIECES: usize = 1 << 20;
+
 /// What the parser found besides the triangles, for the user's information.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct PbrtSummary {
@@ -261,19 +265,25 @@ struct Piece {
     xf: DMat4,
 }
 
+/// The parse in progress: graphics state, named transforms, meshes read so far and where they go.
 struct Parser {
     /// The main file, and its directory (pbrt's search directory).
     main: PathBuf,
     base: PathBuf,
     state: State,
+    /// Open blocks: kind, the state to restore, the line of the Begin.
     stack: Vec<(Block, State, usize)>,
+    /// `CoordinateSystem` names (and pbrt's own "camera" and "world").
     named: HashMap<String, DMat4>,
+    /// Every mesh once, in object space; PLY files are deduplicated through `ply_ids`.
     sources: Vec<Source>,
     ply_ids: HashMap<PathBuf, usize>,
+    /// The world's shapes in file order.
     pieces: Vec<Piece>,
     objects: HashMap<String, Vec<Piece>>,
-    /// The object being defined (name, its pieces, line of ObjectBegin).
+    /// The object being defined: its name and its pieces.
     object: Option<(String, Vec<Piece>)>,
+    /// Files being read, outermost first, for the cycle check.
     include_stack: Vec<PathBuf>,
     summary: PbrtSummary,
 }
@@ -375,6 +385,12 @@ impl Parser {
                     let Some(obj) = self.objects.get(&name) else {
                         return Err(c.err(format!("ObjectInstance \"{name}\": no such object")));
                     };
+                    let have = self.object.as_ref().map_or(self.pieces.len(), |o| o.1.len());
+                    if have + obj.len() > MAX_PIECES {
+                        return Err(c.err(format!(
+                            "ObjectInstance \"{name}\": more than {MAX_PIECES} shapes after flattening instances"
+                        )));
+                    }
                     let placed: Vec<Piece> =
                         obj.iter().map(|p| Piece { source: p.source, xf: self.state.ctm * p.xf }).collect();
                     self.summary.instances += 1;
