@@ -468,3 +468,40 @@ fn instances_doubling_per_line_end_in_an_error_not_out_of_memory() {
     let msg = dir.load_err("bomb.pbrt", &text);
     assert_contains(&msg, &["bomb.pbrt:", "ObjectInstance", "after flattening instances"]);
 }
+
+#[test]
+fn experiment_on_a_bmw_named_scene_with_corners_writes_the_side_by_side_table() {
+    let dir = TempDir::new();
+    // A small stand-in named like the BMW: a 12 x 12 grid of quads.
+    let n = 12;
+    let mut p = String::new();
+    let mut idx = String::new();
+    for i in 0..=n {
+        for j in 0..=n {
+            p += &format!("{i} {j} {} ", (i * j) % 3);
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            let a = i * (n + 1) + j;
+            idx += &format!("{a} {} {} {a} {} {} ", a + 1, a + n + 2, a + n + 2, a + n + 1);
+        }
+    }
+    let scene = dir.write(
+        "bmw-m6-small.pbrt",
+        format!("WorldBegin\nShape \"trianglemesh\" \"point3 P\" [{p}] \"integer indices\" [{idx}]\n"),
+    );
+    let out_dir = dir.0.join("out");
+    let out = Command::new(env!("CARGO_BIN_EXE_kdsample"))
+        .args(["experiment", &scene, "--kind", "corners", "--preset", "thesis", "--seeds", "1"])
+        .args(["--percents", "100,10", "--modes", "refill", "--no-trace", "--quiet", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(out_dir.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| l.contains(",corners,thesis,")).count(), 2, "{csv}");
+    let report = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    let section = report.split("## The thesis's BMW beside ours").nth(1).expect("the BMW section");
+    assert_contains(section, &["| 100 | ", "| 10 | ", "20.37", "95684", "Why they differ"]);
+}
