@@ -603,6 +603,11 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         bar.set_prefix(scene_spec.clone());
         bar.set_message("loading");
         let scene = Scene::load(scene_spec).with_context(|| format!("loading scene {scene_spec}"))?;
+        if !plan.quiet {
+            for note in &scene.notes {
+                bar.println(format!("{scene_spec}: {note}"));
+            }
+        }
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();

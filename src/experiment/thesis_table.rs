@@ -74,8 +74,8 @@ pub fn section(w: &mut String, th: &Thesis, summary: &[SummaryRow], mode: &str) 
         writeln!(
             w,
             "`{scene}`, {kind} ({} primitives; the thesis's: {}), preset `{preset}`, {mode} mode, medians over \
-             {} seed(s). *x* is the ratio to the same column's 100% line; *diff* is ours / thesis - 1. Build \
-             times: ours are the builder's wall seconds here, the thesis's are on its machine, so compare \
+             {} seed(s). *x* is the ratio to the same column's 100% line; *diff* is ours / thesis - 1; *levels* \
+             is our deepest leaf's depth, the root at 0. Build times: ours are the builder's wall seconds here, the thesis's are on its machine, so compare \
              their ratios.\n",
             first.primitives,
             th.scenes.iter().find(|t| t.name == "bmw").map_or(0, |t| t.primitives),
