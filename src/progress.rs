@@ -131,6 +131,15 @@ impl Progress {
         *self.state.message.lock().unwrap_or_else(|e| e.into_inner()) = msg;
     }
 
+    /// Prints a line to stderr without garbling the bar (nothing when quiet).
+    pub fn println(&self, line: impl AsRef<str>) {
+        match (&self.bar, &self.ticker) {
+            (Some(bar), _) => bar.println(line.as_ref()),
+            (None, Some(_)) => eprintln!("{}", line.as_ref()),
+            (None, None) => {}
+        }
+    }
+
     /// A callback that adds units done, for library functions that take one.
     pub fn tick(&self) -> impl Fn(u64) + Sync + '_ {
         move |n| self.inc(n)

@@ -4,6 +4,7 @@
 
 pub mod plot;
 pub mod report;
+pub mod thesis_table;
 pub mod trace;
 
 use std::collections::HashSet;
@@ -47,7 +48,10 @@ pub const MAX_RAY_VIEW: u32 = 4096;
 pub enum KindSel {
     Points,
     Triangles,
+    /// Points and triangles.
     Both,
+    /// Three points per triangle, duplicates kept (the thesis's point set).
+    Corners,
 }
 
 impl KindSel {
@@ -56,6 +60,7 @@ impl KindSel {
             KindSel::Points => vec![PrimKind::Points],
             KindSel::Triangles => vec![PrimKind::Triangles],
             KindSel::Both => vec![PrimKind::Points, PrimKind::Triangles],
+            KindSel::Corners => vec![PrimKind::Corners],
         }
     }
 }
@@ -78,7 +83,7 @@ pub struct ExperimentArgs {
     /// Seeds per percentage (seeds 1..=K).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
-    /// Parameter preset for both kinds (default: thesis for points, pbrt for triangles).
+    /// Parameter preset for every kind (default: thesis for points and corners, pbrt for triangles).
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
     /// Primitive count for count-dependent depth rules.
@@ -378,7 +383,7 @@ impl Plan {
 
     pub fn preset(&self, kind: PrimKind) -> Preset {
         match kind {
-            PrimKind::Points => self.points_preset,
+            PrimKind::Points | PrimKind::Corners => self.points_preset,
             PrimKind::Triangles => self.triangles_preset,
         }
     }
@@ -425,7 +430,7 @@ pub fn check_scene_spec(spec: &str) -> Result<()> {
         bail!("scene {spec}: no such file");
     }
     if detect_format(path).is_none() {
-        bail!("scene {spec}: unknown format (expected .obj, .ply, optionally .gz, or builtin:NAME[:SIZE])");
+        bail!("scene {spec}: unknown format (expected .obj, .ply, .pbrt, optionally .gz, or builtin:NAME[:SIZE])");
     }
     Ok(())
 }
@@ -593,6 +598,11 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         let bar = Progress::new(scene_spec, todo.len() as u64, "rows", plan.quiet);
         bar.set_message("loading");
         let scene = Scene::load(scene_spec).with_context(|| format!("loading scene {scene_spec}"))?;
+        if !plan.quiet {
+            for note in &scene.notes {
+                bar.println(format!("{scene_spec}: {note}"));
+            }
+        }
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();

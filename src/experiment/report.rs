@@ -872,6 +872,11 @@ pub struct Thesis {
     pub percents: Vec<f64>,
     pub sah_cost: std::collections::BTreeMap<String, Vec<f64>>,
     pub build_seconds: std::collections::BTreeMap<String, Vec<f64>>,
+    /// Figures 5-8: total nodes and levels per percent (absent from older copies of the file).
+    #[serde(default)]
+    pub nodes: std::collections::BTreeMap<String, Vec<f64>>,
+    #[serde(default)]
+    pub levels: std::collections::BTreeMap<String, Vec<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -935,7 +940,7 @@ fn markdown(
     writeln!(
         w,
         "Method: for each scene, kind, percent p and seed: shuffle the primitives with a seeded PCG generator \
-         (points: the unique vertices), take the first ceil(p% x N), build the SAH tree on them, empty its leaves, \
+         (points: the distinct vertices; corners: three per triangle, duplicates kept), take the first ceil(p% x N), build the SAH tree on them, empty its leaves, \
          refill them with all N primitives and compute the SAH cost bottom-up (leaf `isect x n`, inner \
          `trav + SA_L/SA x C(L) + SA_R/SA x C(R)`). Presets: points `{}`, triangles `{}`; depth rule from the {} \
          count; {} seeds (1..={}); tables show medians over the seeds. Times are wall seconds with all threads: \
@@ -976,7 +981,7 @@ fn markdown(
     let thesis_lines: Vec<SummaryRow> = all.iter().filter(|s| s.mode == thesis_mode).cloned().collect();
     let summary = &thesis_lines[..];
     let groups = groups(summary);
-    for kind in [PrimKind::Points, PrimKind::Triangles] {
+    for kind in [PrimKind::Points, PrimKind::Corners, PrimKind::Triangles] {
         let kname = kind.to_string();
         let scenes: Vec<&str> = groups.iter().filter(|(_, k)| *k == kname).map(|(s, _)| s.as_str()).collect();
         if scenes.is_empty() {
@@ -1093,6 +1098,7 @@ fn markdown(
         }
         writeln!(w)?;
     }
+    super::thesis_table::section(w, &th, all, thesis_mode)?;
     measured_section(w, plan, all, ex)?;
     if all_modes.len() > 1 {
         side_by_side(w, all, &all_modes)?;
