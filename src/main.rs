@@ -22,8 +22,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// List the built-in procedural scenes.
-    Scenes,
+    /// List the built-in procedural scenes (or, with --formats, the file formats read).
+    Scenes {
+        /// List the scene file formats instead.
+        #[arg(long)]
+        formats: bool,
+    },
     /// Build a tree and print its statistics.
     Build {
         #[command(flatten)]
@@ -140,7 +144,8 @@ enum Command {
 /// The scene and the builder's settings, shared by every command that builds a tree.
 #[derive(Args, Clone)]
 struct TreeArgs {
-    /// A mesh file (.obj, .ply, optionally .gz) or builtin:NAME[:SIZE].
+    /// A mesh or point cloud file (.obj, .ply, .stl, .off, .gltf, .glb, .xyz, .pts, .txt; optionally .gz;
+    /// see `kdsample scenes --formats`) or builtin:NAME[:SIZE].
     scene: String,
     /// Primitives to build over.
     #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
@@ -284,7 +289,7 @@ impl TreeArgs {
             rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
         }
         let t0 = Instant::now();
-        let scene = Scene::load(&self.scene)?;
+        let scene = Scene::load_as(&self.scene, self.kind())?;
         Ok((scene, t0.elapsed().as_secs_f64()))
     }
 }
@@ -303,6 +308,15 @@ struct BuildOutput<'a> {
     threads: usize,
     #[serde(flatten)]
     sample: Option<SampleInfo>,
+}
+
+fn cmd_formats() {
+    println!("{:<10} {:<22} notes", "format", "files");
+    for (name, files, notes) in kdsample::scene::FORMATS {
+        println!("{name:<10} {files:<22} {notes}");
+    }
+    println!("\nthe format is taken from the extension, or from the content where the extension is missing or wrong;");
+    println!("files without faces are point clouds: build and verify them with --kind points");
 }
 
 fn cmd_scenes() {
@@ -630,8 +644,12 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     match &cli.command {
-        Command::Scenes => {
-            cmd_scenes();
+        Command::Scenes { formats } => {
+            if *formats {
+                cmd_formats();
+            } else {
+                cmd_scenes();
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Build { tree, json, sample, seed } => cmd_build(tree, *json, sample.spec(*seed)?),

@@ -256,7 +256,7 @@ fn missing_file_error_names_the_path_for_every_format() {
 #[test]
 fn unknown_extension_is_rejected_naming_the_file() {
     let dir = TempDir::new();
-    for name in ["mesh.stl", "mesh.gz", "mesh.obj.zip", "mesh", "mesh.objx", "obj", "ply.gz"] {
+    for name in ["mesh.gz", "mesh.obj.zip", "mesh", "mesh.objx", "obj", "ply.gz"] {
         let path = dir.write(name, PYRAMID_OBJ);
         let err = Scene::load(&path).unwrap_err();
         assert!(matches!(err, SceneError::UnknownFormat { .. }), "{name}: {err:?}");
@@ -300,8 +300,6 @@ fn obj_malformed_lines_name_their_line() {
         ("f\n", "face with no vertices"),
         ("f 1/2/3/4 2 3\n", "malformed face vertex '1/2/3/4'"),
         ("f /1 2 3\n", "malformed face vertex '/1'"),
-        ("f 1/1 2/1 3/1\n", "texture coordinate index 1 out of range (0 texture coordinates)"),
-        ("f 1//9223372036854775807 2 3\n", "normal index 9223372036854775807 out of range (0 normals)"),
         ("f 1 2 99999999999999999999\n", "malformed face index"),
         ("usemtl\n", "usemtl without a material name"),
     ];
@@ -488,14 +486,14 @@ g
 f 3/1 4/1 5/1
 vt 0 0
 ";
-    // The last face refers to a texture coordinate defined after it: not allowed.
-    let msg = dir.load_err("groups.obj", text);
-    assert_contains(&msg, &["groups.obj:15:", "texture coordinate index 1 out of range"]);
+    // The last face refers to a texture coordinate defined after it: its positions are kept.
+    let early = dir.load_ok("groups.obj", text);
 
     let text = text.replace("f 3/1 4/1 5/1\nvt 0 0\n", "vt 0 0\nf 3/1 4/1 5/1\n");
     let s = dir.load_ok("groups.obj", text);
     let (o, x, y, z, w) = ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [5.0, 5.0, 5.0]);
     assert_eq!(soup(&s), vec![[o, x, y], [z, o, x], [w, x, o], [w, z, x], [y, z, w]]);
+    assert_eq!(soup(&early), soup(&s));
 }
 
 #[test]
@@ -660,14 +658,14 @@ fn ply_non_finite_coordinate_names_vertex() {
 }
 
 #[test]
-fn ply_without_faces_is_no_faces() {
+fn ply_without_faces_is_a_point_cloud_or_no_faces() {
     let dir = TempDir::new();
     for enc in ENCODINGS {
         for name in ["nofaces.ply", "nofaces.ply.gz"] {
             let ply = Ply { faces: vec![], ..Ply::pyramid(enc) };
             let err = dir.load(name, ply.bytes()).unwrap_err();
-            assert!(matches!(err, SceneError::NoFaces { .. }), "{err:?}");
-            assert_contains(&err.to_string(), &[name, "no faces"]);
+            assert!(matches!(err, SceneError::PointCloud { .. }), "{err:?}");
+            assert_contains(&err.to_string(), &[name, "has no faces: it is a point cloud; use --kind points"]);
 
             // No face element at all.
             let header = format!(

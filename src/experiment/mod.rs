@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
 use crate::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
-use crate::scene::{PrimKind, Scene, builtin, detect_format};
+use crate::scene::{PrimKind, Scene, builtin, detect_format, open_scene};
 use trace::TraceRays;
 
 /// The thesis's 11 percentages.
@@ -424,8 +424,11 @@ pub fn check_scene_spec(spec: &str) -> Result<()> {
     if !path.is_file() {
         bail!("scene {spec}: no such file");
     }
-    if detect_format(path).is_none() {
-        bail!("scene {spec}: unknown format (expected .obj, .ply, optionally .gz, or builtin:NAME[:SIZE])");
+    if detect_format(path).is_none() && open_scene(path).is_err() {
+        bail!(
+            "scene {spec}: unknown format (expected {}, optionally .gz, or builtin:NAME[:SIZE])",
+            crate::scene::EXTENSIONS.join(", ")
+        );
     }
     Ok(())
 }
@@ -597,7 +600,10 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         bar.set_style(style.clone());
         bar.set_prefix(scene_spec.clone());
         bar.set_message("loading");
-        let scene = Scene::load(scene_spec).with_context(|| format!("loading scene {scene_spec}"))?;
+        // A point cloud will do when no triangle rows are asked for.
+        let load_kind = if plan.kinds.contains(&PrimKind::Triangles) { PrimKind::Triangles } else { plan.kinds[0] };
+        let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
+        let need_heat = need_heat && !scene.is_point_cloud();
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();

@@ -1,11 +1,16 @@
-//! Scene input: meshes from OBJ and PLY files (optionally gzipped) and built-in procedural scenes.
+//! Scene input: meshes from OBJ, PLY, STL, OFF and glTF files, point clouds (vertex-only PLY, XYZ text;
+//! LAS/LAZ with feature `laz`), all optionally gzipped, and built-in procedural scenes.
 //!
-//! Every loader produces a [`Mesh`] of triangles (polygons fan-triangulated); [`Scene::from_mesh`]
-//! then drops zero-area triangles and counts them.
+//! Every loader produces a [`Mesh`] of triangles (polygons fan-triangulated), or of positions only for a
+//! point cloud; [`Scene::from_mesh`] then drops zero-area triangles and counts them.
 
 pub mod builtin;
+pub mod gltf;
 pub mod obj;
+pub mod off;
 pub mod ply;
+pub mod points;
+pub mod stl;
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
@@ -76,7 +81,7 @@ impl std::fmt::Display for Location {
 pub enum SceneError {
     #[error("{path}: cannot read: {err}")]
     Io { path: PathBuf, err: std::io::Error },
-    #[error("{path}: unknown scene format (expected .obj, .ply, .obj.gz or .ply.gz)")]
+    #[error("{path}: unknown scene format (expected {}, optionally .gz; see `kdsample scenes --formats`)", EXTENSIONS.join(", "))]
     UnknownFormat { path: PathBuf },
     #[error("{path}{loc}: {msg}")]
     Parse { path: PathBuf, loc: Location, msg: String },
@@ -86,6 +91,8 @@ pub enum SceneError {
     NonFinite { path: PathBuf, loc: Location },
     #[error("{path}: no faces")]
     NoFaces { path: PathBuf },
+    #[error("{path} has no faces: it is a point cloud; use --kind points")]
+    PointCloud { path: PathBuf },
     #[error("{path}: every face is degenerate (zero area)")]
     AllDegenerate { path: PathBuf },
     #[error("unknown built-in scene '{name}' (see `kdsample scenes`)")]
@@ -99,6 +106,46 @@ pub enum SceneError {
 pub enum Format {
     Obj,
     Ply,
+    /// STL, ASCII or binary.
+    Stl,
+    /// OFF, COFF, NOFF and friends (ASCII).
+    Off,
+    /// glTF 2.0: `.gltf` JSON or `.glb` binary.
+    Gltf,
+    /// Point cloud text: one `x y z ...` per line.
+    Xyz,
+    /// LAS / LAZ point clouds (feature `laz`).
+    Las,
+}
+
+/// File name endings we recognise (each also with `.gz`).
+pub const EXTENSIONS: [&str; 9] = [".obj", ".ply", ".stl", ".off", ".gltf", ".glb", ".xyz", ".pts", ".txt"];
+
+/// What `kdsample scenes --formats` prints: one line per format.
+pub const FORMATS: [(&str, &str, &str); 8] = [
+    ("OBJ", ".obj", "polygons fan-triangulated, groups merged; missing vt/vn references keep their positions"),
+    ("PLY", ".ply", "ASCII and binary; faces of any integer list type; vertex-only files are point clouds"),
+    ("STL", ".stl", "ASCII (several solids per file) and binary; vertices welded bitwise"),
+    ("OFF", ".off", "OFF, COFF, NOFF, CNOFF, STOFF (ASCII); comments allowed"),
+    ("glTF 2.0", ".gltf .glb", "every mesh placed by its node's world transform; POINTS primitives are point clouds"),
+    ("XYZ", ".xyz .pts .txt", "point cloud: x y z per line, extra columns ignored, # comments"),
+    ("gzip", ".gz", "any of the above gzipped (also detected by content)"),
+    ("builtin", "builtin:NAME[:SIZE]", "procedural scenes (`kdsample scenes`)"),
+];
+
+impl Format {
+    /// The format's name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Obj => "OBJ",
+            Format::Ply => "PLY",
+            Format::Stl => "STL",
+            Format::Off => "OFF",
+            Format::Gltf => "glTF",
+            Format::Xyz => "XYZ",
+            Format::Las => "LAS",
+        }
+    }
 }
 
 /// Detects the format and compression from the file name.
@@ -108,13 +155,44 @@ pub fn detect_format(path: &Path) -> Option<(Format, bool)> {
         Some(s) => (s.to_string(), true),
         None => (name, false),
     };
-    if stem.ends_with(".obj") {
-        Some((Format::Obj, gz))
-    } else if stem.ends_with(".ply") {
-        Some((Format::Ply, gz))
+    let (_, ext) = stem.rsplit_once('.')?;
+    let format = match ext {
+        "obj" => Format::Obj,
+        "ply" => Format::Ply,
+        "stl" => Format::Stl,
+        "off" => Format::Off,
+        "gltf" | "glb" => Format::Gltf,
+        "xyz" | "pts" | "txt" => Format::Xyz,
+        "las" | "laz" => Format::Las,
+        _ => return None,
+    };
+    Some((format, gz))
+}
+
+/// The format the first bytes of a (decompressed) file announce, if they are distinctive.
+pub fn sniff(head: &[u8]) -> Option<Format> {
+    let head = head.strip_prefix(b"\xef\xbb\xbf").unwrap_or(head);
+    let word_is = |w: &[u8]| head.starts_with(w) && head.get(w.len()).is_none_or(|c| c.is_ascii_whitespace());
+    if word_is(b"ply") {
+        Some(Format::Ply)
+    } else if head.starts_with(b"glTF") {
+        Some(Format::Gltf)
+    } else if head.starts_with(b"LASF") {
+        Some(Format::Las)
+    } else if word_is(b"solid") {
+        Some(Format::Stl)
+    } else if off::is_off_keyword(head.split(|c| c.is_ascii_whitespace()).next().unwrap_or_default()) {
+        Some(Format::Off)
+    } else if head.trim_ascii_start().starts_with(b"{") && head.windows(7).any(|w| w == b"\"asset\"") {
+        Some(Format::Gltf)
     } else {
         None
     }
+}
+
+/// Whether `head` starts with the gzip magic number.
+fn is_gzip(head: &[u8]) -> bool {
+    head.starts_with(&[0x1f, 0x8b])
 }
 
 /// Opens `path` for buffered reading, decompressing gzip when `gz`.
@@ -124,9 +202,103 @@ pub fn open_reader(path: &Path, gz: bool) -> Result<Box<dyn BufRead>, SceneError
     Ok(Box::new(BufReader::with_capacity(1 << 20, raw)))
 }
 
+/// Opens `path` and decides its format: gzip by its magic number whatever the name says; the format by
+/// the extension, or by content where the extension is missing, unknown or contradicted by a magic
+/// number (`ply`, `glTF`, `LASF`). A UTF-8 byte-order mark is skipped; UTF-16 text is an error.
+pub fn open_scene(path: &Path) -> Result<(Format, Box<dyn BufRead>), SceneError> {
+    let io = |err| SceneError::Io { path: path.to_path_buf(), err };
+    let mut file = BufReader::new(File::open(path).map_err(io)?);
+    let gz = is_gzip(file.fill_buf().map_err(io)?);
+    let raw: Box<dyn Read> = if gz { Box::new(flate2::read::MultiGzDecoder::new(file)) } else { Box::new(file) };
+    let mut reader: Box<dyn BufRead> = Box::new(BufReader::with_capacity(1 << 20, raw));
+    let head = match reader.fill_buf() {
+        Ok(h) => h,
+        // A corrupt gzip stream: let the loader report it where it happens.
+        Err(_) => &[],
+    };
+    let by_name = detect_format(path).map(|(f, _)| f);
+    let by_content = sniff(head);
+    let format = match (by_name, by_content) {
+        (Some(n), Some(c)) if n != c && matches!(c, Format::Ply | Format::Las) => c,
+        (Some(Format::Gltf), _) | (Some(_), Some(Format::Gltf)) if head.starts_with(b"glTF") => Format::Gltf,
+        (Some(n), _) => n,
+        (None, Some(c)) => c,
+        (None, None) => return Err(SceneError::UnknownFormat { path: path.to_path_buf() }),
+    };
+    if head.starts_with(&[0xff, 0xfe]) || head.starts_with(&[0xfe, 0xff]) || looks_utf16(head) {
+        let msg = "the file is UTF-16 text; save it as UTF-8 or ASCII".to_string();
+        return Err(SceneError::Parse { path: path.into(), loc: Location::None, msg });
+    }
+    if head.starts_with(b"\xef\xbb\xbf") {
+        reader.consume(3);
+    }
+    Ok((format, reader))
+}
+
+/// UTF-16 without a byte-order mark: ASCII letters alternating with zero bytes.
+fn looks_utf16(head: &[u8]) -> bool {
+    head.len() >= 8 && {
+        let even = || head.iter().step_by(2).take(4);
+        let odd = || head.iter().skip(1).step_by(2).take(4);
+        let ascii = |b: &u8| b.is_ascii_graphic() || b.is_ascii_whitespace();
+        (even().all(ascii) && odd().all(|&b| b == 0)) || (even().all(|&b| b == 0) && odd().all(ascii))
+    }
+}
+
+thread_local! {
+    static WARNINGS: std::cell::RefCell<Vec<String>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Reports a problem the loader worked around: printed to stderr and kept for [`take_warnings`].
+pub fn warn(path: &Path, msg: &str) {
+    let line = format!("{}: {msg}", path.display());
+    eprintln!("kdsample: warning: {line}");
+    WARNINGS.with(|w| w.borrow_mut().push(line));
+}
+
+/// The warnings given on this thread since the last call (for tests and callers that show them).
+pub fn take_warnings() -> Vec<String> {
+    WARNINGS.with(|w| std::mem::take(&mut *w.borrow_mut()))
+}
+
+/// A short, printable quote of user text for messages: at most 40 characters, no control characters
+/// or braces (so a message never looks like a library's `Debug` output).
+pub fn quote(text: &str) -> String {
+    let mut out: String =
+        text.trim().chars().take(40).map(|c| if c.is_control() || c == '{' || c == '}' { '?' } else { c }).collect();
+    if text.trim().chars().count() > 40 {
+        out.push_str("...");
+    }
+    out
+}
+
+/// Reads the mesh (or point cloud) in file `path`, whatever its format.
+pub fn load_mesh(path: &Path) -> Result<Mesh, SceneError> {
+    let (format, reader) = open_scene(path)?;
+    match format {
+        Format::Obj => obj::load(path, reader),
+        Format::Ply => ply::load(path, reader),
+        Format::Stl => stl::load(path, reader),
+        Format::Off => off::load(path, reader),
+        Format::Gltf => gltf::load(path, reader),
+        Format::Xyz => points::load(path, reader),
+        Format::Las => Err(SceneError::Parse {
+            path: path.into(),
+            loc: Location::None,
+            msg: "LAS/LAZ point clouds are not supported yet: convert to PLY or XYZ text".into(),
+        }),
+    }
+}
+
 impl Scene {
-    /// Loads a scene from a file path or a `builtin:NAME[:SIZE]` spec.
+    /// Loads a scene of triangles from a file path or a `builtin:NAME[:SIZE]` spec.
     pub fn load(spec: &str) -> Result<Scene, SceneError> {
+        Scene::load_as(spec, PrimKind::Triangles)
+    }
+
+    /// Loads a scene to build trees over `kind`: any kind but triangles also accepts a point cloud (a
+    /// scene with positions and no triangles).
+    pub fn load_as(spec: &str, kind: PrimKind) -> Result<Scene, SceneError> {
         if let Some(rest) = spec.strip_prefix("builtin:") {
             let (name, size) = match rest.split_once(':') {
                 Some((n, s)) => (n, Some(s)),
@@ -136,13 +308,35 @@ impl Scene {
             return Scene::from_mesh(spec, mesh, Path::new(spec));
         }
         let path = Path::new(spec);
-        let (format, gz) = detect_format(path).ok_or_else(|| SceneError::UnknownFormat { path: path.to_path_buf() })?;
-        let reader = open_reader(path, gz)?;
-        let mesh = match format {
-            Format::Obj => obj::load(path, reader)?,
-            Format::Ply => ply::load(path, reader)?,
-        };
-        Scene::from_mesh(spec, mesh, path)
+        let mesh = load_mesh(path)?;
+        Scene::from_mesh_as(spec, mesh, path, kind)
+    }
+
+    /// Whether this scene is a point cloud: positions without triangles.
+    pub fn is_point_cloud(&self) -> bool {
+        self.triangles.is_empty()
+    }
+
+    /// Like [`Scene::from_mesh`], but for kinds other than triangles a mesh without triangles is a point
+    /// cloud over all its positions.
+    pub fn from_mesh_as(name: &str, mesh: Mesh, path: &Path, kind: PrimKind) -> Result<Scene, SceneError> {
+        if !mesh.triangles.is_empty() || mesh.positions.is_empty() {
+            return Scene::from_mesh(name, mesh, path);
+        }
+        if kind == PrimKind::Triangles {
+            return Err(SceneError::PointCloud { path: path.into() });
+        }
+        if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+            return Err(SceneError::NonFinite { path: path.into(), loc: Location::Element("vertex".into(), i) });
+        }
+        let bounds = Aabb::from_points(mesh.positions.iter());
+        Ok(Scene {
+            name: name.to_string(),
+            positions: mesh.positions,
+            triangles: Vec::new(),
+            degenerate_skipped: 0,
+            bounds,
+        })
     }
 
     /// Validates a mesh (indices in range, coordinates finite, at least one face) and drops zero-area
@@ -163,6 +357,9 @@ impl Scene {
             }
         }
         if mesh.triangles.is_empty() {
+            if !mesh.positions.is_empty() {
+                return Err(SceneError::PointCloud { path: path.into() });
+            }
             return Err(SceneError::NoFaces { path: path.into() });
         }
         let total = mesh.triangles.len();
@@ -197,12 +394,18 @@ impl Scene {
         (0..self.triangles.len()).map(|i| self.triangle(i)).collect()
     }
 
-    /// The distinct vertices used by some triangle (bitwise-equal positions merged), in first-use order.
+    /// The distinct vertices used by some triangle (bitwise-equal positions merged), in first-use order;
+    /// for a point cloud, its distinct points.
     pub fn unique_points(&self) -> Vec<Vec3> {
         let mut seen = std::collections::HashSet::with_capacity(self.positions.len());
         let mut out = Vec::with_capacity(self.positions.len());
-        for t in &self.triangles {
-            for &i in t {
+        let used: Box<dyn Iterator<Item = u32> + '_> = if self.is_point_cloud() {
+            Box::new(0..self.positions.len() as u32)
+        } else {
+            Box::new(self.triangles.iter().flatten().copied())
+        };
+        {
+            for i in used {
                 let p = self.positions[i as usize];
                 // -0.0 and 0.0 are the same point.
                 let key = (p + Vec3::ZERO).to_array().map(f32::to_bits);

@@ -1,11 +1,13 @@
 //! Wavefront OBJ via tobj. tobj's errors carry no line number and it overflows (panics in debug) on some
 //! bad normal indices, so a small line-numbered validator checks the text first; tobj then builds the mesh.
+//! Faces that refer to missing texture coordinates or normals keep their positions: those references are
+//! dropped (with one warning) before tobj sees the text.
 use std::io::{BufRead, Cursor, Read};
 use std::path::Path;
 
 use glam::Vec3;
 
-use super::{Location, Mesh, SceneError};
+use super::{Location, Mesh, SceneError, quote, warn};
 
 /// Reads an OBJ file: all groups and objects merged into one mesh, polygons fan-triangulated.
 pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
@@ -15,7 +17,18 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
         let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()].iter().filter(|&&b| b == b'\n').count();
         parse_error(path, line, "invalid UTF-8 (not a text OBJ file?)".into())
     })?;
-    validate(path, &text)?;
+    let dangling = validate(path, &text)?;
+    let text = if dangling > 0 {
+        warn(
+            path,
+            &format!(
+                "{dangling} face corner(s) refer to missing texture coordinates or normals; their positions are kept"
+            ),
+        );
+        drop_dangling(&text)
+    } else {
+        text
+    };
 
     // The `..` covers tobj's feature-gated options (merging, reordering), off by default.
     #[allow(clippy::needless_update)]
@@ -55,10 +68,45 @@ fn parse_error(path: &Path, line: usize, msg: String) -> SceneError {
     SceneError::Parse { path: path.into(), loc: Location::Line(line), msg }
 }
 
+/// Rewrites the face and line records whose corners refer to missing `vt`/`vn` data to positions only.
+fn drop_dangling(text: &str) -> String {
+    let (mut nvt, mut nvn) = (0usize, 0usize);
+    let mut out = String::with_capacity(text.len());
+    for line in text.split_inclusive('\n') {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("vt") => nvt += 1,
+            Some("vn") => nvn += 1,
+            Some(kind @ ("f" | "l")) => {
+                let dangling = words.clone().any(|w| {
+                    let mut parts = w.split('/').skip(1);
+                    let ok =
+                        |s: Option<&str>, n| s.is_none_or(|s| s.is_empty() || s.parse().is_ok_and(|i| in_range(i, n)));
+                    !(ok(parts.next(), nvt) && ok(parts.next(), nvn))
+                });
+                if dangling {
+                    out.push_str(kind);
+                    for w in words {
+                        out.push(' ');
+                        out.push_str(w.split('/').next().unwrap_or(w));
+                    }
+                    out.push('\n');
+                    continue;
+                }
+            }
+            _ => {}
+        }
+        out.push_str(line);
+    }
+    out
+}
+
 /// Checks every line tobj would act on, so that bad numbers, bad indices and non-finite coordinates
 /// are reported with their line. A little stricter than tobj: indices must refer to earlier data, and
-/// vertex colours must be on all vertices or none.
-fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
+/// vertex colours must be on all vertices or none. Returns the number of face corners whose texture
+/// coordinate or normal index refers to nothing (lenient: their positions are kept).
+fn validate(path: &Path, text: &str) -> Result<usize, SceneError> {
+    let mut dangling = 0usize;
     let (mut nv, mut nvt, mut nvn) = (0usize, 0usize, 0usize);
     let mut colours: Option<bool> = None;
     for (lineno, line) in text.lines().enumerate() {
@@ -80,20 +128,20 @@ fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
                 }
                 let mut p = [0f32; 3];
                 for (dst, s) in p.iter_mut().zip(nums) {
-                    *dst = s.parse().map_err(|_| err(format!("malformed vertex coordinate '{s}'")))?;
+                    *dst = s.parse().map_err(|_| err(format!("malformed vertex coordinate '{}'", quote(s))))?;
                 }
                 // tobj keeps colours in a separate array that only lines up if every vertex has one or none does.
                 let coloured = len == 6;
                 for s in &nums[3..] {
                     if coloured {
-                        s.parse::<f32>().map_err(|_| err(format!("malformed vertex colour '{s}'")))?;
+                        s.parse::<f32>().map_err(|_| err(format!("malformed vertex colour '{}'", quote(s))))?;
                     }
                 }
                 if *colours.get_or_insert(coloured) != coloured {
                     return Err(err("vertex colours must be given for all vertices or none".into()));
                 }
                 if let &[_, _, _, w] = nums {
-                    let w: f32 = w.parse().map_err(|_| err(format!("malformed vertex weight '{w}'")))?;
+                    let w: f32 = w.parse().map_err(|_| err(format!("malformed vertex weight '{}'", quote(w))))?;
                     if w == 0.0 {
                         return Err(err("vertex weight w is zero".into()));
                     }
@@ -109,7 +157,7 @@ fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
                 let what = if kind == "vt" { "texture coordinate" } else { "normal" };
                 for _ in 0..need {
                     let s = words.next().ok_or_else(|| err(format!("{what} needs {need} numbers")))?;
-                    s.parse::<f32>().map_err(|_| err(format!("malformed {what} '{s}'")))?;
+                    s.parse::<f32>().map_err(|_| err(format!("malformed {what} '{}'", quote(s))))?;
                 }
                 if kind == "vt" {
                     nvt += 1;
@@ -126,9 +174,10 @@ fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
                     let vt = parts.next().unwrap_or_default();
                     let vn = parts.next().unwrap_or_default();
                     if parts.next().is_some() || v.is_empty() {
-                        return Err(err(format!("malformed face vertex '{word}'")));
+                        return Err(err(format!("malformed face vertex '{}'", quote(word))));
                     }
-                    let index = |s: &str| s.parse::<i64>().map_err(|_| err(format!("malformed face index '{s}'")));
+                    let index =
+                        |s: &str| s.parse::<i64>().map_err(|_| err(format!("malformed face index '{}'", quote(s))));
                     let i = index(v)?;
                     if !in_range(i, nv) {
                         return Err(SceneError::IndexOutOfRange {
@@ -138,14 +187,13 @@ fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
                             count: nv,
                         });
                     }
-                    for (s, n, what) in [(vt, nvt, "texture coordinate"), (vn, nvn, "normal")] {
+                    let mut ok = true;
+                    for (s, n) in [(vt, nvt), (vn, nvn)] {
                         if !s.is_empty() {
-                            let i = index(s)?;
-                            if !in_range(i, n) {
-                                return Err(err(format!("{what} index {i} out of range ({n} {what}s)")));
-                            }
+                            ok &= in_range(index(s)?, n);
                         }
                     }
+                    dangling += usize::from(!ok);
                 }
                 if corners == 0 {
                     return Err(err("face with no vertices".into()));
@@ -157,7 +205,7 @@ fn validate(path: &Path, text: &str) -> Result<(), SceneError> {
             _ => {}
         }
     }
-    Ok(())
+    Ok(dangling)
 }
 
 /// Whether a 1-based (or negative, relative) OBJ index refers to one of the `n` items defined so far.

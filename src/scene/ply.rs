@@ -1,13 +1,94 @@
 //! PLY (ASCII, binary little and big endian) via ply-rs-bw, read one element at a time into small
 //! typed structs (3-5x faster than ply-rs's hash-map elements) so that every error can name its element.
-use std::io::BufRead;
+//! The header is rewritten before ply-rs sees it, to accept what other readers accept: free-text lines
+//! (old exporters' `Created by ...`) become comments, CR line ends and a byte-order mark are dropped.
+//! A file without faces is a point cloud.
+use std::io::{BufRead, Cursor, Read};
 use std::path::Path;
 
 use glam::Vec3;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{BeginList, ElementDef, Encoding, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType};
 
-use super::{Location, Mesh, SceneError};
+use super::{Location, Mesh, SceneError, quote, warn};
+
+/// Header lines ply-rs understands, by first word.
+const GRAMMAR: [&str; 7] = ["ply", "format", "comment", "obj_info", "element", "property", "end_header"];
+
+/// Longest header we read before giving up (real headers are a few hundred bytes).
+const MAX_HEADER: usize = 1 << 20;
+
+/// Reads the header up to `end_header` and rewrites it for ply-rs: one line per original line (so line
+/// numbers stay right), `\n` ends, free text turned into comments (counted, with a warning). Also
+/// returns the first free-text line (number and text), which a header error may be about.
+fn filter_header(path: &Path, reader: &mut dyn BufRead) -> Result<(Vec<u8>, Option<(usize, String)>), SceneError> {
+    let mut first_free = None;
+    let parse = |line: usize, msg: String| SceneError::Parse { path: path.into(), loc: Location::Line(line), msg };
+    let mut out = Vec::new();
+    let mut raw = Vec::new();
+    let (mut free_text, mut crlf) = (0usize, false);
+    for lineno in 1.. {
+        raw.clear();
+        let n = reader
+            .take((MAX_HEADER + 1 - out.len().min(MAX_HEADER)) as u64)
+            .read_until(b'\n', &mut raw)
+            .map_err(|err| SceneError::Io { path: path.into(), err })?;
+        if n == 0 {
+            return Err(parse(lineno, "PLY header ends without 'end_header'".into()));
+        }
+        if out.len() + n > MAX_HEADER {
+            return Err(parse(lineno, "PLY header longer than 1 MB without 'end_header'".into()));
+        }
+        let mut line = raw.as_slice();
+        line = line.strip_suffix(b"\n").unwrap_or(line);
+        if let Some(l) = line.strip_suffix(b"\r") {
+            line = l;
+            crlf = true;
+        }
+        if lineno == 1 {
+            line = line.strip_prefix(b"\xef\xbb\xbf").unwrap_or(line);
+        }
+        let Ok(text) = std::str::from_utf8(line) else {
+            if lineno == 1 {
+                return Err(parse(1, "not a PLY file (it does not start with 'ply')".into()));
+            }
+            // Non-UTF-8 free text (a Latin-1 comment, say) is as harmless as any other.
+            free_text += 1;
+            out.extend_from_slice(b"comment\n");
+            continue;
+        };
+        let first = text.split_ascii_whitespace().next().unwrap_or("");
+        if lineno == 1 {
+            if first != "ply" || text.trim() != "ply" {
+                return Err(parse(1, format!("not a PLY file (first line '{}', expected 'ply')", quote(text))));
+            }
+        } else if !GRAMMAR.contains(&first) {
+            // Blank or free text: keep the line (for numbering) as a comment.
+            if !text.trim().is_empty() {
+                free_text += 1;
+                first_free.get_or_insert((lineno, text.to_string()));
+            }
+            out.extend_from_slice(b"comment\n");
+            continue;
+        }
+        out.extend_from_slice(text.trim_end().as_bytes());
+        out.push(b'\n');
+        if first == "end_header" {
+            break;
+        }
+    }
+    let mut notes = Vec::new();
+    if free_text > 0 {
+        notes.push(format!("{free_text} header line(s) that are neither comment nor PLY grammar read as comments"));
+    }
+    if crlf {
+        notes.push("CR LF line ends".to_string());
+    }
+    if !notes.is_empty() {
+        warn(path, &format!("lenient PLY header: {}", notes.join("; ")));
+    }
+    Ok((out, first_free))
+}
 
 /// Names under which the face's vertex index list may appear.
 const INDEX_NAMES: [&str; 2] = ["vertex_indices", "vertex_index"];
@@ -16,16 +97,29 @@ const INDEX_NAMES: [&str; 2] = ["vertex_indices", "vertex_index"];
 const MAX_MSG: usize = 300;
 
 /// Reads a PLY mesh: `vertex` x, y, z of any numeric type, `face` index lists of any integer type.
-pub fn load(path: &Path, reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
+pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
     let parse = |loc: Location, msg: String| SceneError::Parse { path: path.into(), loc, msg };
-    let mut reader = Reader::new(reader);
-    let header = Parser::<Skip>::new().read_header(&mut reader).map_err(|e| {
-        let msg = format!("PLY header: {}", tidy(&e.to_string()));
-        match e.line() {
-            // Drop ply-rs's "Line N: " prefix: the location says it already.
-            Some(n) => parse(Location::Line(n), msg.replacen(&format!("Line {n}: "), "", 1)),
-            None => parse(Location::None, msg),
+    let (header_text, first_free) = filter_header(path, &mut reader)?;
+    let lines: Vec<&str> = std::str::from_utf8(&header_text).unwrap_or_default().lines().collect();
+    let chained: Box<dyn BufRead> = Box::new(Cursor::new(header_text.clone()).chain(reader));
+    let mut reader = Reader::new(chained);
+    let header = Parser::<Skip>::new().read_header(&mut reader).map_err(|e| match e.line() {
+        Some(n) => {
+            let line = lines.get(n.saturating_sub(1)).copied().unwrap_or("");
+            parse(Location::Line(n), format!("malformed PLY header line '{}'", quote(line)))
         }
+        // A required line missing: perhaps it was misspelt into free text.
+        None => match &first_free {
+            Some((n, line)) => parse(
+                Location::Line(*n),
+                format!(
+                    "malformed PLY header ({}); this line is not PLY grammar: '{}'",
+                    tidy(&e.to_string()),
+                    quote(line)
+                ),
+            ),
+            None => parse(Location::None, format!("malformed PLY header: {}", tidy(&e.to_string()))),
+        },
     })?;
 
     let vertex_def =
@@ -39,15 +133,15 @@ pub fn load(path: &Path, reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
             None => return Err(parse(Location::None, format!("vertex element has no '{axis}' property"))),
         }
     }
-    let Some(face_def) = header.elements.get("face").filter(|f| f.count > 0) else {
-        return Err(SceneError::NoFaces { path: path.into() });
-    };
-    match INDEX_NAMES.iter().find_map(|n| face_def.properties.get(*n)).map(|p| &p.data_type) {
-        Some(PropertyType::List(_, ScalarType::Float | ScalarType::Double)) | Some(PropertyType::Scalar(_)) => {
-            return Err(parse(Location::None, "face vertex indices must be a list of integers".into()));
+    // Without faces the file is a point cloud (the caller decides whether that will do).
+    if let Some(face_def) = header.elements.get("face").filter(|f| f.count > 0) {
+        match INDEX_NAMES.iter().find_map(|n| face_def.properties.get(*n)).map(|p| &p.data_type) {
+            Some(PropertyType::List(_, ScalarType::Float | ScalarType::Double)) | Some(PropertyType::Scalar(_)) => {
+                return Err(parse(Location::None, "face vertex indices must be a list of integers".into()));
+            }
+            Some(PropertyType::List(..)) => {}
+            None => return Err(parse(Location::None, "face element has no 'vertex_indices' list".into())),
         }
-        Some(PropertyType::List(..)) => {}
-        None => return Err(parse(Location::None, "face element has no 'vertex_indices' list".into())),
     }
     let vertex_count = vertex_def.count;
     if u32::try_from(vertex_count).is_err() {
@@ -79,7 +173,7 @@ pub fn load(path: &Path, reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
             _ => payload.read::<Skip>(&mut reader, def, |_, _| Ok(()))?,
         }
     }
-    if mesh.triangles.is_empty() {
+    if mesh.triangles.is_empty() && mesh.positions.is_empty() {
         return Err(SceneError::NoFaces { path: path.into() });
     }
     Ok(mesh)
@@ -89,10 +183,22 @@ fn element(name: &str, i: usize) -> Location {
     Location::Element(name.into(), i)
 }
 
-/// One-line, bounded version of a (multi-line, possibly huge) ply-rs message.
+/// One-line, bounded version of a (multi-line, possibly huge) ply-rs message, in our words: its first
+/// sentence, the offending value if it names one, and none of the `Debug` dumps it appends.
 fn tidy(msg: &str) -> String {
-    // ply-rs quotes lines with their line break: "String: '1 2 x\n'".
-    let msg = msg.replace("\r\n'", "'").replace("\n'", "'");
+    let first = msg.split("\n\t").next().unwrap_or("").trim();
+    let first = first.split_once(": ").filter(|(l, _)| l.starts_with("Line ")).map_or(first, |(_, m)| m);
+    let first = match first {
+        "Couldn't parse element line." => "malformed element",
+        "Parse error." => "malformed number",
+        m if m.contains('{') || m.contains("Error") => "malformed element",
+        m => m,
+    };
+    let value = msg.split("\n\tValue: '").nth(1).and_then(|v| v.split('\'').next());
+    let msg = match value {
+        Some(v) => format!("{} '{}'", first.trim_end_matches('.'), quote(v)),
+        None => first.to_string(),
+    };
     let mut out = msg.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ");
     if out.len() > MAX_MSG {
         let mut cut = MAX_MSG;
@@ -137,6 +243,9 @@ impl Payload<'_> {
                         Err(e) => return Err(err(i, format!("line {lineno}: {e}"))),
                     }
                     self.next_line += 1;
+                    if !line.ends_with('\n') {
+                        warn(path, "lenient PLY: the last line has no line end");
+                    }
                     match parser.read_ascii_element(&line, def) {
                         Ok(e) => Ok(e),
                         Err(e) => return Err(err(i, format!("line {lineno}: {}", tidy(&e.to_string())))),
