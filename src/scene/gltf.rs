@@ -17,7 +17,21 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
     let mut bytes = Vec::new();
     reader.read_to_end(&mut bytes).map_err(|err| SceneError::Io { path: path.into(), err })?;
     let err = |msg: String| SceneError::Parse { path: path.into(), loc: Location::None, msg };
-    let gltf = Gltf::from_slice(&bytes).map_err(|e| err(describe(&e)))?;
+    let raw = Gltf::from_slice_without_validation(&bytes).map_err(|e| err(describe(&e)))?;
+    // gltf-json's validation indexes the POSITION accessor before checking it exists: check first.
+    let json = raw.document.into_json();
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            if let Some(acc) = prim.attributes.get(&gltf::json::validation::Checked::Valid(Semantic::Positions))
+                && acc.value() >= json.accessors.len()
+            {
+                let msg = format!("mesh {m} primitive {p}: POSITION accessor {} does not exist", acc.value());
+                return Err(err(msg));
+            }
+        }
+    }
+    let document = gltf::Document::from_json(json).map_err(|e| err(describe(&e)))?;
+    let gltf = Gltf { document, blob: raw.blob };
     drop(bytes);
     let buffers = resolve_buffers(path, &gltf)?;
     let doc = &gltf.document;
