@@ -648,7 +648,7 @@ impl Gltf {
                 _ => bin.extend_from_slice(&i.to_le_bytes()),
             }
         }
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         (bin, pos_len)
@@ -684,7 +684,7 @@ impl Gltf {
 
     fn glb(&self) -> Vec<u8> {
         let mut json = self.json(None).into_bytes();
-        while json.len() % 4 != 0 {
+        while !json.len().is_multiple_of(4) {
             json.push(b' ');
         }
         let bin = self.buffer().0;

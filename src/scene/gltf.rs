@@ -234,7 +234,7 @@ fn add_primitive(ctx: &Prim, prim: &gltf::Primitive, world: &DMat4, out: &mut Ou
             }
         }
         _ => {
-            if indices.len() % 3 != 0 {
+            if !indices.len().is_multiple_of(3) {
                 warn(
                     ctx.path,
                     &format!(

@@ -12,6 +12,9 @@ use ply_rs_bw::ply::{BeginList, ElementDef, Encoding, PropertyAccess, PropertyAc
 
 use super::{Location, Mesh, SceneError, quote, warn};
 
+/// A header line that is not PLY grammar: its number and text.
+type FreeLine = (usize, String);
+
 /// Header lines ply-rs understands, by first word.
 const GRAMMAR: [&str; 7] = ["ply", "format", "comment", "obj_info", "element", "property", "end_header"];
 
@@ -21,7 +24,7 @@ const MAX_HEADER: usize = 1 << 20;
 /// Reads the header up to `end_header` and rewrites it for ply-rs: one line per original line (so line
 /// numbers stay right), `\n` ends, free text turned into comments (counted, with a warning). Also
 /// returns the first free-text line (number and text), which a header error may be about.
-fn filter_header(path: &Path, reader: &mut dyn BufRead) -> Result<(Vec<u8>, Option<(usize, String)>), SceneError> {
+fn filter_header(path: &Path, reader: &mut dyn BufRead) -> Result<(Vec<u8>, Option<FreeLine>), SceneError> {
     let mut first_free = None;
     let parse = |line: usize, msg: String| SceneError::Parse { path: path.into(), loc: Location::Line(line), msg };
     let mut out = Vec::new();
