@@ -155,6 +155,14 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
     let mut mesh = Mesh::default();
     for (name, def) in &header.elements {
         match name.as_str() {
+            "vertex" if header.encoding != Encoding::Ascii && fixed_layout(def).is_some() => {
+                let big = header.encoding == Encoding::BinaryBigEndian;
+                fast::vertices(path, reader.get_mut(), def, big, &mut mesh.positions)?;
+            }
+            "face" if header.encoding != Encoding::Ascii && fast::index_list(def).is_some() => {
+                let big = header.encoding == Encoding::BinaryBigEndian;
+                fast::faces(path, reader.get_mut(), def, big, vertex_count, &mut mesh.triangles)?;
+            }
             "vertex" => {
                 mesh.positions.reserve(def.count.min(1 << 20));
                 payload.read::<Vertex>(&mut reader, def, |i, v| {
@@ -408,4 +416,152 @@ fn fan<T: Copy + Into<i64>>(
         prev = next;
     }
     Ok(())
+}
+
+/// Size in bytes of a binary scalar.
+fn scalar_size(t: &ScalarType) -> usize {
+    match t {
+        ScalarType::Char | ScalarType::UChar => 1,
+        ScalarType::Short | ScalarType::UShort => 2,
+        ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
+        ScalarType::Double => 8,
+    }
+}
+
+/// For an element of scalar properties only: its size in bytes and the offset and type of x, y, z.
+fn fixed_layout(def: &ElementDef) -> Option<(usize, [(usize, ScalarType); 3])> {
+    let mut offset = 0;
+    let mut axes: [Option<(usize, ScalarType)>; 3] = [None, None, None];
+    for p in def.properties.values() {
+        let PropertyType::Scalar(t) = &p.data_type else { return None };
+        if let Some(k) = ["x", "y", "z"].iter().position(|a| *a == p.name) {
+            axes[k] = Some((offset, t.clone()));
+        }
+        offset += scalar_size(t);
+    }
+    let [Some(x), Some(y), Some(z)] = axes else { return None };
+    Some((offset, [x, y, z]))
+}
+
+/// Binary payloads of the common layouts read in bulk, without ply-rs's per-property calls: vertices of
+/// scalar properties only (a fixed stride) and faces whose only property is the index list. Messages
+/// are those of the general path.
+mod fast {
+    use super::*;
+
+    /// Elements per bulk read.
+    const CHUNK: usize = 1 << 16;
+
+    fn eof(path: &Path, def: &ElementDef, i: usize) -> SceneError {
+        let msg = format!("file ends early: {i} of {} '{}' elements read", def.count, def.name);
+        SceneError::Parse { path: path.into(), loc: element(&def.name, i), msg }
+    }
+
+    /// Reads one scalar of type `t` at the start of `b` as f64 (x, y, z) or i64 (counts and indices).
+    fn get(b: &[u8], t: &ScalarType, big: bool) -> f64 {
+        macro_rules! num {
+            ($ty:ty, $n:expr) => {{
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&b[..$n]);
+                (if big { <$ty>::from_be_bytes(a) } else { <$ty>::from_le_bytes(a) }) as f64
+            }};
+        }
+        match t {
+            ScalarType::Char => num!(i8, 1),
+            ScalarType::UChar => num!(u8, 1),
+            ScalarType::Short => num!(i16, 2),
+            ScalarType::UShort => num!(u16, 2),
+            ScalarType::Int => num!(i32, 4),
+            ScalarType::UInt => num!(u32, 4),
+            ScalarType::Float => num!(f32, 4),
+            ScalarType::Double => num!(f64, 8),
+        }
+    }
+
+    /// Reads up to `want` bytes (fewer only at the end of the file).
+    fn fill(path: &Path, reader: &mut dyn BufRead, buf: &mut Vec<u8>, want: usize) -> Result<(), SceneError> {
+        buf.clear();
+        reader.take(want as u64).read_to_end(buf).map_err(|err| SceneError::Io { path: path.into(), err })?;
+        Ok(())
+    }
+
+    pub(super) fn vertices(
+        path: &Path,
+        reader: &mut dyn BufRead,
+        def: &ElementDef,
+        big: bool,
+        out: &mut Vec<Vec3>,
+    ) -> Result<(), SceneError> {
+        let Some((stride, axes)) = fixed_layout(def) else { return Ok(()) };
+        out.reserve(def.count.min(1 << 20));
+        let mut buf = Vec::new();
+        let mut i = 0;
+        while i < def.count {
+            let n = (def.count - i).min(CHUNK);
+            fill(path, reader, &mut buf, n * stride)?;
+            for e in buf.chunks_exact(stride.max(1)) {
+                let p = Vec3::from_array(axes.clone().map(|(o, t)| get(&e[o..], &t, big) as f32));
+                if !p.is_finite() {
+                    return Err(SceneError::NonFinite { path: path.into(), loc: element("vertex", i) });
+                }
+                out.push(p);
+                i += 1;
+            }
+            if buf.len() < n * stride {
+                return Err(eof(path, def, i));
+            }
+        }
+        Ok(())
+    }
+
+    /// The count and index types if the element's only property is the index list.
+    pub(super) fn index_list(def: &ElementDef) -> Option<(ScalarType, ScalarType)> {
+        let mut props = def.properties.values();
+        let (Some(p), None) = (props.next(), props.next()) else { return None };
+        match &p.data_type {
+            PropertyType::List(c, i) if INDEX_NAMES.contains(&p.name.as_str()) => Some((c.clone(), i.clone())),
+            _ => None,
+        }
+    }
+
+    pub(super) fn faces(
+        path: &Path,
+        reader: &mut dyn BufRead,
+        def: &ElementDef,
+        big: bool,
+        n: usize,
+        out: &mut Vec<[u32; 3]>,
+    ) -> Result<(), SceneError> {
+        let Some((count_ty, index_ty)) = index_list(def) else { return Ok(()) };
+        let (cs, is) = (scalar_size(&count_ty), scalar_size(&index_ty));
+        out.reserve(def.count.min(1 << 20));
+        let mut list: Vec<i64> = Vec::new();
+        let mut head = [0u8; 8];
+        let mut body = Vec::new();
+        let read = |reader: &mut dyn BufRead, buf: &mut [u8]| match reader.read_exact(buf) {
+            Ok(()) => Ok(true),
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(false),
+            Err(err) => Err(SceneError::Io { path: path.into(), err }),
+        };
+        for f in 0..def.count {
+            if !read(reader, &mut head[..cs])? {
+                return Err(eof(path, def, f));
+            }
+            let len = get(&head, &count_ty, big);
+            if !(0.0..=(1 << 20) as f64).contains(&len) {
+                let msg = format!("face lists {len} vertices");
+                return Err(SceneError::Parse { path: path.into(), loc: element("face", f), msg });
+            }
+            let len = len as usize;
+            body.resize(len * is, 0);
+            if !read(reader, &mut body)? {
+                let msg = format!("Expected {len} list elements, but the file ends early");
+                return Err(SceneError::Parse { path: path.into(), loc: element("face", f), msg });
+            }
+            list.clear();
+            list.extend(body.chunks_exact(is).map(|b| get(b, &index_ty, big) as i64));
+            super::fan(&list, path, f, n, out)?;
+        }
+        Ok(())
+    }
 }
