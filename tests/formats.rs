@@ -4,6 +4,8 @@
 //!
 //! Fixtures are written at run time into a fresh directory under the system temp dir.
 
+mod common;
+
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -898,5 +900,43 @@ fn scenes_formats_lists_every_format() {
     let text = String::from_utf8_lossy(&out.stdout);
     for ext in [".obj", ".ply", ".stl", ".off", ".gltf", ".glb", ".xyz", ".pts", ".txt", ".gz", "builtin:"] {
         assert!(text.contains(ext), "{ext} missing from: {text}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// A real mesh
+
+#[test]
+fn small_dragon_as_stl_off_glb_and_obj_gives_the_same_triangles_and_tree() {
+    let Some(spec) = common::shared_scene("dragon_vrip_res4.ply.gz") else { return };
+    let dir = TempDir::new();
+    let ply = Scene::load(&spec).expect("dragon");
+    // The mesh as loaded (degenerate triangles already dropped), written in each format.
+    let tris = soup(&ply);
+    let mut obj = String::new();
+    let mut off = format!("OFF\n{} {} 0\n", ply.positions.len(), ply.triangles.len());
+    for p in &ply.positions {
+        obj.push_str(&format!("v {} {} {}\n", p.x, p.y, p.z));
+        off.push_str(&format!("{} {} {}\n", p.x, p.y, p.z));
+    }
+    for t in &ply.triangles {
+        obj.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
+        off.push_str(&format!("3 {} {} {}\n", t[0], t[1], t[2]));
+    }
+    let glb = Gltf {
+        positions: ply.positions.iter().map(|p| p.to_array()).collect(),
+        indices: ply.triangles.iter().flatten().copied().collect(),
+        ..Gltf::triangle()
+    }
+    .glb();
+    let reference = dir.load_ok("dragon.obj", &obj);
+    assert_same_mesh(&reference, &ply);
+    for (name, bytes) in [
+        ("dragon.off", off.into_bytes()),
+        ("dragon.stl", stl_binary(&tris, b"dragon")),
+        ("dragon.stl.gz", stl_ascii(&tris, 4).into_bytes()),
+        ("dragon.glb", glb),
+    ] {
+        assert_same_mesh(&dir.load_ok(name, &bytes), &reference);
     }
 }
