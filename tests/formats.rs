@@ -940,3 +940,63 @@ fn small_dragon_as_stl_off_glb_and_obj_gives_the_same_triangles_and_tree() {
         assert_same_mesh(&dir.load_ok(name, &bytes), &reference);
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// LAS / LAZ (feature `laz`)
+
+#[cfg(feature = "laz")]
+mod las_files {
+    use super::*;
+
+    /// A LAS 1.4 file (point format 0; LAZ when `compressed`) with millimetre scale and a survey offset.
+    fn las_bytes(points: &[[f64; 3]], compressed: bool) -> Vec<u8> {
+        let mut b = las::Builder::from((1, 4));
+        b.point_format = las::point::Format::new(0).unwrap();
+        b.point_format.is_compressed = compressed;
+        let t = |offset| las::Transform { scale: 0.001, offset };
+        b.transforms = las::Vector { x: t(500_000.0), y: t(4_000_000.0), z: t(0.0) };
+        let header = b.into_header().unwrap();
+        let mut w = las::Writer::new(std::io::Cursor::new(Vec::new()), header).unwrap();
+        for p in points {
+            w.write_point(las::Point { x: p[0], y: p[1], z: p[2], ..Default::default() }).unwrap();
+        }
+        w.into_inner().unwrap().into_inner()
+    }
+
+    const UTM: [[f64; 3]; 3] =
+        [[500_100.001, 4_000_200.002, 10.5], [500_101.002, 4_000_201.004, 11.25], [500_102.003, 4_000_202.006, 12.0]];
+
+    #[test]
+    fn las_and_laz_points_are_recentred_in_f64_keeping_millimetres() {
+        let dir = TempDir::new();
+        for (name, compressed) in [("survey.las", false), ("survey.laz", true), ("survey.las.gz", false)] {
+            take_warnings();
+            let s = dir.points(name, las_bytes(&UTM, compressed));
+            assert_eq!(s.positions.len(), 3, "{name}");
+            // Recentred on the bounds' centre (500101.002, 4000201.004, 11.25): exact to the millimetre.
+            let expect = [[-1.001, -1.002, -0.75], [0.0, 0.0, 0.0], [1.001, 1.002, 0.75]];
+            for (p, e) in s.positions.iter().zip(expect) {
+                for k in 0..3 {
+                    assert!((p[k] as f64 - e[k]).abs() < 1e-4, "{name}: {p:?} vs {e:?}");
+                }
+            }
+            let w = take_warnings();
+            assert!(w.iter().any(|w| w.contains("recentred")), "{w:?}");
+            assert_contains(&dir.load_err(name, las_bytes(&UTM, compressed)), &["point cloud; use --kind points"]);
+        }
+    }
+
+    #[test]
+    fn las_never_panics() {
+        never_panics("t.las", &las_bytes(&UTM, false), &["LASF", "\0", "1", " "], 0x1a5);
+        never_panics("t.laz", &las_bytes(&UTM, true), &["LASF", "\0", "1", " "], 0x1a2);
+    }
+}
+
+#[cfg(not(feature = "laz"))]
+#[test]
+fn las_without_the_feature_says_how_to_get_it() {
+    let dir = TempDir::new();
+    let msg = dir.load_err("survey.las", b"LASF\0\0\0\0");
+    assert_contains(&msg, &["survey.las", "--features laz"]);
+}

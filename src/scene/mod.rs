@@ -6,6 +6,8 @@
 
 pub mod builtin;
 pub mod gltf;
+#[cfg(feature = "laz")]
+pub mod las;
 pub mod obj;
 pub mod off;
 pub mod ply;
@@ -119,16 +121,18 @@ pub enum Format {
 }
 
 /// File name endings we recognise (each also with `.gz`).
-pub const EXTENSIONS: [&str; 9] = [".obj", ".ply", ".stl", ".off", ".gltf", ".glb", ".xyz", ".pts", ".txt"];
+pub const EXTENSIONS: [&str; 11] =
+    [".obj", ".ply", ".stl", ".off", ".gltf", ".glb", ".xyz", ".pts", ".txt", ".las", ".laz"];
 
 /// What `kdsample scenes --formats` prints: one line per format.
-pub const FORMATS: [(&str, &str, &str); 8] = [
+pub const FORMATS: [(&str, &str, &str); 9] = [
     ("OBJ", ".obj", "polygons fan-triangulated, groups merged; missing vt/vn references keep their positions"),
     ("PLY", ".ply", "ASCII and binary; faces of any integer list type; vertex-only files are point clouds"),
     ("STL", ".stl", "ASCII (several solids per file) and binary; vertices welded bitwise"),
     ("OFF", ".off", "OFF, COFF, NOFF, CNOFF, STOFF (ASCII); comments allowed"),
     ("glTF 2.0", ".gltf .glb", "every mesh placed by its node's world transform; POINTS primitives are point clouds"),
     ("XYZ", ".xyz .pts .txt", "point cloud: x y z per line, extra columns ignored, # comments"),
+    ("LAS/LAZ", ".las .laz", "point cloud, scale and offset in f64, recentred for f32 (build with --features laz)"),
     ("gzip", ".gz", "any of the above gzipped (also detected by content)"),
     ("builtin", "builtin:NAME[:SIZE]", "procedural scenes (`kdsample scenes`)"),
 ];
@@ -282,10 +286,13 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, SceneError> {
         Format::Off => off::load(path, reader),
         Format::Gltf => gltf::load(path, reader),
         Format::Xyz => points::load(path, reader),
+        #[cfg(feature = "laz")]
+        Format::Las => las::load(path, reader),
+        #[cfg(not(feature = "laz"))]
         Format::Las => Err(SceneError::Parse {
             path: path.into(),
             loc: Location::None,
-            msg: "LAS/LAZ point clouds are not supported yet: convert to PLY or XYZ text".into(),
+            msg: "LAS/LAZ support is not built in: rebuild kdsample with --features laz".into(),
         }),
     }
 }
