@@ -35,10 +35,7 @@ fn main() {
     ];
     println!("{:<14} {:>10} {:>8} {:>10} {:>12}", "format", "MB", "seconds", "file MB/s", "positions MB/s");
     for (name, bytes, positions) in files {
-        let ext = match name.split(' ').next().unwrap() {
-            "xyz" => "xyz",
-            e => e,
-        };
+        let ext = name.split(' ').next().unwrap();
         let path = dir.join(format!("mesh.{ext}"));
         std::fs::File::create(&path).and_then(|mut f| f.write_all(&bytes)).expect("write");
         let kind = if ext == "xyz" { PrimKind::Points } else { PrimKind::Triangles };
