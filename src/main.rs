@@ -144,8 +144,8 @@ enum Command {
 /// The scene and the builder's settings, shared by every command that builds a tree.
 #[derive(Args, Clone)]
 struct TreeArgs {
-    /// A mesh or point cloud file (.obj, .ply, .stl, .off, .gltf, .glb, .xyz, .pts, .txt; optionally .gz;
-    /// see `kdsample scenes --formats`) or builtin:NAME[:SIZE].
+    /// A mesh or point cloud file (.obj, .ply, .stl, .off, .gltf, .glb, .xyz, .pts, .txt, .las, .laz;
+    /// optionally .gz; see `kdsample scenes --formats`) or builtin:NAME[:SIZE].
     scene: String,
     /// Primitives to build over.
     #[arg(long, value_enum, default_value_t = KindArg::Triangles)]

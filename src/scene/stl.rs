@@ -38,7 +38,9 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
     bytes.truncate(84 + 50 * count as usize);
     // stl_io takes a header starting with "solid " for ASCII; the header carries nothing we need.
     bytes[0] = 0;
-    let mut welder = Welder::default();
+    // The count is checked against the file size above, so reserving for it is safe; a closed mesh
+    // has about half as many vertices as triangles.
+    let mut welder = Welder::with_capacity(count as usize);
     let mut cursor = Cursor::new(bytes);
     let triangles = stl_io::create_stl_reader(&mut cursor).map_err(|e| io_error(path, 0, &e))?;
     for (i, t) in triangles.enumerate() {
@@ -137,6 +139,15 @@ pub(crate) struct Welder {
 }
 
 impl Welder {
+    /// A welder with room for `triangles` triangles.
+    pub(crate) fn with_capacity(triangles: usize) -> Welder {
+        let mut w =
+            Welder { index: HashMap::with_capacity_and_hasher(triangles / 2 + 1, FxBuild), mesh: Mesh::default() };
+        w.mesh.triangles.reserve(triangles);
+        w.mesh.positions.reserve(triangles / 2 + 1);
+        w
+    }
+
     /// Adds triangle `i` (for messages) with corners `corners`.
     pub(crate) fn add(&mut self, path: &Path, i: usize, corners: [Vec3; 3]) -> Result<(), SceneError> {
         let mut tri = [0u32; 3];
