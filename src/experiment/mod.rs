@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
 use crate::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
-use crate::scene::{PrimKind, Scene, builtin, detect_format};
+use crate::scene::{PrimKind, Scene, builtin, detect_format, open_scene};
 use trace::TraceRays;
 
 /// The thesis's 11 percentages.
@@ -429,8 +429,11 @@ pub fn check_scene_spec(spec: &str) -> Result<()> {
     if !path.is_file() {
         bail!("scene {spec}: no such file");
     }
-    if detect_format(path).is_none() {
-        bail!("scene {spec}: unknown format (expected .obj, .ply, .pbrt, optionally .gz, or builtin:NAME[:SIZE])");
+    if detect_format(path).is_none() && open_scene(path).is_err() {
+        bail!(
+            "scene {spec}: unknown format (expected {}, optionally .gz, or builtin:NAME[:SIZE])",
+            crate::scene::EXTENSIONS.join(", ")
+        );
     }
     Ok(())
 }
@@ -597,11 +600,12 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         }
         let bar = Progress::new(scene_spec, todo.len() as u64, "rows", plan.quiet);
         bar.set_message("loading");
-        let scene = Scene::load(scene_spec).with_context(|| format!("loading scene {scene_spec}"))?;
-        if !plan.quiet {
-            for note in &scene.notes {
-                bar.println(format!("{scene_spec}: {note}"));
-            }
+        // A point cloud will do when no triangle rows are asked for.
+        let load_kind = if plan.kinds.contains(&PrimKind::Triangles) { PrimKind::Triangles } else { plan.kinds[0] };
+        let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
+        let need_heat = need_heat && !scene.is_point_cloud();
+        for note in &scene.notes {
+            bar.println(format!("{scene_spec}: {note}"));
         }
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
