@@ -125,26 +125,40 @@ where
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow!("{e:?}"))?;
-    let log_x = c.log_x;
-    // A log axis's tick (its exponent) as the value: whole numbers from 100 up, else two or three decimals.
-    let log_tick = |v: &f64| {
-        let y = 10f64.powf(*v);
-        if y >= 100.0 {
-            format!("{y:.0}")
-        } else if y >= 1.0 {
-            format!("{}", (y * 100.0).round() / 100.0)
-        } else {
-            format!("{y:.3}")
-        }
-    };
-    let xfmt = move |v: &f64| if log_x { log_tick(v) } else { format!("{v:.3}") };
-    let yfmt = log_tick;
+    // Linear axes get plotters' ticks with short labels; log axes get ticks at 1, 2 and 5 times the
+    // powers of ten, drawn below (plotters would space them evenly in the exponent: 1.58, 2.51, ...).
     let mut mesh = chart.configure_mesh();
-    mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&xfmt);
+    mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&|v: &f64| short_number(*v));
+    mesh.y_label_formatter(&|v: &f64| short_number(*v));
+    if c.log_x {
+        mesh.x_labels(0).disable_x_mesh();
+    }
     if c.log_y {
-        mesh.y_label_formatter(&yfmt);
+        mesh.y_labels(0).disable_y_mesh();
     }
     mesh.draw().map_err(|e| anyhow!("{e:?}"))?;
+    let grid = RGBColor(225, 225, 225);
+    let font = ("sans-serif", 13).into_font();
+    if c.log_x {
+        for v in log_ticks(x0, x1) {
+            let x = v.log10();
+            chart.draw_series(LineSeries::new([(x, y0), (x, y1)], grid)).map_err(|e| anyhow!("{e:?}"))?;
+            let (px, py) = chart.backend_coord(&(x, y0));
+            let label = short_number(v);
+            let at = (px - 3 * label.len() as i32, py + 6);
+            root.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
+        }
+    }
+    if c.log_y {
+        for v in log_ticks(y0, y1) {
+            let y = v.log10();
+            chart.draw_series(LineSeries::new([(x0, y), (x1, y)], grid)).map_err(|e| anyhow!("{e:?}"))?;
+            let (px, py) = chart.backend_coord(&(x0, y));
+            let label = short_number(v);
+            let at = (px - 8 - 7 * label.len() as i32, py - 6);
+            root.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
+        }
+    }
     let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
     for (i, s) in c.series.iter().enumerate() {
         let colour = series_colour(&s.name, i);
@@ -163,6 +177,43 @@ where
     }
     root.present().map_err(|e| anyhow!("{e:?}"))?;
     Ok(())
+}
+
+/// The values 1, 2 and 5 times a power of ten whose logarithms lie in `[lo, hi]` (log10 units).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut v = Vec::new();
+    for k in (lo.floor() as i32)..=(hi.ceil() as i32) {
+        for m in [1.0, 2.0, 5.0] {
+            let t = m * 10f64.powi(k);
+            if (lo..=hi).contains(&t.log10()) {
+                v.push(t);
+            }
+        }
+    }
+    v
+}
+
+/// A tick label without noise: `200k`, `1.5M`, `12`, `0.25`, `0.0025`.
+fn short_number(v: f64) -> String {
+    let trim = |s: String| {
+        if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
+    };
+    let a = v.abs();
+    if a >= 1e6 {
+        trim(format!("{:.1}", v / 1e6)) + "M"
+    } else if a >= 1e4 {
+        trim(format!("{:.1}", v / 1e3)) + "k"
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 1.0 {
+        trim(format!("{v:.2}"))
+    } else if a == 0.0 {
+        "0".into()
+    } else {
+        // Two significant digits, so that close ticks (0.0025, 0.003) stay distinct.
+        let decimals = (1 - a.log10().floor() as i32).max(0) as usize;
+        trim(format!("{v:.decimals$}"))
+    }
 }
 
 /// Writes `c` as `dir/name.svg` and `dir/name.png` (each via a temporary file); returns the relative names.
@@ -304,4 +355,28 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
         }
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_ticks_are_one_two_five_times_powers_of_ten() {
+        let t = log_ticks(0.0, 2.0);
+        assert_eq!(t, vec![1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0]);
+        assert_eq!(log_ticks(1.1, 1.5), vec![20.0]);
+    }
+
+    #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(short_number(200000.0), "200k");
+        assert_eq!(short_number(1_500_000.0), "1.5M");
+        assert_eq!(short_number(12.0), "12");
+        assert_eq!(short_number(0.25), "0.25");
+        assert_eq!(short_number(2.5), "2.5");
+        assert_eq!(short_number(350.0), "350");
+        assert_eq!(short_number(0.0025), "0.0025");
+        assert_eq!(short_number(0.003), "0.003");
+    }
 }
