@@ -151,6 +151,10 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
     ] {
         assert!(md.contains(needle), "report.md lacks {needle}");
     }
+    // The verdict comes first: before the method and every table, with the thesis's choice beside ours.
+    let verdict = md.find("## Verdict").expect("report.md has a verdict");
+    assert!(verdict < md.find("Method:").unwrap() && md[verdict..].contains("The thesis chose 50%"));
+    assert!(md[verdict..].contains("(triangles): for "), "a verdict line per scene and kind");
     // Two heatmaps per scene (100% and the smallest percent), on one scale, embedded in the report.
     let heat = json["heatmaps"].as_array().unwrap();
     assert_eq!(heat.len(), scenes.len());

@@ -806,6 +806,22 @@ pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
         .collect()
 }
 
+/// One sentence on the thesis's choice of 50%: its SAH rose 3.5-21% there; ours at 50% in the refill
+/// mode (the thesis's method), per scene and kind, from the summary.
+fn thesis_agreement(summary: &[SummaryRow]) -> String {
+    let ours: Vec<String> = summary
+        .iter()
+        .filter(|r| r.percent == 50.0 && r.mode == "refill")
+        .filter_map(|r| Some(format!("{} {} x{:.2}", r.scene, r.kind, r.sah_ratio?)))
+        .collect();
+    let ours = if ours.is_empty() { "no 50% refill rows in this run".to_string() } else { ours.join(", ") };
+    format!(
+        "The thesis chose 50% for its scenes, where its SAH cost rose to x1.035-x1.21 of the full build's \
+         (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}. The tables \
+         \"Ratios to 100%\" below set every percent beside the thesis's."
+    )
+}
+
 /// Writes summary.csv, results.json, plots/ and report.md; returns the paths written and the verdict.
 pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_before: f64) -> Result<Outputs> {
     let out = &plan.out;
@@ -937,6 +953,12 @@ fn markdown(
         wall_time_text(ctx),
         f(ctx["load_average"].as_f64(), 2)
     )?;
+    writeln!(w, "## Verdict\n")?;
+    writeln!(w, "For a budget of {:.0} rays per tree (`--ray-budget`):\n", plan.ray_budget)?;
+    for line in verdict_lines(recs) {
+        writeln!(w, "- {line}")?;
+    }
+    writeln!(w, "\n{}\n", thesis_agreement(summary))?;
     writeln!(
         w,
         "Method: for each scene, kind, percent p and seed: shuffle the primitives with a seeded PCG generator \
