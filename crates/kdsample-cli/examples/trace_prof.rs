@@ -1,0 +1,99 @@
+//! Profiling and A/B harness: builds once, then traces the standard view's primary or shadow rays with
+//! each named variant in turn, five rounds (`ROUNDS`), and prints each variant's median (in rays per
+//! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
+//!
+//! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
+//! kernel (`sse4`, `avx2`, `avx512`); `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` override its costs and leaf rules.
+use kdsample::kdtree::query::Kernel;
+use kdsample::kdtree::traverse::{NoCounters, RayCounters};
+use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
+use kdsample::scene::Scene;
+use kdsample_cli::bench::{ViewRays, median};
+use std::time::Instant;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let scene = Scene::load(&args.next().expect("SCENE")).expect("scene loads");
+    let which = args.next().unwrap_or_else(|| "shadow".into());
+    let mut variants: Vec<String> = args.collect();
+    if variants.is_empty() {
+        variants.push(Kernel::best().name().into());
+    }
+    let rounds: usize = std::env::var("ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    let tris = scene.triangle_soup();
+    // `ISECT` / `TRAV` override pbrt's costs, e.g. for trees with larger leaves.
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f32>().ok());
+    let mut params = match std::env::var("PRESET").as_deref() {
+        Ok("fast") => BuildParams::preset(kdsample::kdtree::Preset::Fast),
+        _ => BuildParams::pbrt(),
+    };
+    params.isect_cost = env("ISECT").unwrap_or(params.isect_cost);
+    params.trav_cost = env("TRAV").unwrap_or(params.trav_cost);
+    params.leaf_size = env("LEAF").map_or(params.leaf_size, |l| l as u32);
+    params.max_bad_refines = env("BAD").map_or(params.max_bad_refines, |b| b as u32);
+    let tree = KdTree::build(&Triangles(&tris), &params);
+    let s = tree.stats(tris.len(), 0);
+    println!(
+        "tree: {} nodes, {} leaves, {:.2} refs per nonempty leaf",
+        s.nodes,
+        s.leaves,
+        tree.prim_indices.len() as f64 / tree.nodes.iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
+    );
+    let mut accel = TriangleAccel::new(tree, &tris);
+    let rays = ViewRays::new(&accel, &tris);
+    let rays = match which.as_str() {
+        "shadow" => &rays.shadow,
+        "bounce" => &rays.bounce,
+        _ => &rays.primary,
+    };
+    let mut times = vec![Vec::new(); variants.len()];
+    for round in 0..rounds {
+        for k in 0..variants.len() {
+            // Rotate the order each round so that no variant always runs first.
+            let i = (k + round) % variants.len();
+            let name = variants[i].as_str();
+            let kernel = *Kernel::ALL.iter().find(|k| k.name() == name).expect("known kernel");
+            accel.set_kernel(kernel);
+            let (t0, c0) = (Instant::now(), cpu_seconds());
+            let n = if which == "shadow" {
+                rays.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count()
+            } else {
+                rays.iter().filter(|r| accel.closest_hit(r, &mut NoCounters).is_some()).count()
+            };
+            let wall = rays.len() as f64 / t0.elapsed().as_secs_f64() * 1e-6;
+            let mrays = rays.len() as f64 / (cpu_seconds() - c0) * 1e-6;
+            println!("{which} {name}: {mrays:.3} Mrays/s per CPU second, {wall:.3} per wall second ({n} hits)");
+            times[i].push(mrays);
+        }
+    }
+    for name in &variants {
+        let mut c = RayCounters::default();
+        for r in rays {
+            if which == "shadow" {
+                accel.any_hit(r, &mut c);
+            } else {
+                accel.closest_hit(r, &mut c);
+            }
+        }
+        let n = rays.len() as f64;
+        println!("{which} {name}: {:.2} nodes, {:.2} tests per ray", c.nodes as f64 / n, c.tests as f64 / n);
+    }
+    let base = median(&times[0]);
+    let base_best = times[0].iter().cloned().fold(0.0, f64::max);
+    for (name, t) in variants.iter().zip(&times) {
+        let (m, best) = (median(t), t.iter().cloned().fold(0.0, f64::max));
+        println!(
+            "median {which} {name}: {m:.3} Mrays/s per CPU second, {:.3}x {} (best {best:.3}, {:.3}x)",
+            m / base,
+            variants[0],
+            best / base_best
+        );
+    }
+}
+
+/// CPU time of this thread so far, from `/proc/thread-self/schedstat` (nanoseconds on the CPU), so
+/// that time the noisy shared machine gives to other processes is not counted.
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").expect("schedstat");
+    s.split_whitespace().next().and_then(|x| x.parse::<f64>().ok()).expect("schedstat run time") * 1e-9
+}

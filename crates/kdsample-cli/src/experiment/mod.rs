@@ -1,0 +1,673 @@
+//! The thesis's experiment as one command: sampled builds over scenes x kinds x modes (refill, refine) x
+//! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then
+//! a report with plots.
+
+pub mod plot;
+pub mod report;
+pub mod thesis_table;
+pub mod trace;
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use crate::progress::Progress;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use kdsample::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
+use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
+use kdsample::scene::{PrimKind, Scene, builtin, detect_format, open_scene};
+use trace::TraceRays;
+
+/// The thesis's 11 percentages.
+pub const THESIS_PERCENTS: [f64; 11] = [100.0, 50.0, 40.0, 30.0, 20.0, 10.0, 5.0, 4.0, 3.0, 2.0, 1.0];
+
+/// Default scenes: four built-ins of graded size and different character, sized so the default run
+/// (11 percents x 3 seeds x 2 kinds) takes a few minutes on a 2-core machine.
+pub use crate::output::{tmp_path, write_atomic};
+
+pub const DEFAULT_SCENES: [&str; 4] =
+    ["builtin:mountain:9", "builtin:sphereflake:3", "builtin:tetra:9", "builtin:city:60"];
+
+/// `--quick` scenes: small versions of the same four, well under a minute in all.
+pub const QUICK_SCENES: [&str; 4] =
+    ["builtin:mountain:7", "builtin:sphereflake:2", "builtin:tetra:6", "builtin:city:8"];
+
+/// `--quick` percentages.
+pub const QUICK_PERCENTS: [f64; 6] = [100.0, 50.0, 20.0, 10.0, 5.0, 1.0];
+
+/// Default side of the standard view (pixels) whose rays are traced through every triangle tree.
+pub const RAY_VIEW_SIZE: u32 = 192;
+
+/// Largest `--ray-view` side accepted (4096^2 primary rays per tree is already far beyond a sweep's budget).
+pub const MAX_RAY_VIEW: u32 = 4096;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum KindSel {
+    Points,
+    Triangles,
+    /// Points and triangles.
+    Both,
+    /// Three points per triangle, duplicates kept (the thesis's point set).
+    Corners,
+}
+
+impl KindSel {
+    fn kinds(self) -> Vec<PrimKind> {
+        match self {
+            KindSel::Points => vec![PrimKind::Points],
+            KindSel::Triangles => vec![PrimKind::Triangles],
+            KindSel::Both => vec![PrimKind::Points, PrimKind::Triangles],
+            KindSel::Corners => vec![PrimKind::Corners],
+        }
+    }
+}
+
+/// Flags of `kdsample experiment`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ExperimentArgs {
+    /// Mesh files or builtin:NAME[:SIZE] (default: four built-in scenes of graded size).
+    pub scenes: Vec<String>,
+    /// Primitive kinds to run.
+    #[arg(long, value_enum, default_value_t = KindSel::Both)]
+    pub kind: KindSel,
+    /// What follows the refill: `refill` alone is the thesis's method, `refine` builds on every leaf the
+    /// full set's rules would still split; each row of the plan runs once per mode, in this order.
+    #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values = ["refill", "refine"])]
+    pub modes: Vec<Mode>,
+    /// Sample percentages, each in (0, 100] (default: the thesis's 11).
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub percents: Vec<f64>,
+    /// Seeds per percentage (seeds 1..=K).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Parameter preset for every kind (default: thesis for points and corners, pbrt for triangles).
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+    /// Primitive count for count-dependent depth rules.
+    #[arg(long, value_enum, default_value_t = DepthFrom::Sample)]
+    pub depth_from: DepthFrom,
+    /// Output directory.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Keep the rows already in OUT/results.csv and run only the missing ones.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Small scenes and 6 percentages: finishes in well under a minute.
+    #[arg(long)]
+    pub quick: bool,
+    /// Rays to trace with the tree, for recommendation (b) (default: one 1024x1024 image plus shadow rays).
+    #[arg(long, default_value_t = 2.0 * 1024.0 * 1024.0)]
+    pub ray_budget: f64,
+    /// Side in pixels of the standard view traced through every triangle tree (0: no tracing).
+    #[arg(long, default_value_t = RAY_VIEW_SIZE)]
+    pub ray_view: u32,
+    /// Build-only sweep: trace no rays and draw no heatmaps (as --ray-view 0); SAH costs only.
+    #[arg(long)]
+    pub no_trace: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// One finished sampled build: a row of results.csv (column names are a stable interface).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    pub scene: String,
+    pub kind: String,
+    pub preset: String,
+    pub percent: f64,
+    pub seed: u64,
+    pub depth_from: String,
+    pub primitives: usize,
+    pub sample_size: usize,
+    pub nodes: usize,
+    pub inner_nodes: usize,
+    pub leaves: usize,
+    pub leaves_one_prim: usize,
+    pub empty_leaves: usize,
+    pub max_depth: u32,
+    pub max_depth_limit: u32,
+    pub prim_refs: usize,
+    pub sah_cost: f64,
+    pub memory_bytes: usize,
+    pub sample_seconds: f64,
+    pub build_seconds: f64,
+    pub refill_seconds: f64,
+    pub cost_seconds: f64,
+    pub total_seconds: f64,
+    /// Measured mean seconds per ray (all threads) of the standard view's primary and shadow rays; empty for
+    /// points.
+    pub ray_seconds: Option<f64>,
+    /// Primary rays of the standard view: count, hit fraction, Mrays/s (1 thread, all), nodes and tests per ray,
+    /// measured cost `trav * nodes + isect * tests` per ray. Empty for points and untraced rows.
+    #[serde(default)]
+    pub primary_rays: Option<usize>,
+    #[serde(default)]
+    pub primary_hit_fraction: Option<f64>,
+    #[serde(default)]
+    pub primary_mrays_1t: Option<f64>,
+    #[serde(default)]
+    pub primary_mrays: Option<f64>,
+    #[serde(default)]
+    pub primary_nodes_per_ray: Option<f64>,
+    #[serde(default)]
+    pub primary_tests_per_ray: Option<f64>,
+    #[serde(default)]
+    pub primary_measured_cost: Option<f64>,
+    /// Shadow rays, one per primary hit (a hit is a blocked ray): the same seven columns.
+    #[serde(default)]
+    pub shadow_rays: Option<usize>,
+    #[serde(default)]
+    pub shadow_hit_fraction: Option<f64>,
+    #[serde(default)]
+    pub shadow_mrays_1t: Option<f64>,
+    #[serde(default)]
+    pub shadow_mrays: Option<f64>,
+    #[serde(default)]
+    pub shadow_nodes_per_ray: Option<f64>,
+    #[serde(default)]
+    pub shadow_tests_per_ray: Option<f64>,
+    #[serde(default)]
+    pub shadow_measured_cost: Option<f64>,
+    /// Cosine-weighted diffuse bounce rays, one per primary hit: the same seven columns.
+    #[serde(default)]
+    pub bounce_rays: Option<usize>,
+    #[serde(default)]
+    pub bounce_hit_fraction: Option<f64>,
+    #[serde(default)]
+    pub bounce_mrays_1t: Option<f64>,
+    #[serde(default)]
+    pub bounce_mrays: Option<f64>,
+    #[serde(default)]
+    pub bounce_nodes_per_ray: Option<f64>,
+    #[serde(default)]
+    pub bounce_tests_per_ray: Option<f64>,
+    #[serde(default)]
+    pub bounce_measured_cost: Option<f64>,
+    /// Measured cost per ray over all three types' rays together.
+    #[serde(default)]
+    pub measured_cost: Option<f64>,
+    /// Wall seconds to trace all three types' rays once, on 1 thread and on all threads.
+    #[serde(default)]
+    pub trace_seconds_1t: Option<f64>,
+    #[serde(default)]
+    pub trace_seconds: Option<f64>,
+    /// Measured mean seconds per ray (all threads) over all three types: the recommendation's t_ray.
+    #[serde(default)]
+    pub seconds_per_ray: Option<f64>,
+    /// The pipeline's mode, `refill` or `refine` (a results.csv written before modes existed reads as
+    /// `refill`, the only method it could hold).
+    #[serde(default = "refill_name")]
+    pub mode: String,
+    /// Building on the refilled leaves, and how many leaves were built on (0 in refill mode and at 100%).
+    #[serde(default)]
+    pub refine_seconds: f64,
+    #[serde(default)]
+    pub refined_leaves: usize,
+    /// The refine mode's top rule (`TopRule::name`), empty in refill mode.
+    #[serde(default)]
+    pub top_rule: String,
+}
+
+/// The mode of a row written before the `mode` column existed.
+fn refill_name() -> String {
+    Mode::Refill.name().into()
+}
+
+/// A mode by its name in results.csv.
+pub fn mode_named(name: &str) -> Option<Mode> {
+    [Mode::Refill, Mode::Refine].into_iter().find(|m| m.name() == name)
+}
+
+impl Row {
+    fn key(&self) -> RowKey {
+        (
+            self.scene.clone(),
+            self.kind.clone(),
+            self.preset.clone(),
+            self.mode.clone(),
+            self.percent.to_bits(),
+            self.seed,
+        )
+    }
+
+    /// Whether the row has everything `plan` measures (a resumed row without rays is run again).
+    fn complete_for(&self, plan: &Plan) -> bool {
+        self.kind != PrimKind::Triangles.to_string() || !plan.trace() || self.seconds_per_ray.is_some()
+    }
+
+    /// Fills the ray columns from a measurement with the tree's costs `trav` and `isect`.
+    fn set_trace(&mut self, m: &[trace::TypeMeasure; 3], trav: f64, isect: f64) {
+        let [p, s, b] = m;
+        self.primary_rays = Some(p.rays);
+        self.primary_hit_fraction = Some(p.hit_fraction());
+        self.primary_mrays_1t = Some(p.mrays(p.seconds_1t));
+        self.primary_mrays = Some(p.mrays(p.seconds));
+        self.primary_nodes_per_ray = Some(p.nodes_per_ray());
+        self.primary_tests_per_ray = Some(p.tests_per_ray());
+        self.primary_measured_cost = Some(p.measured_cost(trav, isect));
+        self.shadow_rays = Some(s.rays);
+        self.shadow_hit_fraction = Some(s.hit_fraction());
+        self.shadow_mrays_1t = Some(s.mrays(s.seconds_1t));
+        self.shadow_mrays = Some(s.mrays(s.seconds));
+        self.shadow_nodes_per_ray = Some(s.nodes_per_ray());
+        self.shadow_tests_per_ray = Some(s.tests_per_ray());
+        self.shadow_measured_cost = Some(s.measured_cost(trav, isect));
+        self.bounce_rays = Some(b.rays);
+        self.bounce_hit_fraction = Some(b.hit_fraction());
+        self.bounce_mrays_1t = Some(b.mrays(b.seconds_1t));
+        self.bounce_mrays = Some(b.mrays(b.seconds));
+        self.bounce_nodes_per_ray = Some(b.nodes_per_ray());
+        self.bounce_tests_per_ray = Some(b.tests_per_ray());
+        self.bounce_measured_cost = Some(b.measured_cost(trav, isect));
+        let all = trace::TypeMeasure {
+            rays: p.rays + s.rays + b.rays,
+            hits: p.hits + s.hits + b.hits,
+            seconds_1t: p.seconds_1t + s.seconds_1t + b.seconds_1t,
+            seconds: p.seconds + s.seconds + b.seconds,
+            counters: {
+                let mut c = p.counters;
+                c += s.counters;
+                c += b.counters;
+                c
+            },
+        };
+        self.measured_cost = Some(all.measured_cost(trav, isect));
+        self.trace_seconds_1t = Some(all.seconds_1t);
+        self.trace_seconds = Some(all.seconds);
+        let per = |secs: f64, n: usize| if n == 0 { None } else { Some(secs / n as f64) };
+        self.seconds_per_ray = per(all.seconds, all.rays);
+        self.ray_seconds = per(p.seconds + s.seconds, p.rays + s.rays);
+    }
+}
+
+/// scene, kind, preset, mode, percent's bits, seed.
+type RowKey = (String, String, String, String, u64, u64);
+
+/// The resolved run: scenes, kinds, modes, percents, seeds, presets and where to write.
+#[derive(Clone, Debug, Serialize)]
+pub struct Plan {
+    pub scenes: Vec<String>,
+    pub kinds: Vec<PrimKind>,
+    pub modes: Vec<Mode>,
+    pub percents: Vec<f64>,
+    pub seeds: u64,
+    pub points_preset: Preset,
+    pub triangles_preset: Preset,
+    pub depth_from: DepthFrom,
+    pub ray_budget: f64,
+    pub ray_view: u32,
+    pub no_trace: bool,
+    pub out: PathBuf,
+    pub resume: bool,
+    pub quiet: bool,
+    pub quick: bool,
+}
+
+impl Plan {
+    /// Validates the flags and every scene spec (existence, format, built-in name and size) before any work.
+    pub fn from_args(a: &ExperimentArgs) -> Result<Plan> {
+        let scenes: Vec<String> = if !a.scenes.is_empty() {
+            a.scenes.clone()
+        } else if a.quick {
+            QUICK_SCENES.iter().map(|s| s.to_string()).collect()
+        } else {
+            DEFAULT_SCENES.iter().map(|s| s.to_string()).collect()
+        };
+        for s in &scenes {
+            check_scene_spec(s)?;
+        }
+        let mut seen = HashSet::new();
+        if let Some(dup) = scenes.iter().find(|s| !seen.insert(s.as_str())) {
+            bail!("scene {dup} is given twice");
+        }
+        let percents: Vec<f64> = if !a.percents.is_empty() {
+            a.percents.clone()
+        } else if a.quick {
+            QUICK_PERCENTS.to_vec()
+        } else {
+            THESIS_PERCENTS.to_vec()
+        };
+        for &p in &percents {
+            if !(p.is_finite() && p > 0.0 && p <= 100.0) {
+                bail!("--percents: {p} is not in (0, 100]");
+            }
+        }
+        let mut seen = HashSet::new();
+        if let Some(dup) = percents.iter().find(|p| !seen.insert(p.to_bits())) {
+            bail!("--percents: {dup} is given twice");
+        }
+        let modes = if a.modes.is_empty() { vec![Mode::Refill, Mode::Refine] } else { a.modes.clone() };
+        let mut seen = HashSet::new();
+        if let Some(dup) = modes.iter().find(|m| !seen.insert(**m)) {
+            bail!("--modes: {} is given twice", dup.name());
+        }
+        if a.seeds == 0 {
+            bail!("--seeds must be at least 1");
+        }
+        if a.ray_view > MAX_RAY_VIEW {
+            bail!("--ray-view: {} is more than {MAX_RAY_VIEW} pixels a side", a.ray_view);
+        }
+        if !(a.ray_budget.is_finite() && a.ray_budget >= 0.0) {
+            bail!("--ray-budget must be a finite number >= 0, got {}", a.ray_budget);
+        }
+        Ok(Plan {
+            scenes,
+            kinds: a.kind.kinds(),
+            modes,
+            percents,
+            seeds: a.seeds,
+            points_preset: a.preset.unwrap_or(Preset::Thesis),
+            triangles_preset: a.preset.unwrap_or(Preset::Pbrt),
+            depth_from: a.depth_from,
+            ray_budget: a.ray_budget,
+            ray_view: a.ray_view,
+            no_trace: a.no_trace,
+            out: a.out.clone(),
+            resume: a.resume,
+            quiet: a.quiet,
+            quick: a.quick,
+        })
+    }
+
+    /// Whether triangle trees get rays traced through them (and heatmaps drawn).
+    pub fn trace(&self) -> bool {
+        !self.no_trace && self.ray_view > 0
+    }
+
+    pub fn preset(&self, kind: PrimKind) -> Preset {
+        match kind {
+            PrimKind::Points | PrimKind::Corners => self.points_preset,
+            PrimKind::Triangles => self.triangles_preset,
+        }
+    }
+
+    /// Number of rows a complete run has.
+    pub fn row_count(&self) -> usize {
+        self.scenes.len() * self.kinds.len() * self.modes.len() * self.percents.len() * self.seeds as usize
+    }
+
+    /// The mode whose trees get heatmaps and whose rows fill the thesis's tables: refill when the plan
+    /// runs it, else the first mode.
+    pub fn thesis_mode(&self) -> Mode {
+        if self.modes.contains(&Mode::Refill) { Mode::Refill } else { self.modes[0] }
+    }
+
+    /// Position of a row in the deterministic output order (scene, kind, mode, percent, seed), if the plan
+    /// contains it.
+    fn order(&self, r: &Row) -> Option<(usize, usize, usize, usize, u64)> {
+        let s = self.scenes.iter().position(|x| *x == r.scene)?;
+        let k = self.kinds.iter().position(|k| k.to_string() == r.kind && self.preset(*k).name() == r.preset)?;
+        let m = self.modes.iter().position(|m| m.name() == r.mode)?;
+        let p = self.percents.iter().position(|p| p.to_bits() == r.percent.to_bits())?;
+        (1..=self.seeds).contains(&r.seed).then_some((s, k, m, p, r.seed))
+    }
+}
+
+/// Checks a scene spec without loading it: a built-in's name and size, or a file that exists with a
+/// known format.
+pub fn check_scene_spec(spec: &str) -> Result<()> {
+    if let Some(rest) = spec.strip_prefix("builtin:") {
+        let (name, size) = rest.split_once(':').map_or((rest, None), |(n, s)| (n, Some(s)));
+        let info = builtin::info(name).with_context(|| format!("scene {spec}: no built-in scene called {name:?}"))?;
+        let size = match size {
+            None => info.default_size,
+            Some(t) => t.parse::<u32>().with_context(|| format!("scene {spec}: size {t:?} is not a whole number"))?,
+        };
+        if builtin::triangle_count(name, size).is_none() {
+            bail!("scene {spec}: size {size} out of range {}..={}", info.min_size, info.max_size);
+        }
+        return Ok(());
+    }
+    let path = Path::new(spec);
+    if !path.is_file() {
+        bail!("scene {spec}: no such file");
+    }
+    if detect_format(path).is_none() && open_scene(path).is_err() {
+        bail!(
+            "scene {spec}: unknown format (expected {}, optionally .gz, or builtin:NAME[:SIZE])",
+            kdsample::scene::EXTENSIONS.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// Reads results.csv rows.
+pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
+    let mut rd = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (i, r) in rd.deserialize().enumerate() {
+        rows.push(r.with_context(|| format!("{}: row {}", path.display(), i + 2))?);
+    }
+    Ok(rows)
+}
+
+/// Writes results.csv atomically.
+pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    write_atomic(path, &w.into_inner().context("flushing CSV")?)
+}
+
+/// Runs one sampled build and makes its row; traces `rays` (made from the first traced tree) through a
+/// triangle tree when the plan traces. Returns the tree too, for heatmaps.
+fn run_row(
+    scene: &Scene,
+    set: &PrimSet,
+    kind: PrimKind,
+    plan: &Plan,
+    (mode, percent, seed): (Mode, f64, u64),
+    rays: &mut Option<TraceRays>,
+) -> Result<(Row, KdTree)> {
+    let preset = plan.preset(kind);
+    let params = BuildParams::preset(preset);
+    let spec = SampleSpec { depth_from: plan.depth_from, mode, ..SampleSpec::new(percent, seed) };
+    let b = set.sampled(&params, &spec, scene.degenerate_skipped)?;
+    let (s, i) = (&b.stats, &b.info);
+    let mut row = Row {
+        scene: scene.name.clone(),
+        kind: kind.to_string(),
+        preset: preset.name().into(),
+        percent,
+        seed,
+        depth_from: plan.depth_from.name().into(),
+        primitives: s.primitives,
+        sample_size: i.sample_size,
+        nodes: s.nodes,
+        inner_nodes: s.inner_nodes,
+        leaves: s.leaves,
+        leaves_one_prim: s.leaves_one_prim,
+        empty_leaves: s.empty_leaves,
+        max_depth: s.max_depth,
+        max_depth_limit: b.tree.max_depth_limit,
+        prim_refs: s.prim_refs,
+        sah_cost: s.sah_cost,
+        memory_bytes: s.memory_bytes,
+        sample_seconds: i.sample_seconds,
+        build_seconds: s.build_seconds,
+        refill_seconds: i.refill_seconds,
+        cost_seconds: i.cost_seconds,
+        total_seconds: i.total_seconds,
+        mode: mode.name().into(),
+        refine_seconds: i.refine_seconds,
+        refined_leaves: i.refined_leaves,
+        top_rule: i.top_rule.clone(),
+        ..Row::default()
+    };
+    let mut tree = b.tree;
+    if let PrimSet::Triangles(tris) = set
+        && plan.trace()
+    {
+        let accel = TriangleAccel::new(tree, tris);
+        let rays = rays.get_or_insert_with(|| TraceRays::new(&accel, tris, &trace::scene_view(tris, plan.ray_view)));
+        let m = trace::measure(&accel, rays);
+        row.set_trace(&m, params.trav_cost as f64, params.isect_cost as f64);
+        tree = accel.tree;
+    }
+    Ok((row, tree))
+}
+
+/// The percents whose seed-1 triangle trees get heatmaps: the largest (normally 100) and the smallest.
+pub fn heatmap_percents(plan: &Plan) -> Vec<f64> {
+    if !plan.trace() || !plan.kinds.contains(&PrimKind::Triangles) || plan.percents.is_empty() {
+        return Vec::new();
+    }
+    let hi = plan.percents.iter().copied().fold(f64::MIN, f64::max);
+    let lo = plan.percents.iter().copied().fold(f64::MAX, f64::min);
+    if hi == lo { vec![hi] } else { vec![hi, lo] }
+}
+
+/// Draws a scene's heatmaps from the trees kept during its rows, building seed-1 trees that were not.
+fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: Vec<(f64, KdTree)>) -> Result<()> {
+    let own;
+    let tris = match set {
+        Some(PrimSet::Triangles(t)) => t,
+        _ => {
+            own = scene.triangle_soup();
+            &own
+        }
+    };
+    let params = BuildParams::preset(plan.preset(PrimKind::Triangles));
+    let mut accels = Vec::new();
+    for p in heatmap_percents(plan) {
+        let tree = match kept.iter().position(|(q, _)| *q == p) {
+            Some(i) => kept.swap_remove(i).1,
+            None => {
+                let spec =
+                    SampleSpec { depth_from: plan.depth_from, mode: plan.thesis_mode(), ..SampleSpec::new(p, 1) };
+                kdsample::sample::sampled_triangles(tris, &params, &spec)?.tree
+            }
+        };
+        accels.push((p, TriangleAccel::new(tree, tris)));
+    }
+    let trees: Vec<(f64, u64, &TriangleAccel)> = accels.iter().map(|(p, a)| (*p, 1, a)).collect();
+    let base = format!("{}_triangles", report::slug(&scene.name));
+    trace::write_heatmaps(&plan.out, &scene.name, &base, tris, plan.ray_view, &trees)?;
+    Ok(())
+}
+
+/// Runs the plan: loads each scene once, runs the missing rows in order, rewrites results.csv after each,
+/// and draws each traced scene's heatmaps into OUT/plots.
+pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
+    std::fs::create_dir_all(&plan.out).with_context(|| format!("creating {}", plan.out.display()))?;
+    let csv_path = plan.out.join("results.csv");
+    let mut rows: Vec<Row> = Vec::new();
+    if plan.resume && csv_path.exists() {
+        let old = read_rows(&csv_path)?;
+        let n = old.len();
+        rows = old.into_iter().filter(|r| plan.order(r).is_some()).collect();
+        let mut seen = HashSet::new();
+        rows.retain(|r| seen.insert(r.key()));
+        let kept = rows.len();
+        rows.retain(|r| r.complete_for(plan));
+        if !plan.quiet {
+            eprintln!(
+                "resuming: {} of {} rows done ({} rows not in this plan dropped, {} without rays run again)",
+                rows.len(),
+                plan.row_count(),
+                n - kept,
+                kept - rows.len()
+            );
+        }
+    }
+    let done: HashSet<RowKey> = rows.iter().map(Row::key).collect();
+    let heat = heatmap_percents(plan);
+    for scene_spec in &plan.scenes {
+        let todo: Vec<(PrimKind, Mode, f64, u64)> = plan
+            .kinds
+            .iter()
+            .flat_map(|&k| plan.modes.iter().map(move |&m| (k, m)))
+            .flat_map(|(k, m)| plan.percents.iter().flat_map(move |&p| (1..=plan.seeds).map(move |s| (k, m, p, s))))
+            .filter(|&(k, m, p, s)| {
+                let key =
+                    (scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), m.name().into(), p.to_bits(), s);
+                !done.contains(&key)
+            })
+            .collect();
+        let base = format!("{}_triangles", report::slug(scene_spec));
+        let need_heat = !heat.is_empty()
+            && (todo.iter().any(|t| t.0 == PrimKind::Triangles) || trace::read_heatmaps(&plan.out, &base).is_none());
+        if todo.is_empty() && !need_heat {
+            continue;
+        }
+        let bar = Progress::new(scene_spec, todo.len() as u64, "rows", plan.quiet);
+        bar.set_message("loading");
+        // A point cloud will do when no triangle rows are asked for.
+        let load_kind = if plan.kinds.contains(&PrimKind::Triangles) { PrimKind::Triangles } else { plan.kinds[0] };
+        let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
+        let need_heat = need_heat && !scene.is_point_cloud();
+        for note in &scene.notes {
+            bar.println(format!("{scene_spec}: {note}"));
+        }
+        let mut current: Option<(PrimKind, PrimSet)> = None;
+        let mut rays: Option<TraceRays> = None;
+        let mut kept: Vec<(f64, KdTree)> = Vec::new();
+        for (kind, mode, percent, seed) in todo {
+            if current.as_ref().is_none_or(|(k, _)| *k != kind) {
+                current = Some((kind, PrimSet::from_scene(&scene, kind)));
+            }
+            let set = &current.as_ref().expect("set just made").1;
+            bar.set_message(format!("{kind} {} {percent}% seed {seed}", mode.name()));
+            let (row, tree) = run_row(&scene, set, kind, plan, (mode, percent, seed), &mut rays)?;
+            if need_heat
+                && kind == PrimKind::Triangles
+                && mode == plan.thesis_mode()
+                && seed == 1
+                && heat.contains(&percent)
+            {
+                kept.push((percent, tree));
+            }
+            rows.push(row);
+            rows.sort_by_key(|r| plan.order(r));
+            write_rows(&csv_path, &rows)?;
+            bar.inc(1);
+        }
+        if need_heat {
+            bar.set_message("heatmaps");
+            let set = current.as_ref().map(|c| &c.1);
+            scene_heatmaps(&scene, plan, set, kept).with_context(|| format!("heatmaps of {scene_spec}"))?;
+        }
+        bar.finish();
+    }
+    rows.sort_by_key(|r| plan.order(r));
+    Ok(rows)
+}
+
+/// `kdsample experiment`: run, then write summary, JSON, plots and report.
+pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
+    let plan = Plan::from_args(args)?;
+    if let Some(t) = args.threads {
+        if t == 0 {
+            bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
+    }
+    let t0 = Instant::now();
+    // A resumed run keeps the time its earlier invocations took.
+    let before = if plan.resume { report::previous_wall_seconds(&plan.out) } else { 0.0 };
+    let rows = run_rows(&plan)?;
+    let out = report::write_outputs(&plan, &rows, t0.elapsed().as_secs_f64(), before)?;
+    if !plan.quiet {
+        let in_plots =
+            |f: &&String| std::path::Path::new(f).parent().and_then(|d| d.file_name()) == Some("plots".as_ref());
+        let plots = out.written.iter().filter(in_plots).count();
+        eprintln!(
+            "wrote {} files to {} (report.md, results.csv, summary.csv, results.json, {plots} plots)",
+            out.written.len(),
+            plan.out.display()
+        );
+        for line in &out.verdict {
+            eprintln!("{line}");
+        }
+        eprintln!("read {}", plan.out.join("report.md").display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

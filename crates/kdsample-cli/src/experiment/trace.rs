@@ -1,0 +1,255 @@
+//! Real rays through the experiment's triangle trees: the standard view's primary rays, one shadow ray
+//! and one diffuse bounce per primary hit, timed uncounted (1 thread, all threads) and counted apart.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use glam::Vec3;
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::render::StandardView;
+use crate::render::rays::{bounce_ray, facing_normal};
+use crate::render::shade::{Legend, RenderOptions, Shade, render, write_png};
+use kdsample::geometry::{Aabb, Ray};
+use kdsample::kdtree::TriangleAccel;
+use kdsample::kdtree::traverse::{Counters, NoCounters, RayCounters};
+
+/// The three ray types, in column order.
+pub const RAY_TYPES: [RayType; 3] = [RayType::Primary, RayType::Shadow, RayType::Bounce];
+
+/// Seed of the bounce directions (fixed, so every tree of a scene traces the same rays).
+pub const BOUNCE_SEED: u64 = 0x6b64_7361_6d70_6c65;
+
+/// Timed runs per ray type and thread setting; the fastest counts (a busy machine disturbs it less).
+pub const TIMING_RUNS: usize = 2;
+
+/// A kind of ray: closest-hit primary and bounce rays, any-hit shadow rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RayType {
+    Primary,
+    Shadow,
+    Bounce,
+}
+
+impl RayType {
+    pub fn name(self) -> &'static str {
+        match self {
+            RayType::Primary => "primary",
+            RayType::Shadow => "shadow",
+            RayType::Bounce => "bounce",
+        }
+    }
+
+    /// Traces `ray` as this type: true when it hits (primary, bounce) or is blocked (shadow).
+    #[inline]
+    pub fn query<C: Counters>(self, accel: &TriangleAccel, ray: &Ray, c: &mut C) -> bool {
+        match self {
+            RayType::Shadow => accel.any_hit(ray, c),
+            _ => accel.closest_hit(ray, c).is_some(),
+        }
+    }
+}
+
+/// The standard view of a triangle set's box (the full set's, so every sampled tree sees the same view).
+pub fn scene_view(tris: &[[Vec3; 3]], size: u32) -> StandardView {
+    StandardView::new(&Aabb::from_points(tris.iter().flatten())).with_size(size, size)
+}
+
+/// One scene's rays: primary rays of a view, and per primary hit one shadow ray and one bounce ray.
+pub struct TraceRays {
+    pub primary: Vec<Ray>,
+    pub shadow: Vec<Ray>,
+    pub bounce: Vec<Ray>,
+}
+
+impl TraceRays {
+    /// Places the secondary rays from `accel`'s primary hits (any exact tree of the set gives the same).
+    pub fn new(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView) -> Self {
+        let primary = view.primary_rays();
+        let pairs: Vec<(Ray, Option<Ray>)> = primary
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, r)| {
+                let h = accel.closest_hit(r, &mut NoCounters)?;
+                let n = facing_normal(&tris[h.prim as usize], r.dir);
+                let mut rng = Pcg64::seed_from_u64(BOUNCE_SEED ^ (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+                let bounce = (n != Vec3::ZERO).then(|| bounce_ray(r, h.t, n, view.diag, &mut rng));
+                Some((view.shadow_ray(r, h.t, n), bounce.filter(|b| b.dir.is_finite())))
+            })
+            .collect();
+        let shadow = pairs.iter().map(|p| p.0).collect();
+        let bounce = pairs.iter().filter_map(|p| p.1).collect();
+        TraceRays { primary, shadow, bounce }
+    }
+
+    pub fn of(&self, t: RayType) -> &[Ray] {
+        match t {
+            RayType::Primary => &self.primary,
+            RayType::Shadow => &self.shadow,
+            RayType::Bounce => &self.bounce,
+        }
+    }
+
+    /// All rays of all types.
+    pub fn len(&self) -> usize {
+        self.primary.len() + self.shadow.len() + self.bounce.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// One ray type through one tree: counts from a counted pass, times from uncounted passes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TypeMeasure {
+    pub rays: usize,
+    /// Rays that hit (primary, bounce) or are blocked (shadow).
+    pub hits: usize,
+    /// Fastest wall seconds over [`TIMING_RUNS`] on one thread.
+    pub seconds_1t: f64,
+    /// Fastest wall seconds over [`TIMING_RUNS`] on all threads.
+    pub seconds: f64,
+    pub counters: RayCounters,
+}
+
+impl TypeMeasure {
+    fn per_ray(&self, x: u64) -> f64 {
+        if self.rays == 0 { 0.0 } else { x as f64 / self.rays as f64 }
+    }
+
+    pub fn hit_fraction(&self) -> f64 {
+        self.per_ray(self.hits as u64)
+    }
+
+    pub fn nodes_per_ray(&self) -> f64 {
+        self.per_ray(self.counters.nodes)
+    }
+
+    pub fn tests_per_ray(&self) -> f64 {
+        self.per_ray(self.counters.tests)
+    }
+
+    /// Measured cost per ray: `trav * nodes + isect * tests`, the SAH's own units.
+    pub fn measured_cost(&self, trav: f64, isect: f64) -> f64 {
+        trav * self.nodes_per_ray() + isect * self.tests_per_ray()
+    }
+
+    /// Millions of rays per second from `seconds` (0 when nothing was traced).
+    pub fn mrays(&self, seconds: f64) -> f64 {
+        if self.rays == 0 || seconds <= 0.0 { 0.0 } else { self.rays as f64 / seconds * 1e-6 }
+    }
+}
+
+/// Counts nodes, tests and hits of `rays` traced as type `t` (all threads; the sums do not depend on them).
+pub fn count(accel: &TriangleAccel, t: RayType, rays: &[Ray]) -> (RayCounters, usize) {
+    rays.par_iter()
+        .fold(
+            || (RayCounters::default(), 0usize),
+            |(mut c, h), r| {
+                let hit = t.query(accel, r, &mut c);
+                (c, h + hit as usize)
+            },
+        )
+        .reduce(
+            || (RayCounters::default(), 0),
+            |(mut a, ha), (b, hb)| {
+                a += b;
+                (a, ha + hb)
+            },
+        )
+}
+
+fn fastest(runs: usize, mut f: impl FnMut() -> usize) -> f64 {
+    (0..runs.max(1))
+        .map(|_| {
+            let t0 = Instant::now();
+            std::hint::black_box(f());
+            t0.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Measures every ray type through `accel`: a counted pass (which also warms the caches), then uncounted
+/// timing on one thread and on all threads.
+pub fn measure(accel: &TriangleAccel, rays: &TraceRays) -> [TypeMeasure; 3] {
+    RAY_TYPES.map(|t| {
+        let rs = rays.of(t);
+        let (counters, hits) = count(accel, t, rs);
+        let q = |r: &Ray| t.query(accel, r, &mut NoCounters) as usize;
+        let seconds_1t = fastest(TIMING_RUNS, || rs.iter().map(q).sum());
+        let seconds = fastest(TIMING_RUNS, || rs.par_iter().map(q).sum());
+        TypeMeasure { rays: rs.len(), hits, seconds_1t, seconds, counters }
+    })
+}
+
+/// A heatmap written for the report: which tree, where, and its own largest per-pixel count.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HeatmapFile {
+    pub percent: f64,
+    pub seed: u64,
+    /// Path relative to the output directory.
+    pub file: String,
+    pub heat_max: u64,
+}
+
+/// A scene's heatmaps on one colour scale (written beside them as JSON, so a resumed run still reports them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Heatmaps {
+    pub scene: String,
+    pub size: u32,
+    /// The common top of the colour scale: the largest per-pixel count of all the images.
+    pub scale: u64,
+    pub images: Vec<HeatmapFile>,
+}
+
+/// Renders heatmaps (primary + shadow rays, nodes + tests per pixel) of `trees` = (percent, seed, accel)
+/// on one scale into `out/plots/`, named from `base`; writes `base_heatmaps.json` beside them.
+pub fn write_heatmaps(
+    out: &Path,
+    scene: &str,
+    base: &str,
+    tris: &[[Vec3; 3]],
+    size: u32,
+    trees: &[(f64, u64, &TriangleAccel)],
+) -> Result<Heatmaps> {
+    let dir = out.join("plots");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let view = scene_view(tris, size);
+    let mut opts = RenderOptions {
+        shade: Shade::Heatmap,
+        bounces: 0,
+        seed: 1,
+        heat_scale: None,
+        heat_log: true,
+        legend: Legend::Below,
+    };
+    let maxes: Vec<u64> = trees.iter().map(|(_, _, a)| render(a, tris, &view, &opts).heat_max).collect();
+    let scale = maxes.iter().copied().max().unwrap_or(0).max(1);
+    opts.heat_scale = Some(scale);
+    let mut images = Vec::new();
+    for (&(percent, seed, accel), heat_max) in trees.iter().zip(maxes) {
+        let img = render(accel, tris, &view, &opts);
+        let file = format!("plots/{base}_heatmap_p{}.png", percent.to_string().replace('.', "_"));
+        write_png(&out.join(&file), img.width, img.height, &img.rgb)?;
+        images.push(HeatmapFile { percent, seed, file, heat_max });
+    }
+    let h = Heatmaps { scene: scene.to_string(), size, scale, images };
+    super::write_atomic(&heatmaps_json(out, base), serde_json::to_string_pretty(&h)?.as_bytes())?;
+    Ok(h)
+}
+
+/// Where a scene's heatmap description lives.
+pub fn heatmaps_json(out: &Path, base: &str) -> std::path::PathBuf {
+    out.join("plots").join(format!("{base}_heatmaps.json"))
+}
+
+/// The heatmap description of a scene, if one was written and all its images exist.
+pub fn read_heatmaps(out: &Path, base: &str) -> Option<Heatmaps> {
+    let h: Heatmaps = serde_json::from_str(&std::fs::read_to_string(heatmaps_json(out, base)).ok()?).ok()?;
+    h.images.iter().all(|i| out.join(&i.file).is_file()).then_some(h)
+}

@@ -1,0 +1,763 @@
+//! The `kdsample` command line: raw arguments (clap) validated into library calls.
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use kdsample::kdtree::{BuildParams, MaxDepth, Preset, TreeStats, TriangleAccel};
+use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleInfo, SampleSpec, TopRule};
+use kdsample::scene::{PrimKind, Scene, builtin};
+use kdsample::verify;
+use kdsample_cli::progress::Progress;
+use kdsample_cli::render::StandardView;
+use kdsample_cli::render::shade::{ImageFormat, Legend, RenderOptions, Shade, render_with, write_image};
+use kdsample_cli::{bench, experiment};
+use serde::Serialize;
+
+#[derive(Parser)]
+#[command(name = "kdsample", version, about = "Exact SAH k-d trees for ray tracing, with sampled construction")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the built-in procedural scenes (or, with --formats, the file formats read).
+    Scenes {
+        /// List the scene file formats instead.
+        #[arg(long)]
+        formats: bool,
+    },
+    /// Build a tree and print its statistics.
+    Build {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// No progress bar or progress lines (results and errors still print).
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Trace random rays through the tree and by brute force; exit 1 on any mismatch.
+    Verify {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Number of rays.
+        #[arg(long, default_value_t = 10_000)]
+        rays: usize,
+        /// Seed of the ray generator (and of the sample's shuffle unless --sample-seed is given).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample; default: --seed).
+        #[arg(long)]
+        sample_seed: Option<u64>,
+        /// No progress bar or progress lines (results and errors still print).
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
+    Experiment(experiment::ExperimentArgs),
+    /// Render a view (the standard view by default) to a PNG: diffuse with shadows, normals, or a
+    /// heatmap of traversal cost.
+    Render {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Output image: .png, .jpg or .jpeg (the extension picks the format).
+        #[arg(short = 'o', long = "out")]
+        out: std::path::PathBuf,
+        /// Image size as WxH.
+        #[arg(long, default_value = "1024x1024")]
+        size: String,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample) and of the bounce directions.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Camera as eye,target,up,fov: ten numbers, e.g. 0,1,5,0,0,0,0,1,0,40 (default: standard view).
+        #[arg(long)]
+        view: Option<String>,
+        /// What a pixel shows.
+        #[arg(long, value_enum, default_value_t = Shade::Diffuse)]
+        shade: Shade,
+        /// Point light position x,y,z (default: the standard view's light).
+        #[arg(long)]
+        light: Option<String>,
+        /// Diffuse bounce rays per hit: 0 or 1.
+        #[arg(long, default_value_t = 0)]
+        bounces: u32,
+        /// Count at the top of the heatmap's colour scale (default: the image's largest).
+        #[arg(long)]
+        heat_max: Option<u64>,
+        /// Heatmap colours on a log(1 + count) scale.
+        #[arg(long)]
+        heat_log: bool,
+        /// Where the heatmap's legend goes: inside keeps the requested size.
+        #[arg(long, value_enum, default_value_t = Legend::Inside)]
+        legend: Legend,
+        /// Print nothing but errors.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Fit the kernel's seconds per node visit and per triangle test on this machine: trees of
+    /// several shapes per scene, standard-view primary and shadow rays on one thread.
+    Calibrate {
+        /// Mesh files or builtin:NAME[:SIZE] (default: builtin:mountain:8, builtin:gears:8 and the small
+        /// dragon from $KDSAMPLE_SCENES or ../shared/scenes if present).
+        scenes: Vec<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Trace the standard view at N x N pixels.
+        #[arg(long, value_name = "N", default_value_t = 512)]
+        view: u32,
+        /// Timed one-thread runs per tree and ray type (the median counts).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Worker threads for the builds (default: all cores; tracing is timed on one).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Median build time and trace throughput on the standard view.
+    Bench {
+        #[command(flatten)]
+        tree: TreeArgs,
+        /// Builds and trace runs to take the median of.
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Also measure these structures on the same rays: embree (medium and high, needs
+        /// --features embree), embree-medium, embree-high, pbrt3-kd; prints a table (rows with --json).
+        #[arg(long, value_name = "LIST")]
+        peers: Option<String>,
+        #[command(flatten)]
+        sample: SampleArgs,
+        /// Seed of the sample's shuffle (with --sample).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// No progress bar or progress lines (results and errors still print).
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// The scene and the builder's settings, shared by every command that builds a tree.
+#[derive(Args, Clone)]
+struct TreeArgs {
+    /// A mesh or point cloud file (.obj, .ply, .stl, .off, .gltf, .glb, .xyz, .pts, .txt, .las, .laz),
+    /// a pbrt scene (.pbrt), each optionally .gz (see `kdsample scenes --formats`), or builtin:NAME[:SIZE].
+    scene: String,
+    /// Primitives to build over.
+    #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
+    kind: KindArg,
+    /// Parameter preset; the flags below override single fields. bench takes a comma list (fast,pbrt).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "pbrt")]
+    preset: Vec<Preset>,
+    /// Cost of one primitive test in the SAH (overrides the preset's; pbrt 80, fast 0.25).
+    #[arg(long)]
+    isect_cost: Option<f32>,
+    /// Cost of one node traversal step in the SAH (overrides the preset's; 1 in every preset).
+    #[arg(long)]
+    trav_cost: Option<f32>,
+    /// SAH discount, in [0, 1], for a split with one empty child (overrides the preset's 0.5).
+    #[arg(long)]
+    empty_bonus: Option<f32>,
+    /// Fixed depth limit (default: the preset's rule).
+    #[arg(long)]
+    max_depth: Option<u32>,
+    /// Make a leaf at or below this many primitives.
+    #[arg(long)]
+    leaf_size: Option<u32>,
+    /// Make a leaf after this many splits that cost more than a leaf.
+    #[arg(long)]
+    bad_refines: Option<u32>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// Sampled construction flags of `build` and `verify`.
+#[derive(Args, Clone)]
+struct SampleArgs {
+    /// Build on a random P% of the primitives, then refill the leaves with all of them.
+    #[arg(long, value_name = "P")]
+    sample: Option<f64>,
+    /// Primitive count for count-dependent depth rules: the sample's or the full set's.
+    #[arg(long, value_enum, default_value_t = DepthFrom::Sample)]
+    depth_from: DepthFrom,
+    /// After the refill, build on every leaf that the full set's stopping rules would still split
+    /// (with --sample): the build time of a sample, the tree of a full build.
+    #[arg(long)]
+    refine: bool,
+    /// How far the tree on the sample goes before refining takes over: sample (the preset's rules),
+    /// expected:LEAF_FULL:MIN_SAMPLE (splits for the expected full counts, leaf at LEAF_FULL expected
+    /// primitives but no fewer than MIN_SAMPLE sampled ones) or levels:K.
+    #[arg(long, value_name = "RULE", default_value_t = TopRule::DEFAULT.name())]
+    refine_top: String,
+}
+
+impl SampleArgs {
+    /// The sampled pipeline's settings, or `None` without `--sample`; errors name the bad flag.
+    fn spec(&self, seed: u64) -> Result<Option<SampleSpec>> {
+        if self.refine && self.sample.is_none() {
+            bail!("--refine refines a sampled build: give --sample P too");
+        }
+        let Some(percent) = self.sample else { return Ok(None) };
+        let top = TopRule::parse(&self.refine_top).context("--refine-top")?;
+        let mode = if self.refine { Mode::Refine } else { Mode::Refill };
+        let spec = SampleSpec { depth_from: self.depth_from, mode, top, ..SampleSpec::new(percent, seed) };
+        spec.validate()?;
+        Ok(Some(spec))
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum KindArg {
+    Triangles,
+    /// Distinct vertex positions.
+    Points,
+    /// Three points per triangle, duplicates kept (the thesis's point set).
+    Corners,
+}
+
+impl TreeArgs {
+    /// The presets named, repeats dropped, in order.
+    fn presets(&self) -> Vec<Preset> {
+        let mut v: Vec<Preset> = Vec::new();
+        for &p in &self.preset {
+            if !v.contains(&p) {
+                v.push(p);
+            }
+        }
+        v
+    }
+
+    /// The one preset of a command that builds one tree.
+    fn single_preset(&self) -> Result<Preset> {
+        match self.presets()[..] {
+            [p] => Ok(p),
+            _ => bail!(
+                "--preset {}: this command builds one tree and takes one preset (only bench takes a list)",
+                self.preset.iter().map(|p| p.name()).collect::<Vec<_>>().join(",")
+            ),
+        }
+    }
+
+    fn params(&self) -> Result<BuildParams> {
+        self.params_for(self.single_preset()?)
+    }
+
+    /// Preset `preset` with the single-field flags applied, validated.
+    fn params_for(&self, preset: Preset) -> Result<BuildParams> {
+        let mut p = BuildParams::preset(preset);
+        if let Some(v) = self.isect_cost {
+            p.isect_cost = v;
+        }
+        if let Some(v) = self.trav_cost {
+            p.trav_cost = v;
+        }
+        if let Some(v) = self.empty_bonus {
+            p.empty_bonus = v;
+        }
+        if let Some(v) = self.max_depth {
+            p.max_depth = MaxDepth::Fixed(v);
+        }
+        if let Some(v) = self.leaf_size {
+            p.leaf_size = v;
+        }
+        if let Some(v) = self.bad_refines {
+            p.max_bad_refines = v;
+        }
+        p.validate().map_err(anyhow::Error::msg)?;
+        Ok(p)
+    }
+
+    fn kind(&self) -> PrimKind {
+        match self.kind {
+            KindArg::Triangles => PrimKind::Triangles,
+            KindArg::Points => PrimKind::Points,
+            KindArg::Corners => PrimKind::Corners,
+        }
+    }
+
+    /// Sets up the thread pool, validates the flags and loads the scene.
+    fn load(&self) -> Result<(Scene, BuildParams, f64)> {
+        let params = self.params()?;
+        let (scene, seconds) = self.load_scene()?;
+        Ok((scene, params, seconds))
+    }
+
+    /// Sets up the thread pool and loads the scene.
+    fn load_scene(&self) -> Result<(Scene, f64)> {
+        if let Some(t) = self.threads {
+            if t == 0 {
+                bail!("--threads must be at least 1");
+            }
+            rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
+        }
+        let t0 = Instant::now();
+        let scene = Scene::load_as(&self.scene, self.kind())?;
+        let seconds = t0.elapsed().as_secs_f64();
+        for note in &scene.notes {
+            eprintln!("kdsample: {}: {note}", scene.name);
+        }
+        Ok((scene, seconds))
+    }
+}
+
+/// `kdsample build --json`: the statistics at top level, plus what was built.
+#[derive(Serialize)]
+struct BuildOutput<'a> {
+    #[serde(flatten)]
+    stats: &'a TreeStats,
+    scene: &'a str,
+    kind: PrimKind,
+    preset: &'static str,
+    params: BuildParams,
+    max_depth_limit: u32,
+    load_seconds: f64,
+    threads: usize,
+    #[serde(flatten)]
+    sample: Option<SampleInfo>,
+}
+
+fn cmd_formats() {
+    println!("{:<10} {:<22} notes", "format", "files");
+    for (name, files, notes) in kdsample::scene::FORMATS {
+        println!("{name:<10} {files:<22} {notes}");
+    }
+    println!("\nthe format is taken from the extension, or from the content where the extension is missing or wrong;");
+    println!("files without faces are point clouds: build and verify them with --kind points");
+}
+
+fn cmd_scenes() {
+    println!("{:<12} {:>6} {:>12}  {:<10}  description", "name", "size", "triangles", "sizes");
+    for b in builtin::list() {
+        let tris = builtin::triangle_count(b.name, b.default_size).unwrap_or(0);
+        println!(
+            "{:<12} {:>6} {:>12}  {:<10}  {}",
+            b.name,
+            b.default_size,
+            tris,
+            format!("{}..{}", b.min_size, b.max_size),
+            b.description
+        );
+    }
+    println!("\nuse as builtin:NAME or builtin:NAME:SIZE; triangles per size:");
+    for b in builtin::list() {
+        // Every size for short ranges; for long ones, the ends, the default and powers of two.
+        let sizes: Vec<u32> = (b.min_size..=b.max_size)
+            .filter(|&s| {
+                b.max_size - b.min_size <= 12
+                    || s == b.min_size
+                    || s == b.max_size
+                    || s == b.default_size
+                    || s.is_power_of_two()
+            })
+            .collect();
+        let counts: Vec<String> =
+            sizes.iter().map(|&s| format!("{s}: {}", builtin::triangle_count(b.name, s).unwrap_or(0))).collect();
+        println!("  {:<12} {}", b.name, counts.join(", "));
+    }
+}
+
+fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: bool) -> Result<ExitCode> {
+    if let Some(spec) = &sample {
+        spec.validate()?;
+    }
+    let progress = Progress::new("build: load, build", 2, "stages", quiet);
+    let (scene, params, load_seconds) = args.load()?;
+    progress.inc(1);
+    let kind = args.kind();
+    let (tree, stats, sample) =
+        PrimSet::from_scene(&scene, kind).tree(&params, sample.as_ref(), scene.degenerate_skipped)?;
+    progress.inc(1);
+    progress.finish();
+    if json {
+        let out = BuildOutput {
+            stats: &stats,
+            scene: &scene.name,
+            kind,
+            preset: args.single_preset()?.name(),
+            params,
+            max_depth_limit: tree.max_depth_limit,
+            load_seconds,
+            threads: rayon::current_num_threads(),
+            sample,
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene.name, args.single_preset()?.name());
+        println!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
+        println!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
+        println!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
+        println!("  max depth        {:>12}   (limit {})", stats.max_depth, tree.max_depth_limit);
+        println!(
+            "  primitive refs   {:>12}   ({:.2} per primitive)",
+            stats.prim_refs,
+            stats.prim_refs as f64 / stats.primitives as f64
+        );
+        println!("  SAH cost         {:>12.3}", stats.sah_cost);
+        let c = &stats.sah_costs;
+        println!(
+            "  SAH under models {:>12}   pbrt-v3 {:.1}, pbrt-v4 {:.1}, Mitsuba {:.1}, calibrated {:.1} ns",
+            "", c.pbrt_v3, c.pbrt_v4, c.mitsuba, c.calibrated
+        );
+        println!("  memory           {:>12}   bytes", stats.memory_bytes);
+        println!("  build            {:>12.3}   s, {} threads", stats.build_seconds, rayon::current_num_threads());
+        if let Some(s) = &sample {
+            println!("{}", kdsample::sample::describe(s));
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>, quiet: bool) -> Result<ExitCode> {
+    if let Some(spec) = &sample {
+        spec.validate()?;
+    }
+    let progress = Progress::new("verify: load, build", 2, "stages", quiet);
+    let (scene, params, _) = args.load()?;
+    progress.inc(1);
+    let set = PrimSet::from_scene(&scene, args.kind());
+    let (tree, _, _) = set.tree(&params, sample.as_ref(), 0)?;
+    progress.finish();
+    let tris = match &set {
+        PrimSet::Points(pts) => {
+            // Points have no surface to hit: check point location instead.
+            let bad = verify::verify_points(&tree, pts);
+            for &i in bad.iter().take(10) {
+                println!("mismatch: point {i} at {:?} is not in exactly one leaf that contains it", pts[i].to_array());
+            }
+            println!("verified {} points, {} mismatches", pts.len(), bad.len());
+            return Ok(if bad.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) });
+        }
+        PrimSet::Triangles(tris) => tris,
+    };
+    let accel = TriangleAccel::new(tree, tris);
+    let rays = verify::make_rays(tris, &scene.bounds, n, seed);
+    let progress = Progress::new("verify: rays", rays.len() as u64, "rays", quiet);
+    let mismatches = verify::verify_with(&accel, tris, &rays, &progress.tick());
+    progress.finish();
+    for m in mismatches.iter().take(10) {
+        println!("mismatch: {}", serde_json::to_string(m)?);
+    }
+    println!("verified {} rays, {} mismatches", rays.len(), mismatches.len());
+    Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// `kdsample bench --json` with several presets: one report (or peer table) per preset.
+#[derive(Serialize)]
+struct MultiBench<'a, T: Serialize> {
+    scene: &'a str,
+    triangles: usize,
+    presets: Vec<T>,
+}
+
+fn cmd_bench(
+    args: &TreeArgs,
+    repeat: usize,
+    json: bool,
+    peers: Option<&str>,
+    sample: Option<SampleSpec>,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let peers = peers.map(kdsample_cli::peers::parse_list).transpose()?;
+    let presets = args.presets();
+    let params: Vec<BuildParams> = presets.iter().map(|&p| args.params_for(p)).collect::<Result<_>>()?;
+    if args.kind().is_points() {
+        bail!("bench traces rays, which need --kind triangles");
+    }
+    // Stages: loading, each preset's builds and rays, then the peers (one stage).
+    let stages = 1 + presets.len() as u64 + peers.is_some() as u64;
+    let progress = Progress::new("bench: load, presets, peers", stages, "stages", quiet);
+    let (scene, _) = args.load_scene()?;
+    progress.inc(1);
+    let tris = scene.triangle_soup();
+    let multi = presets.len() > 1;
+    let mut reports = Vec::new();
+    for (preset, p) in presets.iter().zip(&params) {
+        let mut r = bench::run(&scene.name, &tris, p, repeat, sample.as_ref())?;
+        if multi {
+            r.preset = Some(preset.name().to_string());
+        }
+        reports.push(r);
+        progress.inc(1);
+    }
+    let tables = match &peers {
+        Some(list) => {
+            let pairs: Vec<(&BuildParams, &bench::BenchReport)> = params.iter().zip(&reports).collect();
+            let rows = kdsample_cli::peers::run_presets(&scene, &tris, &pairs, repeat, list, sample.as_ref())?;
+            progress.inc(1);
+            Some(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect::<Vec<_>>())
+        }
+        None => None,
+    };
+    progress.finish();
+    if json {
+        let text = match (&tables, multi) {
+            (Some(t), false) => serde_json::to_string_pretty(&t[0])?,
+            (None, false) => serde_json::to_string_pretty(&reports[0])?,
+            (Some(t), true) => serde_json::to_string_pretty(&MultiBench {
+                scene: &scene.name,
+                triangles: tris.len(),
+                presets: t.clone(),
+            })?,
+            (None, true) => serde_json::to_string_pretty(&MultiBench {
+                scene: &scene.name,
+                triangles: tris.len(),
+                presets: reports.clone(),
+            })?,
+        };
+        println!("{text}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    for r in &reports {
+        let which = r.preset.as_ref().map_or(String::new(), |p| format!(", preset {p}"));
+        println!("{}: {} triangles, {} threads, median of {}{which}", r.scene, r.triangles, r.threads, r.repeat);
+        println!("  build            {:>8.3} s   ({} nodes, SAH {:.2})", r.build_seconds, r.nodes, r.sah_cost);
+        if let Some(s) = &r.sample {
+            println!("{}", kdsample::sample::describe(s));
+        }
+        println!(
+            "  primary rays     {:>8.2} Mrays/s 1 thread, {:.2} all threads (hit fraction {:.3})",
+            r.primary_mrays_1t, r.primary_mrays, r.hit_fraction
+        );
+        println!(
+            "  shadow rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays)",
+            r.shadow_mrays_1t, r.shadow_mrays, r.shadow_rays
+        );
+        println!(
+            "  bounce rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays, hit fraction {:.3})",
+            r.bounce_mrays_1t, r.bounce_mrays, r.bounce_rays, r.bounce_hit_fraction
+        );
+        println!(
+            "  per ray          {:>8.1} nodes, {:.1} triangle tests (primary {:.1} / {:.1}, shadow {:.1} / {:.1})",
+            r.nodes_per_ray,
+            r.tests_per_ray,
+            r.primary_nodes_per_ray,
+            r.primary_tests_per_ray,
+            r.shadow_nodes_per_ray,
+            r.shadow_tests_per_ray
+        );
+        println!(
+            "  per bounce ray   {:>8.1} nodes, {:.1} triangle tests",
+            r.bounce_nodes_per_ray, r.bounce_tests_per_ray
+        );
+    }
+    if multi && tables.is_none() {
+        print!("{}", bench::render_presets(&reports));
+    }
+    if let Some(t) = &tables {
+        print!("{}", bench::render_tables(t));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The default scenes of `kdsample calibrate`: two mid-size built-ins, and the decimated dragon when the
+/// shared scenes are at hand.
+fn default_calibration_scenes() -> Vec<String> {
+    let mut v = vec!["builtin:mountain:8".to_string(), "builtin:gears:8".to_string()];
+    let dir = std::env::var_os("KDSAMPLE_SCENES").map_or_else(|| "../shared/scenes".into(), std::path::PathBuf::from);
+    let dragon = dir.join("dragon_vrip_res4.ply.gz");
+    if dragon.is_file() {
+        v.push(dragon.to_string_lossy().into_owned());
+    }
+    v
+}
+
+fn cmd_calibrate(
+    scenes: &[String],
+    json: bool,
+    opts: &kdsample_cli::calibrate::Options,
+    threads: Option<usize>,
+) -> Result<ExitCode> {
+    if let Some(t) = threads {
+        if t == 0 {
+            bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
+    }
+    let scenes = if scenes.is_empty() { default_calibration_scenes() } else { scenes.to_vec() };
+    let c = kdsample_cli::calibrate::run(&scenes, opts)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+    } else {
+        print!("{}", c.render());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Parses `n` comma-separated finite numbers given to flag `flag`.
+fn parse_numbers(flag: &str, text: &str, n: usize) -> Result<Vec<f32>> {
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<f32>>>()
+        .with_context(|| format!("{flag} {text}: expected {n} comma-separated numbers"))?;
+    if v.len() != n {
+        bail!("{flag} {text}: expected {n} comma-separated numbers, got {}", v.len());
+    }
+    Ok(v)
+}
+
+struct RenderArgs<'a> {
+    out: &'a std::path::Path,
+    size: &'a str,
+    sample: Option<SampleSpec>,
+    seed: u64,
+    view: Option<&'a str>,
+    shade: Shade,
+    light: Option<&'a str>,
+    bounces: u32,
+    heat_max: Option<u64>,
+    heat_log: bool,
+    legend: Legend,
+    quiet: bool,
+}
+
+fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
+    let parse = || -> Option<(u32, u32)> {
+        let (w, h) = r.size.split_once('x')?;
+        Some((w.parse().ok()?, h.parse().ok()?))
+    };
+    let (w, h) = parse()
+        .filter(|&(w, h)| (1..=16384).contains(&w) && (1..=16384).contains(&h))
+        .with_context(|| format!("--size {}: expected WxH with 1..16384 pixels per side, e.g. 800x600", r.size))?;
+    if r.bounces > 1 {
+        bail!("--bounces {}: only 0 or 1 is supported", r.bounces);
+    }
+    // Where and how the image goes is checked before any work.
+    ImageFormat::of(r.out)?;
+    kdsample_cli::output::check_folder(r.out)?;
+    if let Some(spec) = &r.sample {
+        spec.validate()?;
+    }
+    let light = r.light.map(|l| parse_numbers("--light", l, 3)).transpose()?;
+    let camera = r.view.map(|v| parse_numbers("--view", v, 10)).transpose()?;
+    if args.kind().is_points() {
+        bail!("render traces rays, which need --kind triangles");
+    }
+    let progress = Progress::new("render: load, build", 2, "stages", r.quiet);
+    let (scene, params, _) = args.load()?;
+    progress.inc(1);
+    let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
+    let (tree, _, _) = set.tree(&params, r.sample.as_ref(), 0)?;
+    progress.finish();
+    let PrimSet::Triangles(tris) = set else { unreachable!("a triangle set") };
+    let accel = TriangleAccel::new(tree, &tris);
+    let mut view = StandardView::new(&scene.bounds);
+    if let Some(c) = camera {
+        let v3 = |i: usize| glam::Vec3::new(c[i], c[i + 1], c[i + 2]);
+        view = StandardView::look_at(v3(0), v3(3), v3(6), c[9], view.light, view.diag)
+            .context("--view: eye and target must differ, up must not be parallel to the view, 0 < fov < 180")?;
+    }
+    if let Some(l) = light {
+        view = view.with_light(glam::Vec3::new(l[0], l[1], l[2]));
+    }
+    let view = view.with_size(w, h);
+    let opts = RenderOptions {
+        shade: r.shade,
+        bounces: r.bounces,
+        seed: r.seed,
+        heat_scale: r.heat_max,
+        heat_log: r.heat_log,
+        legend: r.legend,
+    };
+    let progress = Progress::new("render: rows", u64::from(h), "rows", r.quiet);
+    let img = render_with(&accel, &tris, &view, &opts, &progress.tick());
+    progress.finish();
+    write_image(r.out, img.width, img.height, &img.rgb)?;
+    if !r.quiet {
+        let extra = if r.shade == Shade::Heatmap {
+            format!(", heatmap scale 0..{}, largest pixel {}", img.heat_scale, img.heat_max)
+        } else {
+            String::new()
+        };
+        println!("wrote {} ({}x{}{extra})", r.out.display(), img.width, img.height);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match &cli.command {
+        Command::Scenes { formats } => {
+            if *formats {
+                cmd_formats();
+            } else {
+                cmd_scenes();
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Build { tree, json, sample, seed, quiet } => cmd_build(tree, *json, sample.spec(*seed)?, *quiet),
+        Command::Verify { tree, rays, seed, sample, sample_seed, quiet } => {
+            cmd_verify(tree, *rays, *seed, sample.spec(sample_seed.unwrap_or(*seed))?, *quiet)
+        }
+        Command::Experiment(args) => experiment::run_cli(args),
+        Command::Calibrate { scenes, json, view, runs, threads, quiet } => cmd_calibrate(
+            scenes,
+            *json,
+            &kdsample_cli::calibrate::Options { view: *view, runs: *runs, quiet: *quiet },
+            *threads,
+        ),
+        Command::Bench { tree, repeat, json, peers, sample, seed, quiet } => {
+            cmd_bench(tree, *repeat, *json, peers.as_deref(), sample.spec(*seed)?, *quiet)
+        }
+        Command::Render {
+            tree,
+            out,
+            size,
+            sample,
+            seed,
+            view,
+            shade,
+            light,
+            bounces,
+            heat_max,
+            heat_log,
+            legend,
+            quiet,
+        } => cmd_render(
+            tree,
+            RenderArgs {
+                out,
+                size,
+                sample: sample.spec(*seed)?,
+                seed: *seed,
+                view: view.as_deref(),
+                shade: *shade,
+                light: light.as_deref(),
+                bounces: *bounces,
+                heat_max: *heat_max,
+                heat_log: *heat_log,
+                legend: *legend,
+                quiet: *quiet,
+            },
+        ),
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("kdsample: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

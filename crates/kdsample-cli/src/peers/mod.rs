@@ -1,0 +1,288 @@
+//! Peers measured beside kdsample in `kdsample bench --peers LIST`: Embree 3's BVH (feature `embree`)
+//! and pbrt-v3's k-d tree builder ([`pbrt3`]), on exactly the standard view's rays.
+//!
+//! Every row is traced by the same harness ([`trace`]) over the same ray arrays ([`ViewRays`] of the
+//! kdsample tree), in one process, so the ratios between rows are fair.
+
+#[cfg(feature = "embree")]
+pub mod embree;
+pub mod pbrt3;
+
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::bench::{BenchReport, PeerRatios, PeerRow, ViewRays, median};
+use kdsample::geometry::Ray;
+use kdsample::kdtree::traverse::NoCounters;
+use kdsample::kdtree::{BuildParams, TriangleAccel, Triangles};
+use kdsample::sample::SampleSpec;
+use kdsample::scene::Scene;
+
+/// A structure to compare with kdsample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Peer {
+    /// Embree 3's BVH at build quality MEDIUM.
+    EmbreeMedium,
+    /// Embree 3's BVH at build quality HIGH.
+    EmbreeHigh,
+    /// pbrt-v3's k-d tree builder, traced by kdsample's traversal.
+    Pbrt3Kd,
+}
+
+impl Peer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Peer::EmbreeMedium => "embree-medium",
+            Peer::EmbreeHigh => "embree-high",
+            Peer::Pbrt3Kd => "pbrt3-kd",
+        }
+    }
+
+    fn is_embree(self) -> bool {
+        matches!(self, Peer::EmbreeMedium | Peer::EmbreeHigh)
+    }
+}
+
+/// Whether this build can run the Embree peers (cargo feature `embree`).
+pub const EMBREE_AVAILABLE: bool = cfg!(feature = "embree");
+
+/// Parses `--peers`: comma-separated `embree` (both qualities), `embree-medium`, `embree-high`,
+/// `pbrt3-kd`; repeats are dropped. Embree names are an error in a build without the feature.
+pub fn parse_list(list: &str) -> Result<Vec<Peer>> {
+    let mut out = Vec::new();
+    for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let peers: &[Peer] = match name {
+            "embree" => &[Peer::EmbreeMedium, Peer::EmbreeHigh],
+            "embree-medium" => &[Peer::EmbreeMedium],
+            "embree-high" => &[Peer::EmbreeHigh],
+            "pbrt3-kd" => &[Peer::Pbrt3Kd],
+            _ => bail!("--peers: unknown peer {name:?} (known: embree, embree-medium, embree-high, pbrt3-kd)"),
+        };
+        if peers[0].is_embree() && !EMBREE_AVAILABLE {
+            bail!(
+                "--peers {name}: this kdsample was built without Embree; rebuild with `--features embree` \
+                 (needs libembree-dev)"
+            );
+        }
+        for p in peers {
+            if !out.contains(p) {
+                out.push(*p);
+            }
+        }
+    }
+    if out.is_empty() {
+        bail!("--peers: expected a comma-separated list, e.g. embree,pbrt3-kd");
+    }
+    Ok(out)
+}
+
+/// Throughput of one query over a ray array, one thread and all threads, and how many rays it answered
+/// `true` for.
+#[derive(Clone, Copy, Debug)]
+pub struct Trace {
+    pub mrays_1t: f64,
+    pub mrays: f64,
+    pub count: usize,
+    pub rays: usize,
+}
+
+impl Trace {
+    /// Fraction of the rays answered `true`.
+    pub fn fraction(&self) -> f64 {
+        if self.rays == 0 { 0.0 } else { self.count as f64 / self.rays as f64 }
+    }
+}
+
+/// Times `query` over `rays`: one untimed pass, then the median of `repeat` passes on one thread and of
+/// `repeat` on all threads (rayon; `init` makes each task's per-thread state, e.g. an Embree context).
+pub fn trace<S>(
+    rays: &[Ray],
+    repeat: usize,
+    init: impl Fn() -> S + Sync,
+    query: impl Fn(&mut S, &Ray) -> bool + Sync,
+) -> Trace {
+    let one = || {
+        let mut s = init();
+        rays.iter().filter(|r| query(&mut s, r)).count()
+    };
+    let all = || {
+        rays.par_chunks(256)
+            .map(|c| {
+                let mut s = init();
+                c.iter().filter(|r| query(&mut s, r)).count()
+            })
+            .sum::<usize>()
+    };
+    let count = one();
+    let time = |f: &dyn Fn() -> usize| {
+        let t: Vec<f64> = (0..repeat.max(1))
+            .map(|_| {
+                let t0 = Instant::now();
+                std::hint::black_box(f());
+                t0.elapsed().as_secs_f64()
+            })
+            .collect();
+        median(&t)
+    };
+    let (t1, tn) = (time(&one), time(&all));
+    let mrays = |t: f64| if t > 0.0 { rays.len() as f64 / t * 1e-6 } else { 0.0 };
+    Trace { mrays_1t: mrays(t1), mrays: mrays(tn), count, rays: rays.len() }
+}
+
+/// Median of `repeat` runs of `f`, which returns its own measured seconds.
+fn median_of(repeat: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
+    let t = (0..repeat.max(1)).map(|_| f()).collect::<Result<Vec<f64>>>()?;
+    Ok(median(&t))
+}
+
+/// A row from a k-d tree (kdsample's or pbrt3-kd's), traced by kdsample's traversal.
+fn kd_row(name: &str, accel: &TriangleAccel, n: usize, rays: &ViewRays, repeat: usize, build: (f64, f64)) -> PeerRow {
+    let p = trace(&rays.primary, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
+    let s = trace(&rays.shadow, repeat, || (), |_, r| accel.any_hit(r, &mut NoCounters));
+    let b = trace(&rays.bounce, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
+    row(name, build, Some(accel.memory_bytes()), Some(accel.tree.stats(n, 0).sah_cost), [p, s, b])
+}
+
+/// A row from its build times and its primary, shadow and bounce traces.
+fn row(name: &str, build: (f64, f64), memory: Option<usize>, sah: Option<f64>, [p, s, b]: [Trace; 3]) -> PeerRow {
+    PeerRow {
+        name: name.to_string(),
+        build_seconds: build.0,
+        build_seconds_1t: Some(build.1),
+        memory_bytes: memory,
+        sah_cost: sah,
+        primary_mrays_1t: p.mrays_1t,
+        shadow_mrays_1t: s.mrays_1t,
+        primary_mrays: p.mrays,
+        shadow_mrays: s.mrays,
+        hit_fraction: p.fraction(),
+        occluded_fraction: s.fraction(),
+        ratios: PeerRatios::default(),
+        bounce_mrays_1t: b.mrays_1t,
+        bounce_mrays: b.mrays,
+        bounce_hit_fraction: b.fraction(),
+    }
+}
+
+/// Measures the `kdsample` row and each of `peers` on `scene` (whose triangle soup is `tris`), all on
+/// the rays of the kdsample tree's standard view. `bench` supplies the kdsample row's all-thread build.
+pub fn run(
+    scene: &Scene,
+    tris: &[[Vec3; 3]],
+    params: &BuildParams,
+    repeat: usize,
+    bench: &BenchReport,
+    peers: &[Peer],
+    sample: Option<&SampleSpec>,
+) -> Result<Vec<PeerRow>> {
+    let mut rows = run_presets(scene, tris, &[(params, bench)], repeat, peers, sample)?;
+    Ok(rows.swap_remove(0))
+}
+
+/// [`run`] for several presets on one set of rays (the first preset's tree places them; every exact
+/// tree places the same): per preset its `kdsample` row and non-Embree peers, each followed by the
+/// Embree rows, which are built and traced once and shared.
+pub fn run_presets(
+    scene: &Scene,
+    tris: &[[Vec3; 3]],
+    presets: &[(&BuildParams, &BenchReport)],
+    repeat: usize,
+    peers: &[Peer],
+    sample: Option<&SampleSpec>,
+) -> Result<Vec<Vec<PeerRow>>> {
+    let repeat = repeat.max(1);
+    // kdsample on one thread: the same deterministic tree as the all-thread builds (the sampled pipeline's
+    // with `sample`), built in a pool of one.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("one-thread pool")?;
+    let mut rays: Option<ViewRays> = None;
+    let n = tris.len();
+    let mut tables = Vec::new();
+    for &(params, bench) in presets {
+        let (times, tree, _) = pool.install(|| crate::bench::build_repeated(tris, params, repeat, sample))?;
+        let kd_1t = median(&times);
+        let accel = TriangleAccel::new(tree, tris);
+        let rays = rays.get_or_insert_with(|| ViewRays::new(&accel, tris));
+        let mut rows = vec![kd_row("kdsample", &accel, n, rays, repeat, (bench.build_seconds, kd_1t))];
+        drop(accel);
+        for &peer in peers.iter().filter(|p| !p.is_embree()) {
+            // pbrt-v3's builder is single-threaded: its one-thread time is its all-thread time.
+            debug_assert_eq!(peer, Peer::Pbrt3Kd);
+            let mut tree = None;
+            let b = median_of(repeat, || {
+                let t = pbrt3::build(&Triangles(tris), params);
+                let s = t.build_seconds;
+                tree = Some(t);
+                Ok(s)
+            })?;
+            let accel = TriangleAccel::new(tree.expect("repeat >= 1"), tris);
+            rows.push(kd_row(peer.name(), &accel, n, rays, repeat, (b, b)));
+        }
+        tables.push(rows);
+    }
+    let embree: Vec<Peer> = peers.iter().copied().filter(|p| p.is_embree()).collect();
+    if !embree.is_empty() {
+        let rays = rays.as_ref().context("no preset to measure")?;
+        #[cfg(feature = "embree")]
+        {
+            let e = embree_rows(scene, rays, repeat, &embree)?;
+            for rows in &mut tables {
+                rows.extend(e.iter().cloned());
+            }
+        }
+        #[cfg(not(feature = "embree"))]
+        {
+            let _ = (scene, rays);
+            bail!("this kdsample was built without Embree; rebuild with `--features embree`");
+        }
+    }
+    // The issue's order: kdsample, embree-medium, embree-high, pbrt3-kd.
+    let rank = |name: &str| ["kdsample", "embree-medium", "embree-high", "pbrt3-kd"].iter().position(|n| *n == name);
+    for rows in &mut tables {
+        rows.sort_by_key(|r| rank(&r.name));
+    }
+    Ok(tables)
+}
+
+/// Embree's rows: BVH builds (rtcCommitScene) on a one-thread device and a device with kdsample's
+/// thread count, then rtcIntersect1 (primary, bounce) / rtcOccluded1 (shadow) over `rays` on the latter's scene.
+#[cfg(feature = "embree")]
+fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) -> Result<Vec<PeerRow>> {
+    use embree::{Context as Ctx, Device, Mesh, Quality, Scene as EScene};
+    let quality = |p: Peer| if p == Peer::EmbreeHigh { Quality::High } else { Quality::Medium };
+    let mesh = Mesh::new(&scene.positions, &scene.triangles)?;
+    // Median of `repeat` commits after one warm-up, as ../shared/peers/embree_peer.c times them.
+    let builds = |dev: &Device, q: Quality| -> Result<f64> {
+        EScene::new(dev, &mesh, q)?.commit()?;
+        median_of(repeat, || {
+            let mut s = EScene::new(dev, &mesh, q)?;
+            let t0 = Instant::now();
+            s.commit()?;
+            Ok(t0.elapsed().as_secs_f64())
+        })
+    };
+    let one: Vec<f64> = {
+        let dev = Device::new("threads=1")?;
+        peers.iter().map(|&p| builds(&dev, quality(p))).collect::<Result<_>>()?
+    };
+    // "All threads" means kdsample's: the rayon pool's size (`--threads`), all cores by default.
+    let dev = Device::new(&format!("threads={}", rayon::current_num_threads()))?;
+    let mut rows = Vec::new();
+    for (&p, &b1) in peers.iter().zip(&one) {
+        let q = quality(p);
+        let b = builds(&dev, q)?;
+        let before = dev.bytes();
+        let mut s = EScene::new(&dev, &mesh, q)?;
+        s.commit()?;
+        // What Embree allocated for this scene (BVH and its leaf triangles); the shared vertex and
+        // index buffers are ours and not counted.
+        let memory = usize::try_from(dev.bytes() - before).ok();
+        let pt = trace(&rays.primary, repeat, Ctx::new, |c, r| s.intersect(c, r).is_some());
+        let st = trace(&rays.shadow, repeat, Ctx::new, |c, r| s.occluded(c, r));
+        let bt = trace(&rays.bounce, repeat, Ctx::new, |c, r| s.intersect(c, r).is_some());
+        rows.push(row(p.name(), (b, b1), memory, None, [pt, st, bt]));
+    }
+    Ok(rows)
+}

@@ -1,0 +1,565 @@
+//! `kdsample experiment` end to end on small scenes: every output parses, one row per scene x kind x
+//! mode x percent x seed in a fixed order, 100% rows equal `kdsample build`, resume adds no duplicates,
+//! bad scenes fail before any work; measured ray counts equal a plain counted traversal; heatmaps exist;
+//! refill and refine agree at 100%, `--modes refill` is the thesis's method alone, and a results.csv
+//! from before the mode column resumes as refill.
+
+#[path = "../../kdsample/tests/common/mod.rs"]
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use kdsample::kdtree::traverse::RayCounters;
+use kdsample::kdtree::{BuildParams, Preset, TriangleAccel};
+use kdsample::sample::{PrimSet, SampleSpec};
+use kdsample::scene::{PrimKind, Scene};
+use kdsample_cli::experiment::trace::{TraceRays, scene_view};
+use kdsample_cli::experiment::{Row, mode_named, read_rows, write_rows};
+
+fn kdsample(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kdsample")).args(args).output().expect("run kdsample")
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("experiment-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The shared mesh (if present under $KDSAMPLE_SCENES, default ../shared/scenes) plus a small built-in.
+fn scenes() -> Vec<String> {
+    let mut v = vec!["builtin:tetra:4".to_string()];
+    v.extend(common::shared_scene("suzanne.obj"));
+    v
+}
+
+const PERCENTS: [f64; 3] = [100.0, 20.0, 2.0];
+const SEEDS: u64 = 2;
+/// The default `--modes`, in order.
+const MODES: [&str; 2] = ["refill", "refine"];
+
+fn run(out: &Path, scenes: &[String], extra: &[&str]) -> Output {
+    let mut args = vec!["experiment", "--percents", "100,20,2", "--seeds", "2", "--ray-view", "24", "--quiet", "--out"];
+    let o = out.to_str().unwrap();
+    args.push(o);
+    args.extend(scenes.iter().map(|s| s.as_str()));
+    args.extend(extra);
+    kdsample(&args)
+}
+
+fn check_success(o: &Output) {
+    assert!(
+        o.status.success(),
+        "stdout {}\nstderr {}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn experiment_writes_every_output_with_one_row_per_combination() {
+    let out = out_dir("full");
+    let scenes = scenes();
+    check_success(&run(&out, &scenes, &[]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), scenes.len() * 2 * MODES.len() * PERCENTS.len() * SEEDS as usize);
+    // Deterministic order: scene, kind (points, triangles), mode (refill, refine), percent as given, seed.
+    let mut expect = Vec::new();
+    for s in &scenes {
+        for k in ["points", "triangles"] {
+            for m in MODES {
+                for p in PERCENTS {
+                    for seed in 1..=SEEDS {
+                        expect.push((s.clone(), k.to_string(), m.to_string(), p, seed));
+                    }
+                }
+            }
+        }
+    }
+    let got: Vec<_> =
+        rows.iter().map(|r| (r.scene.clone(), r.kind.clone(), r.mode.clone(), r.percent, r.seed)).collect();
+    assert_eq!(got, expect);
+    for r in &rows {
+        assert_eq!(r.preset, if r.kind == "points" { "thesis" } else { "pbrt" });
+        assert_eq!(r.ray_seconds.is_some(), r.kind == "triangles");
+        assert!(r.sah_cost > 0.0 && r.total_seconds >= r.build_seconds);
+        check_ray_columns(r);
+    }
+    let mut summary_csv = csv::Reader::from_path(out.join("summary.csv")).unwrap();
+    let head: Vec<String> = summary_csv.headers().unwrap().iter().map(String::from).collect();
+    for col in [
+        "sah_cost_median",
+        "ray_seconds_median",
+        "total_ratio",
+        "primary_measured_cost_median",
+        "shadow_mrays_1t_median",
+        "bounce_nodes_per_ray_max",
+        "seconds_per_ray_median",
+        "measured_ratio",
+        "break_even",
+        "break_even_rays",
+        "mode",
+        "refine_seconds_median",
+        "refined_leaves_median",
+    ] {
+        assert!(head.iter().any(|h| h == col), "summary.csv lacks {col}: {head:?}");
+    }
+    let be = head.iter().position(|h| h == "break_even").unwrap();
+    let summary: Vec<csv::StringRecord> = summary_csv.records().map(|r| r.unwrap()).collect();
+    for rec in &summary {
+        let (kind, percent) = (&rec[1], rec[3].parse::<f64>().unwrap());
+        let want_break_even = kind == "triangles" && percent < 100.0;
+        assert_eq!(!rec[be].is_empty(), want_break_even, "{rec:?}");
+        if want_break_even {
+            assert!(["below", "above", "always", "never"].contains(&&rec[be]), "{rec:?}");
+        }
+    }
+    let summary = summary.len();
+    assert_eq!(summary, scenes.len() * 2 * MODES.len() * PERCENTS.len());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    for f in ["version", "parameters", "threads", "cpu_model", "date"] {
+        assert!(json["context"].get(f).is_some(), "context.{f}");
+    }
+    assert_eq!(json["rows"].as_array().unwrap().len(), rows.len());
+    assert_eq!(json["recommendations"].as_array().unwrap().len(), scenes.len() * 2);
+    for rec in json["recommendations"].as_array().unwrap() {
+        if rec["kind"] == "triangles" {
+            assert_eq!(rec["ray_cost_source"], "measured", "{rec}");
+        }
+    }
+    assert_eq!(json["correlations"].as_array().unwrap().len(), scenes.len() * MODES.len());
+    let tri_row = json["rows"].as_array().unwrap().iter().find(|r| r["kind"] == "triangles").unwrap();
+    for f in ["primary_rays", "shadow_hit_fraction", "bounce_mrays", "primary_measured_cost", "seconds_per_ray"] {
+        assert!(tri_row[f].is_number(), "results.json rows lack {f}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "Figure 2",
+        "Figure 3",
+        "Figure 4",
+        "Figures 5-8",
+        "Ratios to 100%",
+        "thesis bmw",
+        "knee",
+        "plots/",
+        "Real rays",
+        "measured cost/ray",
+        "Break-even ray count",
+        "Pearson",
+        "heatmap",
+    ] {
+        assert!(md.contains(needle), "report.md lacks {needle}");
+    }
+    // The verdict comes first: before the method and every table, with the thesis's choice beside ours.
+    let verdict = md.find("## Verdict").expect("report.md has a verdict");
+    assert!(verdict < md.find("Method:").unwrap() && md[verdict..].contains("The thesis chose 50%"));
+    assert!(md[verdict..].contains("(triangles): for "), "a verdict line per scene and kind");
+    // Two heatmaps per scene (100% and the smallest percent), on one scale, embedded in the report.
+    let heat = json["heatmaps"].as_array().unwrap();
+    assert_eq!(heat.len(), scenes.len());
+    for h in heat {
+        let images = h["images"].as_array().unwrap();
+        let percents: Vec<f64> = images.iter().map(|i| i["percent"].as_f64().unwrap()).collect();
+        assert_eq!(percents, [100.0, 2.0]);
+        let scale = h["scale"].as_u64().unwrap();
+        assert_eq!(scale, images.iter().map(|i| i["heat_max"].as_u64().unwrap()).max().unwrap().max(1));
+        for i in images {
+            let file = i["file"].as_str().unwrap();
+            let bytes = std::fs::read(out.join(file)).unwrap();
+            assert_eq!(&bytes[1..4], b"PNG", "{file}");
+            assert!(md.contains(&format!("]({file})")), "report.md does not embed {file}");
+        }
+    }
+    if md.contains("Plots could not be drawn") {
+        eprintln!("skipped: plot checks (no TrueType font on this machine)");
+        return hundred_percent_rows_equal_build(&rows);
+    }
+    let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().map(|e| e.unwrap().file_name()).collect();
+    // Per scene: 3 charts for points, 5 for triangles (SVG + PNG each), 2 heatmaps and their JSON.
+    assert_eq!(plots.len(), scenes.len() * ((3 + 5) * 2 + 2 + 1), "{plots:?}");
+    for p in &plots {
+        let p = out.join("plots").join(p);
+        if p.extension().unwrap() == "json" {
+            continue;
+        }
+        assert!(std::fs::metadata(&p).unwrap().len() > 0, "{}", p.display());
+        if p.extension().unwrap() == "svg" {
+            assert!(std::fs::read_to_string(&p).unwrap().contains("<svg"));
+        } else {
+            assert_eq!(&std::fs::read(&p).unwrap()[1..4], b"PNG");
+        }
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .chain(std::fs::read_dir(out.join("plots")).unwrap())
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    hundred_percent_rows_equal_build(&rows);
+}
+
+/// Ray columns: all present and consistent for triangles, all empty for points (no surface, SAH only).
+fn check_ray_columns(r: &Row) {
+    let types = [
+        (r.primary_rays, r.primary_hit_fraction, r.primary_mrays_1t, r.primary_mrays),
+        (r.shadow_rays, r.shadow_hit_fraction, r.shadow_mrays_1t, r.shadow_mrays),
+        (r.bounce_rays, r.bounce_hit_fraction, r.bounce_mrays_1t, r.bounce_mrays),
+    ];
+    let costs = [
+        (r.primary_nodes_per_ray, r.primary_tests_per_ray, r.primary_measured_cost),
+        (r.shadow_nodes_per_ray, r.shadow_tests_per_ray, r.shadow_measured_cost),
+        (r.bounce_nodes_per_ray, r.bounce_tests_per_ray, r.bounce_measured_cost),
+    ];
+    let all = [r.measured_cost, r.trace_seconds_1t, r.trace_seconds, r.seconds_per_ray];
+    if r.kind == "points" {
+        assert!(types.iter().all(|t| *t == (None, None, None, None)), "{r:?}");
+        assert!(costs.iter().all(|c| *c == (None, None, None)) && all.iter().all(Option::is_none), "{r:?}");
+        return;
+    }
+    let params = BuildParams::preset(Preset::Pbrt);
+    let (trav, isect) = (params.trav_cost as f64, params.isect_cost as f64);
+    for ((n, hit, m1, m), (nodes, tests, cost)) in types.into_iter().zip(costs) {
+        let (n, hit, m1, m) = (n.unwrap(), hit.unwrap(), m1.unwrap(), m.unwrap());
+        assert!((0.0..=1.0).contains(&hit), "{r:?}");
+        assert!(n == 0 || (m1 > 0.0 && m > 0.0), "{r:?}");
+        let (nodes, tests, cost) = (nodes.unwrap(), tests.unwrap(), cost.unwrap());
+        assert!((cost - (trav * nodes + isect * tests)).abs() <= 1e-9 * cost.max(1.0), "{r:?}");
+    }
+    assert_eq!(r.primary_rays, Some(24 * 24));
+    // One shadow and one bounce ray per primary hit.
+    let hits = (r.primary_hit_fraction.unwrap() * 576.0).round() as usize;
+    assert_eq!(r.shadow_rays, Some(hits));
+    assert_eq!(r.bounce_rays, Some(hits));
+    assert!(all.iter().all(Option::is_some) && r.seconds_per_ray.unwrap() > 0.0, "{r:?}");
+}
+
+/// Every 100% row has the statistics `kdsample build --json` prints for the same scene and kind.
+fn hundred_percent_rows_equal_build(rows: &[Row]) {
+    for r in rows.iter().filter(|r| r.percent == 100.0 && r.seed == 1) {
+        let o = kdsample(&["build", &r.scene, "--kind", &r.kind, "--preset", &r.preset, "--json"]);
+        check_success(&o);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["primitives"], r.primitives);
+        assert_eq!(v["nodes"], r.nodes, "{} {}", r.scene, r.kind);
+        assert_eq!(v["inner_nodes"], r.inner_nodes);
+        assert_eq!(v["leaves"], r.leaves);
+        assert_eq!(v["leaves_one_prim"], r.leaves_one_prim);
+        assert_eq!(v["empty_leaves"], r.empty_leaves);
+        assert_eq!(v["max_depth"], r.max_depth);
+        assert_eq!(v["prim_refs"], r.prim_refs);
+        assert_eq!(v["sah_cost"], r.sah_cost);
+    }
+}
+
+#[test]
+fn resume_does_not_duplicate_rows_and_fills_missing_ones() {
+    let out = out_dir("resume");
+    let scenes = vec!["builtin:mountain:4".to_string()];
+    check_success(&run(&out, &scenes, &["--kind", "triangles"]));
+    let csv = out.join("results.csv");
+    let first = read_rows(&csv).unwrap();
+    assert_eq!(first.len(), MODES.len() * PERCENTS.len() * SEEDS as usize);
+    // Resuming a complete run changes nothing.
+    check_success(&run(&out, &scenes, &["--kind", "triangles", "--resume"]));
+    assert_eq!(read_rows(&csv).unwrap(), first);
+    // As if interrupted: drop the last two rows, resume, and get them back once each.
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    std::fs::write(&csv, lines[..lines.len() - 2].join("\n") + "\n").unwrap();
+    check_success(&run(&out, &scenes, &["--kind", "triangles", "--resume"]));
+    let again = read_rows(&csv).unwrap();
+    assert_eq!(again.len(), first.len());
+    assert_eq!(again[..first.len() - 2], first[..first.len() - 2]);
+    let keys: Vec<_> = again.iter().map(|r| (r.mode.clone(), r.percent, r.seed)).collect();
+    let firsts: Vec<_> = first.iter().map(|r| (r.mode.clone(), r.percent, r.seed)).collect();
+    assert_eq!(keys, firsts);
+    // Same seed, same tree.
+    for (a, b) in again.iter().zip(&first) {
+        assert_eq!((a.nodes, a.prim_refs, a.sah_cost), (b.nodes, b.prim_refs, b.sah_cost));
+    }
+}
+
+#[test]
+fn bad_scene_fails_before_any_work() {
+    let out = out_dir("bad");
+    let scenes = vec!["builtin:tetra:3".to_string(), "no/such/scene.obj".to_string()];
+    let o = run(&out, &scenes, &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no/such/scene.obj"), "{err}");
+    assert!(!out.join("results.csv").exists(), "work was done before the bad scene was found");
+    for bad in ["builtin:nosuch", "builtin:tetra:99", "builtin:tetra:x", "scene.xyz"] {
+        let o = run(&out, &[bad.to_string()], &[]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+    }
+    let o = kdsample(&["experiment", "--percents", "0,50", "--out", out.to_str().unwrap(), "builtin:tetra:3"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = kdsample(&["experiment", "--ray-view", "5000", "--out", out.to_str().unwrap(), "builtin:tetra:3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--ray-view"));
+}
+
+#[test]
+fn measured_counts_equal_a_plain_counted_traversal() {
+    let out = out_dir("counts");
+    let spec = "builtin:tetra:3";
+    check_success(&kdsample(&[
+        "experiment",
+        spec,
+        "--kind",
+        "triangles",
+        "--percents",
+        "100,5",
+        "--seeds",
+        "1",
+        "--ray-view",
+        "24",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 2 * MODES.len());
+    let scene = Scene::load(spec).unwrap();
+    let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
+    let PrimSet::Triangles(tris) = &set else { unreachable!() };
+    let params = BuildParams::preset(Preset::Pbrt);
+    let view = scene_view(tris, 24);
+    let mut first_rays: Option<TraceRays> = None;
+    for r in &rows {
+        let spec = SampleSpec { mode: mode_named(&r.mode).unwrap(), ..SampleSpec::new(r.percent, r.seed) };
+        let b = set.sampled(&params, &spec, scene.degenerate_skipped).unwrap();
+        assert_eq!(b.stats.nodes, r.nodes);
+        let accel = TriangleAccel::new(b.tree, tris);
+        let rays = TraceRays::new(&accel, tris, &view);
+        // Every tree of the scene places the same secondary rays (sampling never changes hits).
+        if let Some(f) = &first_rays {
+            assert_eq!((&f.primary, &f.shadow, &f.bounce), (&rays.primary, &rays.shadow, &rays.bounce));
+        }
+        // A plain, single-threaded counted traversal of the same rays.
+        let (mut pc, mut sc, mut bc) = (RayCounters::default(), RayCounters::default(), RayCounters::default());
+        let mut hits = [0usize; 3];
+        for ray in &rays.primary {
+            hits[0] += accel.closest_hit(ray, &mut pc).is_some() as usize;
+        }
+        for ray in &rays.shadow {
+            hits[1] += accel.any_hit(ray, &mut sc) as usize;
+        }
+        for ray in &rays.bounce {
+            hits[2] += accel.closest_hit(ray, &mut bc).is_some() as usize;
+        }
+        let per = |x: u64, n: usize| x as f64 / n as f64;
+        let (np, ns, nb) = (rays.primary.len(), rays.shadow.len(), rays.bounce.len());
+        assert_eq!((r.primary_rays, r.shadow_rays, r.bounce_rays), (Some(np), Some(ns), Some(nb)));
+        assert_eq!(r.primary_nodes_per_ray, Some(per(pc.nodes, np)), "{}%", r.percent);
+        assert_eq!(r.primary_tests_per_ray, Some(per(pc.tests, np)));
+        assert_eq!(r.shadow_nodes_per_ray, Some(per(sc.nodes, ns)));
+        assert_eq!(r.shadow_tests_per_ray, Some(per(sc.tests, ns)));
+        assert_eq!(r.bounce_nodes_per_ray, Some(per(bc.nodes, nb)));
+        assert_eq!(r.bounce_tests_per_ray, Some(per(bc.tests, nb)));
+        assert_eq!(r.primary_hit_fraction, Some(per(hits[0] as u64, np)));
+        assert_eq!(r.shadow_hit_fraction, Some(per(hits[1] as u64, ns)));
+        assert_eq!(r.bounce_hit_fraction, Some(per(hits[2] as u64, nb)));
+        let all_nodes = pc.nodes + sc.nodes + bc.nodes;
+        let all_tests = pc.tests + sc.tests + bc.tests;
+        let n = np + ns + nb;
+        let cost = params.trav_cost as f64 * per(all_nodes, n) + params.isect_cost as f64 * per(all_tests, n);
+        assert!((r.measured_cost.unwrap() - cost).abs() <= 1e-9 * cost, "{} vs {cost}", r.measured_cost.unwrap());
+        first_rays.get_or_insert(rays);
+    }
+    assert!(out.join("plots/builtin_tetra_3_triangles_heatmap_p100.png").is_file());
+    assert!(out.join("plots/builtin_tetra_3_triangles_heatmap_p5.png").is_file());
+}
+
+#[test]
+fn no_trace_and_ray_view_zero_make_a_build_only_sweep() {
+    for flag in [&["--no-trace"][..], &["--ray-view", "0"][..]] {
+        let out = out_dir(&format!("notrace{}", flag.len()));
+        let mut args = vec!["experiment", "builtin:tetra:3", "--kind", "triangles", "--percents", "100,10"];
+        args.extend(["--seeds", "1", "--quiet", "--out", out.to_str().unwrap()]);
+        args.extend(flag);
+        check_success(&kdsample(&args));
+        let rows = read_rows(&out.join("results.csv")).unwrap();
+        assert_eq!(rows.len(), 2 * MODES.len());
+        for r in &rows {
+            assert!(r.ray_seconds.is_none() && r.primary_rays.is_none() && r.seconds_per_ray.is_none(), "{r:?}");
+        }
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(md.contains("No rays were traced"), "{flag:?}");
+        let heat = std::fs::read_dir(out.join("plots"))
+            .map_or(0, |d| d.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("heatmap")).count());
+        assert_eq!(heat, 0, "{flag:?}");
+    }
+}
+
+/// `Row` with every timing column (wall times and speeds, which differ run to run) and the mode's own
+/// columns cleared, so two builds of the same tree compare equal.
+fn without_timing(r: &Row) -> Row {
+    Row {
+        mode: String::new(),
+        top_rule: String::new(),
+        sample_seconds: 0.0,
+        build_seconds: 0.0,
+        refill_seconds: 0.0,
+        refine_seconds: 0.0,
+        cost_seconds: 0.0,
+        total_seconds: 0.0,
+        ray_seconds: None,
+        primary_mrays_1t: None,
+        primary_mrays: None,
+        shadow_mrays_1t: None,
+        shadow_mrays: None,
+        bounce_mrays_1t: None,
+        bounce_mrays: None,
+        trace_seconds_1t: None,
+        trace_seconds: None,
+        seconds_per_ray: None,
+        ..r.clone()
+    }
+}
+
+/// A small traced run of both kinds: `builtin:tetra:4`, 100% and 10%, one seed, a 16-pixel view.
+fn small_run(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["experiment", "builtin:tetra:4", "--percents", "100,10", "--seeds", "1", "--ray-view", "16"];
+    args.extend(["--quiet", "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    kdsample(&args)
+}
+
+#[test]
+fn both_modes_make_rows_that_agree_at_100_percent_and_the_report_compares_them() {
+    let out = out_dir("modes");
+    check_success(&small_run(&out, &[]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 2 * MODES.len() * 2);
+    for kind in ["points", "triangles"] {
+        let of = |mode: &str, p: f64| rows.iter().find(|r| r.kind == kind && r.mode == mode && r.percent == p).unwrap();
+        // At 100% both modes are the full build: the same tree, the same rays, only the clock differs.
+        let (fill, fine) = (of("refill", 100.0), of("refine", 100.0));
+        assert_eq!(without_timing(fill), without_timing(fine), "{kind}");
+        assert_eq!((fine.refined_leaves, fine.refine_seconds), (0, 0.0));
+        // Below 100% refine adds its own stage, and refill has none.
+        let (fill, fine) = (of("refill", 10.0), of("refine", 10.0));
+        assert_eq!((fill.refined_leaves, fill.refine_seconds, fill.top_rule.as_str()), (0, 0.0, ""));
+        assert!(!fine.top_rule.is_empty() && fine.total_seconds >= fine.refine_seconds, "{fine:?}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let modes: Vec<&str> = json["summary"].as_array().unwrap().iter().map(|s| s["mode"].as_str().unwrap()).collect();
+    assert_eq!(modes, ["refill", "refill", "refine", "refine", "refill", "refill", "refine", "refine"]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Refill and refine side by side"), "report.md lacks the side-by-side section");
+    assert!(md.contains("### builtin:tetra:4 (triangles)\n"), "no side-by-side table for the triangles");
+    assert!(md.contains("| percent | total s | time x | SAH x |"), "side-by-side table header");
+    // Every side-by-side cell of the 10% lines (points, triangles) holds one value per mode.
+    let section = md.split("## Refill and refine side by side").nth(1).unwrap().split("## Recommendations").next();
+    let lines: Vec<&str> = section.unwrap().lines().filter(|l| l.starts_with("| 10 | ")).collect();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    for l in lines {
+        let cells: Vec<&str> = l.trim_matches('|').split(" | ").skip(1).collect();
+        assert!(cells.iter().all(|c| c.split(" / ").count() == MODES.len()), "cells without both modes: {l}");
+    }
+    for rec in json["recommendations"].as_array().unwrap() {
+        let mode = rec["budget_mode"].as_str().unwrap();
+        assert!(MODES.contains(&mode), "{rec}");
+        let percent = rec["budget_percent"].as_f64().unwrap();
+        let sentence = rec["sentence"].as_str().unwrap();
+        let named = if percent == 100.0 { "the full build".to_string() } else { format!("{mode} at {percent}%") };
+        assert!(sentence.contains(&named) && sentence.contains("best for"), "{sentence}");
+        assert!(md.contains(&format!("- {sentence}")), "report.md lacks the recommendation {sentence}");
+    }
+}
+
+#[test]
+fn modes_refill_alone_is_the_thesis_method_with_no_refine_rows() {
+    let out = out_dir("refill-only");
+    check_success(&small_run(&out, &["--modes", "refill"]));
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 2 * 2);
+    let scene = Scene::load("builtin:tetra:4").unwrap();
+    for r in &rows {
+        assert_eq!((r.mode.as_str(), r.refined_leaves, r.refine_seconds, r.top_rule.as_str()), ("refill", 0, 0.0, ""));
+        // The very tree the thesis's pipeline builds (SampleSpec::new: refill, depth rule from the sample).
+        let kind = if r.kind == "points" { PrimKind::Points } else { PrimKind::Triangles };
+        let preset = if kind == PrimKind::Points { Preset::Thesis } else { Preset::Pbrt };
+        let set = PrimSet::from_scene(&scene, kind);
+        let b = set.sampled(&BuildParams::preset(preset), &SampleSpec::new(r.percent, r.seed), 0).unwrap();
+        let s = &b.stats;
+        assert_eq!((r.nodes, r.leaves, r.prim_refs, r.max_depth), (s.nodes, s.leaves, s.prim_refs, s.max_depth));
+        assert_eq!((r.sample_size, r.sah_cost), (b.info.sample_size, s.sah_cost), "{r:?}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!md.contains("side by side") && !md.contains("| refine |"), "a refill-only report shows refine");
+    for needle in ["Figure 3", "Ratios to 100%", "Break-even ray count", "knee", "Recommendations"] {
+        assert!(md.contains(needle), "report.md lacks {needle}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    for rec in json["recommendations"].as_array().unwrap() {
+        assert_eq!(rec["budget_mode"], "refill", "{rec}");
+    }
+    let o = kdsample(&["experiment", "builtin:tetra:3", "--modes", "refill,refill", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "a mode given twice is an error");
+}
+
+#[test]
+fn mode_column_round_trips_through_csv() {
+    let dir = out_dir("roundtrip");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("results.csv");
+    let row = |mode: &str, refined_leaves: usize| Row {
+        scene: "builtin:tetra:4".into(),
+        kind: "triangles".into(),
+        preset: "pbrt".into(),
+        percent: 10.0,
+        seed: 1,
+        mode: mode.into(),
+        refine_seconds: 0.25 * refined_leaves as f64,
+        refined_leaves,
+        top_rule: if mode == "refine" { "expected:4096:64".into() } else { String::new() },
+        ..Row::default()
+    };
+    let rows = vec![row("refill", 0), row("refine", 7)];
+    write_rows(&path, &rows).unwrap();
+    let head = std::fs::read_to_string(&path).unwrap().lines().next().unwrap().to_string();
+    for col in ["mode", "refine_seconds", "refined_leaves", "top_rule"] {
+        assert!(head.split(',').any(|c| c == col), "results.csv header lacks {col}: {head}");
+    }
+    assert_eq!(read_rows(&path).unwrap(), rows);
+}
+
+#[test]
+fn results_without_a_mode_column_resume_as_refill_and_only_refine_rows_run() {
+    let out = out_dir("oldcsv");
+    let triangles = ["--kind", "triangles"];
+    check_success(&small_run(&out, &[&triangles[..], &["--modes", "refill"]].concat()));
+    let csv_path = out.join("results.csv");
+    let refill = read_rows(&csv_path).unwrap();
+    assert_eq!(refill.len(), 2);
+    // Rewrite results.csv as a version before modes wrote it: without the mode's columns.
+    let new_cols = ["mode", "refine_seconds", "refined_leaves", "top_rule"];
+    let mut rd = csv::Reader::from_path(&csv_path).unwrap();
+    let head = rd.headers().unwrap().clone();
+    let keep: Vec<usize> = (0..head.len()).filter(|&i| !new_cols.contains(&&head[i])).collect();
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(keep.iter().map(|&i| &head[i])).unwrap();
+    for rec in rd.records() {
+        let rec = rec.unwrap();
+        w.write_record(keep.iter().map(|&i| &rec[i])).unwrap();
+    }
+    std::fs::write(&csv_path, w.into_inner().unwrap()).unwrap();
+    assert!(!std::fs::read_to_string(&csv_path).unwrap().contains("mode"));
+    // The old rows read as refill.
+    assert_eq!(read_rows(&csv_path).unwrap(), refill);
+    check_success(&small_run(&out, &[&triangles[..], &["--resume"]].concat()));
+    let rows = read_rows(&csv_path).unwrap();
+    assert_eq!(rows.len(), 4);
+    // The refill rows are kept as they were (their wall times too: they did not run again) ...
+    assert_eq!(rows[..2], refill[..]);
+    // ... and only the refine rows ran.
+    assert!(rows[2..].iter().all(|r| r.mode == "refine" && !r.top_rule.is_empty()), "{:?}", &rows[2..]);
+    assert_eq!(rows[2..].iter().map(|r| r.percent).collect::<Vec<_>>(), [100.0, 10.0]);
+}

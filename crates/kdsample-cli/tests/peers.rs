@@ -1,0 +1,240 @@
+//! The peers of `kdsample bench --peers`: pbrt-v3's builder makes exact trees by pbrt's rules, the peer
+//! table's ratios and agreement line, `--peers` parsing, and (with `--features embree`) the Embree FFI.
+
+#[path = "../../kdsample/tests/common/mod.rs"]
+mod common;
+
+use glam::Vec3;
+use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
+use kdsample::scene::Scene;
+use kdsample::verify::{make_rays, verify};
+use kdsample_cli::bench::{PeerRatios, PeerRow, PeerTable};
+use kdsample_cli::peers::{self, Peer, pbrt3};
+
+/// A shared scene's path, or `None` (reported as skipped) when `../shared/scenes` lacks it.
+fn shared(name: &str) -> Option<String> {
+    common::shared_scene(name)
+}
+
+fn assert_exact(spec: &str, rays: usize) {
+    let scene = Scene::load(spec).unwrap_or_else(|e| panic!("{e}"));
+    let tris = scene.triangle_soup();
+    let accel = TriangleAccel::new(pbrt3::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
+    let rs = make_rays(&tris, &scene.bounds, rays, 11);
+    let bad = verify(&accel, &tris, &rs);
+    assert!(bad.is_empty(), "{spec}: {} mismatches, first {:?}", bad.len(), bad.first());
+}
+
+#[test]
+fn pbrt3_trees_hit_what_brute_force_hits() {
+    for spec in ["builtin:mountain:5", "builtin:city:1", "builtin:tetra:4", "builtin:gears:1"] {
+        assert_exact(spec, 1500);
+    }
+    for name in ["dragon_vrip_res4.ply.gz", "teapot.obj"] {
+        if let Some(p) = shared(name) {
+            assert_exact(&p, 1500);
+        }
+    }
+}
+
+#[test]
+fn pbrt3_splits_two_separate_triangles_at_the_first_cheapest_edge() {
+    // Edges along x: 0 start, 1 end, 2 start, 3 end. Splits at 1 and 2 cost the same (81 < 160 for a
+    // leaf); pbrt keeps the first (strict `cost < bestCost`), then makes one-primitive leaves.
+    let tris = [
+        [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        [Vec3::new(2.0, 0.0, 0.0), Vec3::new(3.0, 0.0, 0.0), Vec3::new(3.0, 1.0, 0.0)],
+    ];
+    let t = pbrt3::build(&Triangles(&tris), &BuildParams::pbrt());
+    assert_eq!(t.nodes.len(), 3);
+    let root = t.nodes[0];
+    assert!(!root.is_leaf());
+    assert_eq!((root.axis(), root.split(), root.above_child()), (0, 1.0, 2));
+    assert_eq!(t.leaf_prims(&t.nodes[1]), &[0]);
+    assert_eq!(t.leaf_prims(&t.nodes[2]), &[1]);
+    assert_eq!(t.stats(2, 0).sah_cost, 1.0 + 80.0 / 3.0 + 160.0 / 3.0);
+}
+
+#[test]
+fn pbrt3_applies_pbrts_depth_rule_and_leaf_size() {
+    let scene = Scene::load("builtin:mountain:4").unwrap();
+    let tris = scene.triangle_soup();
+    let p = BuildParams::pbrt();
+    let t = pbrt3::build(&Triangles(&tris), &p);
+    let s = t.stats(tris.len(), 0);
+    // 512 triangles: round(8 + 1.3 * 9) = 20.
+    assert_eq!(t.max_depth_limit, 20);
+    assert!(s.max_depth <= 20);
+    assert_eq!(s.nodes, s.inner_nodes + s.leaves);
+    assert_eq!(s.leaves, s.inner_nodes + 1);
+    // Unclipped bounds: every primitive is referenced at least once.
+    let mut seen = vec![false; tris.len()];
+    t.prim_indices.iter().for_each(|&i| seen[i as usize] = true);
+    assert!(seen.iter().all(|&x| x));
+}
+
+/// pbrt-v3's builder (unclipped boxes, one axis) against the event builder (clipped boxes, all axes).
+fn sah_ratio(spec: &str) -> f64 {
+    let scene = Scene::load(spec).unwrap_or_else(|e| panic!("{e}"));
+    let tris = scene.triangle_soup();
+    let p = BuildParams::pbrt();
+    let ours = KdTree::build(&Triangles(&tris), &p).stats(tris.len(), 0).sah_cost;
+    let theirs = pbrt3::build(&Triangles(&tris), &p).stats(tris.len(), 0).sah_cost;
+    theirs / ours
+}
+
+#[test]
+fn pbrt3_sah_cost_is_higher_than_kdsamples_on_modelled_meshes() {
+    // Measured: 5.3x (mountain:6), 2.9x (city:8), 3.1x (teapot), 1.26x (cow). On dense scans the pbrt
+    // tree is *lower* (bunny 0.78x, dragon 0.77x): there kdsample's leaves pile up at pbrt's depth limit.
+    for spec in ["builtin:mountain:6", "builtin:city:8"] {
+        let r = sah_ratio(spec);
+        assert!(r >= 1.0, "{spec}: pbrt3 SAH / kdsample SAH = {r}");
+    }
+    for name in ["teapot.obj", "cow.obj"] {
+        if let Some(p) = shared(name) {
+            let r = sah_ratio(&p);
+            assert!(r >= 1.0, "{name}: pbrt3 SAH / kdsample SAH = {r}");
+        }
+    }
+}
+
+#[test]
+fn peers_list_parses_names_and_rejects_unknown_ones() {
+    assert_eq!(peers::parse_list("pbrt3-kd").unwrap(), vec![Peer::Pbrt3Kd]);
+    assert_eq!(peers::parse_list("pbrt3-kd, pbrt3-kd,").unwrap(), vec![Peer::Pbrt3Kd]);
+    let e = peers::parse_list("bvh").unwrap_err().to_string();
+    assert!(e.contains("unknown peer") && e.contains("bvh"), "{e}");
+    assert!(peers::parse_list(",").is_err());
+    let embree = peers::parse_list("embree,pbrt3-kd");
+    if peers::EMBREE_AVAILABLE {
+        assert_eq!(embree.unwrap(), vec![Peer::EmbreeMedium, Peer::EmbreeHigh, Peer::Pbrt3Kd]);
+    } else {
+        assert!(embree.unwrap_err().to_string().contains("--features embree"));
+    }
+}
+
+fn row(name: &str, build: f64, primary: f64, hit: f64) -> PeerRow {
+    PeerRow {
+        name: name.into(),
+        build_seconds: build,
+        build_seconds_1t: Some(2.0 * build),
+        memory_bytes: None,
+        sah_cost: Some(100.0),
+        primary_mrays_1t: primary,
+        shadow_mrays_1t: 1.0,
+        primary_mrays: 2.0 * primary,
+        shadow_mrays: 2.0,
+        hit_fraction: hit,
+        occluded_fraction: 0.1,
+        ratios: PeerRatios::default(),
+        bounce_mrays_1t: 0.5 * primary,
+        bounce_mrays: primary,
+        bounce_hit_fraction: 0.5,
+    }
+}
+
+fn bench_report() -> kdsample_cli::bench::BenchReport {
+    let tris = Scene::load("builtin:mountain:2").unwrap().triangle_soup();
+    kdsample_cli::bench::run("builtin:mountain:2", &tris, &BuildParams::pbrt(), 1, None).unwrap()
+}
+
+#[test]
+fn peer_table_divides_by_the_kdsample_row_and_checks_hit_fractions() {
+    let bench = bench_report();
+    let t = PeerTable::new(bench.clone(), vec![row("kdsample", 1.0, 4.0, 0.35), row("embree-high", 0.5, 8.0, 0.35)]);
+    assert!(t.hit_fractions_agree);
+    let q = &t.rows[1].ratios;
+    assert_eq!((q.build_seconds, q.build_seconds_1t, q.primary_mrays_1t, q.memory_bytes), (0.5, Some(0.5), 2.0, None));
+    assert_eq!(t.rows[0].ratios.sah_cost, Some(1.0));
+    assert!(t.render().contains("hit fractions agree"));
+    let off = PeerTable::new(bench, vec![row("kdsample", 1.0, 4.0, 0.35), row("pbrt3-kd", 2.0, 3.0, 0.36)]);
+    assert!(!off.hit_fractions_agree);
+    assert!(off.render().contains("DISAGREE"));
+}
+
+#[test]
+fn peer_table_json_has_the_issues_field_names() {
+    let t = PeerTable::new(bench_report(), vec![row("kdsample", 1.0, 4.0, 0.35)]);
+    let v: serde_json::Value = serde_json::to_value(&t).unwrap();
+    let r = &v["rows"][0];
+    for k in [
+        "name",
+        "build_seconds",
+        "memory_bytes",
+        "sah_cost",
+        "primary_mrays_1t",
+        "shadow_mrays_1t",
+        "primary_mrays",
+        "shadow_mrays",
+        "hit_fraction",
+        "ratios",
+    ] {
+        assert!(r.get(k).is_some(), "row lacks {k}");
+    }
+    assert!(v["bench"]["primary_mrays_1t"].is_number());
+}
+
+#[test]
+fn trace_counts_what_the_query_answers() {
+    let rays: Vec<_> =
+        (0..1000).map(|i| kdsample::geometry::Ray::new(Vec3::ZERO, Vec3::new(i as f32, 1.0, 0.0))).collect();
+    let t = peers::trace(&rays, 1, || 0u32, |_, r| r.dir.x < 250.0);
+    assert_eq!((t.count, t.rays), (250, 1000));
+    assert!(t.mrays_1t > 0.0 && t.mrays > 0.0 && (t.fraction() - 0.25).abs() < 1e-12);
+}
+
+#[cfg(feature = "embree")]
+mod embree {
+    use super::*;
+    use kdsample::geometry::triangle_normal;
+    use kdsample::kdtree::traverse::NoCounters;
+    use kdsample_cli::bench::ViewRays;
+    use kdsample_cli::peers::embree::{Context, Device, Mesh, Quality, Scene as EScene};
+
+    #[test]
+    fn embree_hits_what_kdsample_hits_on_the_standard_view() {
+        let scene = Scene::load("builtin:mountain:6").unwrap();
+        let tris = scene.triangle_soup();
+        let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
+        let rays = ViewRays::new(&accel, &tris);
+        let mesh = Mesh::new(&scene.positions, &scene.triangles).unwrap();
+        for config in ["threads=1", ""] {
+            let dev = Device::new(config).unwrap();
+            for q in [Quality::Medium, Quality::High] {
+                let before = dev.bytes();
+                let mut s = EScene::new(&dev, &mesh, q).unwrap();
+                s.commit().unwrap();
+                assert!(dev.bytes() > before, "the memory monitor saw the BVH");
+                let mut ctx = Context::new();
+                let (mut differ, mut hits) = (0, 0);
+                for r in rays.primary.iter().step_by(7) {
+                    let ours = accel.closest_hit(r, &mut NoCounters);
+                    match (ours, s.intersect(&mut ctx, r)) {
+                        (Some(h), Some((t, prim, n))) => {
+                            hits += 1;
+                            assert!((t - h.t).abs() <= 1e-4 * h.t, "t {t} vs {}", h.t);
+                            if prim != h.prim {
+                                differ += 1; // a shared edge or vertex: either triangle is right
+                            } else {
+                                let [a, b, c] = tris[prim as usize];
+                                assert!(n.normalize().cross(triangle_normal(a, b, c)).length() < 1e-3);
+                            }
+                        }
+                        (None, None) => {}
+                        _ => differ += 1,
+                    }
+                }
+                assert!(hits > 1000 && differ * 1000 <= hits, "{differ} of {hits} hits differ");
+                let blocked = rays.shadow.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count();
+                let e_blocked = rays.shadow.iter().filter(|r| s.occluded(&mut ctx, r)).count();
+                assert!(blocked.abs_diff(e_blocked) * 1000 <= rays.shadow.len(), "{blocked} vs {e_blocked}");
+            }
+        }
+    }
+
+    #[test]
+    fn embree_mesh_rejects_out_of_range_indices() {
+        assert!(Mesh::new(&[Vec3::ZERO; 2], &[[0, 1, 2]]).is_err());
+    }
+}

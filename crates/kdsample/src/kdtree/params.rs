@@ -1,0 +1,162 @@
+//! Build parameters of the SAH k-d tree and the two named presets.
+
+use serde::{Deserialize, Serialize};
+
+/// Deepest tree the traversal stack supports; `max_depth` is clamped to this.
+pub const MAX_SUPPORTED_DEPTH: u32 = 62;
+
+/// How deep the builder may go.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaxDepth {
+    /// A fixed number of levels below the root.
+    Fixed(u32),
+    /// pbrt-v3's rule: `round(8 + 1.3 * floor(log2 N))` for N primitives.
+    Pbrt,
+}
+
+/// Settings of the SAH k-d tree builder, each as in pbrt-v3's `KdTreeAccel` constructor.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BuildParams {
+    /// Estimated cost of one traversal step.
+    pub trav_cost: f32,
+    /// Estimated cost of one primitive intersection.
+    pub isect_cost: f32,
+    /// Fraction of the cost saved when one side of a split is empty (0..1).
+    pub empty_bonus: f32,
+    /// Depth limit: a node at this depth becomes a leaf.
+    pub max_depth: MaxDepth,
+    /// A node with at most this many primitives becomes a leaf.
+    pub leaf_size: u32,
+    /// A leaf is made once this many splits on the path from the root cost more than a leaf
+    /// (pbrt's `badRefines == 3`). 1 means: leaf as soon as no split beats a leaf.
+    pub max_bad_refines: u32,
+}
+
+/// Named parameter sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// pbrt-v3's KdTreeAccel defaults: isect 80, trav 1, empty bonus 0.5, 1 primitive per leaf,
+    /// max depth 8 + 1.3 log2 N, 3 bad refines.
+    Pbrt,
+    /// The thesis's builder: max depth 50, leaf at <= 32 primitives, leaf as soon as no split on any axis
+    /// beats a leaf; isect 1, trav 1, empty bonus 0.5, the constants that reproduce its BMW best among
+    /// isect {1, 80} x empty bonus {0.5, 0} (`crates/kdsample-cli/examples/thesis_fit.rs`, README "The thesis's BMW").
+    Thesis,
+    /// Tuned to our kernel: isect 0.25, trav 1, empty bonus 0.5, leaf at <= 16 primitives, pbrt's depth
+    /// rule, leaf as soon as no split beats a leaf. `kdsample calibrate` measured a node visit at about
+    /// 4.6x a triangle test (4-wide SIMD leaf test, so a leaf of a few triangles costs about one), hence a low
+    /// isect cost and fat leaves; `crates/kdsample-cli/examples/preset_sweep.rs` then picked the setting among isect
+    /// {0.25, 1, 4} x leaf {4..32} x bad refines {1, 3} with the least primary + shadow time per ray on
+    /// dragon, mansion, mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the
+    /// `pbrt` preset's time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x). README has the table.
+    Fast,
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Pbrt => "pbrt",
+            Preset::Thesis => "thesis",
+            Preset::Fast => "fast",
+        }
+    }
+}
+
+impl BuildParams {
+    pub fn preset(p: Preset) -> Self {
+        match p {
+            Preset::Pbrt => BuildParams {
+                trav_cost: 1.0,
+                isect_cost: 80.0,
+                empty_bonus: 0.5,
+                max_depth: MaxDepth::Pbrt,
+                leaf_size: 1,
+                max_bad_refines: 3,
+            },
+            // See `Preset::Thesis` for how the costs were chosen (until 2026-12-14: pbrt's isect 80).
+            Preset::Thesis => BuildParams {
+                isect_cost: 1.0,
+                max_depth: MaxDepth::Fixed(50),
+                leaf_size: 32,
+                max_bad_refines: 1,
+                ..BuildParams::preset(Preset::Pbrt)
+            },
+            // See `Preset::Fast` for how these were chosen.
+            Preset::Fast => BuildParams {
+                trav_cost: 1.0,
+                isect_cost: 0.25,
+                empty_bonus: 0.5,
+                max_depth: MaxDepth::Pbrt,
+                leaf_size: 16,
+                max_bad_refines: 1,
+            },
+        }
+    }
+
+    pub fn pbrt() -> Self {
+        Self::preset(Preset::Pbrt)
+    }
+
+    pub fn thesis() -> Self {
+        Self::preset(Preset::Thesis)
+    }
+
+    /// The depth limit for a build over `n` primitives, clamped to what traversal supports.
+    pub fn max_depth_for(&self, n: usize) -> u32 {
+        let d = match self.max_depth {
+            MaxDepth::Fixed(d) => d,
+            MaxDepth::Pbrt => {
+                let log2 = if n == 0 { 0 } else { usize::BITS - 1 - n.leading_zeros() };
+                (8.0 + 1.3 * log2 as f32).round() as u32
+            }
+        };
+        d.min(MAX_SUPPORTED_DEPTH)
+    }
+
+    /// Checks that the costs make sense; returns a message naming the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.trav_cost.is_finite() && self.trav_cost >= 0.0) {
+            return Err(format!("traversal cost must be finite and >= 0, got {}", self.trav_cost));
+        }
+        if !(self.isect_cost.is_finite() && self.isect_cost > 0.0) {
+            return Err(format!("intersection cost must be finite and > 0, got {}", self.isect_cost));
+        }
+        if !(0.0..=1.0).contains(&self.empty_bonus) {
+            return Err(format!("empty bonus must be in [0, 1], got {}", self.empty_bonus));
+        }
+        if self.max_bad_refines == 0 {
+            return Err("bad refines must be >= 1".into());
+        }
+        if let MaxDepth::Fixed(d) = self.max_depth
+            && d > MAX_SUPPORTED_DEPTH
+        {
+            return Err(format!("max depth must be <= {MAX_SUPPORTED_DEPTH}, got {d}"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pbrt_depth_rule_matches_pbrt_v3() {
+        // pbrt-v3: maxDepth = std::round(8 + 1.3f * Log2Int(int64_t(p.size())))
+        assert_eq!(BuildParams::pbrt().max_depth_for(871_414), 33);
+        assert_eq!(BuildParams::pbrt().max_depth_for(1), 8);
+        assert_eq!(BuildParams::pbrt().max_depth_for(1024), 21);
+        assert_eq!(BuildParams::thesis().max_depth_for(10), 50);
+    }
+
+    #[test]
+    fn presets_validate() {
+        assert!(BuildParams::pbrt().validate().is_ok());
+        assert!(BuildParams::thesis().validate().is_ok());
+        let bad = BuildParams { empty_bonus: 1.5, ..BuildParams::pbrt() };
+        assert!(bad.validate().unwrap_err().contains("empty bonus"));
+    }
+}

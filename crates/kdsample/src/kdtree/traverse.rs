@@ -1,0 +1,225 @@
+//! Front-to-back traversal of the k-d tree: pbrt's stack traversal, made robust. It knows nothing
+//! of the primitives; the caller's leaf function tests them (see `query.rs` for triangles).
+
+use std::mem::MaybeUninit;
+
+use super::{KdNode, KdTree};
+use crate::geometry::{Aabb, Ray};
+
+/// Traversal counters; the no-op implementation compiles away, so uncounted queries pay nothing.
+pub trait Counters {
+    fn node(&mut self);
+    fn tests(&mut self, n: usize);
+}
+
+/// Counts nothing.
+pub struct NoCounters;
+
+impl Counters for NoCounters {
+    #[inline(always)]
+    fn node(&mut self) {}
+    #[inline(always)]
+    fn tests(&mut self, _: usize) {}
+}
+
+/// Nodes visited and primitives tested, summed over the rays traced with it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayCounters {
+    pub nodes: u64,
+    pub tests: u64,
+}
+
+impl Counters for RayCounters {
+    #[inline(always)]
+    fn node(&mut self) {
+        self.nodes += 1;
+    }
+    #[inline(always)]
+    fn tests(&mut self, n: usize) {
+        self.tests += n as u64;
+    }
+}
+
+impl std::ops::AddAssign for RayCounters {
+    fn add_assign(&mut self, o: Self) {
+        self.nodes += o.nodes;
+        self.tests += o.tests;
+    }
+}
+
+/// What traversal does at a leaf: `leaf(data, count, t_best, counters)` with the leaf's offset and
+/// primitive count; returning true ends the walk. Closures implement it; the queries use structs
+/// whose `#[inline(always)]` method is sure to be inlined into the traversal loop (a closure's body
+/// may be left out of line, and then also misses the caller's `#[target_feature]`s).
+pub trait LeafVisitor<C> {
+    fn leaf(&mut self, data: usize, count: usize, t_best: &mut f32, counters: &mut C) -> bool;
+}
+
+impl<C, F: FnMut(usize, usize, &mut f32, &mut C) -> bool> LeafVisitor<C> for F {
+    #[inline(always)]
+    fn leaf(&mut self, data: usize, count: usize, t_best: &mut f32, counters: &mut C) -> bool {
+        self(data, count, t_best, counters)
+    }
+}
+
+const STACK: usize = 64;
+/// Relative slack on plane distances: a cell the ray passes within rounding error of is visited.
+const TOL: f32 = 4.0 * f32::EPSILON;
+
+/// The traversal stack: (node, t_min, t_max) of cells still to visit.
+///
+/// Left uninitialised: zeroing 768 bytes per ray cost about 4% of shadow-ray throughput on the dragon
+/// (`crates/kdsample-cli/examples/trace_prof.rs`, 2.05 vs 2.13 Mrays/s).
+struct Stack([MaybeUninit<(u32, f32, f32)>; STACK]);
+
+impl Stack {
+    #[inline(always)]
+    fn new() -> Self {
+        Stack([MaybeUninit::uninit(); STACK])
+    }
+
+    /// Writes slot `i` (bounds-checked: a too-deep tree panics instead of overflowing).
+    #[inline(always)]
+    fn set(&mut self, i: usize, node: usize, t0: f32, t1: f32) {
+        self.0[i] = MaybeUninit::new((node as u32, t0, t1));
+    }
+
+    /// Reads slot `i`, which the caller wrote with `set` before.
+    #[inline(always)]
+    fn get(&self, i: usize) -> (usize, f32, f32) {
+        // SAFETY: `traverse` keeps `sp` equal to the number of slots written since the walk began, and
+        // only calls `get(sp)` after decrementing `sp` from a value > 0, so slot `sp` was written by
+        // `set(sp, ..)` earlier in the same walk and holds an initialised tuple of plain numbers.
+        let (n, t0, t1) = unsafe { self.0[i].assume_init() };
+        (n as usize, t0, t1)
+    }
+}
+
+impl KdTree {
+    /// Visits the leaves the ray passes through, front to back, calling `leaf(offset, count, t_best)`
+    /// with each leaf's range in `prim_indices`; see [`traverse_nodes`].
+    #[inline(always)]
+    pub fn traverse<C: Counters>(
+        &self,
+        ray: &Ray,
+        t_best: &mut f32,
+        counters: &mut C,
+        leaf: impl FnMut(usize, usize, &mut f32, &mut C) -> bool,
+    ) {
+        traverse_nodes(&self.nodes, &self.bounds, ray, t_best, counters, leaf)
+    }
+}
+
+/// Visits the leaves of the tree `nodes` (root cell `bounds`) that the ray passes through, front to
+/// back, calling `leaf(data, count, t_best)` with each leaf's offset and primitive count. Stops when
+/// `leaf` returns true or when every remaining cell starts beyond `*t_best`.
+///
+/// Robust by construction: rays parallel to a split plane visit the side they are on (both when they
+/// lie in it); plane distances within rounding error of a cell's range visit both children.
+#[inline(always)]
+pub fn traverse_nodes<C: Counters>(
+    nodes: &[KdNode],
+    bounds: &Aabb,
+    ray: &Ray,
+    t_best: &mut f32,
+    counters: &mut C,
+    mut leaf: impl LeafVisitor<C>,
+) {
+    // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
+    let inv_v = ray.dir.recip();
+    let Some((t0, t1)) = bounds.clip_ray_inv(ray, inv_v) else { return };
+    // The rounding bound of every plane distance that matters: those inside the clipped range
+    // [t0, t1] (or within `tol` of it) have |t_split| <= max(|t0|, |t1|) + tol, and their error is
+    // below `TOL` of that plus the origin's share |o| / |d|, largest over the axes the ray is not
+    // parallel to (on those t_split is infinite or NaN and needs none). One constant per ray instead
+    // of a bound per node measured 3-4% faster (examples/trace_prof.rs, dragon).
+    let err = (ray.origin.abs() * inv_v.abs()).to_array();
+    let err = (0..3).fold(0.0f32, |m, a| if inv_v[a].is_finite() && err[a] > m { err[a] } else { m });
+    let tol = (max_or_second(t0.abs(), t1.abs()) + err) * TOL;
+    let (inv, origin) = (inv_v.to_array(), ray.origin.to_array());
+    // The child a ray meets first is fixed per axis by its direction's sign: `below` when it moves
+    // up the axis. A sign bit, not `> 0`, so that a ray parallel to the plane (`dir` = +-0, `inv` =
+    // +-inf) gets a `t_split` of the matching infinity: +inf (never reaches the plane) on the near
+    // side, -inf on the far side, NaN in the plane (every comparison false: both children). This
+    // leaves two data-dependent branches per node where testing the origin's side took four, and
+    // measured 4% (primary), 9% (shadow) and 20% (bounce) faster on the dragon
+    // (`crates/kdsample-cli/examples/trace_prof.rs`, fast preset).
+    let neg = ray.dir.to_array().map(f32::is_sign_negative);
+    let mut stack = Stack::new();
+    let mut sp = 0;
+    let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
+    // Pops the next cell to visit, skipping cells that start beyond the closest hit so far (only a
+    // leaf lowers `t_best`, so descending needs no such check); returns when none is left.
+    macro_rules! pop_or_return {
+        () => {
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                (node, tmin, tmax) = stack.get(sp);
+                if tmin <= *t_best {
+                    break;
+                }
+            }
+        };
+    }
+    loop {
+        let n = &nodes[node];
+        counters.node();
+        if n.is_leaf() {
+            if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
+                return;
+            }
+            pop_or_return!();
+            continue;
+        }
+        let axis = n.axis();
+        let t_split = (n.split() - origin[axis]) * inv[axis];
+        let (above, below) = (n.above_child() as usize, node + 1);
+        let (near, far, near_empty, far_empty) = if neg[axis] {
+            (above, below, n.above_empty(), n.below_empty())
+        } else {
+            (below, above, n.below_empty(), n.above_empty())
+        };
+        if t_split > tmax + tol {
+            // The cell ends before the plane: near child only.
+            if near_empty {
+                pop_or_return!();
+            } else {
+                node = near;
+            }
+        } else if t_split < tmin - tol {
+            // The cell starts past the plane (or the plane is behind the origin): far child only.
+            if far_empty {
+                pop_or_return!();
+            } else {
+                node = far;
+            }
+        } else {
+            // Both, split at `t_split` widened by `tol` (a NaN `t_split` leaves both ranges whole).
+            let far_start = (t_split - tol).max(tmin);
+            if near_empty {
+                if far_empty {
+                    pop_or_return!();
+                } else {
+                    node = far;
+                    tmin = far_start;
+                }
+            } else {
+                if !far_empty {
+                    stack.set(sp, far, far_start, tmax);
+                    sp += 1;
+                }
+                node = near;
+                tmax = (t_split + tol).min(tmax);
+            }
+        }
+    }
+}
+
+/// `max(a, b)`, or `b` when either is NaN (one `maxss`).
+#[inline(always)]
+fn max_or_second(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}

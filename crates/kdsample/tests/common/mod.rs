@@ -1,0 +1,23 @@
+//! Helpers shared by the integration tests (`mod common;` in each test file).
+
+use std::path::PathBuf;
+
+/// Where the shared scenes live: `$KDSAMPLE_SCENES`, default `../shared/scenes` beside the repository.
+pub fn scenes_dir() -> PathBuf {
+    std::env::var_os("KDSAMPLE_SCENES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/scenes"))
+}
+
+/// The spec of shared scene `name`, or `None` after printing that the test skips it (a fresh clone
+/// without the scenes must pass, saying what it skipped).
+#[allow(dead_code)] // not every test file uses every helper
+pub fn shared_scene(name: &str) -> Option<String> {
+    let p = scenes_dir().join(name);
+    if p.exists() {
+        Some(p.to_string_lossy().into_owned())
+    } else {
+        eprintln!("skipped: {} not found (set KDSAMPLE_SCENES)", p.display());
+        None
+    }
+}
