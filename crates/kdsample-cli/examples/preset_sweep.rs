@@ -113,7 +113,7 @@ fn main() {
         let mut seen: Vec<((usize, u64), usize)> = Vec::new();
         for p in &grid {
             let (first, tree) = cpu_build(p);
-            let key = (tree.nodes.len(), tree.stats(tris.len(), 0).sah_costs.pbrt_v3.to_bits());
+            let key = (tree.nodes().len(), tree.stats(tris.len(), 0).sah_costs.pbrt_v3.to_bits());
             if let Some(&(_, j)) = seen.iter().find(|(k, _)| *k == key) {
                 let m: Measure = row[j];
                 eprintln!("{} | {} | same tree as {}", scene.name, label(p), label(&grid[j]));
@@ -142,7 +142,7 @@ fn main() {
                 m.ns_per_ray,
                 m.ratio,
                 build,
-                accel.tree.nodes.len()
+                accel.tree().nodes().len()
             );
             if let Some(f) = &mut csv {
                 writeln!(f, "{},{},{:.2},{:.4},{:.3}", scene.name, label(p), m.ns_per_ray, m.ratio, build).unwrap();

@@ -43,16 +43,16 @@ fn main() -> anyhow::Result<()> {
     let repeat: usize = args.get(3).map_or(Ok(5), |s| s.parse())?;
     let tris = scene.triangle_soup();
     let params = BuildParams::pbrt();
-    let full_times: Vec<f64> = (0..repeat).map(|_| KdTree::build(&Triangles(&tris), &params).build_seconds).collect();
+    let full_times: Vec<f64> = (0..repeat).map(|_| KdTree::build(&Triangles(&tris), &params).build_seconds()).collect();
     let full = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
-    let full_sah = full.tree.stats(tris.len(), 0).sah_cost;
+    let full_sah = full.tree().stats(tris.len(), 0).sah_cost;
     let rays = ViewRays::new(&full, &tris);
     let full_build = median(&full_times);
     println!("{}: {} triangles, {} threads, medians of {repeat}", scene.name, tris.len(), rayon::current_num_threads());
     let (fnodes, ftests) = counted(&full, &rays);
     println!(
         "full build {full_build:.3} s, SAH {full_sah:.1}, {} nodes; per ray {fnodes:.1} nodes, {ftests:.1} tests",
-        full.tree.nodes.len()
+        full.tree().nodes().len()
     );
     println!(
         "{:<22} {:>5} {:>8} {:>6} {:>8} {:>8} {:>8} {:>9} {:>7} {:>8} {:>8} {:>7} {:>7}",
@@ -84,7 +84,7 @@ fn main() -> anyhow::Result<()> {
             let mut runs = Vec::new();
             let mut ratios = Vec::new();
             for _ in 0..repeat {
-                let f = KdTree::build(&Triangles(&tris), &params).build_seconds;
+                let f = KdTree::build(&Triangles(&tris), &params).build_seconds();
                 let b = sampled_triangles(&tris, &params, &spec)?;
                 ratios.push(b.info.total_seconds / f);
                 runs.push(b);

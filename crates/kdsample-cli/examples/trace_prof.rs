@@ -37,7 +37,8 @@ fn main() {
         "tree: {} nodes, {} leaves, {:.2} refs per nonempty leaf",
         s.nodes,
         s.leaves,
-        tree.prim_indices.len() as f64 / tree.nodes.iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
+        tree.prim_indices().len() as f64
+            / tree.nodes().iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
     );
     let mut accel = TriangleAccel::new(tree, &tris);
     let rays = ViewRays::new(&accel, &tris);

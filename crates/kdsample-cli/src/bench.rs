@@ -74,7 +74,7 @@ impl ViewRays {
     /// Traces the primary rays once (all threads) to place the secondary rays. The view is the
     /// standard view of the tree's box (bit for bit the rays `bench` traced before bounce rays).
     pub fn new(accel: &TriangleAccel, tris: &[[Vec3; 3]]) -> Self {
-        let t = TraceRays::new(accel, tris, &StandardView::new(&accel.tree.bounds));
+        let t = TraceRays::new(accel, tris, &StandardView::new(&accel.tree().bounds()));
         ViewRays { primary: t.primary, shadow: t.shadow, bounce: t.bounce }
     }
 
@@ -155,7 +155,7 @@ pub fn trace_report(
     let (b1, bn, bc, bounce_hits) = measure(RayType::Bounce);
     let all_rays = (rays.primary.len() + rays.shadow.len()) as f64;
     let per = |x: u64, n: usize| if n == 0 { 0.0 } else { x as f64 / n as f64 };
-    let stats = accel.tree.stats(triangles, 0);
+    let stats = accel.tree().stats(triangles, 0);
     let mrays = |n: usize, s: f64| if n == 0 || s <= 0.0 { 0.0 } else { n as f64 / s * 1e-6 };
     BenchReport {
         scene: scene.to_string(),
@@ -211,7 +211,7 @@ pub fn build_repeated(
             }
             None => {
                 let t = KdTree::build(&Triangles(tris), params);
-                builds.push(t.build_seconds);
+                builds.push(t.build_seconds());
                 last = Some((t, None));
             }
         }

@@ -111,6 +111,7 @@ enum Command {
     /// Fit the kernel's seconds per node visit and per triangle test on this machine: trees of
     /// several shapes per scene, standard-view primary and shadow rays on one thread.
     Calibrate {
+        #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
         /// Mesh files or builtin:NAME[:SIZE] (default: builtin:mountain:8, builtin:gears:8 and the small
         /// dragon from $KDSAMPLE_SCENES or ../shared/scenes if present).
         scenes: Vec<String>,
@@ -158,6 +159,7 @@ enum Command {
 /// The scene and the builder's settings, shared by every command that builds a tree.
 #[derive(Args, Clone)]
 struct TreeArgs {
+    #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
     /// A mesh or point cloud file (.obj, .ply, .stl, .off, .gltf, .glb, .xyz, .pts, .txt, .las, .laz),
     /// a pbrt scene (.pbrt), each optionally .gz (see `kdsample scenes --formats`), or builtin:NAME[:SIZE].
     scene: String,
@@ -394,7 +396,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             kind,
             preset: args.single_preset()?.name(),
             params,
-            max_depth_limit: tree.max_depth_limit,
+            max_depth_limit: tree.max_depth_limit(),
             load_seconds,
             threads: rayon::current_num_threads(),
             sample,
@@ -405,7 +407,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
         println!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
         println!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
         println!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
-        println!("  max depth        {:>12}   (limit {})", stats.max_depth, tree.max_depth_limit);
+        println!("  max depth        {:>12}   (limit {})", stats.max_depth, tree.max_depth_limit());
         println!(
             "  primitive refs   {:>12}   ({:.2} per primitive)",
             stats.prim_refs,

@@ -410,7 +410,7 @@ fn corners_sampled_trees_hold_every_corner_and_locate_it() {
     for p in [100.0, 30.0, 5.0] {
         let b = set.sampled(&BuildParams::thesis(), &SampleSpec::new(p, 2), 0).unwrap();
         assert_eq!(b.stats.primitives, pts.len());
-        assert!(b.tree.prim_indices.len() >= pts.len());
+        assert!(b.tree.prim_indices().len() >= pts.len());
         assert!(verify_points(&b.tree, pts).is_empty(), "{p}%");
     }
 }
@@ -425,7 +425,7 @@ fn exact_duplicate_points_stop_at_the_depth_and_leaf_rules() {
     {
         let tree = KdTree::build(&Points(&pts), &params);
         let stats = tree.stats(pts.len(), 0);
-        assert!(stats.max_depth <= tree.max_depth_limit, "{params:?}");
+        assert!(stats.max_depth <= tree.max_depth_limit(), "{params:?}");
         assert_eq!(stats.prim_refs, pts.len(), "{params:?}");
         assert!(verify_points(&tree, &pts).is_empty());
     }

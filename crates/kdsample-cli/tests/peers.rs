@@ -46,12 +46,12 @@ fn pbrt3_splits_two_separate_triangles_at_the_first_cheapest_edge() {
         [Vec3::new(2.0, 0.0, 0.0), Vec3::new(3.0, 0.0, 0.0), Vec3::new(3.0, 1.0, 0.0)],
     ];
     let t = pbrt3::build(&Triangles(&tris), &BuildParams::pbrt());
-    assert_eq!(t.nodes.len(), 3);
-    let root = t.nodes[0];
+    assert_eq!(t.nodes().len(), 3);
+    let root = t.nodes()[0];
     assert!(!root.is_leaf());
     assert_eq!((root.axis(), root.split(), root.above_child()), (0, 1.0, 2));
-    assert_eq!(t.leaf_prims(&t.nodes[1]), &[0]);
-    assert_eq!(t.leaf_prims(&t.nodes[2]), &[1]);
+    assert_eq!(t.leaf_prims(&t.nodes()[1]), &[0]);
+    assert_eq!(t.leaf_prims(&t.nodes()[2]), &[1]);
     assert_eq!(t.stats(2, 0).sah_cost, 1.0 + 80.0 / 3.0 + 160.0 / 3.0);
 }
 
@@ -63,13 +63,13 @@ fn pbrt3_applies_pbrts_depth_rule_and_leaf_size() {
     let t = pbrt3::build(&Triangles(&tris), &p);
     let s = t.stats(tris.len(), 0);
     // 512 triangles: round(8 + 1.3 * 9) = 20.
-    assert_eq!(t.max_depth_limit, 20);
+    assert_eq!(t.max_depth_limit(), 20);
     assert!(s.max_depth <= 20);
     assert_eq!(s.nodes, s.inner_nodes + s.leaves);
     assert_eq!(s.leaves, s.inner_nodes + 1);
     // Unclipped bounds: every primitive is referenced at least once.
     let mut seen = vec![false; tris.len()];
-    t.prim_indices.iter().for_each(|&i| seen[i as usize] = true);
+    t.prim_indices().iter().for_each(|&i| seen[i as usize] = true);
     assert!(seen.iter().all(|&x| x));
 }
 

@@ -50,8 +50,8 @@ fn full_percent_equals_full_build_for_both_kinds_presets_and_modes() {
                         "{name} {kind} {:?}",
                         spec.mode
                     );
-                    assert_eq!(s.tree.nodes, full.nodes, "{name} {kind} {:?}", spec.mode);
-                    assert_eq!(s.tree.prim_indices, full.prim_indices, "{name} {kind} {:?}", spec.mode);
+                    assert_eq!(s.tree.nodes(), full.nodes(), "{name} {kind} {:?}", spec.mode);
+                    assert_eq!(s.tree.prim_indices(), full.prim_indices(), "{name} {kind} {:?}", spec.mode);
                     assert_eq!(s.info.sample_size, set.len());
                     assert_eq!((s.info.refine, s.info.refined_leaves), (spec.mode == Mode::Refine, 0));
                 }
@@ -69,9 +69,9 @@ fn same_seed_gives_same_tree_and_other_seeds_differ() {
     let b = sampled_triangles(&tris, &p, &spec(10.0, 3)).unwrap();
     let c = sampled_triangles(&tris, &p, &spec(10.0, 4)).unwrap();
     assert_eq!(without_time(a.stats.clone()), without_time(b.stats));
-    assert_eq!(a.tree.nodes, b.tree.nodes);
-    assert_eq!(a.tree.prim_indices, b.tree.prim_indices);
-    assert_ne!(a.tree.nodes, c.tree.nodes);
+    assert_eq!(a.tree.nodes(), b.tree.nodes());
+    assert_eq!(a.tree.prim_indices(), b.tree.prim_indices());
+    assert_ne!(a.tree.nodes(), c.tree.nodes());
 }
 
 #[test]
@@ -127,11 +127,11 @@ fn refilled_tree_holds_every_primitive() {
     for percent in [30.0, 2.0] {
         let b = sampled_points(&pts, &BuildParams::thesis(), &spec(percent, 1)).unwrap();
         assert_eq!(b.stats.prim_refs, pts.len(), "every point in exactly one leaf");
-        let mut seen = b.tree.prim_indices.clone();
+        let mut seen = b.tree.prim_indices().to_vec();
         seen.sort_unstable();
         assert_eq!(seen, (0..pts.len() as u32).collect::<Vec<_>>());
         let t = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(percent, 1)).unwrap();
-        let mut seen = t.tree.prim_indices.clone();
+        let mut seen = t.tree.prim_indices().to_vec();
         seen.sort_unstable();
         seen.dedup();
         assert_eq!(seen.len(), tris.len(), "every triangle in some leaf");
@@ -151,9 +151,9 @@ fn depth_rule_uses_sample_or_full_count() {
     let p = BuildParams::pbrt();
     let s = sampled_triangles(&tris, &p, &spec(1.0, 1)).unwrap();
     let f = sampled_triangles(&tris, &p, &SampleSpec { depth_from: DepthFrom::Full, ..spec(1.0, 1) }).unwrap();
-    assert_eq!(s.tree.max_depth_limit, p.max_depth_for(s.info.sample_size));
-    assert_eq!(f.tree.max_depth_limit, p.max_depth_for(tris.len()));
-    assert!(f.tree.max_depth_limit > s.tree.max_depth_limit);
+    assert_eq!(s.tree.max_depth_limit(), p.max_depth_for(s.info.sample_size));
+    assert_eq!(f.tree.max_depth_limit(), p.max_depth_for(tris.len()));
+    assert!(f.tree.max_depth_limit() > s.tree.max_depth_limit());
 }
 
 #[test]
@@ -222,12 +222,12 @@ fn partitioned_refill_equals_refill_by_descent_exactly() {
     use kdsample::sample::sample_indices;
     fn check<P: Primitives>(name: &str, full: &P, sub: &P, params: &BuildParams) {
         let mut a = KdTree::build(sub, params);
-        a.bounds = (0..full.len() as u32).fold(Aabb::EMPTY, |b, i| b.union(full.bounds(i)));
+        a.set_bounds((0..full.len() as u32).fold(Aabb::EMPTY, |b, i| b.union(full.bounds(i))));
         let mut b = a.clone();
         a.refill_by_descent(full);
         b.refill(full);
-        assert_eq!(a.nodes, b.nodes, "{name}");
-        assert_eq!(a.prim_indices, b.prim_indices, "{name}");
+        assert_eq!(a.nodes(), b.nodes(), "{name}");
+        assert_eq!(a.prim_indices(), b.prim_indices(), "{name}");
     }
     for name in scenes() {
         let scene = Scene::load(&name).unwrap();
@@ -255,9 +255,9 @@ fn cutting_a_full_build_refilling_and_refining_reproduces_it() {
             for levels in [0, 1, 3, 6, 10, 14, 20] {
                 let mut t = KdTree::build_with_max_depth(&Triangles(&tris), &params, levels);
                 let filled = t.refill_tightening(&Triangles(&tris));
-                t.refine(&Triangles(&tris), &params, full.max_depth_limit, &filled);
-                if (&t.nodes, &t.prim_indices) != (&full.nodes, &full.prim_indices) {
-                    differ.push((levels, t.nodes.len(), full.nodes.len()));
+                t.refine(&Triangles(&tris), &params, full.max_depth_limit(), &filled);
+                if (&t.nodes(), &t.prim_indices()) != (&full.nodes(), &full.prim_indices()) {
+                    differ.push((levels, t.nodes().len(), full.nodes().len()));
                 }
             }
             assert!(

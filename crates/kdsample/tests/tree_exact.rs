@@ -100,11 +100,11 @@ proptest! {
         let s = tree.stats(tris.len(), 0);
         prop_assert_eq!(s.nodes, s.inner_nodes + s.leaves);
         prop_assert_eq!(s.leaves, s.inner_nodes + 1);
-        prop_assert_eq!(s.prim_refs, tree.prim_indices.len());
-        prop_assert!(s.max_depth <= tree.max_depth_limit);
+        prop_assert_eq!(s.prim_refs, tree.prim_indices().len());
+        prop_assert!(s.max_depth <= tree.max_depth_limit());
         // Every primitive is referenced at least once, and every index is in range.
         let mut seen = vec![false; tris.len()];
-        for &i in &tree.prim_indices { seen[i as usize] = true; }
+        for &i in tree.prim_indices() { seen[i as usize] = true; }
         prop_assert!(seen.iter().all(|&x| x));
     }
 
@@ -141,13 +141,13 @@ proptest! {
         let (tree, s) = (&b.tree, &b.stats);
         prop_assert_eq!(s.nodes, s.inner_nodes + s.leaves);
         prop_assert_eq!(s.leaves, s.inner_nodes + 1);
-        prop_assert_eq!(s.prim_refs, tree.prim_indices.len());
-        prop_assert!(s.max_depth <= tree.max_depth_limit);
-        prop_assert_eq!(tree.max_depth_limit, p.max_depth_for(tris.len()));
+        prop_assert_eq!(s.prim_refs, tree.prim_indices().len());
+        prop_assert!(s.max_depth <= tree.max_depth_limit());
+        prop_assert_eq!(tree.max_depth_limit(), p.max_depth_for(tris.len()));
         check_leaf_membership(tree, &tris)?;
         // Empty-child bits agree with the leaves (refine splices subtrees, then marks them).
-        for (i, n) in tree.nodes.iter().enumerate().filter(|(_, n)| !n.is_leaf()) {
-            let empty = |k: usize| tree.nodes[k].is_leaf() && tree.nodes[k].prim_count() == 0;
+        for (i, n) in tree.nodes().iter().enumerate().filter(|(_, n)| !n.is_leaf()) {
+            let empty = |k: usize| tree.nodes()[k].is_leaf() && tree.nodes()[k].prim_count() == 0;
             prop_assert_eq!(n.below_empty(), empty(i + 1));
             prop_assert_eq!(n.above_empty(), empty(n.above_child() as usize));
         }
@@ -169,18 +169,18 @@ proptest! {
         let mut refined = top.clone();
         refined.refine(&Triangles(&tris), &p, max_depth, &filled);
         // Walk both trees together: each top leaf sits where its subtree starts in the refined tree.
-        let mut at = vec![0usize; top.nodes.len()];
+        let mut at = vec![0usize; top.nodes().len()];
         let mut stack = vec![(0usize, 0usize)];
         while let Some((t, r)) = stack.pop() {
             at[t] = r;
-            let n = top.nodes[t];
+            let n = top.nodes()[t];
             if !n.is_leaf() {
                 stack.push((t + 1, r + 1));
-                stack.push((n.above_child() as usize, refined.nodes[r].above_child() as usize));
+                stack.push((n.above_child() as usize, refined.nodes()[r].above_child() as usize));
             }
         }
         for l in places {
-            let leaf = top.nodes[l.node];
+            let leaf = top.nodes()[l.node];
             // The leaf's primitives with their boxes as the refill clipped them (at the last split that
             // straddled them, as the builder clips), each inside the cell.
             let items: Vec<(u32, Aabb)> = top.leaf_items(&filled.boxes, &l);
@@ -194,11 +194,11 @@ proptest! {
             }
             mark_empty_children(&mut sub.nodes);
             let r = at[l.node];
-            let base = refined.nodes[r..].iter().find(|n| n.is_leaf()).map(|n| n.prim_offset()).unwrap();
+            let base = refined.nodes()[r..].iter().find(|n| n.is_leaf()).map(|n| n.prim_offset()).unwrap();
             let want: Vec<KdNode> = sub.nodes.iter().map(|n| n.shifted(r as u32, base)).collect();
-            prop_assert_eq!(&refined.nodes[r..r + want.len()], &want[..], "leaf {} at depth {}", l.node, l.depth);
+            prop_assert_eq!(&refined.nodes()[r..r + want.len()], &want[..], "leaf {} at depth {}", l.node, l.depth);
             let refs = sub.prim_indices.len();
-            prop_assert_eq!(&refined.prim_indices[base as usize..base as usize + refs], &sub.prim_indices[..]);
+            prop_assert_eq!(&refined.prim_indices()[base as usize..base as usize + refs], &sub.prim_indices[..]);
         }
     }
 
@@ -223,9 +223,9 @@ proptest! {
         // Closed form: C = sum over inner nodes of trav * P(node) + over leaves of isect * n * P(leaf),
         // P = product of the child fractions on the path (SA_node / SA_root when areas are positive).
         let mut total = 0.0f64;
-        let mut stack = vec![(0usize, tree.bounds, 1.0f64)];
+        let mut stack = vec![(0usize, tree.bounds(), 1.0f64)];
         while let Some((i, cell, prob)) = stack.pop() {
-            let n = tree.nodes[i];
+            let n = tree.nodes()[i];
             if n.is_leaf() {
                 total += prob * p.isect_cost as f64 * n.prim_count() as f64;
             } else {
@@ -244,8 +244,8 @@ proptest! {
         let tree = KdTree::build(&Triangles(&tris), &p);
         let mut refilled = tree.clone();
         refilled.refill(&Triangles(&tris));
-        prop_assert_eq!(&refilled.nodes, &tree.nodes);
-        prop_assert_eq!(&refilled.prim_indices, &tree.prim_indices);
+        prop_assert_eq!(&refilled.nodes(), &tree.nodes());
+        prop_assert_eq!(&refilled.prim_indices(), &tree.prim_indices());
     }
 
     #[test]
@@ -258,7 +258,7 @@ proptest! {
         prop_assert_eq!(kdsample::verify::verify_points(&tree, &pts), Vec::<usize>::new());
         let mut refilled = tree.clone();
         refilled.refill(&Points(&pts));
-        prop_assert_eq!(&refilled.prim_indices, &tree.prim_indices);
+        prop_assert_eq!(&refilled.prim_indices(), &tree.prim_indices());
     }
 }
 
@@ -288,7 +288,7 @@ fn check_leaf_membership(tree: &KdTree, tris: &[[Vec3; 3]]) -> Result<(), TestCa
         if interior.is_empty() {
             continue;
         }
-        let prims = tree.leaf_prims(&tree.nodes[node]);
+        let prims = tree.leaf_prims(&tree.nodes()[node]);
         for (i, t) in tris.iter().enumerate() {
             if clip_triangle_bounds(t, &interior).is_some() && triangle_meets_box(t, &interior) {
                 prop_assert!(prims.contains(&(i as u32)), "triangle {} missing from leaf {} {:?}", i, node, cell);
@@ -334,11 +334,14 @@ fn triangle_meets_box(t: &[Vec3; 3], b: &Aabb) -> bool {
 #[test]
 fn point_verification_flags_a_point_moved_to_the_wrong_leaf() {
     let pts: Vec<Vec3> = (0..64).map(|i| Vec3::new((i % 4) as f32, ((i / 4) % 4) as f32, (i / 16) as f32)).collect();
-    let mut tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: 2, ..BuildParams::thesis() });
+    let tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: 2, ..BuildParams::thesis() });
     assert!(kdsample::verify::verify_points(&tree, &pts).is_empty());
     // Swap the first and last references: the two points now sit in leaves whose cells miss them.
-    let n = tree.prim_indices.len();
-    tree.prim_indices.swap(0, n - 1);
+    let mut idx = tree.prim_indices().to_vec();
+    let n = idx.len();
+    idx.swap(0, n - 1);
+    let (nodes, b, p, d) = (tree.nodes().to_vec(), tree.bounds(), *tree.params(), tree.max_depth_limit());
+    let tree = KdTree::from_parts(nodes, idx, b, p, d, 0.0).unwrap();
     let bad = kdsample::verify::verify_points(&tree, &pts);
     assert_eq!(bad.len(), 2, "{bad:?}");
 }

@@ -68,6 +68,7 @@ impl KindSel {
 /// Flags of `kdsample experiment`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ExperimentArgs {
+    #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
     /// Mesh files or builtin:NAME[:SIZE] (default: four built-in scenes of graded size).
     pub scenes: Vec<String>,
     /// Primitive kinds to run.
@@ -487,7 +488,7 @@ fn run_row(
         leaves_one_prim: s.leaves_one_prim,
         empty_leaves: s.empty_leaves,
         max_depth: s.max_depth,
-        max_depth_limit: b.tree.max_depth_limit,
+        max_depth_limit: b.tree.max_depth_limit(),
         prim_refs: s.prim_refs,
         sah_cost: s.sah_cost,
         memory_bytes: s.memory_bytes,
@@ -510,7 +511,7 @@ fn run_row(
         let rays = rays.get_or_insert_with(|| TraceRays::new(&accel, tris, &trace::scene_view(tris, plan.ray_view)));
         let m = trace::measure(&accel, rays);
         row.set_trace(&m, params.trav_cost as f64, params.isect_cost as f64);
-        tree = accel.tree;
+        tree = accel.into_tree();
     }
     Ok((row, tree))
 }

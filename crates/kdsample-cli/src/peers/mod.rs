@@ -143,7 +143,7 @@ fn kd_row(name: &str, accel: &TriangleAccel, n: usize, rays: &ViewRays, repeat: 
     let p = trace(&rays.primary, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
     let s = trace(&rays.shadow, repeat, || (), |_, r| accel.any_hit(r, &mut NoCounters));
     let b = trace(&rays.bounce, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
-    row(name, build, Some(accel.memory_bytes()), Some(accel.tree.stats(n, 0).sah_cost), [p, s, b])
+    row(name, build, Some(accel.memory_bytes()), Some(accel.tree().stats(n, 0).sah_cost), [p, s, b])
 }
 
 /// A row from its build times and its primary, shadow and bounce traces.
@@ -213,7 +213,7 @@ pub fn run_presets(
             let mut tree = None;
             let b = median_of(repeat, || {
                 let t = pbrt3::build(&Triangles(tris), params);
-                let s = t.build_seconds;
+                let s = t.build_seconds();
                 tree = Some(t);
                 Ok(s)
             })?;

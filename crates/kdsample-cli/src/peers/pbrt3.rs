@@ -53,14 +53,15 @@ pub fn build<P: Primitives>(prims: &P, params: &BuildParams) -> KdTree {
     assert!(b.nodes.len() <= MAX_NODES, "tree exceeds {MAX_NODES} nodes");
     let mut nodes = b.nodes;
     mark_empty_children(&mut nodes);
-    KdTree {
+    KdTree::from_parts(
         nodes,
-        prim_indices: b.prim_indices,
+        b.prim_indices,
         bounds,
-        params: BuildParams { max_bad_refines: PBRT_BAD_REFINES, ..*params },
-        max_depth_limit: max_depth,
-        build_seconds: t0.elapsed().as_secs_f64(),
-    }
+        BuildParams { max_bad_refines: PBRT_BAD_REFINES, ..*params },
+        max_depth,
+        t0.elapsed().as_secs_f64(),
+    )
+    .expect("pbrt-v3's builder emits a depth-first tree")
 }
 
 /// pbrt-v3's `KdTreeAccel` state during construction.

@@ -9,7 +9,7 @@
 //! Bit-identity: every kernel performs the scalar test's IEEE single-precision operations in the same
 //! order (multiplies and subtractions stay separate; Rust never contracts them into FMAs, and these
 //! kernels use no FMA intrinsics), the same IEEE division for `1 / det`, and the scalar test's own
-//! [`edge_uvw`] for the double-precision fallback.
+//! `geometry::edge_uvw` for the double-precision fallback.
 
 use glam::{Vec3, Vec4};
 

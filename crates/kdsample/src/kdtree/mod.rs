@@ -23,15 +23,15 @@ use crate::geometry::Aabb;
 /// A built k-d tree: flat nodes (root at 0, below child next to its parent) and leaf primitive indices.
 #[derive(Clone, Debug)]
 pub struct KdTree {
-    pub nodes: Vec<KdNode>,
-    pub prim_indices: Vec<u32>,
+    pub(crate) nodes: Vec<KdNode>,
+    pub(crate) prim_indices: Vec<u32>,
     /// The root cell.
-    pub bounds: Aabb,
-    pub params: BuildParams,
+    pub(crate) bounds: Aabb,
+    pub(crate) params: BuildParams,
     /// The depth limit that was applied to this build.
-    pub max_depth_limit: u32,
+    pub(crate) max_depth_limit: u32,
     /// Wall time of the build, from primitives to finished tree.
-    pub build_seconds: f64,
+    pub(crate) build_seconds: f64,
 }
 
 impl KdTree {
@@ -58,6 +58,75 @@ impl KdTree {
             max_depth_limit: b.max_depth_limit,
             build_seconds: t0.elapsed().as_secs_f64(),
         }
+    }
+
+    /// A tree from its parts, for builders outside this crate (e.g. a peer's builder emitting our node
+    /// format). Checks that the nodes form a depth-first tree whose leaves index `prim_indices`.
+    pub fn from_parts(
+        nodes: Vec<KdNode>,
+        prim_indices: Vec<u32>,
+        bounds: Aabb,
+        params: BuildParams,
+        max_depth_limit: u32,
+        build_seconds: f64,
+    ) -> crate::Result<KdTree> {
+        let bad = |m: String| Err(crate::Error::Input(format!("KdTree::from_parts: {m}")));
+        if nodes.is_empty() {
+            return bad("no nodes".into());
+        }
+        for (i, n) in nodes.iter().enumerate() {
+            if n.is_leaf() {
+                let end = n.prim_offset() as usize + n.prim_count() as usize;
+                if end > prim_indices.len() {
+                    return bad(format!("leaf {i} indexes past the {} primitive indices", prim_indices.len()));
+                }
+            } else if n.above_child() as usize <= i + 1 || n.above_child() as usize >= nodes.len() {
+                return bad(format!("inner node {i} has above child {} out of order", n.above_child()));
+            }
+        }
+        Ok(KdTree { nodes, prim_indices, bounds, params, max_depth_limit, build_seconds })
+    }
+
+    /// The flat node array, depth first: the root at 0, an inner node's below child right after it.
+    pub fn nodes(&self) -> &[KdNode] {
+        &self.nodes
+    }
+
+    /// The primitive indices the leaves point into ([`Self::leaf_prims`]).
+    pub fn prim_indices(&self) -> &[u32] {
+        &self.prim_indices
+    }
+
+    /// The root cell (the primitives' bounding box).
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// Sets the root cell: the sampled pipeline widens a sample's tree to the full set's box before the
+    /// refill. A cell smaller than the primitives' box would cut them off: only widen it.
+    pub fn set_bounds(&mut self, bounds: Aabb) {
+        self.bounds = bounds;
+    }
+
+    /// The parameters the tree was built with.
+    pub fn params(&self) -> &BuildParams {
+        &self.params
+    }
+
+    /// The depth limit that was applied to this build.
+    pub fn max_depth_limit(&self) -> u32 {
+        self.max_depth_limit
+    }
+
+    /// Wall time of the build, from primitives to finished tree (for a sampled build: the sample's
+    /// build; the pipeline's stages are in [`crate::sample::SampleInfo`]).
+    pub fn build_seconds(&self) -> f64 {
+        self.build_seconds
+    }
+
+    /// Sets the recorded build time (the sampled pipeline records its own stages).
+    pub fn set_build_seconds(&mut self, seconds: f64) {
+        self.build_seconds = seconds;
     }
 
     /// Positions of leaf `node`'s primitives in `prim_indices`.

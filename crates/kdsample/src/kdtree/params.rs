@@ -96,12 +96,19 @@ impl BuildParams {
         }
     }
 
+    /// pbrt-v3's KdTreeAccel ([`Preset::Pbrt`]), the default.
     pub fn pbrt() -> Self {
         Self::preset(Preset::Pbrt)
     }
 
+    /// The thesis's builder ([`Preset::Thesis`]).
     pub fn thesis() -> Self {
         Self::preset(Preset::Thesis)
+    }
+
+    /// Tuned to our traversal kernel ([`Preset::Fast`]): the fastest rays.
+    pub fn fast() -> Self {
+        Self::preset(Preset::Fast)
     }
 
     /// The depth limit for a build over `n` primitives, clamped to what traversal supports.

@@ -70,7 +70,7 @@ impl Kernel {
 /// A k-d tree over triangles with the triangles laid out in leaf order, one lane block per leaf.
 #[derive(Clone, Debug)]
 pub struct TriangleAccel {
-    pub tree: KdTree,
+    tree: KdTree,
     /// The tree's nodes with each leaf's offset pointing at its first lane instead of `prim_indices`,
     /// so a leaf's triangles are one load away.
     nodes: Vec<KdNode>,
@@ -100,6 +100,16 @@ impl TriangleAccel {
         }
         assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
         TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best() }
+    }
+
+    /// The tree the accelerator was laid out from (its statistics, nodes and leaves).
+    pub fn tree(&self) -> &KdTree {
+        &self.tree
+    }
+
+    /// Gives the tree back (the packed triangles are dropped).
+    pub fn into_tree(self) -> KdTree {
+        self.tree
     }
 
     /// The kernel the queries use.

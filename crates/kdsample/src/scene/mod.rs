@@ -40,6 +40,9 @@ pub struct Scene {
     pub triangles: Vec<[u32; 3]>,
     /// Zero-area triangles left out of `triangles`.
     pub degenerate_skipped: usize,
+    /// The caller's face of each triangle in `triangles`: its index in the loaded mesh's triangle list
+    /// (or the polygon's index for [`Scene::from_indexed`]), which survives dropped degenerate faces.
+    pub face_ids: Vec<u32>,
     pub bounds: Aabb,
     /// What the loader wants the user told (skipped shapes, flattened instances); empty for meshes.
     pub notes: Vec<String>,
@@ -339,6 +342,14 @@ pub fn load_mesh_with_notes(path: &Path) -> Result<(Mesh, Vec<String>), SceneErr
     Ok((mesh, Vec::new()))
 }
 
+/// Caller positions as vectors, every coordinate finite (the error names the first bad vertex).
+fn checked_positions(positions: &[[f32; 3]]) -> crate::Result<Vec<Vec3>> {
+    if let Some(i) = positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return Err(crate::Error::Input(format!("vertex {i} has a non-finite coordinate {:?}", positions[i])));
+    }
+    Ok(positions.iter().map(|&p| Vec3::from_array(p)).collect())
+}
+
 impl Scene {
     /// Loads a scene of triangles from a file path or a `builtin:NAME[:SIZE]` spec.
     pub fn load(spec: &str) -> Result<Scene, SceneError> {
@@ -386,6 +397,7 @@ impl Scene {
             positions: mesh.positions,
             triangles: Vec::new(),
             degenerate_skipped: 0,
+            face_ids: Vec::new(),
             bounds,
             notes: Vec::new(),
         })
@@ -416,11 +428,10 @@ impl Scene {
         }
         let total = mesh.triangles.len();
         let p = &mesh.positions;
-        let triangles: Vec<[u32; 3]> = mesh
-            .triangles
-            .into_iter()
-            .filter(|t| !is_degenerate(p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]))
-            .collect();
+        let (face_ids, triangles): (Vec<u32>, Vec<[u32; 3]>) = (0u32..)
+            .zip(mesh.triangles)
+            .filter(|(_, t)| !is_degenerate(p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]))
+            .unzip();
         if triangles.is_empty() {
             return Err(SceneError::AllDegenerate { path: path.into() });
         }
@@ -430,6 +441,69 @@ impl Scene {
             degenerate_skipped: total - triangles.len(),
             positions: mesh.positions,
             triangles,
+            face_ids,
+            bounds,
+            notes: Vec::new(),
+        })
+    }
+
+    /// A scene from caller arrays: `positions` and faces of 3 or more vertex indices each (triangles,
+    /// quads, polygons; polygons are fan-triangulated). Hits report the face's index in `faces`
+    /// ([`Scene::face_ids`]) even though zero-area triangles are dropped.
+    ///
+    /// ```
+    /// use kdsample::Scene;
+    /// let positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+    /// let scene = Scene::from_indexed(&positions, &[[0u32, 1, 2, 3]]).unwrap(); // one quad
+    /// assert_eq!(scene.triangles.len(), 2);
+    /// assert_eq!(scene.face_ids, [0, 0]);
+    /// assert!(Scene::from_indexed(&positions, &[[0u32, 1, 9]]).is_err()); // index past the vertices
+    /// ```
+    pub fn from_indexed<F: AsRef<[u32]>>(positions: &[[f32; 3]], faces: &[F]) -> crate::Result<Scene> {
+        let positions = checked_positions(positions)?;
+        let n = positions.len();
+        let mut mesh_tris = Vec::with_capacity(faces.len());
+        let mut polygon = Vec::with_capacity(faces.len());
+        for (f, face) in faces.iter().enumerate() {
+            let face = face.as_ref();
+            if face.len() < 3 {
+                return Err(crate::Error::Input(format!("face {f} has {} vertices (at least 3)", face.len())));
+            }
+            if let Some(&bad) = face.iter().find(|&&i| i as usize >= n) {
+                return Err(crate::Error::Input(format!("face {f}: vertex index {bad} out of range ({n} vertices)")));
+            }
+            let f = u32::try_from(f).map_err(|_| crate::Error::Input("more than 2^32 faces".into()))?;
+            for k in 1..face.len() - 1 {
+                mesh_tris.push([face[0], face[k], face[k + 1]]);
+                polygon.push(f);
+            }
+        }
+        let mut scene = Scene::from_mesh("arrays", Mesh { positions, triangles: mesh_tris }, Path::new("arrays"))
+            .map_err(|e| match e {
+                SceneError::AllDegenerate { .. } => crate::Error::Input("every face is degenerate (zero area)".into()),
+                SceneError::PointCloud { .. } | SceneError::NoFaces { .. } => crate::Error::Input("no faces".into()),
+                e => e.into(),
+            })?;
+        for id in scene.face_ids.iter_mut() {
+            *id = polygon[*id as usize];
+        }
+        Ok(scene)
+    }
+
+    /// A point cloud from caller positions (every coordinate finite, at least one point), for trees
+    /// over points ([`PrimKind::Points`] or [`PrimKind::Corners`]).
+    pub fn from_points(positions: &[[f32; 3]]) -> crate::Result<Scene> {
+        let positions = checked_positions(positions)?;
+        if positions.is_empty() {
+            return Err(crate::Error::Input("no points".into()));
+        }
+        let bounds = Aabb::from_points(positions.iter());
+        Ok(Scene {
+            name: "points".into(),
+            positions,
+            triangles: Vec::new(),
+            degenerate_skipped: 0,
+            face_ids: Vec::new(),
             bounds,
             notes: Vec::new(),
         })

@@ -1,0 +1,147 @@
+//! The accelerator a caller uses: a scene's triangles in a k-d tree (full or sampled), single and
+//! batch ray queries that answer with the caller's face index and the geometric normal.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::geometry::{Hit, Ray};
+use crate::kdtree::traverse::NoCounters;
+use crate::kdtree::{BuildParams, KdTree, TreeStats, TriangleAccel};
+use crate::sample::{PrimSet, SampleInfo, SampleSpec};
+use crate::scene::Scene;
+use crate::{Error, Result};
+
+/// Rays per parallel task in the batch queries: large enough to amortise scheduling, small enough
+/// that both cores stay busy to the end of a batch.
+const CHUNK: usize = 1024;
+
+/// A ray's closest hit as a caller sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayHit {
+    /// Distance along the ray in units of its direction's length.
+    pub t: f32,
+    /// The caller's face ([`Scene::face_ids`]): the index in the loaded mesh's triangle list or in the
+    /// faces given to [`Scene::from_indexed`].
+    pub face: u32,
+    /// The triangle's index in the scene's (non-degenerate) triangle list.
+    pub prim: u32,
+    /// Barycentric coordinates of the hit: the point is `(1 - u - v) p0 + u p1 + v p2` of the
+    /// triangle's corners in file order (a polygon's fan triangle).
+    pub u: f32,
+    pub v: f32,
+    /// Unit geometric normal `(p1 - p0) x (p2 - p0)`, not flipped toward the ray.
+    pub normal: Vec3,
+}
+
+/// An exact SAH k-d tree over a scene's triangles, ready for rays.
+///
+/// ```
+/// use kdsample::{Accel, BuildParams, Ray, SampleSpec, Scene};
+/// use glam::Vec3;
+/// let scene = Scene::load("builtin:tetra:2").unwrap();
+/// let accel = Accel::build(&scene, &BuildParams::pbrt()).unwrap();
+/// // A sampled build (10% of the triangles decide the top, the refine finishes it exactly).
+/// let sampled = Accel::build_sampled(&scene, &BuildParams::pbrt(), &SampleSpec::new(10.0, 1).refined()).unwrap();
+/// let c = scene.bounds.center();
+/// let rays: Vec<Ray> = (0..64)
+///     .map(|i| Ray::new(c + Vec3::new(0.0, 0.0, 10.0), Vec3::new(0.01 * i as f32 - 0.3, 0.1, -1.0)))
+///     .collect();
+/// let hits = accel.closest_hits(&rays);
+/// assert_eq!(hits, sampled.closest_hits(&rays)); // every exact tree returns the same hits
+/// let blocked = accel.occluded(&rays);
+/// assert_eq!(blocked, hits.iter().map(Option::is_some).collect::<Vec<_>>());
+/// println!("{} nodes, SAH {:.1}", accel.stats().nodes, accel.stats().sah_cost);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Accel {
+    accel: TriangleAccel,
+    face_ids: Vec<u32>,
+    tris: Vec<[Vec3; 3]>,
+    stats: TreeStats,
+    sample: Option<SampleInfo>,
+}
+
+impl Accel {
+    /// The full build over `scene`'s triangles.
+    pub fn build(scene: &Scene, params: &BuildParams) -> Result<Accel> {
+        Self::build_with(scene, params, None)
+    }
+
+    /// The sampled pipeline over `scene`'s triangles (build on `spec.percent`%, refill, and refine when
+    /// `spec.mode` says so).
+    pub fn build_sampled(scene: &Scene, params: &BuildParams, spec: &SampleSpec) -> Result<Accel> {
+        Self::build_with(scene, params, Some(spec))
+    }
+
+    /// [`Self::build`] or [`Self::build_sampled`] by whether `spec` is given.
+    pub fn build_with(scene: &Scene, params: &BuildParams, spec: Option<&SampleSpec>) -> Result<Accel> {
+        if scene.is_point_cloud() {
+            return Err(Error::Input(format!("{}: a point cloud has no surface to trace rays against", scene.name)));
+        }
+        params.validate().map_err(Error::Params)?;
+        let tris = scene.triangle_soup();
+        let set = PrimSet::Triangles(tris);
+        let (tree, stats, sample) = set.tree(params, spec, scene.degenerate_skipped)?;
+        let PrimSet::Triangles(tris) = set else { unreachable!("built over triangles") };
+        Ok(Accel { accel: TriangleAccel::new(tree, &tris), face_ids: scene.face_ids.clone(), tris, stats, sample })
+    }
+
+    /// The closest hit of `ray` within `[ray.t_min, ray.t_max]`.
+    #[inline]
+    pub fn closest_hit(&self, ray: &Ray) -> Option<RayHit> {
+        self.accel.closest_hit(ray, &mut NoCounters).map(|h| self.ray_hit(h))
+    }
+
+    /// Whether anything blocks `ray` within `[ray.t_min, ray.t_max]` (stops at the first blocker).
+    #[inline]
+    pub fn any_hit(&self, ray: &Ray) -> bool {
+        self.accel.any_hit(ray, &mut NoCounters)
+    }
+
+    /// [`Self::closest_hit`] of every ray, in parallel (rayon, chunks of 1024 rays), in ray order.
+    pub fn closest_hits(&self, rays: &[Ray]) -> Vec<Option<RayHit>> {
+        rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit(r)).collect()
+    }
+
+    /// [`Self::any_hit`] of every ray, in parallel, in ray order.
+    pub fn occluded(&self, rays: &[Ray]) -> Vec<bool> {
+        rays.par_iter().with_min_len(CHUNK).map(|r| self.any_hit(r)).collect()
+    }
+
+    /// The tree's statistics (the names of `kdsample build --json`).
+    pub fn stats(&self) -> &TreeStats {
+        &self.stats
+    }
+
+    /// The sampled pipeline's stages and timings (None for a full build).
+    pub fn sample_info(&self) -> Option<&SampleInfo> {
+        self.sample.as_ref()
+    }
+
+    /// The k-d tree.
+    pub fn tree(&self) -> &KdTree {
+        self.accel.tree()
+    }
+
+    /// The low-level accelerator (queries with counters, kernel selection).
+    pub fn triangle_accel(&self) -> &TriangleAccel {
+        &self.accel
+    }
+
+    /// Bytes of the tree, the packed leaf triangles and the face map.
+    pub fn memory_bytes(&self) -> usize {
+        self.accel.memory_bytes() + self.face_ids.len() * 4 + std::mem::size_of_val(self.tris.as_slice())
+    }
+
+    fn ray_hit(&self, h: Hit) -> RayHit {
+        let [p0, p1, p2] = self.tris[h.prim as usize];
+        RayHit {
+            t: h.t,
+            face: self.face_ids[h.prim as usize],
+            prim: h.prim,
+            u: h.u,
+            v: h.v,
+            normal: (p1 - p0).cross(p2 - p0).normalize_or_zero(),
+        }
+    }
+}
