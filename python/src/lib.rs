@@ -1,0 +1,519 @@
+//! Python bindings of kdsample: `kdsample.load(path)` and `kdsample.KdTree(vertices, faces)` with
+//! `cast_rays` / `test_occlusion` shaped after Open3D's `RaycastingScene` (numpy in, numpy out).
+//!
+//! Arrays are read in place when they are C-contiguous float32 (vertices may also be float64, faces any
+//! integer type); the casts release the GIL and run on the tree's threads.
+
+use std::path::Path;
+
+use glam::Vec3;
+use kd::kdtree::{BuildParams, MaxDepth, Preset};
+use kd::sample::{PrimSet, SampleInfo, SampleSpec};
+use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
+use kd::{Accel, Ray, Scene, TreeStats};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods, ToPyArray};
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use rayon::prelude::*;
+
+/// Rays per parallel task.
+const CHUNK: usize = 1024;
+/// `primitive_ids` / `geometry_ids` of a ray that hits nothing (Open3D's `INVALID_ID`).
+const INVALID_ID: u32 = u32::MAX;
+
+/// A core error as the Python exception a caller expects.
+fn scene_err(e: SceneError) -> PyErr {
+    match &e {
+        SceneError::Io { err, .. } if err.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        SceneError::Io { .. } => PyOSError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+fn core_err(e: kd::Error) -> PyErr {
+    match e {
+        kd::Error::Scene(s) => scene_err(s),
+        e => PyValueError::new_err(e.to_string()),
+    }
+}
+
+/// `load(path) -> (vertices float32 (V, 3), faces uint32 (F, 3))`: any mesh or point cloud kdsample
+/// reads (OBJ, PLY, STL, OFF, glTF, pbrt, XYZ; .gz), or `builtin:NAME[:SIZE]`. Polygons come
+/// fan-triangulated; zero-area faces are kept, so `primitive_ids` of a tree over these arrays index
+/// them. A point cloud has faces of shape (0, 3).
+#[pyfunction]
+fn load<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyTuple>> {
+    let mesh = py
+        .detach(|| match path.strip_prefix("builtin:") {
+            Some(rest) => {
+                let (name, size) = rest.split_once(':').map_or((rest, None), |(n, s)| (n, Some(s)));
+                builtin::generate(name, size)
+            }
+            None => load_mesh(Path::new(path)),
+        })
+        .map_err(scene_err)?;
+    let v: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
+    let vertices = numpy::PyArray1::from_vec(py, v.into_flattened()).reshape([mesh.positions.len(), 3])?;
+    let faces = numpy::PyArray1::from_vec(py, mesh.triangles.into_flattened());
+    let nf = faces.len() / 3;
+    let faces = faces.reshape([nf, 3])?;
+    PyTuple::new(py, [vertices.into_any(), faces.into_any()])
+}
+
+/// Reads an (N, 3) float32 or float64 array as points; the error names `what`.
+fn read_points(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f32; 3]>> {
+    if let Ok(a) = a.extract::<PyReadonlyArray2<f32>>() {
+        check_cols(a.shape(), 3, what)?;
+        return Ok(rows3(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]])));
+    }
+    if let Ok(a) = a.extract::<PyReadonlyArray2<f64>>() {
+        check_cols(a.shape(), 3, what)?;
+        return Ok(rows3(a.as_array().rows().into_iter().map(|r| [r[0] as f32, r[1] as f32, r[2] as f32])));
+    }
+    Err(PyTypeError::new_err(format!(
+        "{what}: expected a float32 or float64 numpy array of shape (N, 3), got {}",
+        describe(a)
+    )))
+}
+
+fn rows3(it: impl Iterator<Item = [f32; 3]>) -> Vec<[f32; 3]> {
+    it.collect()
+}
+
+/// Reads an (F, K) integer array (K >= 3) as faces; negative indices are refused.
+fn read_faces(a: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<u32>>> {
+    macro_rules! try_int {
+        ($t:ty) => {
+            if let Ok(a) = a.extract::<PyReadonlyArray2<$t>>() {
+                let shape = a.shape();
+                if shape[1] < 3 {
+                    return Err(PyValueError::new_err(format!(
+                        "faces: expected shape (F, 3) (or (F, K) polygons, K >= 3), got ({}, {})",
+                        shape[0], shape[1]
+                    )));
+                }
+                return a
+                    .as_array()
+                    .rows()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(f, r)| {
+                        r.iter()
+                            .map(|&i| {
+                                u32::try_from(i).map_err(|_| {
+                                    PyValueError::new_err(format!(
+                                        "faces: face {f} has vertex index {i}, not in [0, 2^32)"
+                                    ))
+                                })
+                            })
+                            .collect()
+                    })
+                    .collect();
+            }
+        };
+    }
+    try_int!(u32);
+    try_int!(i32);
+    try_int!(i64);
+    try_int!(u64);
+    try_int!(u16);
+    try_int!(i16);
+    try_int!(u8);
+    Err(PyTypeError::new_err(format!("faces: expected an integer numpy array of shape (F, 3), got {}", describe(a))))
+}
+
+fn describe(a: &Bound<'_, PyAny>) -> String {
+    let dtype = a.getattr("dtype").map(|d| d.to_string()).unwrap_or_else(|_| a.get_type().to_string());
+    let shape = a.getattr("shape").map(|s| s.to_string()).unwrap_or_default();
+    if shape.is_empty() { dtype } else { format!("{dtype} of shape {shape}") }
+}
+
+fn check_cols(shape: &[usize], k: usize, what: &str) -> PyResult<()> {
+    if shape[1] != k {
+        return Err(PyValueError::new_err(format!(
+            "{what}: expected shape (N, {k}), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    Ok(())
+}
+
+/// An exact SAH k-d tree over a mesh's triangles (or a point cloud's points).
+///
+/// `KdTree(vertices, faces=None, *, preset="pbrt", sample=None, refine=False, seed=0, threads=None,
+/// isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None)`
+#[pyclass(module = "kdsample", frozen)]
+struct KdTree {
+    accel: Option<Accel>,
+    stats: TreeStats,
+    sample: Option<SampleInfo>,
+    pool: rayon::ThreadPool,
+}
+
+#[pymethods]
+impl KdTree {
+    #[new]
+    #[pyo3(signature = (vertices, faces=None, *, preset="pbrt", sample=None, refine=false, seed=0, threads=None,
+        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        vertices: &Bound<'_, PyAny>,
+        faces: Option<&Bound<'_, PyAny>>,
+        preset: &str,
+        sample: Option<f64>,
+        refine: bool,
+        seed: u64,
+        threads: Option<usize>,
+        isect_cost: Option<f32>,
+        trav_cost: Option<f32>,
+        empty_bonus: Option<f32>,
+        leaf_size: Option<u32>,
+        max_depth: Option<u32>,
+        bad_refines: Option<u32>,
+    ) -> PyResult<Self> {
+        let preset = match preset {
+            "pbrt" => Preset::Pbrt,
+            "thesis" => Preset::Thesis,
+            "fast" => Preset::Fast,
+            p => return Err(PyValueError::new_err(format!("preset: {p:?} is not one of 'pbrt', 'thesis', 'fast'"))),
+        };
+        let mut params = BuildParams::preset(preset);
+        if let Some(c) = isect_cost {
+            params.isect_cost = c;
+        }
+        if let Some(c) = trav_cost {
+            params.trav_cost = c;
+        }
+        if let Some(b) = empty_bonus {
+            params.empty_bonus = b;
+        }
+        if let Some(l) = leaf_size {
+            params.leaf_size = l;
+        }
+        if let Some(d) = max_depth {
+            params.max_depth = MaxDepth::Fixed(d);
+        }
+        if let Some(r) = bad_refines {
+            params.max_bad_refines = r;
+        }
+        params.validate().map_err(PyValueError::new_err)?;
+        let spec = match sample {
+            Some(p) => {
+                let s = SampleSpec::new(p, seed);
+                let s = if refine { s.refined() } else { s };
+                s.validate().map_err(core_err)?;
+                Some(s)
+            }
+            None if refine => return Err(PyValueError::new_err("refine=True needs sample=P (a percent)")),
+            None => None,
+        };
+        if threads == Some(0) {
+            return Err(PyValueError::new_err("threads: must be >= 1 (or None for all cores)"));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.unwrap_or(0))
+            .build()
+            .map_err(|e| PyRuntimeError::new_err(format!("threads: {e}")))?;
+        let positions = read_points(vertices, "vertices")?;
+        match faces {
+            Some(f) if !f.is_none() => {
+                let faces = read_faces(f)?;
+                let accel = py.detach(|| {
+                    pool.install(|| {
+                        let scene = Scene::from_indexed(&positions, &faces)?;
+                        Accel::build_with(&scene, &params, spec.as_ref())
+                    })
+                });
+                let accel = accel.map_err(core_err)?;
+                let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
+                Ok(KdTree { accel: Some(accel), stats, sample, pool })
+            }
+            _ => {
+                let built = py.detach(|| {
+                    pool.install(|| {
+                        let scene = Scene::from_points(&positions)?;
+                        PrimSet::from_scene(&scene, PrimKind::Points).tree(&params, spec.as_ref(), 0)
+                    })
+                });
+                let (_, stats, sample) = built.map_err(core_err)?;
+                Ok(KdTree { accel: None, stats, sample, pool })
+            }
+        }
+    }
+
+    /// The tree's statistics under the names of `kdsample build --json` (plus the sampled pipeline's
+    /// fields for a sampled build).
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let mut v = serde_json::to_value(&self.stats).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        if let (Some(s), Some(obj)) = (&self.sample, v.as_object_mut())
+            && let Ok(serde_json::Value::Object(extra)) = serde_json::to_value(s)
+        {
+            obj.extend(extra);
+        }
+        let text = v.to_string();
+        py.import("json")?.call_method1("loads", (text,))
+    }
+
+    /// Closest hits of `rays` ((N, 6) float32: origin, direction) within [tnear, tfar] (scalars or (N,)
+    /// float32 arrays; default 0 and inf). Returns a dict like Open3D's `cast_rays`: `t_hit` (inf where
+    /// missed), `geometry_ids` and `primitive_ids` (uint32, 2^32 - 1 where missed; primitive ids index
+    /// the faces given), `primitive_uvs` (N, 2) and `primitive_normals` (N, 3, unit, zero where missed).
+    #[pyo3(signature = (rays, tnear=None, tfar=None))]
+    fn cast_rays<'py>(
+        &self,
+        py: Python<'py>,
+        rays: &Bound<'py, PyAny>,
+        tnear: Option<&Bound<'py, PyAny>>,
+        tfar: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let accel = self.surface()?;
+        let args = RayArgs::read(rays, tnear, tfar)?;
+        let rays = args.view();
+        let n = rays.len();
+        let mut t_hit = vec![f32::INFINITY; n];
+        let mut ids = vec![INVALID_ID; n];
+        let mut uvs = vec![0f32; 2 * n];
+        let mut normals = vec![0f32; 3 * n];
+        py.detach(|| {
+            self.pool.install(|| {
+                t_hit
+                    .par_chunks_mut(CHUNK)
+                    .zip(ids.par_chunks_mut(CHUNK))
+                    .zip(uvs.par_chunks_mut(2 * CHUNK))
+                    .zip(normals.par_chunks_mut(3 * CHUNK))
+                    .enumerate()
+                    .for_each(|(c, (((t, id), uv), nr))| {
+                        for k in 0..t.len() {
+                            if let Some(h) = accel.closest_hit(&rays.ray(c * CHUNK + k)) {
+                                t[k] = h.t;
+                                id[k] = h.face;
+                                uv[2 * k..2 * k + 2].copy_from_slice(&[h.u, h.v]);
+                                nr[3 * k..3 * k + 3].copy_from_slice(&h.normal.to_array());
+                            }
+                        }
+                    })
+            })
+        });
+        let geometry: Vec<u32> = ids.iter().map(|&i| if i == INVALID_ID { INVALID_ID } else { 0 }).collect();
+        let d = PyDict::new(py);
+        d.set_item("t_hit", PyArray1::from_vec(py, t_hit))?;
+        d.set_item("geometry_ids", PyArray1::from_vec(py, geometry))?;
+        d.set_item("primitive_ids", PyArray1::from_vec(py, ids))?;
+        d.set_item("primitive_uvs", PyArray1::from_vec(py, uvs).reshape([n, 2])?)?;
+        d.set_item("primitive_normals", PyArray1::from_vec(py, normals).reshape([n, 3])?)?;
+        Ok(d)
+    }
+
+    /// Whether each of `rays` ((N, 6) float32) is blocked within [tnear, tfar]: a bool (N,) array.
+    #[pyo3(signature = (rays, tnear=None, tfar=None))]
+    fn test_occlusion<'py>(
+        &self,
+        py: Python<'py>,
+        rays: &Bound<'py, PyAny>,
+        tnear: Option<&Bound<'py, PyAny>>,
+        tfar: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let accel = self.surface()?;
+        let args = RayArgs::read(rays, tnear, tfar)?;
+        let rays = args.view();
+        let mut out = vec![false; rays.len()];
+        py.detach(|| {
+            self.pool.install(|| {
+                out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| {
+                    for (k, x) in o.iter_mut().enumerate() {
+                        *x = accel.any_hit(&rays.ray(c * CHUNK + k));
+                    }
+                })
+            })
+        });
+        Ok(out.to_pyarray(py))
+    }
+
+    /// Number of primitives (triangles, or points for a point tree).
+    fn __len__(&self) -> usize {
+        self.stats.primitives
+    }
+
+    fn __repr__(&self) -> String {
+        let kind = if self.accel.is_some() { "triangles" } else { "points" };
+        format!(
+            "KdTree({} {kind}, {} nodes, depth {}, SAH {:.3})",
+            self.stats.primitives, self.stats.nodes, self.stats.max_depth, self.stats.sah_cost
+        )
+    }
+}
+
+impl KdTree {
+    fn surface(&self) -> PyResult<&Accel> {
+        self.accel
+            .as_ref()
+            .ok_or_else(|| PyValueError::new_err("this KdTree is over points (no faces): rays need triangles"))
+    }
+}
+
+/// Ray arrays borrowed from numpy (read in place): rows of 6 floats, and per-ray or constant ends.
+struct RayArgs<'py> {
+    rays: PyReadonlyArray2<'py, f32>,
+    tnear: End<'py>,
+    tfar: End<'py>,
+}
+
+enum End<'py> {
+    Const(f32),
+    PerRay(PyReadonlyArray1<'py, f32>),
+}
+
+/// Slices of [`RayArgs`], free of the GIL's lifetime, for the parallel casts.
+#[derive(Clone, Copy)]
+struct RayView<'a> {
+    data: &'a [f32],
+    tnear: Interval<'a>,
+    tfar: Interval<'a>,
+}
+
+#[derive(Clone, Copy)]
+enum Interval<'a> {
+    Const(f32),
+    PerRay(&'a [f32]),
+}
+
+impl Interval<'_> {
+    #[inline]
+    fn at(&self, i: usize) -> f32 {
+        match self {
+            Interval::Const(v) => *v,
+            Interval::PerRay(a) => a[i],
+        }
+    }
+}
+
+impl<'py> RayArgs<'py> {
+    fn read(
+        rays: &Bound<'py, PyAny>,
+        tnear: Option<&Bound<'py, PyAny>>,
+        tfar: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Self> {
+        let arr = rays.extract::<PyReadonlyArray2<'py, f32>>().map_err(|_| {
+            PyTypeError::new_err(format!(
+                "rays: expected a float32 numpy array of shape (N, 6) (origin, direction), got {}",
+                describe(rays)
+            ))
+        })?;
+        check_cols(arr.shape(), 6, "rays")?;
+        if !arr.is_c_contiguous() {
+            // A strided view (e.g. `rays[::2]`): one contiguous copy, then read in place as usual.
+            let copy = rays.py().import("numpy")?.call_method1("ascontiguousarray", (rays,))?;
+            return Self::read(&copy, tnear, tfar);
+        }
+        let n = arr.shape()[0];
+        {
+            let data = arr.as_slice().map_err(|_| {
+                PyValueError::new_err("rays: the array is not C-contiguous; pass np.ascontiguousarray(rays)")
+            })?;
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(PyValueError::new_err(format!("rays: row {} has a non-finite value", i / 6)));
+            }
+            if let Some(i) = (0..n).find(|&i| data[6 * i + 3..6 * i + 6].iter().all(|&d| d == 0.0)) {
+                return Err(PyValueError::new_err(format!("rays: row {i} has a zero direction")));
+            }
+        }
+        let end = |a: Option<&Bound<'py, PyAny>>, what: &str, default: f32| -> PyResult<End<'py>> {
+            let Some(a) = a.filter(|a| !a.is_none()) else { return Ok(End::Const(default)) };
+            if let Ok(v) = a.extract::<f32>() {
+                if v.is_nan() {
+                    return Err(PyValueError::new_err(format!("{what}: NaN")));
+                }
+                return Ok(End::Const(v));
+            }
+            let arr = a.extract::<PyReadonlyArray1<'py, f32>>().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "{what}: expected a float or a float32 array of shape (N,), got {}",
+                    describe(a)
+                ))
+            })?;
+            if arr.len() != n {
+                return Err(PyValueError::new_err(format!(
+                    "{what}: expected {n} values (one per ray), got {}",
+                    arr.len()
+                )));
+            }
+            let s =
+                arr.as_slice().map_err(|_| PyValueError::new_err(format!("{what}: the array is not contiguous")))?;
+            if let Some(i) = s.iter().position(|v| v.is_nan()) {
+                return Err(PyValueError::new_err(format!("{what}: value {i} is NaN")));
+            }
+            Ok(End::PerRay(arr))
+        };
+        let tnear = end(tnear, "tnear", 0.0)?;
+        let tfar = end(tfar, "tfar", f32::INFINITY)?;
+        Ok(RayArgs { rays: arr, tnear, tfar })
+    }
+
+    fn view(&self) -> RayView<'_> {
+        fn interval<'a>(e: &'a End<'_>) -> Interval<'a> {
+            match e {
+                End::Const(v) => Interval::Const(*v),
+                End::PerRay(a) => Interval::PerRay(a.as_slice().expect("checked contiguous in read")),
+            }
+        }
+        RayView {
+            data: self.rays.as_slice().expect("checked contiguous in read"),
+            tnear: interval(&self.tnear),
+            tfar: interval(&self.tfar),
+        }
+    }
+}
+
+impl RayView<'_> {
+    fn len(&self) -> usize {
+        self.data.len() / 6
+    }
+
+    #[inline]
+    fn ray(&self, i: usize) -> Ray {
+        let r = &self.data[6 * i..6 * i + 6];
+        Ray::segment(Vec3::new(r[0], r[1], r[2]), Vec3::new(r[3], r[4], r[5]), self.tnear.at(i), self.tfar.at(i))
+    }
+}
+
+/// `brute_force_cast(vertices, faces, rays) -> (t_hit, primitive_ids)`: every ray against every
+/// triangle with the same watertight test, for checking trees (slow: O(rays x triangles)).
+#[pyfunction]
+fn brute_force_cast<'py>(
+    py: Python<'py>,
+    vertices: &Bound<'py, PyAny>,
+    faces: &Bound<'py, PyAny>,
+    rays: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let positions = read_points(vertices, "vertices")?;
+    let faces = read_faces(faces)?;
+    let scene = Scene::from_indexed(&positions, &faces).map_err(core_err)?;
+    let args = RayArgs::read(rays, None, None)?;
+    let rays = args.view();
+    let tris = scene.triangle_soup();
+    let (t, ids): (Vec<f32>, Vec<u32>) = py.detach(|| {
+        (0..rays.len())
+            .into_par_iter()
+            .map(|i| match kd::kdtree::query::brute_closest_hit(&tris, &rays.ray(i)) {
+                Some(h) => (h.t, scene.face_ids[h.prim as usize]),
+                None => (f32::INFINITY, INVALID_ID),
+            })
+            .unzip()
+    });
+    PyTuple::new(py, [PyArray1::from_vec(py, t).into_any(), PyArray1::from_vec(py, ids).into_any()])
+}
+
+#[pymodule]
+#[pyo3(name = "kdsample")]
+fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(brute_force_cast, m)?)?;
+    m.add_class::<KdTree>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("INVALID_ID", INVALID_ID)?;
+    Ok(())
+}
