@@ -83,8 +83,31 @@ fn rows3(it: impl Iterator<Item = [f32; 3]>) -> Vec<[f32; 3]> {
     it.collect()
 }
 
+/// Faces read from numpy: triangles (F, 3), the common case, without a per-face allocation, or
+/// polygons (F, K).
+enum Faces {
+    Triangles(Vec<[u32; 3]>),
+    Polygons(Vec<Vec<u32>>),
+}
+
+impl Faces {
+    fn scene(&self, positions: &[[f32; 3]]) -> kd::Result<Scene> {
+        match self {
+            Faces::Triangles(f) => Scene::from_indexed(positions, f),
+            Faces::Polygons(f) => Scene::from_indexed(positions, f),
+        }
+    }
+}
+
 /// Reads an (F, K) integer array (K >= 3) as faces; negative indices are refused.
-fn read_faces(a: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<u32>>> {
+fn read_faces(a: &Bound<'_, PyAny>) -> PyResult<Faces> {
+    fn index<T: Copy + std::fmt::Display>(f: usize, i: T) -> PyResult<u32>
+    where
+        u32: TryFrom<T>,
+    {
+        u32::try_from(i)
+            .map_err(|_| PyValueError::new_err(format!("faces: face {f} has vertex index {i}, not in [0, 2^32)")))
+    }
     macro_rules! try_int {
         ($t:ty) => {
             if let Ok(a) = a.extract::<PyReadonlyArray2<$t>>() {
@@ -95,23 +118,23 @@ fn read_faces(a: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<u32>>> {
                         shape[0], shape[1]
                     )));
                 }
-                return a
-                    .as_array()
+                let arr = a.as_array();
+                if shape[1] == 3 {
+                    return arr
+                        .rows()
+                        .into_iter()
+                        .enumerate()
+                        .map(|(f, r)| Ok([index(f, r[0])?, index(f, r[1])?, index(f, r[2])?]))
+                        .collect::<PyResult<_>>()
+                        .map(Faces::Triangles);
+                }
+                return arr
                     .rows()
                     .into_iter()
                     .enumerate()
-                    .map(|(f, r)| {
-                        r.iter()
-                            .map(|&i| {
-                                u32::try_from(i).map_err(|_| {
-                                    PyValueError::new_err(format!(
-                                        "faces: face {f} has vertex index {i}, not in [0, 2^32)"
-                                    ))
-                                })
-                            })
-                            .collect()
-                    })
-                    .collect();
+                    .map(|(f, r)| r.iter().map(|&i| index(f, i)).collect())
+                    .collect::<PyResult<_>>()
+                    .map(Faces::Polygons);
             }
         };
     }
@@ -224,7 +247,7 @@ impl KdTree {
                 let faces = read_faces(f)?;
                 let accel = py.detach(|| {
                     pool.install(|| {
-                        let scene = Scene::from_indexed(&positions, &faces)?;
+                        let scene = faces.scene(&positions)?;
                         Accel::build_with(&scene, &params, spec.as_ref())
                     })
                 });
@@ -491,7 +514,7 @@ fn brute_force_cast<'py>(
 ) -> PyResult<Bound<'py, PyTuple>> {
     let positions = read_points(vertices, "vertices")?;
     let faces = read_faces(faces)?;
-    let scene = Scene::from_indexed(&positions, &faces).map_err(core_err)?;
+    let scene = faces.scene(&positions).map_err(core_err)?;
     let args = RayArgs::read(rays, None, None)?;
     let rays = args.view();
     let tris = scene.triangle_soup();

@@ -15,6 +15,7 @@ use serde::Serialize;
 use crate::bench::median;
 use crate::experiment::trace::{RayType, TraceRays, count};
 use crate::render::StandardView;
+use kdsample::Accelerator;
 use kdsample::geometry::{Aabb, Ray};
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, TriangleAccel, Triangles};
@@ -252,7 +253,7 @@ impl Timing {
 }
 
 /// Times ray type `t` over `rays` through `accel` on the calling thread (see [`Timing`]).
-pub fn time_rays(accel: &TriangleAccel, t: RayType, rays: &[Ray], runs: usize) -> Timing {
+pub fn time_rays<A: Accelerator>(accel: &A, t: RayType, rays: &[Ray], runs: usize) -> Timing {
     let (c, _) = count(accel, t, rays);
     let seconds = (0..runs.max(1))
         .map(|_| {
@@ -266,7 +267,7 @@ pub fn time_rays(accel: &TriangleAccel, t: RayType, rays: &[Ray], runs: usize) -
 }
 
 /// The standard view's rays at `size` x `size` pixels for triangles `tris`, placed by `accel`.
-pub fn view_rays(accel: &TriangleAccel, tris: &[[Vec3; 3]], size: u32) -> TraceRays {
+pub fn view_rays<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], size: u32) -> TraceRays {
     let view = StandardView::new(&Aabb::from_points(tris.iter().flatten())).with_size(size, size);
     TraceRays::new(accel, tris, &view)
 }

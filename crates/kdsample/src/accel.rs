@@ -5,7 +5,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::geometry::{Hit, Ray};
-use crate::kdtree::traverse::NoCounters;
+use crate::kdtree::query::BruteForce;
+use crate::kdtree::traverse::{Counters, NoCounters};
 use crate::kdtree::{BuildParams, KdTree, TreeStats, TriangleAccel};
 use crate::sample::{PrimSet, SampleInfo, SampleSpec};
 use crate::scene::Scene;
@@ -14,6 +15,77 @@ use crate::{Error, Result};
 /// Rays per parallel task in the batch queries: large enough to amortise scheduling, small enough
 /// that both cores stay busy to the end of a batch.
 const CHUNK: usize = 1024;
+
+/// What answers rays over a triangle set, its hits numbering that set's triangles ([`Hit::prim`]): our
+/// trees ([`TriangleAccel`], [`Accel`]), brute force ([`BruteForce`]) and the application's peers
+/// (Embree). `verify`, the renderer, `bench` and the experiment's tracer take any implementation, so a
+/// peer is one `impl`. `C` counts node visits and triangle tests where the structure can (ours); others
+/// leave it untouched. Generic, not `dyn`: the counters compile away in timed runs.
+pub trait Accelerator: Sync {
+    /// The closest hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower triangle index.
+    fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit>;
+    /// Whether any triangle is hit within `[ray.t_min, ray.t_max]`.
+    fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool;
+    /// Bytes the structure holds, where known.
+    fn memory_bytes(&self) -> Option<usize> {
+        None
+    }
+}
+
+impl<A: Accelerator> Accelerator for &A {
+    #[inline(always)]
+    fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+        (**self).closest_hit(ray, counters)
+    }
+    #[inline(always)]
+    fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        (**self).any_hit(ray, counters)
+    }
+    fn memory_bytes(&self) -> Option<usize> {
+        (**self).memory_bytes()
+    }
+}
+
+impl Accelerator for TriangleAccel {
+    #[inline(always)]
+    fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+        TriangleAccel::closest_hit(self, ray, counters)
+    }
+    #[inline(always)]
+    fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        TriangleAccel::any_hit(self, ray, counters)
+    }
+    fn memory_bytes(&self) -> Option<usize> {
+        Some(TriangleAccel::memory_bytes(self))
+    }
+}
+
+impl Accelerator for BruteForce {
+    #[inline]
+    fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+        counters.tests(self.len());
+        BruteForce::closest_hit(self, ray)
+    }
+    #[inline]
+    fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        counters.tests(self.len());
+        BruteForce::any_hit(self, ray)
+    }
+}
+
+impl Accelerator for Accel {
+    #[inline(always)]
+    fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+        self.accel.closest_hit(ray, counters)
+    }
+    #[inline(always)]
+    fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        self.accel.any_hit(ray, counters)
+    }
+    fn memory_bytes(&self) -> Option<usize> {
+        Some(Accel::memory_bytes(self))
+    }
+}
 
 /// A ray's closest hit as a caller sees it.
 #[derive(Clone, Copy, Debug, PartialEq)]

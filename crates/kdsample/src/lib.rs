@@ -48,7 +48,7 @@ pub mod sample;
 pub mod scene;
 pub mod verify;
 
-pub use accel::{Accel, RayHit};
+pub use accel::{Accel, Accelerator, RayHit};
 pub use error::{Error, Result};
 pub use geometry::{Aabb, Hit, Ray};
 pub use kdtree::{BuildParams, KdTree, Preset, TreeStats, TriangleAccel};

@@ -7,8 +7,8 @@ use rand_pcg::Pcg64;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::accel::Accelerator;
 use crate::geometry::{Aabb, Hit, Ray};
-use crate::kdtree::TriangleAccel;
 use crate::kdtree::query::BruteForce;
 use crate::kdtree::traverse::NoCounters;
 
@@ -121,13 +121,13 @@ pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
 }
 
 /// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
-pub fn verify(accel: &TriangleAccel, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
+pub fn verify<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
     verify_with(accel, tris, rays, &|_| {})
 }
 
 /// As [`verify`], calling `done(n)` as rays are checked (for progress).
-pub fn verify_with(
-    accel: &TriangleAccel,
+pub fn verify_with<A: Accelerator>(
+    accel: &A,
     tris: &[[Vec3; 3]],
     rays: &[(RayKind, Ray)],
     done: &(dyn Fn(u64) + Sync),
@@ -148,12 +148,12 @@ pub fn verify_with(
             };
             let mut m = Vec::new();
             let a = accel.closest_hit(ray, &mut NoCounters);
-            let b = brute.closest_hit(ray);
+            let b = BruteForce::closest_hit(&brute, ray);
             if !hits_agree(a, b) {
                 m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
             }
             let any_t = accel.any_hit(ray, &mut NoCounters);
-            let any_b = brute.any_hit(ray);
+            let any_b = BruteForce::any_hit(&brute, ray);
             if any_t != any_b {
                 let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
                 m.push(mk("any", f(any_t), f(any_b)));

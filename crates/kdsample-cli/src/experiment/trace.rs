@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::render::StandardView;
 use crate::render::rays::{bounce_ray, facing_normal};
 use crate::render::shade::{Legend, RenderOptions, Shade, render, write_png};
+use kdsample::Accelerator;
 use kdsample::geometry::{Aabb, Ray};
 use kdsample::kdtree::TriangleAccel;
 use kdsample::kdtree::traverse::{Counters, NoCounters, RayCounters};
@@ -46,7 +47,7 @@ impl RayType {
 
     /// Traces `ray` as this type: true when it hits (primary, bounce) or is blocked (shadow).
     #[inline]
-    pub fn query<C: Counters>(self, accel: &TriangleAccel, ray: &Ray, c: &mut C) -> bool {
+    pub fn query<A: Accelerator, C: Counters>(self, accel: &A, ray: &Ray, c: &mut C) -> bool {
         match self {
             RayType::Shadow => accel.any_hit(ray, c),
             _ => accel.closest_hit(ray, c).is_some(),
@@ -68,7 +69,7 @@ pub struct TraceRays {
 
 impl TraceRays {
     /// Places the secondary rays from `accel`'s primary hits (any exact tree of the set gives the same).
-    pub fn new(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView) -> Self {
+    pub fn new<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], view: &StandardView) -> Self {
         let primary = view.primary_rays();
         let pairs: Vec<(Ray, Option<Ray>)> = primary
             .par_iter()
@@ -146,7 +147,7 @@ impl TypeMeasure {
 }
 
 /// Counts nodes, tests and hits of `rays` traced as type `t` (all threads; the sums do not depend on them).
-pub fn count(accel: &TriangleAccel, t: RayType, rays: &[Ray]) -> (RayCounters, usize) {
+pub fn count<A: Accelerator>(accel: &A, t: RayType, rays: &[Ray]) -> (RayCounters, usize) {
     rays.par_iter()
         .fold(
             || (RayCounters::default(), 0usize),
@@ -176,7 +177,7 @@ fn fastest(runs: usize, mut f: impl FnMut() -> usize) -> f64 {
 
 /// Measures every ray type through `accel`: a counted pass (which also warms the caches), then uncounted
 /// timing on one thread and on all threads.
-pub fn measure(accel: &TriangleAccel, rays: &TraceRays) -> [TypeMeasure; 3] {
+pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays) -> [TypeMeasure; 3] {
     RAY_TYPES.map(|t| {
         let rs = rays.of(t);
         let (counters, hits) = count(accel, t, rs);

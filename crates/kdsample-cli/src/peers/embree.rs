@@ -11,7 +11,9 @@ use std::sync::atomic::{AtomicIsize, Ordering};
 use anyhow::{Result, bail};
 use glam::Vec3;
 
-use kdsample::geometry::Ray;
+use kdsample::Accelerator;
+use kdsample::geometry::{Hit, Ray};
+use kdsample::kdtree::traverse::Counters;
 
 /// The C declarations, transcribed from `rtcore_device.h`, `rtcore_scene.h`, `rtcore_geometry.h`,
 /// `rtcore_buffer.h`, `rtcore_common.h` and `rtcore_ray.h` of Embree 3.13.5.
@@ -286,6 +288,12 @@ impl<'a> Scene<'a> {
     /// Closest hit of `r` by `rtcIntersect1`: `(t, primitive, geometric normal)`, or `None`.
     #[inline]
     pub fn intersect(&self, ctx: &mut Context, r: &Ray) -> Option<(f32, u32, Vec3)> {
+        self.intersect_uv(ctx, r).map(|(h, n)| (h.t, h.prim, n))
+    }
+
+    /// As [`Self::intersect`], with Embree's barycentrics (`u`, `v`: weights of vertices 1 and 2, as ours).
+    #[inline]
+    pub fn intersect_uv(&self, ctx: &mut Context, r: &Ray) -> Option<(Hit, Vec3)> {
         let mut rh = ffi::RTCRayHit {
             ray: ray(r),
             hit: ffi::RTCHit {
@@ -303,8 +311,10 @@ impl<'a> Scene<'a> {
         // reports an error and returns no hit), `ctx.0` is an initialised context used by this thread
         // alone (`&mut`), and `rh` is a properly aligned, initialised RTCRayHit on our stack.
         unsafe { ffi::rtcIntersect1(self.raw.as_ptr(), &mut ctx.0, &mut rh) };
-        (rh.hit.geom_id != ffi::RTC_INVALID_GEOMETRY_ID)
-            .then(|| (rh.ray.tfar, rh.hit.prim_id, Vec3::new(rh.hit.ng_x, rh.hit.ng_y, rh.hit.ng_z)))
+        (rh.hit.geom_id != ffi::RTC_INVALID_GEOMETRY_ID).then(|| {
+            let hit = Hit { t: rh.ray.tfar, prim: rh.hit.prim_id, u: rh.hit.u, v: rh.hit.v };
+            (hit, Vec3::new(rh.hit.ng_x, rh.hit.ng_y, rh.hit.ng_z))
+        })
     }
 
     /// Whether anything blocks `r`, by `rtcOccluded1`.
@@ -327,6 +337,20 @@ impl Drop for Scene<'_> {
 
 /// An intersection context (what `rtcInitIntersectContext` sets up), one per tracing thread.
 pub struct Context(ffi::RTCIntersectContext);
+
+/// Embree as one more accelerator: bench, verify, render and the experiment's tracer take it like our
+/// trees. A context is made per query (three fields; Embree keeps no state in it between queries).
+/// Embree's primitive ids are the scene's triangle indices, as ours; it counts nothing.
+impl Accelerator for Scene<'_> {
+    #[inline]
+    fn closest_hit<C: Counters>(&self, ray: &Ray, _: &mut C) -> Option<Hit> {
+        self.intersect_uv(&mut Context::new(), ray).map(|(h, _)| h)
+    }
+    #[inline]
+    fn any_hit<C: Counters>(&self, ray: &Ray, _: &mut C) -> bool {
+        self.occluded(&mut Context::new(), ray)
+    }
+}
 
 impl Context {
     #[allow(clippy::new_without_default)]

@@ -15,6 +15,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::bench::{BenchReport, PeerRatios, PeerRow, ViewRays, median};
+use kdsample::Accelerator;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{BuildParams, TriangleAccel, Triangles};
@@ -32,13 +33,18 @@ pub enum Peer {
     Pbrt3Kd,
 }
 
+/// Every peer, in the order of `bench`'s table (kdsample's own row comes first): its name on the
+/// command line and in the output, and whether it is Embree (feature `embree`). Adding a peer is one
+/// row here, one [`Peer`] variant, and an [`Accelerator`] implementation.
+pub const PEERS: [(&str, Peer); 3] =
+    [("embree-medium", Peer::EmbreeMedium), ("embree-high", Peer::EmbreeHigh), ("pbrt3-kd", Peer::Pbrt3Kd)];
+
+/// `--peers` names that stand for several peers.
+const ALIASES: [(&str, &[Peer]); 1] = [("embree", &[Peer::EmbreeMedium, Peer::EmbreeHigh])];
+
 impl Peer {
     pub fn name(self) -> &'static str {
-        match self {
-            Peer::EmbreeMedium => "embree-medium",
-            Peer::EmbreeHigh => "embree-high",
-            Peer::Pbrt3Kd => "pbrt3-kd",
-        }
+        PEERS.iter().find(|(_, p)| *p == self).map(|(n, _)| *n).expect("every peer is in PEERS")
     }
 
     fn is_embree(self) -> bool {
@@ -49,17 +55,15 @@ impl Peer {
 /// Whether this build can run the Embree peers (cargo feature `embree`).
 pub const EMBREE_AVAILABLE: bool = cfg!(feature = "embree");
 
-/// Parses `--peers`: comma-separated `embree` (both qualities), `embree-medium`, `embree-high`,
-/// `pbrt3-kd`; repeats are dropped. Embree names are an error in a build without the feature.
+/// Parses `--peers`: comma-separated names of [`PEERS`] or `embree` (both qualities); repeats are
+/// dropped. Embree names are an error in a build without the feature.
 pub fn parse_list(list: &str) -> Result<Vec<Peer>> {
     let mut out = Vec::new();
     for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let peers: &[Peer] = match name {
-            "embree" => &[Peer::EmbreeMedium, Peer::EmbreeHigh],
-            "embree-medium" => &[Peer::EmbreeMedium],
-            "embree-high" => &[Peer::EmbreeHigh],
-            "pbrt3-kd" => &[Peer::Pbrt3Kd],
-            _ => bail!("--peers: unknown peer {name:?} (known: embree, embree-medium, embree-high, pbrt3-kd)"),
+        let one = PEERS.iter().find(|(n, _)| *n == name).map(|(_, p)| std::slice::from_ref(p));
+        let Some(peers) = one.or_else(|| ALIASES.iter().find(|(n, _)| *n == name).map(|(_, p)| *p)) else {
+            let known: Vec<&str> = ALIASES.iter().map(|(n, _)| *n).chain(PEERS.iter().map(|(n, _)| *n)).collect();
+            bail!("--peers: unknown peer {name:?} (known: {})", known.join(", "));
         };
         if peers[0].is_embree() && !EMBREE_AVAILABLE {
             bail!(
@@ -138,12 +142,18 @@ fn median_of(repeat: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
     Ok(median(&t))
 }
 
-/// A row from a k-d tree (kdsample's or pbrt3-kd's), traced by kdsample's traversal.
-fn kd_row(name: &str, accel: &TriangleAccel, n: usize, rays: &ViewRays, repeat: usize, build: (f64, f64)) -> PeerRow {
+/// The primary, shadow and bounce traces of any accelerator over the same rays.
+fn traces<A: Accelerator>(accel: &A, rays: &ViewRays, repeat: usize) -> [Trace; 3] {
     let p = trace(&rays.primary, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
     let s = trace(&rays.shadow, repeat, || (), |_, r| accel.any_hit(r, &mut NoCounters));
     let b = trace(&rays.bounce, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
-    row(name, build, Some(accel.memory_bytes()), Some(accel.tree().stats(n, 0).sah_cost), [p, s, b])
+    [p, s, b]
+}
+
+/// A row from a k-d tree (kdsample's or pbrt3-kd's), traced by kdsample's traversal.
+fn kd_row(name: &str, accel: &TriangleAccel, n: usize, rays: &ViewRays, repeat: usize, build: (f64, f64)) -> PeerRow {
+    let sah = accel.tree().stats(n, 0).sah_cost;
+    row(name, build, Accelerator::memory_bytes(accel), Some(sah), traces(accel, rays, repeat))
 }
 
 /// A row from its build times and its primary, shadow and bounce traces.
@@ -238,8 +248,8 @@ pub fn run_presets(
             bail!("this kdsample was built without Embree; rebuild with `--features embree`");
         }
     }
-    // The order: kdsample, embree-medium, embree-high, pbrt3-kd.
-    let rank = |name: &str| ["kdsample", "embree-medium", "embree-high", "pbrt3-kd"].iter().position(|n| *n == name);
+    // kdsample first, then the peers in the table's order.
+    let rank = |name: &str| std::iter::once("kdsample").chain(PEERS.iter().map(|(n, _)| *n)).position(|n| n == name);
     for rows in &mut tables {
         rows.sort_by_key(|r| rank(&r.name));
     }
@@ -250,7 +260,7 @@ pub fn run_presets(
 /// thread count, then rtcIntersect1 (primary, bounce) / rtcOccluded1 (shadow) over `rays` on the latter's scene.
 #[cfg(feature = "embree")]
 fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) -> Result<Vec<PeerRow>> {
-    use embree::{Context as Ctx, Device, Mesh, Quality, Scene as EScene};
+    use embree::{Device, Mesh, Quality, Scene as EScene};
     let quality = |p: Peer| if p == Peer::EmbreeHigh { Quality::High } else { Quality::Medium };
     let mesh = Mesh::new(&scene.positions, &scene.triangles)?;
     // Median of `repeat` commits after one warm-up, as ../shared/peers/embree_peer.c times them.
@@ -279,10 +289,7 @@ fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) ->
         // What Embree allocated for this scene (BVH and its leaf triangles); the shared vertex and
         // index buffers are ours and not counted.
         let memory = usize::try_from(dev.bytes() - before).ok();
-        let pt = trace(&rays.primary, repeat, Ctx::new, |c, r| s.intersect(c, r).is_some());
-        let st = trace(&rays.shadow, repeat, Ctx::new, |c, r| s.occluded(c, r));
-        let bt = trace(&rays.bounce, repeat, Ctx::new, |c, r| s.intersect(c, r).is_some());
-        rows.push(row(p.name(), (b, b1), memory, None, [pt, st, bt]));
+        rows.push(row(p.name(), (b, b1), memory, None, traces(&s, rays, repeat)));
     }
     Ok(rows)
 }

@@ -13,8 +13,8 @@ use rayon::prelude::*;
 use super::StandardView;
 use super::rays::{bounce_ray, facing_normal};
 use crate::output::write_atomic;
+use kdsample::Accelerator;
 use kdsample::geometry::Ray;
-use kdsample::kdtree::TriangleAccel;
 use kdsample::kdtree::traverse::RayCounters;
 
 /// What a pixel shows.
@@ -76,8 +76,8 @@ const ALBEDO: Vec3 = Vec3::new(0.85, 0.78, 0.66);
 pub const LEGEND_ROWS: u32 = 24;
 
 /// Radiance along `ray` and its rays' traversal count; `depth` bounces remain.
-fn trace(
-    accel: &TriangleAccel,
+fn trace<A: Accelerator>(
+    accel: &A,
     tris: &[[Vec3; 3]],
     view: &StandardView,
     ray: &Ray,
@@ -103,13 +103,13 @@ fn trace(
 
 /// Renders `view` with `opts`. Heatmaps get a legend bar of [`LEGEND_ROWS`] rows where
 /// `opts.legend` puts it.
-pub fn render(accel: &TriangleAccel, tris: &[[Vec3; 3]], view: &StandardView, opts: &RenderOptions) -> Image {
+pub fn render<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], view: &StandardView, opts: &RenderOptions) -> Image {
     render_with(accel, tris, view, opts, &|_| {})
 }
 
 /// As [`render`], calling `rows_done(n)` as rows are finished (for progress).
-pub fn render_with(
-    accel: &TriangleAccel,
+pub fn render_with<A: Accelerator>(
+    accel: &A,
     tris: &[[Vec3; 3]],
     view: &StandardView,
     opts: &RenderOptions,

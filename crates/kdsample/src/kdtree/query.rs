@@ -490,6 +490,16 @@ impl BruteForce {
         BruteForce { packs: tris.chunks(4).map(TrianglePack::new).collect(), len: tris.len() }
     }
 
+    /// Number of triangles.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
     /// Same answer as [`brute_closest_hit`].
     pub fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
         let wt = WatertightRay::new(ray);

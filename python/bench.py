@@ -1,0 +1,189 @@
+"""kdsample against what Python users have: Open3D's RaycastingScene and trimesh with embreex.
+
+Casts the standard view's primary rays (1024 x 1024, the camera of `kdsample render`) and shadow rays
+toward its light through each library, on the same numpy arrays, in one process, and checks the hit
+fractions agree. Build time counts everything before the first ray can be answered (Open3D and trimesh
+build their Embree BVH lazily: their "build" is the first cast minus a warm cast).
+
+    python3 python/bench.py [SCENE] [--repeat 5] [--size 1024] [--json]
+
+Needs `pip install ./python` and, for the peers, `pip install open3d-cpu trimesh embreex` (each peer is
+skipped, with a note, when missing).
+"""
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import numpy as np
+
+import kdsample
+
+
+def standard_view(vertices, faces, size):
+    """Primary rays of kdsample's standard view over the triangles' box, and its light."""
+    used = vertices[faces.reshape(-1)]
+    lo, hi = used.min(0).astype(np.float64), used.max(0).astype(np.float64)
+    c, d = (lo + hi) / 2, np.linalg.norm(hi - lo)
+    eye = c + d * np.array([0.6, 0.5, 1.0]) / np.linalg.norm([0.6, 0.5, 1.0])
+    fwd = (c - eye) / np.linalg.norm(c - eye)
+    right = np.cross(fwd, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    tan_half = np.tan(np.radians(22.5))
+    s = (2 * (np.arange(size) + 0.5) / size - 1) * tan_half
+    sx, sy = np.meshgrid(s, -s)
+    dirs = fwd + sx[..., None] * right + sy[..., None] * up
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    rays = np.empty((size * size, 6), np.float32)
+    rays[:, :3] = eye
+    rays[:, 3:] = dirs.reshape(-1, 3)
+    return rays, (c + d * np.array([0.3, 1.0, 0.2])).astype(np.float32), d
+
+
+def shadow_rays(primary, t_hit, normals, light, diag):
+    """From each primary hit (nudged off the surface) toward the light, tfar at the light."""
+    hit = np.isfinite(t_hit)
+    o = primary[hit, :3] + t_hit[hit, None] * primary[hit, 3:]
+    n = normals[hit]
+    n = np.where((np.einsum("ij,ij->i", n, primary[hit, 3:]) > 0)[:, None], -n, n)
+    o = o + 1e-4 * diag * n
+    to = light - o
+    dist = np.linalg.norm(to, axis=1)
+    rays = np.empty((len(o), 6), np.float32)
+    rays[:, :3] = o
+    rays[:, 3:] = to / dist[:, None]
+    return rays, dist.astype(np.float32)
+
+
+def median_time(f, repeat):
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def bench_kdsample(v, f, rays, srays, sfar, repeat, **kw):
+    build = median_time(lambda: kdsample.KdTree(v, f, **kw), repeat)
+    tree = kdsample.KdTree(v, f, **kw)
+    hits = tree.cast_rays(rays)
+    cast = median_time(lambda: tree.cast_rays(rays), repeat)
+    occ = tree.test_occlusion(srays, 0.0, sfar)
+    shadow = median_time(lambda: tree.test_occlusion(srays, 0.0, sfar), repeat)
+    return build, cast, shadow, np.isfinite(hits["t_hit"]).mean(), occ.mean()
+
+
+def bench_open3d(v, f, rays, srays, sfar, repeat):
+    import open3d as o3d
+
+    def make():
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+        return scene
+
+    t_rays = o3d.core.Tensor(rays)
+
+    def first_cast():
+        s = make()
+        t0 = time.perf_counter()
+        s.cast_rays(t_rays)
+        return time.perf_counter() - t0
+
+    scene = make()
+    hits = scene.cast_rays(t_rays)
+    cast = median_time(lambda: scene.cast_rays(t_rays), repeat)
+    build = statistics.median([first_cast() for _ in range(repeat)]) - cast
+    s_rays = srays.copy()
+    # Open3D's test_occlusion takes tnear/tfar as scalars: scale directions so tfar = 1 means the light.
+    s_rays[:, 3:] *= sfar[:, None]
+    t_s = o3d.core.Tensor(np.ascontiguousarray(s_rays))
+    occ = scene.test_occlusions(t_s, tnear=0.0, tfar=1.0).numpy()
+    shadow = median_time(lambda: scene.test_occlusions(t_s, tnear=0.0, tfar=1.0), repeat)
+    return build, cast, shadow, np.isfinite(hits["t_hit"].numpy()).mean(), occ.mean()
+
+
+def bench_trimesh(v, f, rays, repeat):
+    import trimesh
+    from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+    mesh = trimesh.Trimesh(v, f, process=False)
+    o, d = rays[:, :3], rays[:, 3:]
+
+    def first_cast():
+        r = RayMeshIntersector(mesh)
+        t0 = time.perf_counter()
+        r.intersects_first(o, d)
+        return time.perf_counter() - t0
+
+    r = RayMeshIntersector(mesh)
+    ids = r.intersects_first(o, d)
+    cast = median_time(lambda: r.intersects_first(o, d), repeat)
+    build = statistics.median([first_cast() for _ in range(repeat)]) - cast
+    return build, cast, None, (ids >= 0).mean(), None
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("scene", nargs="?", default="../shared/scenes/dragon_vrip.ply.gz")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--size", type=int, default=1024)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    v, f = kdsample.load(a.scene)
+    rays, light, diag = standard_view(v, f, a.size)
+    ref = kdsample.KdTree(v, f).cast_rays(rays)
+    srays, sfar = shadow_rays(rays, ref["t_hit"], ref["primitive_normals"], light, diag)
+    rows = []
+    for name, kw in [
+        ("kdsample fast", dict(preset="fast")),
+        ("kdsample pbrt", dict(preset="pbrt")),
+        ("kdsample fast, 10% refine", dict(preset="fast", sample=10, refine=True, seed=1)),
+    ]:
+        rows.append((name, *bench_kdsample(v, f, rays, srays, sfar, a.repeat, **kw)))
+    for name, run in [
+        ("open3d RaycastingScene", lambda: bench_open3d(v, f, rays, srays, sfar, a.repeat)),
+        ("trimesh + embreex", lambda: bench_trimesh(v, f, rays, a.repeat)),
+    ]:
+        try:
+            rows.append((name, *run()))
+        except ImportError as e:
+            print(f"skipped {name}: {e}", file=sys.stderr)
+    n, ns = len(rays), len(srays)
+    out = [
+        dict(
+            name=r[0],
+            build_seconds=r[1],
+            primary_seconds=r[2],
+            primary_mrays=n / r[2] * 1e-6,
+            shadow_mrays=(ns / r[3] * 1e-6) if r[3] else None,
+            build_plus_view_seconds=r[1] + r[2],
+            hit_fraction=r[4],
+            occluded_fraction=r[5],
+        )
+        for r in rows
+    ]
+    if a.json:
+        print(json.dumps(dict(scene=a.scene, triangles=len(f), rays=n, shadow_rays=ns, rows=out), indent=1))
+    else:
+        print(f"{a.scene}: {len(f)} triangles, {n} primary and {ns} shadow rays, medians of {a.repeat}")
+        print("| library | build s | primary Mrays/s | shadow Mrays/s | build + view s | hit fraction |")
+        print("|---|---|---|---|---|---|")
+        for r in out:
+            sh = f"{r['shadow_mrays']:.2f}" if r["shadow_mrays"] else "-"
+            print(
+                f"| {r['name']} | {r['build_seconds']:.3f} | {r['primary_mrays']:.2f} | {sh} | "
+                f"{r['build_plus_view_seconds']:.3f} | {r['hit_fraction']:.5f} |"
+            )
+    spread = max(r["hit_fraction"] for r in out) - min(r["hit_fraction"] for r in out)
+    if spread > 1e-3:
+        print(f"hit fractions differ by {spread:.5f}", file=sys.stderr)
+        sys.exit(1)
+    print(f"hit fractions agree (spread {spread:.6f})")
+
+
+if __name__ == "__main__":
+    main()
