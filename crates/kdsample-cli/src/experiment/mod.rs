@@ -2,8 +2,12 @@
 //! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then
 //! a report with plots.
 
+pub mod analysis;
+pub mod context;
+pub mod markdown;
 pub mod plot;
 pub mod report;
+pub mod summary;
 pub mod thesis_table;
 pub mod trace;
 
@@ -227,6 +231,41 @@ pub fn mode_named(name: &str) -> Option<Mode> {
 }
 
 impl Row {
+    /// One ray type's columns, in the order of [`summary::RAY_COLUMNS`] (the one place that maps ray
+    /// types to this row's fields; summary.csv and the report go through it).
+    pub fn ray_columns(&self, t: trace::RayType) -> [Option<f64>; 7] {
+        let c = |rays: Option<usize>, hf, m1, m, n, te, mc| [rays.map(|x| x as f64), hf, m1, m, n, te, mc];
+        match t {
+            trace::RayType::Primary => c(
+                self.primary_rays,
+                self.primary_hit_fraction,
+                self.primary_mrays_1t,
+                self.primary_mrays,
+                self.primary_nodes_per_ray,
+                self.primary_tests_per_ray,
+                self.primary_measured_cost,
+            ),
+            trace::RayType::Shadow => c(
+                self.shadow_rays,
+                self.shadow_hit_fraction,
+                self.shadow_mrays_1t,
+                self.shadow_mrays,
+                self.shadow_nodes_per_ray,
+                self.shadow_tests_per_ray,
+                self.shadow_measured_cost,
+            ),
+            trace::RayType::Bounce => c(
+                self.bounce_rays,
+                self.bounce_hit_fraction,
+                self.bounce_mrays_1t,
+                self.bounce_mrays,
+                self.bounce_nodes_per_ray,
+                self.bounce_tests_per_ray,
+                self.bounce_measured_cost,
+            ),
+        }
+    }
+
     fn key(&self) -> RowKey {
         (
             self.scene.clone(),

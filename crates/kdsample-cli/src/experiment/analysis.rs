@@ -1,0 +1,364 @@
+//! What the summary means: break-even ray counts, SAH-vs-measured correlations, the recommendation of
+//! mode and percent, and the verdict lines.
+
+use serde::Serialize;
+
+use super::summary::*;
+
+/// Seconds per SAH unit when no triangle ray measurement of the scene exists (a nominal 1 ns).
+pub const NOMINAL_SECONDS_PER_SAH: f64 = 1e-9;
+
+/// Where sampling at p beats the full build, for R rays: it does when
+/// `T(p) + R t(p) < T(100) + R t(100)`, T the median total build time and t the measured seconds per ray.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", content = "rays", rename_all = "lowercase")]
+pub enum BreakEven {
+    /// Faster build, slower rays: sampling wins below this many rays.
+    Below(f64),
+    /// Faster build and rays no slower: sampling wins at any ray count.
+    Always,
+    /// Build no faster, rays no faster: the full build always wins (or ties).
+    Never,
+    /// Slower build but faster rays: sampling wins only above this many rays.
+    Above(f64),
+}
+
+impl BreakEven {
+    /// From the build-time saving `T(100) - T(p)` and the per-ray slowdown `t(p) - t(100)`.
+    pub fn new(saving: f64, slowdown: f64) -> BreakEven {
+        match (saving > 0.0, slowdown > 0.0) {
+            (true, true) => BreakEven::Below(saving / slowdown),
+            (true, false) => BreakEven::Always,
+            (false, _) if slowdown >= 0.0 => BreakEven::Never,
+            (false, _) => BreakEven::Above(saving / slowdown),
+        }
+    }
+
+    /// The ray count, where there is one.
+    pub fn rays(self) -> Option<f64> {
+        match self {
+            BreakEven::Below(n) | BreakEven::Above(n) => Some(n),
+            _ => None,
+        }
+    }
+
+    /// A word for the CSV: below, above, always or never.
+    pub fn kind(self) -> &'static str {
+        match self {
+            BreakEven::Below(_) => "below",
+            BreakEven::Above(_) => "above",
+            BreakEven::Always => "always",
+            BreakEven::Never => "never",
+        }
+    }
+
+    /// The report's cell: the ray count, "always" or "never" ("above N" when only many rays pay).
+    pub fn text(self) -> String {
+        match self {
+            BreakEven::Below(n) => ray_count(n),
+            BreakEven::Above(n) => format!("above {}", ray_count(n)),
+            BreakEven::Always => "always".into(),
+            BreakEven::Never => "never".into(),
+        }
+    }
+}
+
+/// A ray count for people: 950, 12.3k, 4.56M, 1.23G.
+pub fn ray_count(n: f64) -> String {
+    let a = n.abs();
+    if a >= 1e9 {
+        format!("{:.2}G", n / 1e9)
+    } else if a >= 1e6 {
+        format!("{:.2}M", n / 1e6)
+    } else if a >= 1e4 {
+        format!("{:.1}k", n / 1e3)
+    } else {
+        format!("{n:.0}")
+    }
+}
+
+/// Pearson's correlation coefficient of paired samples (None for fewer than 3 pairs or no spread).
+pub fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
+    let n = pairs.len();
+    if n < 3 {
+        return None;
+    }
+    let (mx, my) = pairs.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+    let (mx, my) = (mx / n as f64, my / n as f64);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for &(x, y) in pairs {
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
+}
+
+/// How well the SAH cost predicts measured ray cost across a scene's percents (medians per percent).
+#[derive(Clone, Debug, Serialize)]
+pub struct Correlation {
+    pub scene: String,
+    pub kind: String,
+    pub mode: String,
+    /// Percents with both numbers.
+    pub percents: usize,
+    /// Pearson r of SAH cost with the measured cost per ray over all rays, and per ray type.
+    pub sah_vs_measured: Option<f64>,
+    pub sah_vs_primary: Option<f64>,
+    pub sah_vs_shadow: Option<f64>,
+    pub sah_vs_bounce: Option<f64>,
+    /// Pearson r of SAH cost with the measured seconds per ray (all threads).
+    pub sah_vs_seconds_per_ray: Option<f64>,
+    /// Pearson r of the measured cost with the measured seconds per ray.
+    pub measured_vs_seconds_per_ray: Option<f64>,
+}
+
+/// Correlations for every scene x kind x mode with measured rays.
+pub fn correlations(summary: &[SummaryRow]) -> Vec<Correlation> {
+    groups(summary)
+        .into_iter()
+        .flat_map(|(scene, kind)| modes(summary).into_iter().map(move |m| (scene.clone(), kind.clone(), m)))
+        .filter_map(|(scene, kind, mode)| {
+            let g: Vec<&SummaryRow> =
+                summary.iter().filter(|s| s.scene == scene && s.kind == kind && s.mode == mode).collect();
+            let pairs = |x: &str, y: &str| -> Vec<(f64, f64)> {
+                g.iter().filter_map(|s| Some((s.med(x)?, s.med(y)?))).collect()
+            };
+            let n = pairs("sah_cost", "measured_cost").len();
+            (n > 0).then(|| Correlation {
+                percents: n,
+                sah_vs_measured: pearson(&pairs("sah_cost", "measured_cost")),
+                sah_vs_primary: pearson(&pairs("sah_cost", "primary_measured_cost")),
+                sah_vs_shadow: pearson(&pairs("sah_cost", "shadow_measured_cost")),
+                sah_vs_bounce: pearson(&pairs("sah_cost", "bounce_measured_cost")),
+                sah_vs_seconds_per_ray: pearson(&pairs("sah_cost", "seconds_per_ray")),
+                measured_vs_seconds_per_ray: pearson(&pairs("measured_cost", "seconds_per_ray")),
+                scene,
+                kind,
+                mode,
+            })
+        })
+        .collect()
+}
+
+/// The recommended mode and percent for a scene and kind by both criteria, chosen over every (mode,
+/// percent) pair of the run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Recommendation {
+    pub scene: String,
+    pub kind: String,
+    /// (a) The knee: the pair with p < 100 with the largest time saving per unit of SAH-cost increase.
+    pub knee_percent: Option<f64>,
+    pub knee_mode: Option<String>,
+    /// (1 - T(p)/T(100)) / (C(p)/C(100) - 1) at the knee (infinite when the cost did not rise).
+    pub knee_score: Option<f64>,
+    /// (b) The pair minimising T + R * t_ray.
+    pub budget_percent: Option<f64>,
+    pub budget_mode: Option<String>,
+    /// T + R * t_ray of that pair, in seconds.
+    pub budget_seconds: Option<f64>,
+    /// T + R * t_ray of the full build, in seconds.
+    pub full_budget_seconds: Option<f64>,
+    /// The chosen pair's T and t_ray as ratios to the full build's.
+    pub budget_time_ratio: Option<f64>,
+    pub budget_ray_ratio: Option<f64>,
+    /// The ray counts R between which the chosen pair has the least T + R * t_ray of all pairs
+    /// (`best_to_rays` None: no upper end).
+    pub best_from_rays: Option<f64>,
+    pub best_to_rays: Option<f64>,
+    pub ray_budget: f64,
+    /// Where t_ray came from: "measured" (traced rays: mean seconds per primary, shadow and bounce ray, all
+    /// threads), "scaled" (SAH x the scene's measured seconds per SAH unit on triangles) or "nominal" (SAH x 1 ns).
+    pub ray_cost_source: String,
+    /// The choice (b) in one plain sentence.
+    pub sentence: String,
+}
+
+/// The ray counts R >= 0 over which line `c` of `lines` (T, t) has the least `T + R t` (inclusive; the
+/// upper end None when unbounded), or None when it never does.
+pub fn best_range(lines: &[(f64, f64)], c: usize) -> Option<(f64, Option<f64>)> {
+    let (tc, rc) = lines[c];
+    let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
+    for (j, &(tj, rj)) in lines.iter().enumerate() {
+        if j == c {
+            continue;
+        }
+        let (dr, dt) = (rc - rj, tj - tc);
+        if dr > 0.0 {
+            hi = hi.min(dt / dr);
+        } else if dr < 0.0 {
+            lo = lo.max(dt / dr);
+        } else if dt < 0.0 {
+            return None;
+        }
+    }
+    (lo <= hi).then_some((lo, hi.is_finite().then_some(hi)))
+}
+
+/// "0..1.2M rays", "from 3.4M rays up" or "any ray count".
+pub(super) fn range_text(from: f64, to: Option<f64>) -> String {
+    match (from > 0.0, to) {
+        (false, None) => "any ray count".into(),
+        (false, Some(t)) => format!("0..{} rays", ray_count(t)),
+        (true, None) => format!("{} rays and more", ray_count(from)),
+        (true, Some(t)) => format!("{}..{} rays", ray_count(from), ray_count(t)),
+    }
+}
+
+/// Both recommendations for every scene x kind in the summary.
+pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
+    let mut out = Vec::new();
+    for (scene, kind) in groups(summary) {
+        let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
+        // (a) knee
+        let mut knee: Option<(f64, f64, &SummaryRow)> = None; // (score, saving, line)
+        for s in g.iter().filter(|s| s.percent < 100.0) {
+            let (Some(cr), Some(tr)) = (s.sah_ratio, s.total_ratio) else { continue };
+            let saving = 1.0 - tr;
+            let rise = cr - 1.0;
+            let score = if rise > 1e-12 {
+                saving / rise
+            } else if saving > 0.0 {
+                f64::INFINITY
+            } else {
+                continue;
+            };
+            let better = match knee {
+                None => true,
+                Some((bs, bsave, _)) => score > bs || (score == bs && saving > bsave),
+            };
+            if better {
+                knee = Some((score, saving, s));
+            }
+        }
+        // (b) build time + R x cost per ray
+        let tri_unit =
+            full_line(summary, &scene, "triangles").and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
+        let source = if kind == "triangles" && g.iter().all(|s| s.med("seconds_per_ray").is_some()) {
+            "measured"
+        } else if tri_unit.is_some() {
+            "scaled"
+        } else {
+            "nominal"
+        };
+        let per_ray = |s: &SummaryRow| -> Option<f64> {
+            let c = s.med("sah_cost")?;
+            Some(match source {
+                "measured" => s.med("seconds_per_ray")?,
+                "scaled" => c * tri_unit.unwrap_or(NOMINAL_SECONDS_PER_SAH),
+                _ => c * NOMINAL_SECONDS_PER_SAH,
+            })
+        };
+        // (line, T, t_ray) of every pair with both numbers; the full build once, as its baseline line (the
+        // other modes' 100% lines build the same tree and differ from it only by timing noise).
+        let full_ref = full_line(summary, &scene, &kind);
+        let cands: Vec<(&SummaryRow, f64, f64)> = g
+            .iter()
+            .filter(|s| s.percent < 100.0 || full_ref.is_some_and(|f| std::ptr::eq(f, **s)))
+            .filter_map(|s| Some((*s, s.med("total_seconds")?, per_ray(s)?)))
+            .collect();
+        let best = (0..cands.len()).fold(None, |b: Option<usize>, i| {
+            let v = |i: usize| cands[i].1 + ray_budget * cands[i].2;
+            if b.is_none_or(|b| v(i) < v(b)) { Some(i) } else { b }
+        });
+        let full = full_ref.and_then(|s| Some((s.med("total_seconds")?, per_ray(s)?)));
+        let lines: Vec<(f64, f64)> = cands.iter().map(|c| (c.1, c.2)).collect();
+        let range = best.and_then(|b| best_range(&lines, b));
+        let b = best.map(|i| cands[i]);
+        let time_ratio = b.zip(full).map(|(b, f)| b.1 / f.0);
+        let ray_ratio = b.zip(full).map(|(b, f)| b.2 / f.1);
+        let sentence = match b {
+            None => format!("{scene} ({kind}): no pair with both a build time and a ray cost."),
+            Some((s, t, r)) => {
+                let what = if s.percent == 100.0 {
+                    "the full build (100%)".to_string()
+                } else {
+                    format!("{} at {}%", s.mode, s.percent)
+                };
+                let rays = if source == "measured" { "rays" } else { "rays (estimated from the SAH cost)" };
+                let ratios = match (time_ratio, ray_ratio) {
+                    (Some(tr), Some(rr)) if s.percent < 100.0 => {
+                        format!(" — {tr:.2}x the full build's time, {rays} x{rr:.2}")
+                    }
+                    _ => String::new(),
+                };
+                let range = range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
+                let vs = match full {
+                    Some((ft, fr)) if s.percent < 100.0 => format!(
+                        " (at {} rays: {:.3} s against the full build's {:.3} s)",
+                        ray_count(ray_budget),
+                        t + ray_budget * r,
+                        ft + ray_budget * fr
+                    ),
+                    _ => format!(
+                        " (at {} rays: {:.3} s; no sampled pair beats it)",
+                        ray_count(ray_budget),
+                        t + ray_budget * r
+                    ),
+                };
+                format!("{scene} ({kind}): {what}{ratios}{range}{vs}.")
+            }
+        };
+        out.push(Recommendation {
+            scene,
+            kind,
+            knee_percent: knee.map(|k| k.2.percent),
+            knee_mode: knee.map(|k| k.2.mode.clone()),
+            knee_score: knee.map(|k| k.0),
+            budget_percent: b.map(|b| b.0.percent),
+            budget_mode: b.map(|b| b.0.mode.clone()),
+            budget_seconds: b.map(|b| b.1 + ray_budget * b.2),
+            full_budget_seconds: full.map(|f| f.0 + ray_budget * f.1),
+            budget_time_ratio: time_ratio,
+            budget_ray_ratio: ray_ratio,
+            best_from_rays: range.map(|r| r.0),
+            best_to_rays: range.and_then(|r| r.1),
+            ray_budget,
+            ray_cost_source: source.into(),
+            sentence,
+        });
+    }
+    out
+}
+
+/// One line per scene and kind: the recommended mode and percent for the ray budget and what it saves.
+pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
+    recs.iter()
+        .map(|r| {
+            let head = format!("{} ({})", r.scene, r.kind);
+            match (r.budget_percent, r.budget_seconds, r.full_budget_seconds) {
+                (Some(p), Some(t), Some(full)) => {
+                    let mode = r.budget_mode.as_deref().unwrap_or("refill");
+                    let what = if p >= 100.0 { "the full build".to_string() } else { format!("{mode} at {p}%") };
+                    let saving = if full > 0.0 { 100.0 * (1.0 - t / full) } else { 0.0 };
+                    let source = match r.ray_cost_source.as_str() {
+                        "measured" => String::new(),
+                        s => format!("; ray time {s} from the SAH, not traced"),
+                    };
+                    format!(
+                        "{head}: for {:.0} rays use {what}: {t:.2} s build + trace against {full:.2} s at 100% \
+                         ({saving:.0}% less{source})",
+                        r.ray_budget
+                    )
+                }
+                _ => format!("{head}: no recommendation (no full build in the plan)"),
+            }
+        })
+        .collect()
+}
+
+/// One sentence on the thesis's choice of 50%: its SAH rose 3.5-21% there; ours at 50% in the refill
+/// mode (the thesis's method), per scene and kind, from the summary.
+pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
+    let ours: Vec<String> = summary
+        .iter()
+        .filter(|r| r.percent == 50.0 && r.mode == "refill")
+        .filter_map(|r| Some(format!("{} {} x{:.2}", r.scene, r.kind, r.sah_ratio?)))
+        .collect();
+    let ours = if ours.is_empty() { "no 50% refill rows in this run".to_string() } else { ours.join(", ") };
+    format!(
+        "The thesis chose 50% for its scenes, where its SAH cost rose to x1.035-x1.21 of the full build's \
+         (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}. The tables \
+         \"Ratios to 100%\" below set every percent beside the thesis's."
+    )
+}

@@ -1,0 +1,535 @@
+//! report.md: the verdict, the thesis's tables regenerated beside its own figures, the measured-rays
+//! section and the modes side by side.
+
+use std::fmt::Write as _;
+
+use anyhow::Result;
+
+use super::Plan;
+use super::trace::{Heatmaps, RAY_TYPES};
+use super::{analysis::*, context::*, summary::*};
+use kdsample::kdtree::BuildParams;
+use kdsample::scene::PrimKind;
+
+/// `12.3 s`, or `40.0 s in all (12.3 s in this invocation, resumed)` after a resume.
+pub(super) fn wall_time_text(ctx: &serde_json::Value) -> String {
+    let now = ctx["wall_seconds"].as_f64().unwrap_or(0.0);
+    let total = ctx["wall_seconds_total"].as_f64().unwrap_or(now);
+    if total > now + 0.05 {
+        format!("{total:.1} s in all ({now:.1} s in this invocation, resumed)")
+    } else {
+        format!("{now:.1} s")
+    }
+}
+
+pub(super) fn f(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// What report.md shows besides the summary: correlations, heatmaps and plot files.
+pub(super) struct Extras<'a> {
+    pub(super) corr: &'a [Correlation],
+    pub(super) heat: &'a [Heatmaps],
+    pub(super) plots: &'a [String],
+}
+
+/// report.md: context, the thesis's Figures 2-8 regenerated, ratios beside the thesis's, measured rays,
+/// recommendations, plots.
+pub(super) fn markdown(
+    plan: &Plan,
+    ctx: &serde_json::Value,
+    summary: &[SummaryRow],
+    recs: &[Recommendation],
+    ex: &Extras,
+    plot_error: Option<&str>,
+) -> Result<String> {
+    let plots = ex.plots;
+    let th = thesis()?;
+    let mut md = String::new();
+    let w = &mut md;
+    writeln!(w, "# Sampled construction of SAH k-d trees: the thesis's experiment\n")?;
+    writeln!(
+        w,
+        "kdsample {} on {} ({} threads), {}; wall time {}; load average {} at the end.\n",
+        ctx["version"].as_str().unwrap_or(""),
+        ctx["cpu_model"].as_str().unwrap_or(""),
+        ctx["threads"],
+        ctx["date"].as_str().unwrap_or(""),
+        wall_time_text(ctx),
+        f(ctx["load_average"].as_f64(), 2)
+    )?;
+    writeln!(w, "## Verdict\n")?;
+    writeln!(w, "For a budget of {:.0} rays per tree (`--ray-budget`):\n", plan.ray_budget)?;
+    for line in verdict_lines(recs) {
+        writeln!(w, "- {line}")?;
+    }
+    writeln!(w, "\n{}\n", thesis_agreement(summary))?;
+    writeln!(
+        w,
+        "Method: for each scene, kind, percent p and seed: shuffle the primitives with a seeded PCG generator \
+         (points: the distinct vertices; corners: three per triangle, duplicates kept), take the first ceil(p% x N), build the SAH tree on them, empty its leaves, \
+         refill them with all N primitives and compute the SAH cost bottom-up (leaf `isect x n`, inner \
+         `trav + SA_L/SA x C(L) + SA_R/SA x C(R)`). Presets: points `{}`, triangles `{}`; depth rule from the {} \
+         count; {} seeds (1..={}); tables show medians over the seeds. Times are wall seconds with all threads: \
+         *build* is the builder's own time, *total* adds sampling, refilling and costing.\n",
+        plan.points_preset.name(),
+        plan.triangles_preset.name(),
+        plan.depth_from.name(),
+        plan.seeds,
+        plan.seeds
+    )?;
+    if plan.scenes.iter().all(|s| super::DEFAULT_SCENES.contains(&s.as_str()))
+        || plan.scenes.iter().all(|s| super::QUICK_SCENES.contains(&s.as_str()))
+    {
+        writeln!(
+            w,
+            "Scenes: the {} built-in set, four procedural scenes of different character, at sizes chosen so that \
+             the whole run takes a few minutes on a 2-core machine (the thesis's scenes had 0.43M to 5.5M points; \
+             larger sizes are available, see `kdsample scenes`).\n",
+            if plan.quick { "`--quick`" } else { "default" }
+        )?;
+    }
+    let all = summary;
+    let all_modes = modes(all);
+    let thesis_mode = plan.thesis_mode().name();
+    if all_modes.iter().any(|m| m != "refill") {
+        writeln!(
+            w,
+            "Modes: **refill** is the method above, the thesis's; **refine** then builds, exactly and with the same \
+             builder, on every refilled leaf that the preset's stopping rules, applied to its full primitive count \
+             and the full set's depth budget, would still split (the tree on the sample is sized by the top rule \
+             `{}`), so the leaves are the full build's kind again. At 100% both modes are the full build. The \
+             thesis's tables below show the **{thesis_mode}** mode; section *Refill and refine side by side* \
+             compares the modes, and the recommendation chooses mode and percent together. Ratios (*x*) are to \
+             the full build, the {thesis_mode} mode's 100% line.\n",
+            kdsample::sample::TopRule::DEFAULT.name()
+        )?;
+    }
+    let thesis_lines: Vec<SummaryRow> = all.iter().filter(|s| s.mode == thesis_mode).cloned().collect();
+    let summary = &thesis_lines[..];
+    let groups = groups(summary);
+    for kind in [PrimKind::Points, PrimKind::Corners, PrimKind::Triangles] {
+        let kname = kind.to_string();
+        let scenes: Vec<&str> = groups.iter().filter(|(_, k)| *k == kname).map(|(s, _)| s.as_str()).collect();
+        if scenes.is_empty() {
+            continue;
+        }
+        let get = |scene: &str, p: f64| summary.iter().find(|s| s.scene == scene && s.kind == kname && s.percent == p);
+        let percents: Vec<f64> = {
+            let mut v: Vec<f64> = Vec::new();
+            for s in summary.iter().filter(|s| s.kind == kname) {
+                if !v.contains(&s.percent) {
+                    v.push(s.percent);
+                }
+            }
+            v
+        };
+        writeln!(w, "## {kname}\n")?;
+        // Figure 2
+        writeln!(w, "### Tree levels and primitive numbers (thesis Figure 2)\n")?;
+        writeln!(w, "| | {} |", scenes.join(" | "))?;
+        writeln!(w, "|---|{}", "---|".repeat(scenes.len()))?;
+        let row = |name: &str, val: &dyn Fn(&SummaryRow) -> String| -> String {
+            let cells: Vec<String> =
+                scenes.iter().map(|s| get(s, 100.0).or_else(|| get(s, percents[0])).map_or("-".into(), val)).collect();
+            format!("| {name} | {} |", cells.join(" | "))
+        };
+        writeln!(w, "{}", row("max tree levels allowed", &|s| s.max_depth_limit.to_string()))?;
+        writeln!(w, "{}", row("levels reached (full build)", &|s| f(s.med("max_depth"), 0)))?;
+        writeln!(w, "{}", row("primitives", &|s| s.primitives.to_string()))?;
+        writeln!(w)?;
+        // Figures 3 and 4
+        let mut tables = vec![
+            ("SAH cost per percent (thesis Figure 3)".to_string(), "sah_cost", 3, 1.0),
+            ("Build time per percent, builder only, seconds (thesis Figure 4)".to_string(), "build_seconds", 3, 1.0),
+            ("Refill time per percent, seconds".to_string(), "refill_seconds", 3, 1.0),
+            ("Total time per percent: sample + build + refill + cost, seconds".to_string(), "total_seconds", 3, 1.0),
+        ];
+        if kind == PrimKind::Triangles {
+            tables.push((
+                format!(
+                    "Measured time per ray, ns (standard view at {0}x{0}, primary + one shadow ray per hit, all \
+                     threads, faster of two runs)",
+                    plan.ray_view
+                ),
+                "ray_seconds",
+                0,
+                1e9,
+            ));
+        }
+        for (title, m, digits, scale) in tables {
+            writeln!(w, "### {title}\n")?;
+            writeln!(w, "| percent | {} |", scenes.join(" | "))?;
+            writeln!(w, "|---|{}", "---|".repeat(scenes.len()))?;
+            for &p in &percents {
+                let cells: Vec<String> =
+                    scenes.iter().map(|s| f(get(s, p).and_then(|r| r.med(m)).map(|v| v * scale), digits)).collect();
+                writeln!(w, "| {p} | {} |", cells.join(" | "))?;
+            }
+            writeln!(w)?;
+        }
+        // Figures 5-8
+        for s in &scenes {
+            writeln!(w, "### Nodes and levels per percent: {s} (thesis Figures 5-8)\n")?;
+            writeln!(
+                w,
+                "| percent | sample | nodes | inner nodes | leaves | leaves with 1 primitive | empty leaves | levels | \
+                 primitive refs |"
+            )?;
+            writeln!(w, "|---|---|---|---|---|---|---|---|---|")?;
+            for &p in &percents {
+                let Some(r) = get(s, p) else { continue };
+                writeln!(
+                    w,
+                    "| {p} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    r.sample_size,
+                    f(r.med("nodes"), 0),
+                    f(r.med("inner_nodes"), 0),
+                    f(r.med("leaves"), 0),
+                    f(r.med("leaves_one_prim"), 0),
+                    f(r.med("empty_leaves"), 0),
+                    f(r.med("max_depth"), 0),
+                    f(r.med("prim_refs"), 0)
+                )?;
+            }
+            writeln!(w)?;
+        }
+        // Ratios beside the thesis's
+        writeln!(w, "### Ratios to 100%: SAH cost x, build time x (ours: total time), beside the thesis's\n")?;
+        writeln!(
+            w,
+            "Ours are {kname}; the thesis's columns are **the thesis's own figures** (points, its machine; from \
+             `data/thesis.json`).\n"
+        )?;
+        let mut head: Vec<String> = scenes.iter().map(|s| format!("{s} SAH x | {s} time x")).collect();
+        head.extend(th.scenes.iter().map(|t| format!("thesis {0} SAH x | thesis {0} time x", t.name)));
+        writeln!(w, "| percent | {} |", head.join(" | "))?;
+        writeln!(w, "|---|{}", "---|---|".repeat(scenes.len() + th.scenes.len()))?;
+        for &p in &percents {
+            let mut cells: Vec<String> = scenes
+                .iter()
+                .map(|s| {
+                    let r = get(s, p);
+                    format!("{} | {}", f(r.and_then(|r| r.sah_ratio), 3), f(r.and_then(|r| r.total_ratio), 3))
+                })
+                .collect();
+            let ti = th.percents.iter().position(|&q| q == p);
+            for t in &th.scenes {
+                let ratio = |m: &std::collections::BTreeMap<String, Vec<f64>>| {
+                    let v = m.get(&t.name)?;
+                    Some(v[ti?] / v[th.percents.iter().position(|&q| q == 100.0)?])
+                };
+                cells.push(format!("{} | {}", f(ratio(&th.sah_cost), 3), f(ratio(&th.build_seconds), 3)));
+            }
+            writeln!(w, "| {p} | {} |", cells.join(" | "))?;
+        }
+        writeln!(w)?;
+    }
+    super::thesis_table::section(w, &th, all, thesis_mode)?;
+    measured_section(w, plan, all, ex)?;
+    if all_modes.len() > 1 {
+        side_by_side(w, all, &all_modes)?;
+    }
+    // Recommendations
+    writeln!(w, "## Recommendations\n")?;
+    writeln!(
+        w,
+        "With T(p) the median total time (sample + build + refill + refine + cost) and C(p) the median SAH cost \
+         at p%, both chosen over every mode and percent of the run:\n\n\
+         - **(a) knee** (the thesis's criterion made explicit): among p < 100, the mode and p maximising \
+         `(1 - T(p)/T(100)) / (C(p)/C(100) - 1)`, the build-time saving per unit of relative SAH-cost increase; \
+         a p whose cost did not rise at all while time fell scores infinity (ties: larger saving).\n\
+         - **(b) ray budget**: the mode and p minimising `T(p) + R x t_ray(p)` for R = {} rays. For triangles t_ray is \
+         measured: the mean seconds per ray (all threads) over the standard view's primary rays at {}x{} pixels, \
+         one shadow ray and one diffuse bounce ray per hit, traced through that very tree (section *Real rays*). \
+         For points (no surface, no rays) t_ray = C(p) x the scene's measured seconds per SAH unit on its 100% \
+         triangle tree (\"scaled\"), or C(p) x 1 ns without one (\"nominal\", e.g. with `--no-trace`).\n",
+        plan.ray_budget, plan.ray_view, plan.ray_view
+    )?;
+    writeln!(
+        w,
+        "| scene | kind | (a) knee mode | (a) knee percent | knee score | (b) budget mode | (b) budget percent | \
+         T + R x t_ray (s) | full build's T + R x t_ray (s) | t_ray from |"
+    )?;
+    writeln!(w, "|---|---|---|---|---|---|---|---|---|---|")?;
+    for r in recs {
+        writeln!(
+            w,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.scene,
+            r.kind,
+            r.knee_mode.as_deref().unwrap_or("-"),
+            r.knee_percent.map_or("-".into(), |p| p.to_string()),
+            f(r.knee_score, 2),
+            r.budget_mode.as_deref().unwrap_or("-"),
+            r.budget_percent.map_or("-".into(), |p| p.to_string()),
+            f(r.budget_seconds, 3),
+            f(r.full_budget_seconds, 3),
+            r.ray_cost_source
+        )?;
+    }
+    writeln!(
+        w,
+        "\n(b) in words, with the ray counts over which the chosen mode and percent stay the best of all pairs \
+         (the lower envelope of the lines `T + R x t_ray`):\n"
+    )?;
+    for r in recs {
+        writeln!(w, "- {}", r.sentence)?;
+    }
+    writeln!(w, "\nThe thesis concluded that 50% is the best trade-off for its scenes.\n")?;
+    // Plots
+    writeln!(w, "## Plots (thesis Figures 9-12 and more)\n")?;
+    if let Some(e) = plot_error {
+        writeln!(w, "Plots could not be drawn: {e}\n")?;
+    }
+    for p in plots.iter().filter(|p| p.ends_with(".svg") && !is_ray_plot(p)) {
+        writeln!(w, "![{p}]({p})\n")?;
+    }
+    writeln!(w, "PNG versions of every plot are beside the SVGs in `plots/`.\n")?;
+    writeln!(w, "---\nThesis data: {}. {}", th.source, th.note)?;
+    Ok(md)
+}
+
+/// Whether a plot file belongs to the measured-rays section (drawn there, not in the general list).
+pub(super) fn is_ray_plot(p: &str) -> bool {
+    p.contains("_measured_vs_sah") || p.contains("_trace_vs_build")
+}
+
+/// The section on real rays: per scene, SAH beside measured cost, speed, build time and break-even rays;
+/// correlations; heatmaps; the two ray plots.
+pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Extras) -> Result<()> {
+    let scenes: Vec<String> = groups(summary)
+        .into_iter()
+        .filter(|(_, k)| k == "triangles")
+        .filter(|(s, k)| summary.iter().any(|r| r.scene == *s && r.kind == *k && r.med("measured_cost").is_some()))
+        .map(|(s, _)| s)
+        .collect();
+    writeln!(w, "## Real rays through every triangle tree: measured cost beside the SAH estimate\n")?;
+    if scenes.is_empty() {
+        writeln!(
+            w,
+            "No rays were traced in this run (`--no-trace` or `--ray-view 0`): the tables above give SAH costs \
+             only. Points have no surface, so points trees are never traced.\n"
+        )?;
+        return Ok(());
+    }
+    let params = BuildParams::preset(plan.triangles_preset);
+    let all_modes = modes(summary);
+    let multi = all_modes.len() > 1;
+    writeln!(
+        w,
+        "For every triangles tree (every scene x percent x seed) the standard view's primary rays at {v}x{v} \
+         pixels are traced, then one shadow ray per primary hit toward the point light and one cosine-weighted \
+         diffuse bounce ray per primary hit (directions from a fixed seed, so every tree of a scene traces the very \
+         same rays; sampling changes speed, never hits). Each ray type is traced three times: once with counters \
+         (nodes visited, triangles tested, hits), then uncounted on 1 thread and on all threads, the faster of {runs} \
+         runs each, so counting does not distort the timing. The **measured cost** per ray is \
+         `trav x nodes + isect x tests` with the preset's own costs (trav {trav}, isect {isect}), the quantity the \
+         SAH cost estimates; the SAH assumes a ray that crosses the whole tree, real rays stop at their first hit. \
+         Tables show medians over the seeds; *x* columns are ratios to 100%; *T(p)* is the total build time (sample \
+         + build + refill + cost), *trace s* the all-threads time for all the tree's rays, *ns/ray* their mean. \
+         Points have no surface: points trees keep the SAH cost only.\n",
+        v = plan.ray_view,
+        runs = super::trace::TIMING_RUNS,
+        trav = params.trav_cost,
+        isect = params.isect_cost,
+    )?;
+    writeln!(
+        w,
+        "**Break-even ray count**: below it, sampling at p beats the full build, i.e. \
+         `T(p) + R t(p) < T(100) + R t(100)` for R rays, at R < (T(100) - T(p)) / (t(p) - t(100)) with t the \
+         measured seconds per ray; *always* when the sampled tree's rays are no slower, *never* when its build is no \
+         faster (*above N*: slower build but faster rays, so only more than N rays pay). Times per ray are wall \
+         times on a possibly shared machine (see the load average above): differences of a few percent between \
+         percents are within their noise, which can turn a large break-even count into *always*; the counts \
+         (nodes, tests, measured cost) are exact and repeatable.\n"
+    )?;
+    for scene in &scenes {
+        let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == *scene && s.kind == "triangles").collect();
+        writeln!(w, "### {scene}\n")?;
+        if let Some(s) = g.iter().find(|s| s.med("primary_rays").is_some()) {
+            let n = |t: &str| s.med(&format!("{t}_rays")).unwrap_or(0.0);
+            let hf = |t: &str| 100.0 * s.med(&format!("{t}_hit_fraction")).unwrap_or(0.0);
+            let per_tree: f64 = RAY_TYPES.iter().map(|t| n(t.name())).sum();
+            let trees: usize = g.iter().filter(|s| s.med("primary_rays").is_some()).map(|s| s.seeds).sum();
+            writeln!(
+                w,
+                "Rays per tree: {:.0} primary ({:.1}% hit), {:.0} shadow ({:.1}% blocked), {:.0} bounce ({:.1}% hit) = \
+                 {:.0} rays; {} rays through the {trees} trees of this scene, each traced once counted and {} times \
+                 timed.\n",
+                n("primary"),
+                hf("primary"),
+                n("shadow"),
+                hf("shadow"),
+                n("bounce"),
+                hf("bounce"),
+                per_tree,
+                ray_count(per_tree * trees as f64),
+                2 * super::trace::TIMING_RUNS
+            )?;
+        }
+        // With several modes, a first column names each line's mode (lines in plan order: mode, percent).
+        let (mode_head, mode_sep) = if multi { ("| mode ", "|---") } else { ("", "") };
+        let mode_cell = |s: &SummaryRow| if multi { format!("| {} ", s.mode) } else { String::new() };
+        writeln!(
+            w,
+            "{mode_head}| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | \
+             Mrays/s 1 thread | Mrays/s all threads | T(p) s | trace s | ns/ray | ns/ray x | break-even rays |"
+        )?;
+        writeln!(w, "{mode_sep}|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+        for s in &g {
+            let rays: Option<f64> = RAY_TYPES.iter().map(|t| s.med(&format!("{}_rays", t.name()))).sum::<Option<f64>>();
+            let mr = |secs: Option<f64>| Some(rays? / secs? * 1e-6);
+            writeln!(
+                w,
+                "{}| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                mode_cell(s),
+                s.percent,
+                f(s.med("sah_cost"), 1),
+                f(s.sah_ratio, 2),
+                f(s.med("measured_cost"), 1),
+                f(s.measured_ratio, 2),
+                f(s.med("primary_measured_cost"), 1),
+                f(s.med("shadow_measured_cost"), 1),
+                f(s.med("bounce_measured_cost"), 1),
+                f(mr(s.med("trace_seconds_1t")), 2),
+                f(mr(s.med("trace_seconds")), 2),
+                f(s.med("total_seconds"), 3),
+                f(s.med("trace_seconds"), 3),
+                f(s.med("seconds_per_ray").map(|v| v * 1e9), 0),
+                f(s.seconds_per_ray_ratio, 2),
+                s.break_even.map_or("-".into(), BreakEven::text)
+            )?;
+        }
+        writeln!(w)?;
+        for c in ex.corr.iter().filter(|c| c.scene == *scene && c.kind == "triangles") {
+            writeln!(
+                w,
+                "Pearson correlation with the SAH cost over the {} percents{} (medians): measured cost **r = {}** \
+                 (primary {}, shadow {}, bounce {}); measured seconds per ray r = {}. Measured cost with measured \
+                 seconds per ray: r = {}.\n",
+                c.percents,
+                if multi { format!(" of the {} mode", c.mode) } else { String::new() },
+                f(c.sah_vs_measured, 3),
+                f(c.sah_vs_primary, 3),
+                f(c.sah_vs_shadow, 3),
+                f(c.sah_vs_bounce, 3),
+                f(c.sah_vs_seconds_per_ray, 3),
+                f(c.measured_vs_seconds_per_ray, 3)
+            )?;
+        }
+        writeln!(w, "Per ray type: nodes visited and triangles tested per ray, Mrays/s on 1 thread / all threads.\n")?;
+        writeln!(
+            w,
+            "{mode_head}| percent | primary nodes | primary tests | shadow nodes | shadow tests | bounce nodes | \
+             bounce tests | primary Mrays/s | shadow Mrays/s | bounce Mrays/s |"
+        )?;
+        writeln!(w, "{mode_sep}|---|---|---|---|---|---|---|---|---|---|")?;
+        for s in &g {
+            let m = |t: &str, x: &str| s.med(&format!("{t}_{x}"));
+            let speed = |t: &str| format!("{} / {}", f(m(t, "mrays_1t"), 2), f(m(t, "mrays"), 2));
+            writeln!(
+                w,
+                "{}| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                mode_cell(s),
+                s.percent,
+                f(m("primary", "nodes_per_ray"), 1),
+                f(m("primary", "tests_per_ray"), 1),
+                f(m("shadow", "nodes_per_ray"), 1),
+                f(m("shadow", "tests_per_ray"), 1),
+                f(m("bounce", "nodes_per_ray"), 1),
+                f(m("bounce", "tests_per_ray"), 1),
+                speed("primary"),
+                speed("shadow"),
+                speed("bounce")
+            )?;
+        }
+        writeln!(w)?;
+        if let Some(h) = ex.heat.iter().find(|h| h.scene == *scene) {
+            let names: Vec<String> =
+                h.images.iter().map(|i| format!("{}% (largest pixel {})", i.percent, i.heat_max)).collect();
+            writeln!(
+                w,
+                "Heatmaps, seed 1: nodes visited + triangles tested per pixel by its primary and shadow ray, \
+                 {0}x{0}, turbo colour map on one scale from 0 to {1} for both (legend under each image): {2}.\n",
+                h.size,
+                h.scale,
+                names.join(" and ")
+            )?;
+            let cells: Vec<String> =
+                h.images.iter().map(|i| format!("![{}% tree heatmap]({})", i.percent, i.file)).collect();
+            writeln!(w, "{}\n", cells.join(" "))?;
+        }
+        let base = format!("plots/{}_triangles", slug(scene));
+        for (suffix, what) in
+            [("measured_vs_sah", "measured cost vs SAH cost"), ("trace_vs_build", "trace time vs build time")]
+        {
+            let p = format!("{base}_{suffix}.svg");
+            if ex.plots.contains(&p) {
+                writeln!(w, "![{scene}: {what}]({p})\n")?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The modes side by side per scene, kind and percent: each cell holds one value per mode, in `modes`
+/// order, against the same full build, so a reader compares refill and refine at a glance.
+pub(super) fn side_by_side(w: &mut String, summary: &[SummaryRow], modes: &[String]) -> Result<()> {
+    let order = modes.join(" / ");
+    writeln!(w, "## Refill and refine side by side\n")?;
+    writeln!(
+        w,
+        "Every cell holds one value per mode: **{order}**. *total s* is T(p), the whole pipeline's wall time \
+         (sample + build + refill + refine + cost), *time x* its ratio to the full build's, *SAH x* the SAH \
+         cost's; *ns/ray* the measured mean time per primary, shadow and bounce ray (all threads), *rays x* the \
+         mean over all three types as a ratio to the full build's; *break-even rays*: below this many rays that \
+         mode and percent beats the full build in build + trace time (*always*: faster build and rays no slower; \
+         *never*: build no faster). At 100% both modes build the full build's tree.\n"
+    )?;
+    for (scene, kind) in groups(summary) {
+        let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
+        let rays = g.iter().any(|s| s.med("seconds_per_ray").is_some());
+        let mut percents: Vec<f64> = Vec::new();
+        for s in &g {
+            if !percents.contains(&s.percent) {
+                percents.push(s.percent);
+            }
+        }
+        writeln!(w, "### {scene} ({kind})\n")?;
+        let mut head = vec!["percent", "total s", "time x", "SAH x", "refined leaves"];
+        if rays {
+            head.extend(["primary ns/ray", "shadow ns/ray", "bounce ns/ray", "rays x", "break-even rays"]);
+        }
+        writeln!(w, "| {} |", head.join(" | "))?;
+        writeln!(w, "|{}", "---|".repeat(head.len()))?;
+        for p in percents {
+            let cell = |val: &dyn Fn(&SummaryRow) -> String| -> String {
+                modes
+                    .iter()
+                    .map(|m| g.iter().find(|s| s.mode == *m && s.percent == p).map_or("-".into(), |s| val(s)))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            };
+            let mut cells = vec![
+                p.to_string(),
+                cell(&|s| f(s.med("total_seconds"), 3)),
+                cell(&|s| f(s.total_ratio, 2)),
+                cell(&|s| f(s.sah_ratio, 3)),
+                cell(&|s| f(s.med("refined_leaves"), 0)),
+            ];
+            if rays {
+                cells.extend([
+                    cell(&|s| f(s.ns_per_ray("primary"), 0)),
+                    cell(&|s| f(s.ns_per_ray("shadow"), 0)),
+                    cell(&|s| f(s.ns_per_ray("bounce"), 0)),
+                    cell(&|s| f(s.seconds_per_ray_ratio, 2)),
+                    cell(&|s| s.break_even.map_or("-".into(), BreakEven::text)),
+                ]);
+            }
+            writeln!(w, "| {} |", cells.join(" | "))?;
+        }
+        writeln!(w)?;
+    }
+    Ok(())
+}
