@@ -10,7 +10,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::report::{SummaryRow, groups, modes, pearson, slug};
+use super::report::{Agg, SummaryRow, full_line, groups, modes, pearson, slug, thesis};
 use super::{tmp_path, write_atomic};
 
 /// Font files tried, in order, for the plots' text (plotters' pure-Rust ab_glyph backend needs one).
@@ -51,11 +51,15 @@ struct Chart<'a> {
     log_y: bool,
 }
 
-/// One mode's points, joined by a line in the order given; `label` is its legend text.
+/// One mode's points, joined by a line in the order given; `label` is its legend text. `spread` holds,
+/// per point, the y range over the seeds (drawn as an error bar when it is not a single value).
 struct Series {
     name: String,
     label: String,
     points: Vec<(f64, f64, String)>,
+    spread: Vec<Option<(f64, f64)>>,
+    /// A reference curve (the thesis's): grey, dashed, unlabelled points.
+    reference: bool,
 }
 
 /// Line and marker colours per series: refill blue, refine orange, then more (colour-blind safe, Okabe-Ito).
@@ -64,6 +68,9 @@ const SERIES_COLOURS: [RGBColor; 4] =
 
 /// Colour of the series named `name` at position `i`: fixed for the two modes, so every plot agrees.
 fn series_colour(name: &str, i: usize) -> RGBColor {
+    if name.starts_with("thesis") {
+        return RGBColor(150, 150, 150);
+    }
     match name {
         "refill" => SERIES_COLOURS[0],
         "refine" => SERIES_COLOURS[1],
@@ -71,14 +78,20 @@ fn series_colour(name: &str, i: usize) -> RGBColor {
     }
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<()>
+/// Draws `c` on `root`; `k` scales every size in pixels (fonts, strokes, margins): 1 for the SVG, 2
+/// for the PNG, which is drawn at twice the SVG's size.
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart, k: i32) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
+    let kf = k as u32;
     root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
     let all = || c.series.iter().flat_map(|s| &s.points);
     let (mut x0, mut x1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (mut y0, mut y1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    for (lo, hi) in c.series.iter().flat_map(|s| s.spread.iter().flatten()) {
+        (y0, y1) = (y0.min(*lo), y1.max(*hi));
+    }
     if c.log_x {
         x0 = x0.max(1e-9).log10();
         x1 = x1.max(1e-9).log10();
@@ -96,20 +109,26 @@ where
     // Several series: a legend strip under the title, outside the plotting area, so it hides no point.
     let legend = c.series.len() > 1;
     let body = if legend {
-        let titled = root.titled(&c.title, ("sans-serif", 20)).map_err(|e| anyhow!("{e:?}"))?;
-        let (strip, body) = titled.split_vertically(30);
-        let entry = c.series.iter().map(|s| 60 + 9 * s.label.len() as i32).max().unwrap_or(130);
-        let mut x = (strip.dim_in_pixel().0 as i32 - entry * c.series.len() as i32) / 2;
+        let titled = root.titled(&c.title, ("sans-serif", 20 * k)).map_err(|e| anyhow!("{e:?}"))?;
+        // Entries in rows of at most three, so a thesis curve or two still fit across.
+        let rows = c.series.len().div_ceil(3) as i32;
+        let (strip, body) = titled.split_vertically(24 * k * rows + 6 * k);
+        let entry = k * c.series.iter().map(|s| 50 + 8 * s.label.chars().count() as i32).max().unwrap_or(130);
+        let per_row = c.series.len().min(3) as i32;
         for (i, s) in c.series.iter().enumerate() {
+            let (row, col) = (i as i32 / 3, i as i32 % 3);
+            let x = (strip.dim_in_pixel().0 as i32 - entry * per_row) / 2 + col * entry;
+            let y = 12 * k + 24 * k * row;
             let colour = series_colour(&s.name, i);
             strip
-                .draw(&PathElement::new(vec![(x, 15), (x + 28, 15)], colour.stroke_width(3)))
+                .draw(&PathElement::new(vec![(x, y), (x + 28 * k, y)], colour.stroke_width(3 * kf)))
                 .map_err(|e| anyhow!("{e:?}"))?;
-            strip.draw(&Circle::new((x + 14, 15), 4, colour.filled())).map_err(|e| anyhow!("{e:?}"))?;
+            if !s.reference {
+                strip.draw(&Circle::new((x + 14 * k, y), 4 * kf, colour.filled())).map_err(|e| anyhow!("{e:?}"))?;
+            }
             strip
-                .draw(&Text::new(s.label.clone(), (x + 36, 6), ("sans-serif", 16).into_font()))
+                .draw(&Text::new(s.label.clone(), (x + 36 * k, y - 9 * k), ("sans-serif", 16 * k).into_font()))
                 .map_err(|e| anyhow!("{e:?}"))?;
-            x += entry;
         }
         body
     } else {
@@ -117,18 +136,19 @@ where
     };
     let mut builder = ChartBuilder::on(&body);
     if !legend {
-        builder.caption(&c.title, ("sans-serif", 20));
+        builder.caption(&c.title, ("sans-serif", 20 * k));
     }
     let mut chart = builder
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
+        .margin(12 * k)
+        .x_label_area_size(40 * k)
+        .y_label_area_size(70 * k)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow!("{e:?}"))?;
     // Linear axes get plotters' ticks with short labels; log axes get ticks at 1, 2 and 5 times the
     // powers of ten, drawn below (plotters would space them evenly in the exponent: 1.58, 2.51, ...).
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&|v: &f64| short_number(*v));
+    mesh.label_style(("sans-serif", 12 * k)).axis_desc_style(("sans-serif", 14 * k));
     mesh.y_label_formatter(&|v: &f64| short_number(*v));
     if c.log_x {
         mesh.x_labels(0).disable_x_mesh();
@@ -138,14 +158,14 @@ where
     }
     mesh.draw().map_err(|e| anyhow!("{e:?}"))?;
     let grid = RGBColor(225, 225, 225);
-    let font = ("sans-serif", 13).into_font();
+    let font = ("sans-serif", 13 * k).into_font();
     if c.log_x {
         for v in log_ticks(x0, x1) {
             let x = v.log10();
             chart.draw_series(LineSeries::new([(x, y0), (x, y1)], grid)).map_err(|e| anyhow!("{e:?}"))?;
             let (px, py) = chart.backend_coord(&(x, y0));
             let label = short_number(v);
-            let at = (px - 3 * label.len() as i32, py + 6);
+            let at = (px - 3 * k * label.len() as i32, py + 6 * k);
             root.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
         }
     }
@@ -155,7 +175,7 @@ where
             chart.draw_series(LineSeries::new([(x0, y), (x1, y)], grid)).map_err(|e| anyhow!("{e:?}"))?;
             let (px, py) = chart.backend_coord(&(x0, y));
             let label = short_number(v);
-            let at = (px - 8 - 7 * label.len() as i32, py - 6);
+            let at = (px - 8 * k - 7 * k * label.len() as i32, py - 6 * k);
             root.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
         }
     }
@@ -163,15 +183,48 @@ where
     for (i, s) in c.series.iter().enumerate() {
         let colour = series_colour(&s.name, i);
         let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
-        chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2))).map_err(|e| anyhow!("{e:?}"))?;
-        // Labels above the line for the first series, below it for the second, so two modes at the same
-        // percent do not print over each other.
-        let dy = if i % 2 == 0 { -16 } else { 4 };
+        if s.reference {
+            chart
+                .draw_series(DashedLineSeries::new(pts.clone(), 6 * kf, 4 * kf, colour.stroke_width(2 * kf)))
+                .map_err(|e| anyhow!("{e:?}"))?;
+            continue;
+        }
+        chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2 * kf))).map_err(|e| anyhow!("{e:?}"))?;
+        // The spread over seeds: a vertical bar with caps from the smallest to the largest value.
+        for (&(x, _), sp) in pts.iter().zip(&s.spread) {
+            let Some((lo, hi)) = *sp else { continue };
+            if lo >= hi {
+                continue;
+            }
+            let (lo, hi) = (lg(lo, c.log_y), lg(hi, c.log_y));
+            chart
+                .draw_series(LineSeries::new([(x, lo), (x, hi)], colour.stroke_width(kf)))
+                .map_err(|e| anyhow!("{e:?}"))?;
+            for y in [lo, hi] {
+                let (px, py) = chart.backend_coord(&(x, y));
+                root.draw(&PathElement::new(vec![(px - 4 * k, py), (px + 4 * k, py)], colour.stroke_width(kf)))
+                    .map_err(|e| anyhow!("{e:?}"))?;
+            }
+        }
+        // Point labels: alternately above and below the line, and skipped where a label of this series
+        // was already drawn within a label's width (close percents such as 4% and 5% on a log axis).
+        let dy = if i % 2 == 0 { -16 * k } else { 4 * k };
+        let mut last: Option<(i32, i32)> = None;
+        let mut keep = Vec::with_capacity(pts.len());
+        for &(x, y) in &pts {
+            let (px, py) = chart.backend_coord(&(x, y));
+            let near = last.is_some_and(|(lx, ly)| (px - lx).abs() < 30 * k && (py - ly).abs() < 14 * k);
+            keep.push(!near);
+            if !near {
+                last = Some((px, py));
+            }
+        }
         chart
-            .draw_series(pts.iter().zip(&s.points).map(|(&(x, y), p)| {
+            .draw_series(pts.iter().zip(&s.points).zip(keep).map(|((&(x, y), p), show)| {
+                let label = if show { p.2.clone() } else { String::new() };
                 EmptyElement::at((x, y))
-                    + Circle::new((0, 0), 4, colour.filled())
-                    + Text::new(p.2.clone(), (6, dy), ("sans-serif", 13).into_font().color(&colour))
+                    + Circle::new((0, 0), 4 * kf, colour.filled())
+                    + Text::new(label, (6 * k, dy), ("sans-serif", 13 * k).into_font().color(&colour))
             }))
             .map_err(|e| anyhow!("{e:?}"))?;
     }
@@ -219,13 +272,65 @@ fn short_number(v: f64) -> String {
 /// Writes `c` as `dir/name.svg` and `dir/name.png` (each via a temporary file); returns the relative names.
 fn write_chart(dir: &Path, name: &str, c: &Chart) -> Result<Vec<String>> {
     let mut svg = String::new();
-    draw(SVGBackend::with_string(&mut svg, (800, 560)).into_drawing_area(), c)?;
+    draw(SVGBackend::with_string(&mut svg, (800, 560)).into_drawing_area(), c, 1)?;
     write_atomic(&dir.join(format!("{name}.svg")), svg.as_bytes())?;
     let png: PathBuf = dir.join(format!("{name}.png"));
     let tmp = tmp_path(&png);
-    draw(BitMapBackend::new(&tmp, (800, 560)).into_drawing_area(), c)?;
+    // PNG at 2x (1600 x 1120) for print; the SVG scales by itself.
+    draw(BitMapBackend::new(&tmp, (1600, 1120)).into_drawing_area(), c, 2)?;
     std::fs::rename(&tmp, &png).with_context(|| format!("renaming {}", tmp.display()))?;
     Ok(vec![format!("plots/{name}.svg"), format!("plots/{name}.png")])
+}
+
+/// SAH cost relative to the full build against the sample percent, per mode, with the spread over seeds,
+/// beside the thesis's own curves (its Figure 2 as ratios to its 100%, dashed grey): the one plot where
+/// our numbers and the thesis's share a scale. None without a full build to divide by.
+fn sah_ratio_chart(
+    scene: &str,
+    kind: &str,
+    g: &[&SummaryRow],
+    summary: &[SummaryRow],
+    modes: &[String],
+) -> Option<Chart<'static>> {
+    let full = full_line(summary, scene, kind)?.med("sah_cost")?;
+    if full <= 0.0 {
+        return None;
+    }
+    let mut series: Vec<Series> = modes
+        .iter()
+        .filter_map(|m| {
+            let pts: Vec<_> =
+                g.iter().filter(|s| s.mode == *m).filter_map(|s| Some((s.percent, s.agg("sah_cost")?))).collect();
+            (!pts.is_empty()).then(|| Series {
+                name: m.clone(),
+                label: format!("ours, {m}"),
+                spread: pts.iter().map(|(_, a)| Some((a.min / full, a.max / full))).collect(),
+                points: pts.iter().map(|(p, a)| (*p, a.median / full, format!("{p}%"))).collect(),
+                reference: false,
+            })
+        })
+        .collect();
+    if let Ok(t) = thesis() {
+        for (name, sah) in &t.sah_cost {
+            let Some(&base) = sah.first().filter(|b| **b > 0.0) else { continue };
+            let points = t.percents.iter().zip(sah).map(|(p, v)| (*p, v / base, String::new())).collect::<Vec<_>>();
+            series.push(Series {
+                name: format!("thesis {name}"),
+                label: format!("thesis: {name}"),
+                spread: vec![None; points.len()],
+                points,
+                reference: true,
+            });
+        }
+    }
+    Some(Chart {
+        title: format!("{scene} ({kind}): SAH cost / full build's vs sample percent, with the thesis's"),
+        x_label: "sample percent (log scale)",
+        y_label: "SAH cost / full build's (log scale)",
+        series,
+        log_x: true,
+        log_y: true,
+    })
 }
 
 /// Draws every plot for the summary into `dir`; returns paths relative to the output directory.
@@ -243,17 +348,19 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
         let pair = |x: &str, y: &str| -> Vec<Series> {
             mode_names
                 .iter()
-                .map(|m| Series {
-                    name: m.clone(),
-                    label: m.clone(),
-                    points: g
+                .map(|m| {
+                    let pts: Vec<(f64, &SummaryRow, Agg)> = g
                         .iter()
                         .filter(|s| s.mode == *m)
-                        .filter_map(|s| {
-                            let xv = if x == "percent" { s.percent } else { s.med(x)? };
-                            Some((xv, s.med(y)?, format!("{}%", s.percent)))
-                        })
-                        .collect(),
+                        .filter_map(|s| Some((if x == "percent" { s.percent } else { s.med(x)? }, *s, s.agg(y)?)))
+                        .collect();
+                    Series {
+                        name: m.clone(),
+                        label: m.clone(),
+                        spread: pts.iter().map(|(_, _, a)| Some((a.min, a.max))).collect(),
+                        points: pts.iter().map(|(xv, s, a)| (*xv, a.median, format!("{}%", s.percent))).collect(),
+                        reference: false,
+                    }
                 })
                 .filter(|s| !s.points.is_empty())
                 .collect()
@@ -310,6 +417,9 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
         ];
         for (suffix, c) in &charts {
             files.extend(write_chart(dir, &format!("{base}_{suffix}"), c)?);
+        }
+        if let Some(c) = sah_ratio_chart(&scene, &kind, &g, summary, &mode_names) {
+            files.extend(write_chart(dir, &format!("{base}_sah_ratio_vs_percent"), &c)?);
         }
         let mut measured = pair("sah_cost", "measured_cost");
         if measured.is_empty() {

@@ -136,12 +136,12 @@ pub struct SummaryRow {
 
 impl SummaryRow {
     pub fn med(&self, name: &str) -> Option<f64> {
-        self.metrics
-            .iter()
-            .chain(&self.trace_metrics)
-            .chain(&self.refine_metrics)
-            .find(|(n, _)| n == name)
-            .and_then(|(_, a)| a.map(|a| a.median))
+        self.agg(name).map(|a| a.median)
+    }
+
+    /// Median, min and max over the seeds of the named column.
+    pub fn agg(&self, name: &str) -> Option<Agg> {
+        self.metrics.iter().chain(&self.trace_metrics).chain(&self.refine_metrics).find(|(n, _)| n == name)?.1
     }
 
     /// Median measured nanoseconds per ray of one type (`primary`, `shadow`, `bounce`; all threads).
