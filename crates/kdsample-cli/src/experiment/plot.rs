@@ -69,7 +69,9 @@ const SERIES_COLOURS: [RGBColor; 4] =
 /// Colour of the series named `name` at position `i`: fixed for the two modes, so every plot agrees.
 fn series_colour(name: &str, i: usize) -> RGBColor {
     if name.starts_with("thesis") {
-        return RGBColor(150, 150, 150);
+        // The thesis's curves in greys, one shade each.
+        let g = [110, 140, 170, 195][i % 4];
+        return RGBColor(g, g, g);
     }
     match name {
         "refill" => SERIES_COLOURS[0],
@@ -86,6 +88,8 @@ where
 {
     let kf = k as u32;
     root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
+    // Room above the title, whose glyphs would otherwise touch the top edge.
+    let root = root.margin(8 * k, 0, 0, 0);
     let all = || c.series.iter().flat_map(|s| &s.points);
     let (mut x0, mut x1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (mut y0, mut y1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
@@ -148,7 +152,7 @@ where
     // powers of ten, drawn below (plotters would space them evenly in the exponent: 1.58, 2.51, ...).
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&|v: &f64| short_number(*v));
-    mesh.label_style(("sans-serif", 12 * k)).axis_desc_style(("sans-serif", 14 * k));
+    mesh.label_style(("sans-serif", 12 * k)).axis_desc_style(("sans-serif", 14 * k)).max_light_lines(4);
     mesh.y_label_formatter(&|v: &f64| short_number(*v));
     if c.log_x {
         mesh.x_labels(0).disable_x_mesh();
@@ -324,7 +328,7 @@ fn sah_ratio_chart(
         }
     }
     Some(Chart {
-        title: format!("{scene} ({kind}): SAH cost / full build's vs sample percent, with the thesis's"),
+        title: format!("{scene} ({kind}): SAH / full build's, ours and the thesis's"),
         x_label: "sample percent (log scale)",
         y_label: "SAH cost / full build's (log scale)",
         series,
