@@ -133,32 +133,40 @@ pub fn verify_with(
     done: &(dyn Fn(u64) + Sync),
 ) -> Vec<Mismatch> {
     let brute = BruteForce::new(tris);
+    // Rays in blocks, so that brute force reads the triangles once per block (see `closest_hits`).
+    const RAYS_PER_BLOCK: usize = 64;
     let mut out: Vec<Mismatch> = rays
-        .par_iter()
+        .par_chunks(RAYS_PER_BLOCK)
         .enumerate()
-        .flat_map_iter(|(index, (kind, ray))| {
-            let mk = |query, tree, brute| Mismatch {
-                index,
-                kind: *kind,
-                query,
-                ray_origin: ray.origin.to_array(),
-                ray_dir: ray.dir.to_array(),
-                tree,
-                brute,
-            };
+        .flat_map_iter(|(block, chunk)| {
+            let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
+            let brute_hits = brute.closest_hits(&plain);
             let mut m = Vec::new();
-            let a = accel.closest_hit(ray, &mut NoCounters);
-            let b = brute.closest_hit(ray);
-            if !hits_agree(a, b) {
-                m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+            for (j, ((kind, ray), b)) in chunk.iter().zip(brute_hits).enumerate() {
+                let index = block * RAYS_PER_BLOCK + j;
+                let mk = |query, tree, brute| Mismatch {
+                    index,
+                    kind: *kind,
+                    query,
+                    ray_origin: ray.origin.to_array(),
+                    ray_dir: ray.dir.to_array(),
+                    tree,
+                    brute,
+                };
+                let a = accel.closest_hit(ray, &mut NoCounters);
+                if !hits_agree(a, b) {
+                    m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+                }
+                // Brute force's any hit is its closest hit's existence: the first pack that hits
+                // within t_max is the same test either way (tested in tree_exact).
+                let any_t = accel.any_hit(ray, &mut NoCounters);
+                let any_b = b.is_some();
+                if any_t != any_b {
+                    let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
+                    m.push(mk("any", f(any_t), f(any_b)));
+                }
             }
-            let any_t = accel.any_hit(ray, &mut NoCounters);
-            let any_b = brute.any_hit(ray);
-            if any_t != any_b {
-                let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
-                m.push(mk("any", f(any_t), f(any_b)));
-            }
-            done(1);
+            done(chunk.len() as u64);
             m
         })
         .collect();

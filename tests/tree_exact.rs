@@ -83,14 +83,22 @@ proptest! {
     ) {
         let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &p), &tris);
         let packed = BruteForce::new(&tris);
+        let mut all = Vec::new();
         for (kind, i, j, o, d, t_max) in rays {
             let ray = ray_for(&tris, kind, i, j, o * 2.0, d, t_max);
             let a = accel.closest_hit(&ray, &mut NoCounters);
             let b = brute_closest_hit(&tris, &ray);
             prop_assert_eq!(packed.closest_hit(&ray), b, "packed brute force differs from scalar");
             prop_assert_eq!(packed.any_hit(&ray), brute_any_hit(&tris, &ray));
+            prop_assert_eq!(packed.any_hit(&ray), b.is_some(), "brute any hit is its closest hit's existence");
+            all.push((ray, b));
             prop_assert!(hits_agree(a, b), "closest: tree {:?} brute {:?} ray {:?}", a, b, ray);
             prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any_hit(&tris, &ray), "any: ray {:?}", ray);
+        }
+        // Blocked brute force (verify's): the same answers for every block size.
+        let (rays, want): (Vec<_>, Vec<_>) = all.into_iter().unzip();
+        for block in [1, 2, 3, 2048] {
+            prop_assert_eq!(&packed.closest_hits_in_blocks(&rays, block), &want, "block {}", block);
         }
     }
 

@@ -500,6 +500,59 @@ impl BruteForce {
         }
     }
 
+    /// [`Self::closest_hit`] of every ray in `rays`, the same answers, with the triangles read in
+    /// cache-sized blocks shared by all the rays (a large scene's packs do not fit in cache, so one ray
+    /// at a time streams them all from memory). Each ray still tests the packs in order with its own
+    /// shrinking `t_max`, so its answer is bit for bit [`Self::closest_hit`]'s.
+    pub fn closest_hits(&self, rays: &[Ray]) -> Vec<Option<Hit>> {
+        self.closest_hits_in_blocks(rays, 2048) // 2048 packs: 288 KiB
+    }
+
+    /// [`Self::closest_hits`] with `block` packs per block.
+    pub fn closest_hits_in_blocks(&self, rays: &[Ray], block: usize) -> Vec<Option<Hit>> {
+        assert!(block > 0, "blocks of at least one pack");
+        let wts: Vec<WatertightRay> = rays.iter().map(WatertightRay::new).collect();
+        let mut best: Vec<Option<Hit>> = vec![None; rays.len()];
+        let mut t_best: Vec<f32> = rays.iter().map(|r| r.t_max).collect();
+        for (b, packs) in self.packs.chunks(block).enumerate() {
+            let base = b * block;
+            for (r, ray) in rays.iter().enumerate() {
+                let (wt, best, t_best) = (&wts[r], &mut best[r], &mut t_best[r]);
+                match wt.dominant_axis() {
+                    0 => self.closest_in::<0>(packs, base, ray, wt, best, t_best),
+                    1 => self.closest_in::<1>(packs, base, ray, wt, best, t_best),
+                    _ => self.closest_in::<2>(packs, base, ray, wt, best, t_best),
+                }
+            }
+        }
+        best
+    }
+
+    #[inline]
+    fn closest_in<const KZ: usize>(
+        &self,
+        packs: &[TrianglePack],
+        base: usize,
+        ray: &Ray,
+        wt: &WatertightRay,
+        best: &mut Option<Hit>,
+        t_best: &mut f32,
+    ) {
+        for (k, pack) in packs.iter().enumerate() {
+            let h = wt.intersect4_axis::<KZ>(pack, ray.t_min, *t_best);
+            let mut mask = h.mask;
+            while mask != 0 {
+                let lane = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let (t, prim) = (h.t[lane], (4 * (base + k) + lane) as u32);
+                if (prim as usize) < self.len && t <= *t_best && better(t, prim, best) {
+                    *t_best = t;
+                    *best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
+                }
+            }
+        }
+    }
+
     fn closest_axis<const KZ: usize>(&self, ray: &Ray, wt: &WatertightRay) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_best = ray.t_max;
