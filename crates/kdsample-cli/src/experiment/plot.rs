@@ -89,6 +89,8 @@ where
     let kf = k as u32;
     root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
     // Room above the title, whose glyphs would otherwise touch the top edge.
+    // `full` keeps the backend's own coordinates for what is placed by `backend_coord` (ticks, caps).
+    let full = root.clone();
     let root = root.margin(8 * k, 0, 0, 0);
     let all = || c.series.iter().flat_map(|s| &s.points);
     let (mut x0, mut x1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
@@ -170,7 +172,7 @@ where
             let (px, py) = chart.backend_coord(&(x, y0));
             let label = short_number(v);
             let at = (px - 3 * k * label.len() as i32, py + 6 * k);
-            root.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
+            full.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
         }
     }
     if c.log_y {
@@ -180,7 +182,7 @@ where
             let (px, py) = chart.backend_coord(&(x0, y));
             let label = short_number(v);
             let at = (px - 8 * k - 7 * k * label.len() as i32, py - 6 * k);
-            root.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
+            full.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
         }
     }
     let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
@@ -193,7 +195,13 @@ where
                 .map_err(|e| anyhow!("{e:?}"))?;
             continue;
         }
-        chart.draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2 * kf))).map_err(|e| anyhow!("{e:?}"))?;
+        // Segment by segment: plotters joins a thick polyline with mitres, which spike out of the plot
+        // where short segments turn sharply (a cluster of refined trees at nearly one point).
+        for w in pts.windows(2) {
+            chart
+                .draw_series(LineSeries::new(w.to_vec(), colour.stroke_width(2 * kf)))
+                .map_err(|e| anyhow!("{e:?}"))?;
+        }
         // The spread over seeds: a vertical bar with caps from the smallest to the largest value.
         for (&(x, _), sp) in pts.iter().zip(&s.spread) {
             let Some((lo, hi)) = *sp else { continue };
@@ -206,7 +214,7 @@ where
                 .map_err(|e| anyhow!("{e:?}"))?;
             for y in [lo, hi] {
                 let (px, py) = chart.backend_coord(&(x, y));
-                root.draw(&PathElement::new(vec![(px - 4 * k, py), (px + 4 * k, py)], colour.stroke_width(kf)))
+                full.draw(&PathElement::new(vec![(px - 4 * k, py), (px + 4 * k, py)], colour.stroke_width(kf)))
                     .map_err(|e| anyhow!("{e:?}"))?;
             }
         }
