@@ -156,6 +156,18 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
     let verdict = md.find("## Verdict").expect("report.md has a verdict");
     assert!(verdict < md.find("Method:").unwrap() && md[verdict..].contains("The thesis chose 50%"));
     assert!(md[verdict..].contains("(triangles): for "), "a verdict line per scene and kind");
+    // Then the thesis comparison: our 1% figures beside the thesis's, each reason named.
+    let cmp = md.find("## Thesis comparison").expect("report.md compares with the thesis");
+    assert!(verdict < cmp && cmp < md.find("## points").unwrap());
+    for reason in [
+        "**Primitives.**",
+        "**Cost constants.**",
+        "**Depth.**",
+        "**Sample size at 1%.**",
+        "| builtin:tetra:4 | triangles | pbrt | 2% |",
+    ] {
+        assert!(md[cmp..].contains(reason), "the thesis comparison lacks {reason}");
+    }
     // Two heatmaps per scene (100% and the smallest percent), on one scale, embedded in the report.
     let heat = json["heatmaps"].as_array().unwrap();
     assert_eq!(heat.len(), scenes.len());
@@ -177,8 +189,8 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         return hundred_percent_rows_equal_build(&rows);
     }
     let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().map(|e| e.unwrap().file_name()).collect();
-    // Per scene: 3 charts for points, 5 for triangles (SVG + PNG each), 2 heatmaps and their JSON.
-    assert_eq!(plots.len(), scenes.len() * ((3 + 5) * 2 + 2 + 1), "{plots:?}");
+    // Per scene: 4 charts for points, 6 for triangles (SVG + PNG each), 2 heatmaps and their JSON.
+    assert_eq!(plots.len(), scenes.len() * ((4 + 6) * 2 + 2 + 1), "{plots:?}");
     for p in &plots {
         let p = out.join("plots").join(p);
         if p.extension().unwrap() == "json" {
