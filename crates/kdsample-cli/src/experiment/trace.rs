@@ -208,6 +208,9 @@ pub struct Heatmaps {
     pub images: Vec<HeatmapFile>,
 }
 
+/// Smallest side of the report's heatmaps in pixels (the traced view may be smaller: `--ray-view`).
+pub const HEATMAP_MIN_SIZE: u32 = 512;
+
 /// Renders heatmaps (primary + shadow rays, nodes + tests per pixel) of `trees` = (percent, seed, accel)
 /// on one scale into `out/plots/`, named from `base`; writes `base_heatmaps.json` beside them.
 pub fn write_heatmaps(
@@ -220,7 +223,8 @@ pub fn write_heatmaps(
 ) -> Result<Heatmaps> {
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let view = scene_view(tris, size);
+    // At least 512 pixels a side whatever the traced view's size, so the report's pictures read.
+    let view = scene_view(tris, size.max(HEATMAP_MIN_SIZE));
     let mut opts = RenderOptions {
         shade: Shade::Heatmap,
         bounces: 0,

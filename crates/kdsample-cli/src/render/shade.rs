@@ -190,26 +190,29 @@ fn heat_fraction(count: u64, scale: u64, log: bool) -> f32 {
 /// the powers of ten between them).
 fn legend(rgb: &mut Vec<u8>, width: u32, max: u64, log: bool) {
     let w = width as usize;
+    // Digits twice as large on pictures of 384 pixels and more; the strip stays LEGEND_ROWS high.
+    let k = if w >= 384 { 2 } else { 1 };
+    let (bar, text_y) = if k == 2 { (2..12, 13) } else { (4..14, 16) };
     let mut rows = vec![[20u8, 20, 24]; w * LEGEND_ROWS as usize];
-    for y in 4..14 {
+    for y in bar {
         for x in 0..w {
             rows[y * w + x] = turbo(x as f32 / (w.max(2) - 1) as f32);
         }
     }
-    draw_text(&mut rows, w, 2, 16, "0");
+    draw_text(&mut rows, w, 2, text_y, "0", k);
     let label = max.to_string();
-    let right = w.saturating_sub(2 + label.len() * 4);
-    draw_text(&mut rows, w, right, 16, &label);
+    let right = w.saturating_sub(2 + label.len() * 4 * k);
+    draw_text(&mut rows, w, right, text_y, &label, k);
     if log {
         let mut p = 10u64;
         while p < max {
             let x = (heat_fraction(p, max, true) * (w.max(2) - 1) as f32) as usize;
             let text = p.to_string();
-            if x > 8 && x + text.len() * 4 + 4 < right {
-                for y in 2..16 {
+            if x > 8 * k && x + text.len() * 4 * k + 4 * k < right {
+                for y in 2..text_y {
                     rows[y * w + x] = [255, 255, 255];
                 }
-                draw_text(&mut rows, w, x.saturating_sub(text.len() * 2), 16, &text);
+                draw_text(&mut rows, w, x.saturating_sub(text.len() * 2 * k), text_y, &text, k);
             }
             p = p.saturating_mul(10);
         }
@@ -219,8 +222,8 @@ fn legend(rgb: &mut Vec<u8>, width: u32, max: u64, log: bool) {
     }
 }
 
-/// Draws decimal digits in a 3x5 pixel font at (x, y).
-fn draw_text(rows: &mut [[u8; 3]], w: usize, x: usize, y: usize, text: &str) {
+/// Draws decimal digits in a 3x5 pixel font at (x, y), each font pixel `k` x `k` image pixels.
+fn draw_text(rows: &mut [[u8; 3]], w: usize, x: usize, y: usize, text: &str, k: usize) {
     const DIGITS: [[u8; 5]; 10] = [
         [7, 5, 5, 5, 7],
         [2, 6, 2, 2, 7],
@@ -237,9 +240,14 @@ fn draw_text(rows: &mut [[u8; 3]], w: usize, x: usize, y: usize, text: &str) {
         let Some(glyph) = ch.checked_sub(b'0').and_then(|d| DIGITS.get(d as usize)) else { continue };
         for (dy, bits) in glyph.iter().enumerate() {
             for dx in 0..3 {
-                let (px, py) = (x + i * 4 + dx, y + dy);
-                if bits & (4 >> dx) != 0 && px < w && py * w + px < rows.len() {
-                    rows[py * w + px] = [255, 255, 255];
+                if bits & (4 >> dx) == 0 {
+                    continue;
+                }
+                for (sx, sy) in (0..k).flat_map(|a| (0..k).map(move |b| (a, b))) {
+                    let (px, py) = (x + (i * 4 + dx) * k + sx, y + dy * k + sy);
+                    if px < w && py * w + px < rows.len() {
+                        rows[py * w + px] = [255, 255, 255];
+                    }
                 }
             }
         }
