@@ -2,8 +2,8 @@
 //! report.md with the thesis's tables regenerated and set beside the thesis's own figures, and the two
 //! modes (refill, refine) side by side.
 //!
-//! Split by concern: [`summary`] (summary.csv), [`analysis`] (break-even, correlations,
-//! recommendation), [`context`] (run context, thesis data), [`markdown`] (report.md); this file writes them.
+//! Split by concern: [`summary`](super::summary) (summary.csv), [`analysis`](super::analysis) (break-even, correlations,
+//! recommendation), [`context`](super::context) (run context, thesis data), [`markdown`](super::markdown) (report.md); this file writes them.
 
 use anyhow::Result;
 use serde_json::json;
