@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod experiment;
+pub mod memory;
 pub mod output;
 pub mod peers;
 pub mod progress;

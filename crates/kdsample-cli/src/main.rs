@@ -333,6 +333,9 @@ struct BuildOutput<'a> {
     threads: usize,
     #[serde(flatten)]
     sample: Option<SampleInfo>,
+    /// Peak resident memory of the process up to the end of the build (bytes, from the OS: VmHWM or
+    /// ru_maxrss); it includes the loaded scene.
+    peak_rss_bytes: Option<u64>,
 }
 
 fn cmd_formats() {
@@ -375,16 +378,53 @@ fn cmd_scenes() {
     }
 }
 
+/// Fails early when the build would not fit in memory: before loading a built-in (its triangle count is
+/// known), after loading a file (its primitive count is then known, and what the process holds counts).
+fn check_memory(spec: &str, kind: PrimKind, scene: Option<&Scene>) -> Result<()> {
+    match scene {
+        None => match spec.strip_prefix("builtin:") {
+            Some(rest) => {
+                let (name, size) = rest.split_once(':').map_or((rest, None), |(n, s)| (n, s.parse().ok()));
+                let size = size.or_else(|| builtin::info(name).map(|i| i.default_size));
+                match size.and_then(|s| builtin::triangle_count(name, s)) {
+                    Some(t) => {
+                        let prims = match kind {
+                            PrimKind::Triangles => t,
+                            PrimKind::Points => t / 2,
+                            PrimKind::Corners => 3 * t,
+                        };
+                        kdsample_cli::memory::check_fits(spec, prims, 0)
+                    }
+                    None => Ok(()),
+                }
+            }
+            None => Ok(()),
+        },
+        Some(sc) => {
+            let prims = match kind {
+                PrimKind::Triangles => sc.triangles.len(),
+                PrimKind::Points => sc.positions.len(),
+                PrimKind::Corners => 3 * sc.triangles.len().max(sc.positions.len() / 3),
+            };
+            let held = kdsample_cli::memory::rss_bytes().unwrap_or(0);
+            kdsample_cli::memory::check_fits(&sc.name, prims as u64, held)
+        }
+    }
+}
+
 fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: bool) -> Result<ExitCode> {
     if let Some(spec) = &sample {
         spec.validate()?;
     }
+    let kind = args.kind();
+    check_memory(&args.scene, kind, None)?;
     let progress = Progress::new("build: load, build", 2, "stages", quiet);
     let (scene, params, load_seconds) = args.load()?;
     progress.inc(1);
-    let kind = args.kind();
+    check_memory(&args.scene, kind, Some(&scene))?;
     let (tree, stats, sample) =
         PrimSet::from_scene(&scene, kind).tree(&params, sample.as_ref(), scene.degenerate_skipped)?;
+    let peak_rss_bytes = kdsample_cli::memory::peak_rss_bytes();
     progress.inc(1);
     progress.finish();
     if json {
@@ -398,6 +438,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             load_seconds,
             threads: rayon::current_num_threads(),
             sample,
+            peak_rss_bytes,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {

@@ -30,6 +30,11 @@ struct State {
     start: Instant,
     stopped: Mutex<bool>,
     wake: Condvar,
+    /// Expected cost of the units to do in this invocation and of those done so far, when the units
+    /// differ in size ([`Progress::weighted`]): the estimate then comes from costs, not counts.
+    cost: Option<(f64, Mutex<f64>)>,
+    /// Units done before this invocation (a resumed run): counted as done, not in the rate.
+    done_before: u64,
 }
 
 impl State {
@@ -45,8 +50,7 @@ impl State {
             self.percent(done),
             secs(elapsed)
         );
-        if done > 0 && done < self.total {
-            let left = elapsed * (self.total - done) as f64 / done as f64;
+        if let Some(left) = self.left(done, elapsed) {
             s += &format!(", about {} left", secs(left));
         }
         let msg = self.message.lock().unwrap_or_else(|e| e.into_inner());
@@ -54,6 +58,23 @@ impl State {
             s += &format!(" ({msg})");
         }
         s
+    }
+
+    /// Seconds left: from the costs done and to do when weighted, else from the counts.
+    fn left(&self, done: u64, elapsed: f64) -> Option<f64> {
+        if done >= self.total {
+            return None;
+        }
+        match &self.cost {
+            Some((todo, done_cost)) => {
+                let d = *done_cost.lock().unwrap_or_else(|e| e.into_inner());
+                (d > 0.0).then(|| elapsed * (todo - d).max(0.0) / d)
+            }
+            None => {
+                let now = done.saturating_sub(self.done_before);
+                (now > 0).then(|| elapsed * (self.total - done) as f64 / now as f64)
+            }
+        }
     }
 
     fn percent(&self, done: u64) -> f64 {
@@ -74,21 +95,37 @@ impl Progress {
 
     /// As [`Progress::new`] with the output mode given (tests use [`Mode::Lines`]).
     pub fn with_mode(what: &str, total: u64, unit: &'static str, mode: Mode) -> Self {
+        Self::make(what, total, unit, mode, 0, None)
+    }
+
+    /// Progress over units of different sizes: `total` units of which `done_before` are already done
+    /// (counted, but not in the estimate), and the rest of expected cost `cost_todo` in all; report each
+    /// with [`Progress::inc_cost`]. The estimate of the time left is elapsed x cost left / cost done.
+    pub fn weighted(what: &str, total: u64, unit: &'static str, mode: Mode, done_before: u64, cost_todo: f64) -> Self {
+        Self::make(what, total, unit, mode, done_before, Some(cost_todo))
+    }
+
+    fn make(what: &str, total: u64, unit: &'static str, mode: Mode, done_before: u64, cost: Option<f64>) -> Self {
         let state = Arc::new(State {
             what: what.to_string(),
             unit,
             total,
-            done: AtomicU64::new(0),
+            done: AtomicU64::new(done_before),
             message: Mutex::new(String::new()),
             start: Instant::now(),
             stopped: Mutex::new(false),
             wake: Condvar::new(),
+            cost: cost.map(|c| (c, Mutex::new(0.0))),
+            done_before,
         });
         let (bar, ticker) = match mode {
             Mode::Quiet => (None, None),
             Mode::Bar => {
                 let bar = ProgressBar::new(total);
-                let template = format!("{what} [{{bar:30}}] {{pos}}/{{len}} {unit} {{elapsed}}<{{eta}} {{msg}}");
+                bar.set_position(done_before);
+                // A weighted estimate is shown as the prefix (indicatif's own {eta} counts units).
+                let eta = if cost.is_some() { "{prefix}" } else { "<{eta}" };
+                let template = format!("{what} [{{bar:30}}] {{pos}}/{{len}} {unit} {{elapsed}}{eta} {{msg}}");
                 if let Ok(style) = ProgressStyle::with_template(&template) {
                     bar.set_style(style.progress_chars("=> "));
                 }
@@ -119,6 +156,19 @@ impl Progress {
         self.state.done.fetch_add(n, Ordering::Relaxed);
         if let Some(bar) = &self.bar {
             bar.inc(n);
+        }
+    }
+
+    /// Adds `n` units done of expected cost `cost` (for [`Progress::weighted`]).
+    pub fn inc_cost(&self, n: u64, cost: f64) {
+        if let Some((_, d)) = &self.state.cost {
+            *d.lock().unwrap_or_else(|e| e.into_inner()) += cost;
+        }
+        self.inc(n);
+        if let Some(bar) = &self.bar {
+            let done = self.state.done.load(Ordering::Relaxed);
+            let left = self.state.left(done, self.state.start.elapsed().as_secs_f64());
+            bar.set_prefix(left.map_or(String::new(), |l| format!(", about {} left", secs(l))));
         }
     }
 
@@ -207,6 +257,19 @@ mod tests {
         p.inc(150);
         assert!(!p.state.line().contains("left"));
         assert_eq!(p.done(), 200);
+    }
+
+    #[test]
+    fn weighted_estimate_comes_from_costs_and_skips_resumed_units() {
+        let p = Progress::weighted("experiment", 4, "rows", Mode::Quiet, 1, 100.0);
+        assert!(p.state.line().starts_with("experiment: 1 / 4 rows (25%), "), "{}", p.state.line());
+        assert!(!p.state.line().contains("left"), "no estimate before a unit of this invocation");
+        std::thread::sleep(Duration::from_millis(20));
+        p.inc_cost(1, 25.0);
+        let elapsed = p.state.start.elapsed().as_secs_f64();
+        let left = p.state.left(2, elapsed).unwrap();
+        // 25 of 100 done: three times the elapsed time left (not 2 units / 1 unit).
+        assert!((left / elapsed - 3.0).abs() < 0.2, "{left} {elapsed}");
     }
 
     #[test]

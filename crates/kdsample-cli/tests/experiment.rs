@@ -395,7 +395,7 @@ fn no_trace_and_ray_view_zero_make_a_build_only_sweep() {
     }
 }
 
-/// `Row` with every timing column (wall times and speeds, which differ run to run) and the mode's own
+/// `Row` with every timing column (wall times and speeds, which differ run to run, and the peak memory) and the mode's own
 /// columns cleared, so two builds of the same tree compare equal.
 fn without_timing(r: &Row) -> Row {
     Row {
@@ -417,6 +417,7 @@ fn without_timing(r: &Row) -> Row {
         trace_seconds_1t: None,
         trace_seconds: None,
         seconds_per_ray: None,
+        peak_rss_bytes: None,
         ..r.clone()
     }
 }

@@ -2,12 +2,14 @@
 //! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then
 //! a report with plots.
 
+pub mod lock;
 pub mod plot;
 pub mod report;
+pub mod shard;
 pub mod thesis_table;
 pub mod trace;
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -15,6 +17,7 @@ use std::time::Instant;
 use crate::progress::Progress;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
+use shard::Shard;
 
 use kdsample::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
@@ -67,7 +70,10 @@ impl KindSel {
 
 /// Flags of `kdsample experiment`.
 #[derive(clap::Args, Clone, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct ExperimentArgs {
+    #[command(subcommand)]
+    pub command: Option<ExperimentCommand>,
     /// Mesh files or builtin:NAME[:SIZE] (default: four built-in scenes of graded size).
     pub scenes: Vec<String>,
     /// Primitive kinds to run.
@@ -113,6 +119,26 @@ pub struct ExperimentArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run only shard K of N (K from 1 to N) of the rows, balanced by expected cost; merge the shards'
+    /// output folders with `kdsample experiment merge OUT DIR...`.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<Shard>,
+}
+
+/// Subcommands of `kdsample experiment`.
+#[derive(clap::Subcommand, Clone, Debug)]
+pub enum ExperimentCommand {
+    /// Merge the output folders of one run's shards (`--shard K/N`) into OUT: the files of a single run.
+    Merge {
+        /// Output folder of the merged run.
+        out: PathBuf,
+        /// The shards' output folders.
+        #[arg(required = true, num_args = 1..)]
+        shards: Vec<PathBuf>,
+        /// No notes beyond errors.
+        #[arg(long)]
+        quiet: bool,
+    },
 }
 
 /// One finished sampled build: a row of results.csv (column names are a stable interface).
@@ -213,6 +239,11 @@ pub struct Row {
     /// The refine mode's top rule (`TopRule::name`), empty in refill mode.
     #[serde(default)]
     pub top_rule: String,
+    /// Peak resident memory of the process during this row's sampled build (bytes, from the OS: VmHWM,
+    /// reset before the build through /proc/self/clear_refs where allowed, else the process's peak so
+    /// far; see results.json's `context.peak_rss`). Empty where the OS does not say.
+    #[serde(default)]
+    pub peak_rss_bytes: Option<u64>,
 }
 
 /// The mode of a row written before the `mode` column existed.
@@ -308,6 +339,8 @@ pub struct Plan {
     pub resume: bool,
     pub quiet: bool,
     pub quick: bool,
+    /// This invocation's shard of the rows (None: all of them).
+    pub shard: Option<Shard>,
 }
 
 impl Plan {
@@ -373,6 +406,7 @@ impl Plan {
             resume: a.resume,
             quiet: a.quiet,
             quick: a.quick,
+            shard: a.shard,
         })
     }
 
@@ -470,7 +504,9 @@ fn run_row(
     let preset = plan.preset(kind);
     let params = BuildParams::preset(preset);
     let spec = SampleSpec { depth_from: plan.depth_from, mode, ..SampleSpec::new(percent, seed) };
+    crate::memory::reset_peak_rss();
     let b = set.sampled(&params, &spec, scene.degenerate_skipped)?;
+    let peak_rss_bytes = crate::memory::peak_rss_bytes();
     let (s, i) = (&b.stats, &b.info);
     let mut row = Row {
         scene: scene.name.clone(),
@@ -500,6 +536,7 @@ fn run_row(
         refine_seconds: i.refine_seconds,
         refined_leaves: i.refined_leaves,
         top_rule: i.top_rule.clone(),
+        peak_rss_bytes,
         ..Row::default()
     };
     let mut tree = b.tree;
@@ -553,17 +590,51 @@ fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: V
     trace::write_heatmaps(&plan.out, &scene.name, &base, tris, plan.ray_view, &trees)?;
     Ok(())
 }
+/// How a run ended: every row of the plan (or shard) done, or stopped by Ctrl-C after `done` of `total`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunEnd {
+    Complete,
+    Interrupted { done: usize, total: usize },
+}
 
 /// Runs the plan: loads each scene once, runs the missing rows in order, rewrites results.csv after each,
 /// and draws each traced scene's heatmaps into OUT/plots.
 pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
+    Ok(run_rows_until(plan)?.0)
+}
+
+/// The scene specs whose triangle heatmaps a complete run draws.
+pub fn heatmap_scenes(plan: &Plan) -> Vec<String> {
+    if heatmap_percents(plan).is_empty() { Vec::new() } else { plan.scenes.clone() }
+}
+
+/// The row whose shard draws a scene's heatmaps: seed 1 of the largest heatmap percent, triangles, the
+/// thesis mode.
+fn heatmap_key(plan: &Plan, scene: &str) -> Option<RowKey> {
+    let p = *heatmap_percents(plan).first()?;
+    let k = PrimKind::Triangles;
+    Some((
+        scene.to_string(),
+        k.to_string(),
+        plan.preset(k).name().into(),
+        plan.thesis_mode().name().into(),
+        p.to_bits(),
+        1,
+    ))
+}
+
+/// As [`run_rows`], and says whether the run was stopped early by Ctrl-C ([`lock::catch_interrupts`]):
+/// the rows finished before it are written, and the rest are left for `--resume`.
+pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
     std::fs::create_dir_all(&plan.out).with_context(|| format!("creating {}", plan.out.display()))?;
     let csv_path = plan.out.join("results.csv");
+    let mine_costs = shard::my_rows(plan);
+    let mine: HashMap<RowKey, f64> = mine_costs.iter().cloned().collect();
     let mut rows: Vec<Row> = Vec::new();
     if plan.resume && csv_path.exists() {
         let old = read_rows(&csv_path)?;
         let n = old.len();
-        rows = old.into_iter().filter(|r| plan.order(r).is_some()).collect();
+        rows = old.into_iter().filter(|r| plan.order(r).is_some() && mine.contains_key(&r.key())).collect();
         let mut seen = HashSet::new();
         rows.retain(|r| seen.insert(r.key()));
         let kept = rows.len();
@@ -572,7 +643,7 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
             eprintln!(
                 "resuming: {} of {} rows done ({} rows not in this plan dropped, {} without rays run again)",
                 rows.len(),
-                plan.row_count(),
+                mine.len(),
                 n - kept,
                 kept - rows.len()
             );
@@ -580,7 +651,17 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
     }
     let done: HashSet<RowKey> = rows.iter().map(Row::key).collect();
     let heat = heatmap_percents(plan);
+    let cost_todo: f64 = mine_costs.iter().filter(|(k, _)| !done.contains(k)).map(|(_, c)| c).sum();
+    let what = match plan.shard {
+        Some(s) => format!("experiment shard {s}"),
+        None => "experiment".to_string(),
+    };
+    let mode = if plan.quiet { crate::progress::Mode::Quiet } else { crate::progress::Mode::detect() };
+    let bar = Progress::weighted(&what, mine.len() as u64, "rows", mode, done.len() as u64, cost_todo);
     for scene_spec in &plan.scenes {
+        if lock::interrupted() {
+            break;
+        }
         let todo: Vec<(PrimKind, Mode, f64, u64)> = plan
             .kinds
             .iter()
@@ -589,19 +670,25 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
             .filter(|&(k, m, p, s)| {
                 let key =
                     (scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), m.name().into(), p.to_bits(), s);
-                !done.contains(&key)
+                mine.contains_key(&key) && !done.contains(&key)
             })
             .collect();
         let base = format!("{}_triangles", report::slug(scene_spec));
+        // In a shard, the shard with the heatmap row draws the scene's heatmaps.
+        let owns_heat = heatmap_key(plan, scene_spec).is_some_and(|k| mine.contains_key(&k));
         let need_heat = !heat.is_empty()
+            && owns_heat
             && (todo.iter().any(|t| t.0 == PrimKind::Triangles) || trace::read_heatmaps(&plan.out, &base).is_none());
         if todo.is_empty() && !need_heat {
             continue;
         }
-        let bar = Progress::new(scene_spec, todo.len() as u64, "rows", plan.quiet);
-        bar.set_message("loading");
+        bar.set_message(format!("{scene_spec}: loading"));
         // A point cloud will do when no triangle rows are asked for.
         let load_kind = if plan.kinds.contains(&PrimKind::Triangles) { PrimKind::Triangles } else { plan.kinds[0] };
+        if let Some(tris) = builtin_triangles(scene_spec) {
+            let prims = if load_kind == PrimKind::Triangles { tris } else { tris / 2 };
+            crate::memory::check_fits(scene_spec, prims, crate::memory::rss_bytes().unwrap_or(0))?;
+        }
         let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
         let need_heat = need_heat && !scene.is_point_cloud();
         for note in &scene.notes {
@@ -610,12 +697,17 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();
+        let mut stopped = false;
         for (kind, mode, percent, seed) in todo {
+            if lock::interrupted() {
+                stopped = true;
+                break;
+            }
             if current.as_ref().is_none_or(|(k, _)| *k != kind) {
                 current = Some((kind, PrimSet::from_scene(&scene, kind)));
             }
             let set = &current.as_ref().expect("set just made").1;
-            bar.set_message(format!("{kind} {} {percent}% seed {seed}", mode.name()));
+            bar.set_message(format!("{scene_spec} {kind} {} {percent}% seed {seed}", mode.name()));
             let (row, tree) = run_row(&scene, set, kind, plan, (mode, percent, seed), &mut rays)?;
             if need_heat
                 && kind == PrimKind::Triangles
@@ -625,24 +717,71 @@ pub fn run_rows(plan: &Plan) -> Result<Vec<Row>> {
             {
                 kept.push((percent, tree));
             }
+            let cost = mine.get(&row.key()).copied().unwrap_or(0.0);
             rows.push(row);
             rows.sort_by_key(|r| plan.order(r));
             write_rows(&csv_path, &rows)?;
-            bar.inc(1);
+            bar.inc_cost(1, cost);
         }
-        if need_heat {
-            bar.set_message("heatmaps");
+        if need_heat && !stopped && !lock::interrupted() {
+            bar.set_message(format!("{scene_spec}: heatmaps"));
             let set = current.as_ref().map(|c| &c.1);
             scene_heatmaps(&scene, plan, set, kept).with_context(|| format!("heatmaps of {scene_spec}"))?;
         }
-        bar.finish();
     }
+    bar.finish();
     rows.sort_by_key(|r| plan.order(r));
-    Ok(rows)
+    let end = if lock::interrupted() && rows.len() < mine.len() {
+        RunEnd::Interrupted { done: rows.len(), total: mine.len() }
+    } else {
+        RunEnd::Complete
+    };
+    Ok((rows, end))
+}
+
+/// The triangle count of a built-in scene spec (None for files).
+fn builtin_triangles(spec: &str) -> Option<u64> {
+    spec.starts_with("builtin:").then(|| shard::expected_primitives(spec) as u64)
+}
+
+/// The lines `experiment` ends with: files written, the verdict, the report's path.
+pub fn print_written(plan: &Plan, out: &report::Outputs) {
+    let in_plots = |f: &&String| std::path::Path::new(f).parent().and_then(|d| d.file_name()) == Some("plots".as_ref());
+    let plots = out.written.iter().filter(in_plots).count();
+    eprintln!(
+        "wrote {} files to {} (report.md, results.csv, summary.csv, results.json, {plots} plots)",
+        out.written.len(),
+        plan.out.display()
+    );
+    for line in &out.verdict {
+        eprintln!("{line}");
+    }
+    eprintln!("read {}", plan.out.join("report.md").display());
+}
+
+/// The command line that resumes this run: the arguments as given, with `--resume` added.
+fn resume_command() -> String {
+    let mut args: Vec<String> = std::env::args().collect();
+    if !args.iter().any(|a| a == "--resume") {
+        args.push("--resume".into());
+    }
+    args.iter()
+        .map(|a| {
+            if a.chars().all(|c| c.is_ascii_alphanumeric() || "-_./:,=%".contains(c)) {
+                a.clone()
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// `kdsample experiment`: run, then write summary, JSON, plots and report.
 pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
+    if let Some(ExperimentCommand::Merge { out, shards, quiet }) = &args.command {
+        return shard::merge_cli(out, shards, *quiet);
+    }
     let plan = Plan::from_args(args)?;
     if let Some(t) = args.threads {
         if t == 0 {
@@ -650,24 +789,30 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
         }
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting up threads")?;
     }
+    for spec in &plan.scenes {
+        if let Some(tris) = builtin_triangles(spec) {
+            let prims = if plan.kinds.contains(&PrimKind::Triangles) { tris } else { tris / 2 };
+            crate::memory::check_fits(spec, prims, 0)?;
+        }
+    }
+    // The lock is also the output folder's write check, before any work.
+    let _lock = lock::OutputLock::acquire(&plan.out, plan.quiet)?;
+    lock::catch_interrupts();
     let t0 = Instant::now();
     // A resumed run keeps the time its earlier invocations took.
     let before = if plan.resume { report::previous_wall_seconds(&plan.out) } else { 0.0 };
-    let rows = run_rows(&plan)?;
+    let (rows, end) = run_rows_until(&plan)?;
+    if let RunEnd::Interrupted { done, total } = end {
+        eprintln!(
+            "kdsample: interrupted: {done} of {total} rows are in {}; to finish the run:\n  {}",
+            plan.out.join("results.csv").display(),
+            resume_command()
+        );
+        return Ok(ExitCode::from(130));
+    }
     let out = report::write_outputs(&plan, &rows, t0.elapsed().as_secs_f64(), before)?;
     if !plan.quiet {
-        let in_plots =
-            |f: &&String| std::path::Path::new(f).parent().and_then(|d| d.file_name()) == Some("plots".as_ref());
-        let plots = out.written.iter().filter(in_plots).count();
-        eprintln!(
-            "wrote {} files to {} (report.md, results.csv, summary.csv, results.json, {plots} plots)",
-            out.written.len(),
-            plan.out.display()
-        );
-        for line in &out.verdict {
-            eprintln!("{line}");
-        }
-        eprintln!("read {}", plan.out.join("report.md").display());
+        print_written(&plan, &out);
     }
     Ok(ExitCode::SUCCESS)
 }
