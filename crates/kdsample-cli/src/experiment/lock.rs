@@ -26,7 +26,7 @@ pub struct OutputLock {
 impl OutputLock {
     /// Creates `dir` if needed and locks it; fails at once, naming the holder's pid, when another
     /// process holds it, and with one clear error when the folder cannot be created or written.
-    pub fn acquire(dir: &Path, quiet: bool) -> Result<OutputLock> {
+    pub fn acquire(dir: &Path) -> Result<OutputLock> {
         if dir.exists() && !dir.is_dir() {
             bail!("output folder {} is not a folder (a file of that name exists)", dir.display());
         }
@@ -51,9 +51,9 @@ impl OutputLock {
                 path.display()
             );
         }
+        // Said even with --quiet: a run that died is worth knowing of.
         if let Some(p) = old_pid
             && p != std::process::id()
-            && !quiet
         {
             eprintln!(
                 "kdsample: taking over the stale lock {} of process {p}, which is no longer running",

@@ -796,7 +796,7 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
         }
     }
     // The lock is also the output folder's write check, before any work.
-    let _lock = lock::OutputLock::acquire(&plan.out, plan.quiet)?;
+    let _lock = lock::OutputLock::acquire(&plan.out)?;
     lock::catch_interrupts();
     let t0 = Instant::now();
     // A resumed run keeps the time its earlier invocations took.

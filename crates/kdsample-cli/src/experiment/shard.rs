@@ -292,7 +292,7 @@ pub fn merge_cli(out: &Path, dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> 
         }
     }
     let plan = first.run.plan(out, quiet);
-    let _lock = super::lock::OutputLock::acquire(out, quiet)?;
+    let _lock = super::lock::OutputLock::acquire(out)?;
     let note = |line: String| {
         if !quiet {
             eprintln!("{line}");
