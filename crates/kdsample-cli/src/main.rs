@@ -393,7 +393,7 @@ fn check_memory(spec: &str, kind: PrimKind, scene: Option<&Scene>) -> Result<()>
                             PrimKind::Points => t / 2,
                             PrimKind::Corners => 3 * t,
                         };
-                        kdsample_cli::memory::check_fits(spec, prims, 0)
+                        kdsample_cli::memory::check_fits(spec, kind, prims, 0)
                     }
                     None => Ok(()),
                 }
@@ -407,7 +407,7 @@ fn check_memory(spec: &str, kind: PrimKind, scene: Option<&Scene>) -> Result<()>
                 PrimKind::Corners => 3 * sc.triangles.len().max(sc.positions.len() / 3),
             };
             let held = kdsample_cli::memory::rss_bytes().unwrap_or(0);
-            kdsample_cli::memory::check_fits(&sc.name, prims as u64, held)
+            kdsample_cli::memory::check_fits(&sc.name, kind, prims as u64, held)
         }
     }
 }

@@ -3,11 +3,19 @@
 //! (MemAvailable in /proc/meminfo), and the early "needs about X GB, Y GB available" check.
 
 use anyhow::{Result, bail};
+use kdsample::scene::PrimKind;
 
-/// Peak resident bytes per primitive of `kdsample build` (scene loaded, tree built, the whole process),
-/// measured on builtin:sphereflake:5 (48.4M triangles) and builtin:city:384 (45.0M); see README's
-/// "Memory". Used only for the early check, with the largest measured figure.
-pub const BUILD_BYTES_PER_PRIMITIVE: f64 = 260.0;
+/// Peak resident bytes per primitive of `kdsample build` (the whole process: scene loaded, tree built),
+/// measured with `/usr/bin/time -v` and `build --json`'s `peak_rss_bytes` (README, "Memory"): triangles
+/// on builtin:sphereflake:5 (48.4M) and builtin:city:384 (45.0M), taking the larger; points and corners
+/// on builtin:tetra:9 (points per point, with their triangle mesh loaded; corners per corner).
+pub fn bytes_per_primitive(kind: PrimKind) -> f64 {
+    match kind {
+        PrimKind::Triangles => 200.0,
+        PrimKind::Points => 220.0,
+        PrimKind::Corners => 100.0,
+    }
+}
 
 /// Set to `off` to skip the check (an estimate can be wrong; the OS will then decide).
 pub const CHECK_ENV: &str = "KDSAMPLE_MEMORY_CHECK";
@@ -56,14 +64,20 @@ pub fn reset_peak_rss() -> bool {
     std::fs::write("/proc/self/clear_refs", b"5").is_ok()
 }
 
-/// MemAvailable in bytes (Linux only).
+/// Overrides MemAvailable (bytes) for the check: what-if runs, and tests of the error on any machine.
+pub const AVAILABLE_ENV: &str = "KDSAMPLE_MEMORY_AVAILABLE";
+
+/// MemAvailable in bytes (Linux only), or KDSAMPLE_MEMORY_AVAILABLE when set.
 pub fn available_bytes() -> Option<u64> {
+    if let Some(b) = std::env::var(AVAILABLE_ENV).ok().and_then(|v| v.trim().parse().ok()) {
+        return Some(b);
+    }
     proc_kb("/proc/meminfo", "MemAvailable")
 }
 
-/// Bytes a build of `primitives` is expected to need at its peak, the whole process.
-pub fn build_estimate(primitives: u64) -> f64 {
-    primitives as f64 * BUILD_BYTES_PER_PRIMITIVE
+/// Bytes a build of `primitives` of `kind` is expected to need at its peak, the whole process.
+pub fn build_estimate(kind: PrimKind, primitives: u64) -> f64 {
+    primitives as f64 * bytes_per_primitive(kind)
 }
 
 fn gb(b: f64) -> String {
@@ -73,19 +87,20 @@ fn gb(b: f64) -> String {
 /// Fails early when building `primitives` primitives of `what` would not fit: the estimate, less what
 /// this process already holds (`held`, counted in the estimate), against MemAvailable. Passes where
 /// the OS does not say (no /proc/meminfo) or when KDSAMPLE_MEMORY_CHECK=off.
-pub fn check_fits(what: &str, primitives: u64, held: u64) -> Result<()> {
+pub fn check_fits(what: &str, kind: PrimKind, primitives: u64, held: u64) -> Result<()> {
     if std::env::var(CHECK_ENV).is_ok_and(|v| v == "off") {
         return Ok(());
     }
     let Some(avail) = available_bytes() else { return Ok(()) };
-    let need = build_estimate(primitives);
+    let need = build_estimate(kind, primitives);
+    let per = bytes_per_primitive(kind);
     if need - held as f64 > avail as f64 {
         bail!(
-            "{what} needs about {} to build ({primitives} primitives x {BUILD_BYTES_PER_PRIMITIVE:.0} bytes at peak, \
-             measured), {} available (MemAvailable{}); use a smaller scene or a larger machine \
+            "{what} needs about {} to build ({primitives} {kind} x {per:.0} bytes at peak, measured), {} available ({}{}); use a smaller scene or a larger machine \
              ({CHECK_ENV}=off skips this check)",
             gb(need),
             gb(avail as f64),
+            if std::env::var(AVAILABLE_ENV).is_ok() { AVAILABLE_ENV } else { "MemAvailable" },
             if held > 0 { format!(", plus {} this process holds", gb(held as f64)) } else { String::new() }
         );
     }
@@ -98,8 +113,10 @@ mod tests {
 
     #[test]
     fn peak_is_at_least_the_current_resident_set() {
-        if let (Some(peak), Some(now)) = (peak_rss_bytes(), rss_bytes()) {
-            assert!(peak >= now && now > 0, "{peak} {now}");
+        // The resident set first: it can grow between the two reads (other tests' threads allocate).
+        let now = rss_bytes();
+        if let (Some(peak), Some(now)) = (peak_rss_bytes(), now) {
+            assert!(peak + (1 << 20) >= now && now > 0, "{peak} {now}");
         }
     }
 
@@ -108,8 +125,8 @@ mod tests {
         if available_bytes().is_none() || std::env::var(CHECK_ENV).is_ok() {
             return;
         }
-        let e = check_fits("builtin:huge", 1 << 40, 0).unwrap_err().to_string();
+        let e = check_fits("builtin:huge", PrimKind::Triangles, 1 << 40, 0).unwrap_err().to_string();
         assert!(e.contains("needs about") && e.contains("GB available"), "{e}");
-        assert!(check_fits("builtin:small", 1000, 0).is_ok());
+        assert!(check_fits("builtin:small", PrimKind::Triangles, 1000, 0).is_ok());
     }
 }

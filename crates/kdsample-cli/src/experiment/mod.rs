@@ -686,8 +686,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         // A point cloud will do when no triangle rows are asked for.
         let load_kind = if plan.kinds.contains(&PrimKind::Triangles) { PrimKind::Triangles } else { plan.kinds[0] };
         if let Some(tris) = builtin_triangles(scene_spec) {
-            let prims = if load_kind == PrimKind::Triangles { tris } else { tris / 2 };
-            crate::memory::check_fits(scene_spec, prims, crate::memory::rss_bytes().unwrap_or(0))?;
+            check_scene_fits(plan, scene_spec, tris, crate::memory::rss_bytes().unwrap_or(0))?;
         }
         let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
         let need_heat = need_heat && !scene.is_point_cloud();
@@ -737,6 +736,21 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         RunEnd::Complete
     };
     Ok((rows, end))
+}
+
+/// Fails early when a built-in scene of `tris` triangles would not fit for one of the plan's kinds.
+/// The kind with the largest estimate counts.
+fn check_scene_fits(plan: &Plan, spec: &str, tris: u64, held: u64) -> Result<()> {
+    let prims = |k: PrimKind| match k {
+        PrimKind::Triangles => tris,
+        PrimKind::Points => tris / 2,
+        PrimKind::Corners => 3 * tris,
+    };
+    let need = |k: &PrimKind| crate::memory::build_estimate(*k, prims(*k));
+    match plan.kinds.iter().max_by(|a, b| need(a).total_cmp(&need(b))) {
+        Some(&k) => crate::memory::check_fits(spec, k, prims(k), held),
+        None => Ok(()),
+    }
 }
 
 /// The triangle count of a built-in scene spec (None for files).
@@ -791,8 +805,7 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
     }
     for spec in &plan.scenes {
         if let Some(tris) = builtin_triangles(spec) {
-            let prims = if plan.kinds.contains(&PrimKind::Triangles) { tris } else { tris / 2 };
-            crate::memory::check_fits(spec, prims, 0)?;
+            check_scene_fits(&plan, spec, tris, 0)?;
         }
     }
     // The lock is also the output folder's write check, before any work.
