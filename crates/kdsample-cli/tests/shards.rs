@@ -228,4 +228,23 @@ fn one_shard_of_one_is_the_whole_run() {
     ]);
     check_success(&o);
     assert_eq!(rows_without_timings(&a.join("results.csv")).1.len(), 2 * 2 * 2);
+    // More shards than rows: an empty shard still writes its folder, and the merge takes it.
+    let base = dir("empty");
+    let one = ["experiment", "builtin:tetra:2", "--percents", "100", "--seeds", "1", "--kind", "triangles"];
+    let one: Vec<&str> = one.into_iter().chain(["--modes", "refill", "--no-trace", "--quiet"]).collect();
+    let mut dirs = Vec::new();
+    for k in 1..=2 {
+        let d = base.join(format!("s{k}"));
+        let shard = format!("{k}/2");
+        let o = kdsample(&[&one[..], &["--shard", &shard, "--out", d.to_str().unwrap()]].concat());
+        check_success(&o);
+        dirs.push(d);
+    }
+    let (head, rows) = rows_without_timings(&dirs[1].join("results.csv"));
+    assert!(rows.is_empty() && head.contains(&"sah_cost".to_string()), "{head:?}");
+    let m = base.join("merged");
+    let o =
+        kdsample(&["experiment", "merge", m.to_str().unwrap(), dirs[0].to_str().unwrap(), dirs[1].to_str().unwrap()]);
+    check_success(&o);
+    assert_eq!(rows_without_timings(&m.join("results.csv")).1.len(), 1);
 }

@@ -482,13 +482,20 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
     Ok(rows)
 }
 
-/// Writes results.csv atomically.
+/// Writes results.csv atomically (no rows: the header alone).
 pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in rows {
         w.serialize(r)?;
     }
-    write_atomic(path, &w.into_inner().context("flushing CSV")?)
+    let mut bytes = w.into_inner().context("flushing CSV")?;
+    if rows.is_empty() {
+        let mut h = csv::Writer::from_writer(Vec::new());
+        h.serialize(Row::default())?;
+        let all = h.into_inner().context("flushing CSV")?;
+        bytes = all[..all.iter().position(|&b| b == b'\n').map_or(all.len(), |i| i + 1)].to_vec();
+    }
+    write_atomic(path, &bytes)
 }
 
 /// Runs one sampled build and makes its row; traces `rays` (made from the first traced tree) through a
@@ -730,6 +737,10 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
     }
     bar.finish();
     rows.sort_by_key(|r| plan.order(r));
+    if rows.is_empty() && !csv_path.exists() {
+        // A shard with no rows (more shards than rows) still writes results.csv: the header alone.
+        write_rows(&csv_path, &[])?;
+    }
     let end = if lock::interrupted() && rows.len() < mine.len() {
         RunEnd::Interrupted { done: rows.len(), total: mine.len() }
     } else {
