@@ -2,12 +2,13 @@
 //! percents x seeds, written as CSV/JSON rows (atomically, after every row, so Ctrl-C loses nothing), then
 //! a report with plots.
 
-pub mod lock;
 pub mod plot;
 pub mod report;
-pub mod shard;
 pub mod thesis_table;
 pub mod trace;
+// Shards, merge and kill-safe runs (issue 14).
+pub mod lock;
+pub mod shard;
 
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -835,6 +836,7 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(130));
     }
     let out = report::write_outputs(&plan, &rows, t0.elapsed().as_secs_f64(), before)?;
+    shard::annotate_results_json(&plan, serde_json::Map::new())?;
     if !plan.quiet {
         print_written(&plan, &out);
     }

@@ -624,22 +624,7 @@ pub fn context(plan: &Plan, wall_seconds: f64, wall_seconds_before: f64) -> serd
         "date": utc_now(),
         "wall_seconds": wall_seconds,
         "wall_seconds_total": wall_seconds_before + wall_seconds,
-        // What makes output folders parts of one run (`experiment merge` checks it), and which shard
-        // of it this folder holds (null: all rows).
-        "run": super::shard::RunId::of(plan),
-        "shard": plan.shard,
-        "peak_rss": if peak_rss_resets() {
-            "per row: the build's peak, reset before each build through /proc/self/clear_refs"
-        } else {
-            "the process's peak up to the end of each row's build (the OS allows no reset)"
-        },
     })
-}
-
-/// Whether the peak resident set can be reset per row (checked once).
-fn peak_rss_resets() -> bool {
-    static R: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *R.get_or_init(crate::memory::reset_peak_rss)
 }
 
 /// The 1-minute load average from /proc/loadavg when the run ended (None elsewhere): how busy the machine was.
@@ -839,17 +824,6 @@ fn thesis_agreement(summary: &[SummaryRow]) -> String {
 
 /// Writes summary.csv, results.json, plots/ and report.md; returns the paths written and the verdict.
 pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_before: f64) -> Result<Outputs> {
-    write_outputs_with(plan, rows, wall_seconds, wall_seconds_before, serde_json::Map::new())
-}
-
-/// As [`write_outputs`], with `extra` fields added to results.json's context (the merge's sources).
-pub fn write_outputs_with(
-    plan: &Plan,
-    rows: &[Row],
-    wall_seconds: f64,
-    wall_seconds_before: f64,
-    extra: serde_json::Map<String, serde_json::Value>,
-) -> Result<Outputs> {
     let out = &plan.out;
     let summary = summarize(rows);
     let recs = recommend(&summary, plan.ray_budget);
@@ -863,10 +837,7 @@ pub fn write_outputs_with(
     } else {
         Vec::new()
     };
-    let mut ctx = context(plan, wall_seconds, wall_seconds_before);
-    if let Some(c) = ctx.as_object_mut() {
-        c.extend(extra);
-    }
+    let ctx = context(plan, wall_seconds, wall_seconds_before);
     let mut written = vec![out.join("results.csv").display().to_string()];
     let p = out.join("summary.csv");
     write_summary_csv(&p, &summary)?;

@@ -213,6 +213,30 @@ impl RunId {
     }
 }
 
+/// Adds to OUT/results.json's context what makes output folders parts of one run (`run`, which
+/// `experiment merge` checks), which shard of it the folder holds (`shard`, null for all rows), how
+/// `peak_rss_bytes` was measured (`peak_rss`), and `extra`; rewritten atomically. (Kept apart from
+/// report.rs's writer, which knows nothing of shards.)
+pub fn annotate_results_json(plan: &Plan, extra: serde_json::Map<String, serde_json::Value>) -> Result<()> {
+    let path = plan.out.join("results.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let Some(ctx) = doc.get_mut("context").and_then(|c| c.as_object_mut()) else {
+        bail!("{}: no context object", path.display());
+    };
+    ctx.insert("run".into(), serde_json::to_value(RunId::of(plan))?);
+    ctx.insert("shard".into(), serde_json::to_value(plan.shard)?);
+    let peak = if crate::memory::reset_peak_rss() {
+        "per row: the build's peak, reset before each build through /proc/self/clear_refs"
+    } else {
+        "the process's peak up to the end of each row's build (the OS allows no reset)"
+    };
+    ctx.insert("peak_rss".into(), peak.into());
+    ctx.extend(extra);
+    super::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
+}
+
 /// What a shard folder's results.json says about it.
 struct ShardDir {
     dir: PathBuf,
@@ -384,7 +408,8 @@ pub fn merge_cli(out: &Path, dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> 
     extra.insert("merged_from".into(), serde_json::Value::Array(merged_from));
     extra.insert("merge_missing_rows".into(), missing.len().into());
     extra.insert("merge_duplicated_rows".into(), dups.len().into());
-    let outs = report::write_outputs_with(&plan, &rows, wall, 0.0, extra)?;
+    let outs = report::write_outputs(&plan, &rows, wall, 0.0)?;
+    annotate_results_json(&plan, extra)?;
     if !quiet {
         eprintln!(
             "merged {} folders: {} of {} rows ({} duplicated, {} missing)",
