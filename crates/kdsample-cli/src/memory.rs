@@ -6,12 +6,13 @@ use anyhow::{Result, bail};
 use kdsample::scene::PrimKind;
 
 /// Peak resident bytes per primitive of `kdsample build` (the whole process: scene loaded, tree built),
-/// measured with `/usr/bin/time -v` and `build --json`'s `peak_rss_bytes` (README, "Memory"): triangles
-/// on builtin:sphereflake:5 (48.4M) and builtin:city:384 (45.0M), taking the larger; points and corners
-/// on builtin:tetra:9 (points per point, with their triangle mesh loaded; corners per corner).
+/// measured with `/usr/bin/time -v` and `build --json`'s `peak_rss_bytes` (README, "Memory"):
+/// triangles 155-170 bytes from 5M to 48M triangles (builtin:city:128 to builtin:sphereflake:5), 180
+/// here for a margin (small scenes need more per triangle, 260 at 1M, but fit anywhere); points and
+/// corners on builtin:tetra:9 (214 bytes per point with its triangle mesh loaded, 99 per corner).
 pub fn bytes_per_primitive(kind: PrimKind) -> f64 {
     match kind {
-        PrimKind::Triangles => 200.0,
+        PrimKind::Triangles => 180.0,
         PrimKind::Points => 220.0,
         PrimKind::Corners => 100.0,
     }
