@@ -247,7 +247,8 @@ pub struct Row {
     pub top_rule: String,
     /// Peak resident memory of the process during this row's sampled build (bytes, from the OS: VmHWM,
     /// reset before the build through /proc/self/clear_refs where allowed, else the process's peak so
-    /// far; see results.json's `context.peak_rss`). Empty where the OS does not say.
+    /// far; see results.json's `context.peak_rss`). Memory the allocator kept from earlier rows counts
+    /// too: it bounds the row's need rather than isolating it. Empty where the OS does not say.
     #[serde(default)]
     pub peak_rss_bytes: Option<u64>,
 }
