@@ -419,6 +419,27 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
                 f(c.measured_vs_seconds_per_ray, 3)
             )?;
         }
+        // Where counted cost and measured time part ways (e.g. x158 against x1.7 at 1%), say why.
+        let smallest = g.iter().filter(|s| s.percent < 100.0).min_by(|a, b| a.percent.total_cmp(&b.percent));
+        if let Some(s) = smallest
+            && let (Some(mx), Some(tx)) = (s.measured_ratio, s.seconds_per_ray_ratio)
+            && mx > 1.5 * tx.max(1e-9)
+        {
+            writeln!(
+                w,
+                "Counted cost and measured time disagree ({} at {}%: measured cost x{:.1}, ns/ray x{:.2}) because \
+                 the counted cost prices a triangle test at the preset's isect ({}) against 1 per node, while on \
+                 this kernel a 4-wide leaf test costs about a fifth of a node visit (`kdsample calibrate`: {:.1} ns \
+                 per node, {:.1} ns per test), so the extra tests of full leaves cost little time.\n",
+                s.mode,
+                s.percent,
+                mx,
+                tx,
+                plan_isect(&s.preset),
+                kdsample::kdtree::stats::CALIBRATED_NS_PER_NODE,
+                kdsample::kdtree::stats::CALIBRATED_NS_PER_TEST,
+            )?;
+        }
         writeln!(w, "Per ray type: nodes visited and triangles tested per ray, Mrays/s on 1 thread / all threads.\n")?;
         writeln!(
             w,
@@ -645,4 +666,18 @@ fn thesis_comparison(w: &mut String, lines: &[SummaryRow], mode: &str, refine: b
         )?;
     }
     Ok(())
+}
+
+/// The intersection cost of a preset named in a summary line ("-" for an unknown name).
+fn plan_isect(preset: &str) -> String {
+    [kdsample::kdtree::Preset::Pbrt, kdsample::kdtree::Preset::Thesis, kdsample::kdtree::Preset::Fast]
+        .into_iter()
+        .find(|p| p.name() == preset)
+        .map_or("-".into(), |p| short(kdsample::kdtree::BuildParams::preset(p).isect_cost as f64))
+}
+
+/// A cost constant without trailing zeros (80, 0.25).
+fn short(v: f64) -> String {
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
 }

@@ -243,7 +243,7 @@ pub fn write_heatmaps(
         write_png(&out.join(&file), img.width, img.height, &img.rgb)?;
         images.push(HeatmapFile { percent, seed, file, heat_max });
     }
-    let h = Heatmaps { scene: scene.to_string(), size, scale, images };
+    let h = Heatmaps { scene: scene.to_string(), size: view.width, scale, images };
     super::write_atomic(&heatmaps_json(out, base), serde_json::to_string_pretty(&h)?.as_bytes())?;
     Ok(h)
 }
