@@ -67,20 +67,16 @@ fn load<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyTuple>> {
 fn read_points(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f32; 3]>> {
     if let Ok(a) = a.extract::<PyReadonlyArray2<f32>>() {
         check_cols(a.shape(), 3, what)?;
-        return Ok(rows3(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]])));
+        return Ok(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
     }
     if let Ok(a) = a.extract::<PyReadonlyArray2<f64>>() {
         check_cols(a.shape(), 3, what)?;
-        return Ok(rows3(a.as_array().rows().into_iter().map(|r| [r[0] as f32, r[1] as f32, r[2] as f32])));
+        return Ok(a.as_array().rows().into_iter().map(|r| [r[0] as f32, r[1] as f32, r[2] as f32]).collect());
     }
     Err(PyTypeError::new_err(format!(
         "{what}: expected a float32 or float64 numpy array of shape (N, 3), got {}",
         describe(a)
     )))
-}
-
-fn rows3(it: impl Iterator<Item = [f32; 3]>) -> Vec<[f32; 3]> {
-    it.collect()
 }
 
 /// Faces read from numpy: triangles (F, 3), the common case, without a per-face allocation, or

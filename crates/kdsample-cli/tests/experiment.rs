@@ -6,6 +6,7 @@
 
 #[path = "../../kdsample/tests/common/mod.rs"]
 mod common;
+use common::check_success;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -46,15 +47,6 @@ fn run(out: &Path, scenes: &[String], extra: &[&str]) -> Output {
     args.extend(scenes.iter().map(|s| s.as_str()));
     args.extend(extra);
     kdsample(&args)
-}
-
-fn check_success(o: &Output) {
-    assert!(
-        o.status.success(),
-        "stdout {}\nstderr {}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 #[test]

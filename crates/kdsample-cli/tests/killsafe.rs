@@ -4,8 +4,11 @@
 //! at once naming the first's pid; a stale lock is taken over; an unwritable folder is one clear error.
 #![cfg(unix)]
 
+#[path = "../../kdsample/tests/common/mod.rs"]
+mod common;
+use common::check_success;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn dir(name: &str) -> PathBuf {
@@ -49,16 +52,6 @@ fn spawn(out: &Path, extra: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn kdsample")
-}
-
-fn check_success(o: &Output) {
-    assert!(
-        o.status.success(),
-        "status {:?}\nstdout {}\nstderr {}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 /// Header and records with the columns that measure time or memory emptied.

@@ -3,6 +3,9 @@
 //! bad `--shard` values and shards of different runs are clear errors; a merge with a shard left out
 //! reports the missing rows and exits 1.
 
+#[path = "../../kdsample/tests/common/mod.rs"]
+mod common;
+use common::check_success;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -30,16 +33,6 @@ const RUN: [&str; 11] = [
     "--quiet",
     "--out",
 ];
-
-fn check_success(o: &Output) {
-    assert!(
-        o.status.success(),
-        "status {:?}\nstdout {}\nstderr {}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
 
 fn spawn(out: &Path, extra: &[&str]) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_kdsample"))

@@ -673,11 +673,5 @@ fn plan_isect(preset: &str) -> String {
     [kdsample::kdtree::Preset::Pbrt, kdsample::kdtree::Preset::Thesis, kdsample::kdtree::Preset::Fast]
         .into_iter()
         .find(|p| p.name() == preset)
-        .map_or("-".into(), |p| short(kdsample::kdtree::BuildParams::preset(p).isect_cost as f64))
-}
-
-/// A cost constant without trailing zeros (80, 0.25).
-fn short(v: f64) -> String {
-    let s = format!("{v:.3}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
+        .map_or("-".into(), |p| super::plot::short_number(kdsample::kdtree::BuildParams::preset(p).isect_cost as f64))
 }

@@ -259,7 +259,7 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
 }
 
 /// A tick label without noise: `200k`, `1.5M`, `12`, `0.25`, `0.0025`.
-fn short_number(v: f64) -> String {
+pub(super) fn short_number(v: f64) -> String {
     let trim = |s: String| {
         if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
     };

@@ -21,3 +21,15 @@ pub fn shared_scene(name: &str) -> Option<String> {
         None
     }
 }
+
+/// Asserts that a `kdsample` run succeeded, printing its status, stdout and stderr otherwise.
+#[allow(dead_code)] // not every test file runs the binary
+pub fn check_success(o: &std::process::Output) {
+    assert!(
+        o.status.success(),
+        "status {:?}\nstdout {}\nstderr {}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
