@@ -3,12 +3,13 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`); `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+from` to start shadow and bounce rays in their primary hit's leaf; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` override its costs and leaf rules.
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
-use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample_cli::bench::{ViewRays, median};
+use kdsample_cli::experiment::trace::RayType;
 use std::time::Instant;
 
 fn main() {
@@ -42,25 +43,25 @@ fn main() {
     );
     let mut accel = TriangleAccel::new(tree, &tris);
     let rays = ViewRays::new(&accel, &tris);
-    let rays = match which.as_str() {
-        "shadow" => &rays.shadow,
-        "bounce" => &rays.bounce,
-        _ => &rays.primary,
+    let ty = match which.as_str() {
+        "shadow" => RayType::Shadow,
+        "bounce" => RayType::Bounce,
+        _ => RayType::Primary,
     };
+    let starts = rays.starts(&accel, ty);
+    let rays = rays.of(ty);
     let mut times = vec![Vec::new(); variants.len()];
     for round in 0..rounds {
         for k in 0..variants.len() {
             // Rotate the order each round so that no variant always runs first.
             let i = (k + round) % variants.len();
             let name = variants[i].as_str();
-            let kernel = *Kernel::ALL.iter().find(|k| k.name() == name).expect("known kernel");
+            let (kname, from) = name.strip_suffix("+from").map_or((name, false), |k| (k, true));
+            let kernel = *Kernel::ALL.iter().find(|k| k.name() == kname).expect("known kernel");
             accel.set_kernel(kernel);
             let (t0, c0) = (Instant::now(), cpu_seconds());
-            let n = if which == "shadow" {
-                rays.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count()
-            } else {
-                rays.iter().filter(|r| accel.closest_hit(r, &mut NoCounters).is_some()).count()
-            };
+            let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
+            let n = (0..rays.len()).filter(|&j| ty.query_from(&accel, &rays[j], start(j), &mut NoCounters)).count();
             let wall = rays.len() as f64 / t0.elapsed().as_secs_f64() * 1e-6;
             let mrays = rays.len() as f64 / (cpu_seconds() - c0) * 1e-6;
             println!("{which} {name}: {mrays:.3} Mrays/s per CPU second, {wall:.3} per wall second ({n} hits)");
@@ -69,12 +70,9 @@ fn main() {
     }
     for name in &variants {
         let mut c = RayCounters::default();
-        for r in rays {
-            if which == "shadow" {
-                accel.any_hit(r, &mut c);
-            } else {
-                accel.closest_hit(r, &mut c);
-            }
+        let from = name.ends_with("+from");
+        for (j, r) in rays.iter().enumerate() {
+            ty.query_from(&accel, r, if from { starts[j] } else { StartLeaf::NONE }, &mut c);
         }
         let n = rays.len() as f64;
         println!("{which} {name}: {:.2} nodes, {:.2} tests per ray", c.nodes as f64 / n, c.tests as f64 / n);

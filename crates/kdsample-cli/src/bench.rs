@@ -7,11 +7,12 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::experiment::trace::{RayType, TraceRays, count};
+use crate::experiment::trace::{RayType, TraceRays, count_from, start_leaves};
 use crate::render::StandardView;
+use kdsample::Accelerator;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::traverse::NoCounters;
-use kdsample::kdtree::{BuildParams, KdTree, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, TriangleAccel, Triangles};
 use kdsample::sample::{SampleInfo, SampleSpec};
 
 /// What `kdsample bench --json` prints. Field names are a stable interface.
@@ -68,6 +69,10 @@ pub struct ViewRays {
     pub primary: Vec<Ray>,
     pub shadow: Vec<Ray>,
     pub bounce: Vec<Ray>,
+    /// The primary ray each shadow ray leaves from.
+    pub shadow_from: Vec<u32>,
+    /// The primary ray each bounce ray leaves from.
+    pub bounce_from: Vec<u32>,
 }
 
 impl ViewRays {
@@ -75,7 +80,18 @@ impl ViewRays {
     /// standard view of the tree's box (bit for bit the rays `bench` traced before bounce rays).
     pub fn new(accel: &TriangleAccel, tris: &[[Vec3; 3]]) -> Self {
         let t = TraceRays::new(accel, tris, &StandardView::new(&accel.tree().bounds()));
-        ViewRays { primary: t.primary, shadow: t.shadow, bounce: t.bounce }
+        ViewRays {
+            primary: t.primary,
+            shadow: t.shadow,
+            bounce: t.bounce,
+            shadow_from: t.shadow_from,
+            bounce_from: t.bounce_from,
+        }
+    }
+
+    /// Where each ray of type `t` starts in `accel` (see [`TraceRays::starts`]).
+    pub fn starts<A: Accelerator>(&self, accel: &A, t: RayType) -> Vec<StartLeaf> {
+        start_leaves(accel, t, &self.primary, [&self.shadow_from, &self.bounce_from])
     }
 
     /// The rays of one type.
@@ -140,14 +156,15 @@ pub fn trace_report(
     // [one thread, all threads] seconds and the counted pass, per ray type.
     let measure = |t: RayType| {
         let rs = rays.of(t);
-        let q = |r: &Ray| t.query(accel, r, &mut NoCounters) as usize;
+        let starts = rays.starts(accel, t);
+        let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
         let one = time_median(repeat, || {
-            std::hint::black_box(rs.iter().map(q).sum::<usize>());
+            std::hint::black_box(rs.iter().zip(&starts).map(q).sum::<usize>());
         });
         let all = time_median(repeat, || {
-            std::hint::black_box(rs.par_iter().map(q).sum::<usize>());
+            std::hint::black_box(rs.par_iter().zip(&starts).map(q).sum::<usize>());
         });
-        let (c, hits) = count(accel, t, rs);
+        let (c, hits) = count_from(accel, t, rs, &starts);
         (one, all, c, hits)
     };
     let (p1, pn, pc, hits) = measure(RayType::Primary);

@@ -179,8 +179,11 @@ fn peer_table_json_has_the_issues_field_names() {
 fn trace_counts_what_the_query_answers() {
     let rays: Vec<_> =
         (0..1000).map(|i| kdsample::geometry::Ray::new(Vec3::ZERO, Vec3::new(i as f32, 1.0, 0.0))).collect();
-    let t = peers::trace(&rays, 1, || 0u32, |_, r| r.dir.x < 250.0);
+    let t = peers::trace(&rays, 1, || 0u32, |_, _, r| r.dir.x < 250.0);
     assert_eq!((t.count, t.rays), (250, 1000));
+    // The query gets each ray's own index, on one thread and on all.
+    let t = peers::trace(&rays, 1, || 0u32, |_, i, r| i == r.dir.x as usize && i % 4 == 0);
+    assert_eq!(t.count, 250);
     assert!(t.mrays_1t > 0.0 && t.mrays > 0.0 && (t.fraction() - 0.25).abs() < 1e-12);
 }
 

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use crate::geometry::{Hit, Ray};
 use crate::kdtree::query::BruteForce;
 use crate::kdtree::traverse::{Counters, NoCounters};
-use crate::kdtree::{BuildParams, KdTree, TreeStats, TriangleAccel};
+use crate::kdtree::{BuildParams, KdTree, StartLeaf, TreeStats, TriangleAccel};
 use crate::sample::{PrimSet, SampleInfo, SampleSpec};
 use crate::scene::Scene;
 use crate::{Error, Result};
@@ -26,6 +26,23 @@ pub trait Accelerator: Sync {
     fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit>;
     /// Whether any triangle is hit within `[ray.t_min, ray.t_max]`.
     fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool;
+    /// [`Self::closest_hit`] and a hint of where its point lies, for rays that leave it (our trees:
+    /// the leaf holding it; others: [`StartLeaf::NONE`]).
+    #[inline(always)]
+    fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        (self.closest_hit(ray, counters), StartLeaf::NONE)
+    }
+    /// [`Self::closest_hit`] of a ray starting near a point that [`Self::closest_hit_leaf`] located;
+    /// the hint may only make it faster, never change the answer.
+    #[inline(always)]
+    fn closest_hit_from<C: Counters>(&self, ray: &Ray, _start: StartLeaf, counters: &mut C) -> Option<Hit> {
+        self.closest_hit(ray, counters)
+    }
+    /// [`Self::any_hit`] of a ray starting near a point that [`Self::closest_hit_leaf`] located.
+    #[inline(always)]
+    fn any_hit_from<C: Counters>(&self, ray: &Ray, _start: StartLeaf, counters: &mut C) -> bool {
+        self.any_hit(ray, counters)
+    }
     /// Bytes the structure holds, where known.
     fn memory_bytes(&self) -> Option<usize> {
         None
@@ -41,6 +58,18 @@ impl<A: Accelerator> Accelerator for &A {
     fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
         (**self).any_hit(ray, counters)
     }
+    #[inline(always)]
+    fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        (**self).closest_hit_leaf(ray, counters)
+    }
+    #[inline(always)]
+    fn closest_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> Option<Hit> {
+        (**self).closest_hit_from(ray, start, counters)
+    }
+    #[inline(always)]
+    fn any_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> bool {
+        (**self).any_hit_from(ray, start, counters)
+    }
     fn memory_bytes(&self) -> Option<usize> {
         (**self).memory_bytes()
     }
@@ -54,6 +83,18 @@ impl Accelerator for TriangleAccel {
     #[inline(always)]
     fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
         TriangleAccel::any_hit(self, ray, counters)
+    }
+    #[inline(always)]
+    fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        TriangleAccel::closest_hit_leaf(self, ray, counters)
+    }
+    #[inline(always)]
+    fn closest_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> Option<Hit> {
+        TriangleAccel::closest_hit_from(self, ray, start, counters)
+    }
+    #[inline(always)]
+    fn any_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> bool {
+        TriangleAccel::any_hit_from(self, ray, start, counters)
     }
     fn memory_bytes(&self) -> Option<usize> {
         Some(TriangleAccel::memory_bytes(self))
@@ -81,6 +122,18 @@ impl Accelerator for Accel {
     #[inline(always)]
     fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
         self.accel.any_hit(ray, counters)
+    }
+    #[inline(always)]
+    fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        self.accel.closest_hit_leaf(ray, counters)
+    }
+    #[inline(always)]
+    fn closest_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> Option<Hit> {
+        self.accel.closest_hit_from(ray, start, counters)
+    }
+    #[inline(always)]
+    fn any_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> bool {
+        self.accel.any_hit_from(ray, start, counters)
     }
     fn memory_bytes(&self) -> Option<usize> {
         Some(Accel::memory_bytes(self))

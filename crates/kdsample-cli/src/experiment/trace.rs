@@ -16,8 +16,8 @@ use crate::render::rays::{bounce_ray, facing_normal};
 use crate::render::shade::{Legend, RenderOptions, Shade, render, write_png};
 use kdsample::Accelerator;
 use kdsample::geometry::{Aabb, Ray};
-use kdsample::kdtree::TriangleAccel;
 use kdsample::kdtree::traverse::{Counters, NoCounters, RayCounters};
+use kdsample::kdtree::{StartLeaf, TriangleAccel};
 
 /// The three ray types, in column order.
 pub const RAY_TYPES: [RayType; 3] = [RayType::Primary, RayType::Shadow, RayType::Bounce];
@@ -48,9 +48,17 @@ impl RayType {
     /// Traces `ray` as this type: true when it hits (primary, bounce) or is blocked (shadow).
     #[inline]
     pub fn query<A: Accelerator, C: Counters>(self, accel: &A, ray: &Ray, c: &mut C) -> bool {
+        self.query_from(accel, ray, StartLeaf::NONE, c)
+    }
+
+    /// [`Self::query`] of a ray that starts where `start` says (the leaf of the primary hit it leaves
+    /// from: shadow and bounce rays start there instead of at the root; the answer is the same).
+    #[inline]
+    pub fn query_from<A: Accelerator, C: Counters>(self, accel: &A, ray: &Ray, start: StartLeaf, c: &mut C) -> bool {
         match self {
-            RayType::Shadow => accel.any_hit(ray, c),
-            _ => accel.closest_hit(ray, c).is_some(),
+            RayType::Shadow => accel.any_hit_from(ray, start, c),
+            RayType::Bounce => accel.closest_hit_from(ray, start, c).is_some(),
+            RayType::Primary => accel.closest_hit(ray, c).is_some(),
         }
     }
 }
@@ -65,13 +73,17 @@ pub struct TraceRays {
     pub primary: Vec<Ray>,
     pub shadow: Vec<Ray>,
     pub bounce: Vec<Ray>,
+    /// The primary ray each shadow ray leaves from (its index in `primary`).
+    pub shadow_from: Vec<u32>,
+    /// The primary ray each bounce ray leaves from.
+    pub bounce_from: Vec<u32>,
 }
 
 impl TraceRays {
     /// Places the secondary rays from `accel`'s primary hits (any exact tree of the set gives the same).
     pub fn new<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], view: &StandardView) -> Self {
         let primary = view.primary_rays();
-        let pairs: Vec<(Ray, Option<Ray>)> = primary
+        let pairs: Vec<(usize, Ray, Option<Ray>)> = primary
             .par_iter()
             .enumerate()
             .filter_map(|(i, r)| {
@@ -79,12 +91,21 @@ impl TraceRays {
                 let n = facing_normal(&tris[h.prim as usize], r.dir);
                 let mut rng = Pcg64::seed_from_u64(BOUNCE_SEED ^ (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
                 let bounce = (n != Vec3::ZERO).then(|| bounce_ray(r, h.t, n, view.diag, &mut rng));
-                Some((view.shadow_ray(r, h.t, n), bounce.filter(|b| b.dir.is_finite())))
+                Some((i, view.shadow_ray(r, h.t, n), bounce.filter(|b| b.dir.is_finite())))
             })
             .collect();
-        let shadow = pairs.iter().map(|p| p.0).collect();
-        let bounce = pairs.iter().filter_map(|p| p.1).collect();
-        TraceRays { primary, shadow, bounce }
+        let shadow = pairs.iter().map(|p| p.1).collect();
+        let shadow_from = pairs.iter().map(|p| p.0 as u32).collect();
+        let bounce = pairs.iter().filter_map(|p| p.2).collect();
+        let bounce_from = pairs.iter().filter(|p| p.2.is_some()).map(|p| p.0 as u32).collect();
+        TraceRays { primary, shadow, bounce, shadow_from, bounce_from }
+    }
+
+    /// Where each ray of type `t` starts in `accel`: for shadow and bounce rays the leaf of their
+    /// primary ray's hit, from one untimed primary pass through `accel` (hints are per tree: each
+    /// tree gets its own, as a renderer has them from its own primary hits); none for primary rays.
+    pub fn starts<A: Accelerator>(&self, accel: &A, t: RayType) -> Vec<StartLeaf> {
+        start_leaves(accel, t, &self.primary, [&self.shadow_from, &self.bounce_from])
     }
 
     pub fn of(&self, t: RayType) -> &[Ray] {
@@ -103,6 +124,17 @@ impl TraceRays {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// Start leaves in `accel` of the rays of type `t` that leave the hits of `primary`, `from` giving the
+/// primary ray of each shadow and each bounce ray ([`TraceRays::starts`]).
+pub fn start_leaves<A: Accelerator>(accel: &A, t: RayType, primary: &[Ray], from: [&[u32]; 2]) -> Vec<StartLeaf> {
+    let from = match t {
+        RayType::Primary => return vec![StartLeaf::NONE; primary.len()],
+        RayType::Shadow => from[0],
+        RayType::Bounce => from[1],
+    };
+    from.par_iter().map(|&i| accel.closest_hit_leaf(&primary[i as usize], &mut NoCounters).1).collect()
 }
 
 /// One ray type through one tree: counts from a counted pass, times from uncounted passes.
@@ -148,11 +180,17 @@ impl TypeMeasure {
 
 /// Counts nodes, tests and hits of `rays` traced as type `t` (all threads; the sums do not depend on them).
 pub fn count<A: Accelerator>(accel: &A, t: RayType, rays: &[Ray]) -> (RayCounters, usize) {
+    count_from(accel, t, rays, &[])
+}
+
+/// [`count`] with each ray started where `starts` says (from the root past its end).
+pub fn count_from<A: Accelerator>(accel: &A, t: RayType, rays: &[Ray], starts: &[StartLeaf]) -> (RayCounters, usize) {
     rays.par_iter()
+        .enumerate()
         .fold(
             || (RayCounters::default(), 0usize),
-            |(mut c, h), r| {
-                let hit = t.query(accel, r, &mut c);
+            |(mut c, h), (i, r)| {
+                let hit = t.query_from(accel, r, starts.get(i).copied().unwrap_or(StartLeaf::NONE), &mut c);
                 (c, h + hit as usize)
             },
         )
@@ -176,14 +214,16 @@ fn fastest(runs: usize, mut f: impl FnMut() -> usize) -> f64 {
 }
 
 /// Measures every ray type through `accel`: a counted pass (which also warms the caches), then uncounted
-/// timing on one thread and on all threads.
+/// timing on one thread and on all threads. Shadow and bounce rays start in the leaf of their primary
+/// hit in this tree ([`TraceRays::starts`], untimed).
 pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays) -> [TypeMeasure; 3] {
     RAY_TYPES.map(|t| {
         let rs = rays.of(t);
-        let (counters, hits) = count(accel, t, rs);
-        let q = |r: &Ray| t.query(accel, r, &mut NoCounters) as usize;
-        let seconds_1t = fastest(TIMING_RUNS, || rs.iter().map(q).sum());
-        let seconds = fastest(TIMING_RUNS, || rs.par_iter().map(q).sum());
+        let starts = rays.starts(accel, t);
+        let (counters, hits) = count_from(accel, t, rs, &starts);
+        let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
+        let seconds_1t = fastest(TIMING_RUNS, || rs.iter().zip(&starts).map(q).sum());
+        let seconds = fastest(TIMING_RUNS, || rs.par_iter().zip(&starts).map(q).sum());
         TypeMeasure { rays: rs.len(), hits, seconds_1t, seconds, counters }
     })
 }

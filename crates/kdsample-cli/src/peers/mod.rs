@@ -15,6 +15,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::bench::{BenchReport, PeerRatios, PeerRow, ViewRays, median};
+use crate::experiment::trace::RayType;
 use kdsample::Accelerator;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::traverse::NoCounters;
@@ -106,17 +107,18 @@ pub fn trace<S>(
     rays: &[Ray],
     repeat: usize,
     init: impl Fn() -> S + Sync,
-    query: impl Fn(&mut S, &Ray) -> bool + Sync,
+    query: impl Fn(&mut S, usize, &Ray) -> bool + Sync,
 ) -> Trace {
     let one = || {
         let mut s = init();
-        rays.iter().filter(|r| query(&mut s, r)).count()
+        rays.iter().enumerate().filter(|(i, r)| query(&mut s, *i, r)).count()
     };
     let all = || {
         rays.par_chunks(256)
-            .map(|c| {
+            .enumerate()
+            .map(|(k, c)| {
                 let mut s = init();
-                c.iter().filter(|r| query(&mut s, r)).count()
+                c.iter().enumerate().filter(|(i, r)| query(&mut s, 256 * k + i, r)).count()
             })
             .sum::<usize>()
     };
@@ -144,9 +146,11 @@ fn median_of(repeat: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
 
 /// The primary, shadow and bounce traces of any accelerator over the same rays.
 fn traces<A: Accelerator>(accel: &A, rays: &ViewRays, repeat: usize) -> [Trace; 3] {
-    let p = trace(&rays.primary, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
-    let s = trace(&rays.shadow, repeat, || (), |_, r| accel.any_hit(r, &mut NoCounters));
-    let b = trace(&rays.bounce, repeat, || (), |_, r| accel.closest_hit(r, &mut NoCounters).is_some());
+    let p = trace(&rays.primary, repeat, || (), |_, _, r| accel.closest_hit(r, &mut NoCounters).is_some());
+    // Shadow and bounce rays start in the leaf of their primary hit (trees that take no hint ignore it).
+    let (ss, bs) = (rays.starts(accel, RayType::Shadow), rays.starts(accel, RayType::Bounce));
+    let s = trace(&rays.shadow, repeat, || (), |_, i, r| accel.any_hit_from(r, ss[i], &mut NoCounters));
+    let b = trace(&rays.bounce, repeat, || (), |_, i, r| accel.closest_hit_from(r, bs[i], &mut NoCounters).is_some());
     [p, s, b]
 }
 

@@ -6,6 +6,7 @@ pub mod params;
 pub mod query;
 pub mod refill;
 pub mod refine;
+pub mod ropes;
 pub mod stats;
 pub mod traverse;
 
@@ -14,7 +15,7 @@ use std::time::Instant;
 pub use build::{NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell};
 pub use node::KdNode;
 pub use params::{BuildParams, MaxDepth, Preset};
-pub use query::TriangleAccel;
+pub use query::{StartLeaf, TriangleAccel};
 pub use refill::Refilled;
 pub use stats::TreeStats;
 

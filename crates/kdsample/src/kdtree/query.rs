@@ -5,10 +5,12 @@
 //! memory, 4, 8 or 16 triangles at a time depending on the [`Kernel`].
 
 use std::marker::PhantomData;
+use std::sync::OnceLock;
 
 use glam::Vec3;
 
-use super::traverse::{Counters, LeafVisitor, traverse_nodes};
+use super::ropes::{Ropes, traverse_from};
+use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_tracked};
 use super::{KdNode, KdTree};
 use crate::geometry::wide::{WideHits, push_lane_block};
 use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
@@ -80,6 +82,8 @@ pub struct TriangleAccel {
     /// The primitive in each lane (`u32::MAX` for padding).
     lane_prims: Vec<u32>,
     kernel: Kernel,
+    /// Made on first use by [`Self::ropes`].
+    ropes: OnceLock<Ropes>,
 }
 
 impl TriangleAccel {
@@ -99,7 +103,7 @@ impl TriangleAccel {
             lane_prims.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
         }
         assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
-        TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best() }
+        TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best(), ropes: OnceLock::new() }
     }
 
     /// The tree the accelerator was laid out from (its statistics, nodes and leaves).
@@ -131,10 +135,33 @@ impl TriangleAccel {
             + self.nodes.len() * std::mem::size_of::<KdNode>()
     }
 
-    /// Traverses the accelerator's own nodes; `leaf` gets (first lane, triangle count).
+    /// Traverses the accelerator's own nodes as `walk` says; `leaf` gets (first lane, triangle count).
+    /// Returns the leaf holding the closest hit's point when `walk` is [`Walk::Track`].
     #[inline(always)]
-    fn traverse<C: Counters>(&self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: impl LeafVisitor<C>) {
-        traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf)
+    fn traverse<C: Counters>(
+        &self,
+        ray: &Ray,
+        walk: Walk,
+        t_best: &mut f32,
+        counters: &mut C,
+        leaf: impl LeafVisitor<C>,
+    ) -> u32 {
+        let mut at_best = NO_LEAF;
+        match walk {
+            Walk::Root => traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf),
+            Walk::Track => {
+                traverse_tracked::<true, C>(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf, &mut at_best)
+            }
+            Walk::From(start) => {
+                traverse_from(&self.nodes, self.ropes(), &self.tree.bounds, ray, start, t_best, counters, leaf)
+            }
+        }
+        at_best
+    }
+
+    /// The ropes, made on first use (about 48 bytes per leaf): only rays started in a leaf need them.
+    pub fn ropes(&self) -> &Ropes {
+        self.ropes.get_or_init(|| Ropes::new(&self.nodes, &self.tree.bounds))
     }
 
     /// A leaf's lane block, its stride and its lanes' primitives.
@@ -147,72 +174,106 @@ impl TriangleAccel {
     /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
     #[inline]
     pub fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
-        match self.kernel {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
-            Kernel::Avx2 => unsafe { self.closest_hit_avx2(ray, counters) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above (AVX-512F and AVX2 detected).
-            Kernel::Avx512 => unsafe { self.closest_hit_avx512(ray, counters) },
-            _ => self.closest_hit_w::<Sse4, C>(ray, counters),
-        }
+        self.closest_walk(ray, Walk::Root, counters).0
+    }
+
+    /// [`Self::closest_hit`], and the leaf that holds the hit's point (a [`StartLeaf`] for rays
+    /// leaving that point: [`Self::any_hit_from`], [`Self::closest_hit_from`]). Costs a comparison
+    /// per leaf visited.
+    #[inline]
+    pub fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        let (hit, leaf) = self.closest_walk(ray, Walk::Track, counters);
+        (hit, StartLeaf(leaf))
+    }
+
+    /// [`Self::closest_hit`] of a ray that starts in (or near) the leaf `start`: it walks from that
+    /// leaf along the ropes instead of descending from the root. The same answer for any `start`
+    /// (one that does not hold the ray's start, or `StartLeaf::NONE`, descends from the root).
+    #[inline]
+    pub fn closest_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> Option<Hit> {
+        self.closest_walk(ray, Walk::From(start.0), counters).0
     }
 
     /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
     #[inline]
     pub fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+        self.any_walk(ray, Walk::Root, counters)
+    }
+
+    /// [`Self::any_hit`] of a ray that starts in (or near) the leaf `start` (see
+    /// [`Self::closest_hit_from`]): a shadow ray from a hit found by [`Self::closest_hit_leaf`].
+    #[inline]
+    pub fn any_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> bool {
+        self.any_walk(ray, Walk::From(start.0), counters)
+    }
+
+    #[inline(always)]
+    fn closest_walk<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
         match self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
-            Kernel::Avx2 => unsafe { self.any_hit_avx2(ray, counters) },
+            Kernel::Avx2 => unsafe { self.closest_hit_avx2(ray, walk, counters) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above (AVX-512F and AVX2 detected).
-            Kernel::Avx512 => unsafe { self.any_hit_avx512(ray, counters) },
-            _ => self.any_hit_w::<Sse4, C>(ray, counters),
+            Kernel::Avx512 => unsafe { self.closest_hit_avx512(ray, walk, counters) },
+            _ => self.closest_hit_w::<Sse4, C>(ray, walk, counters),
+        }
+    }
+
+    #[inline(always)]
+    fn any_walk<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> bool {
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
+            Kernel::Avx2 => unsafe { self.any_hit_avx2(ray, walk, counters) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above (AVX-512F and AVX2 detected).
+            Kernel::Avx512 => unsafe { self.any_hit_avx512(ray, walk, counters) },
+            _ => self.any_hit_w::<Sse4, C>(ray, walk, counters),
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn closest_hit_avx2<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
-        self.closest_hit_w::<Avx2, C>(ray, counters)
+    fn closest_hit_avx2<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
+        self.closest_hit_w::<Avx2, C>(ray, walk, counters)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,avx512f")]
-    fn closest_hit_avx512<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
-        self.closest_hit_w::<Avx512, C>(ray, counters)
+    fn closest_hit_avx512<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
+        self.closest_hit_w::<Avx512, C>(ray, walk, counters)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn any_hit_avx2<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
-        self.any_hit_w::<Avx2, C>(ray, counters)
+    fn any_hit_avx2<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> bool {
+        self.any_hit_w::<Avx2, C>(ray, walk, counters)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,avx512f")]
-    fn any_hit_avx512<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
-        self.any_hit_w::<Avx512, C>(ray, counters)
+    fn any_hit_avx512<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> bool {
+        self.any_hit_w::<Avx512, C>(ray, walk, counters)
     }
 
     #[inline(always)]
-    fn closest_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
+    fn closest_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
         let wt = WatertightRay::new(ray);
         match wt.dominant_axis() {
-            0 => self.closest_hit_axis::<0, W, C>(ray, &wt, counters),
-            1 => self.closest_hit_axis::<1, W, C>(ray, &wt, counters),
-            _ => self.closest_hit_axis::<2, W, C>(ray, &wt, counters),
+            0 => self.closest_hit_axis::<0, W, C>(ray, &wt, walk, counters),
+            1 => self.closest_hit_axis::<1, W, C>(ray, &wt, walk, counters),
+            _ => self.closest_hit_axis::<2, W, C>(ray, &wt, walk, counters),
         }
     }
 
     #[inline(always)]
-    fn any_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
+    fn any_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> bool {
         let wt = WatertightRay::new(ray);
         match wt.dominant_axis() {
-            0 => self.any_hit_axis::<0, W, C>(ray, &wt, counters),
-            1 => self.any_hit_axis::<1, W, C>(ray, &wt, counters),
-            _ => self.any_hit_axis::<2, W, C>(ray, &wt, counters),
+            0 => self.any_hit_axis::<0, W, C>(ray, &wt, walk, counters),
+            1 => self.any_hit_axis::<1, W, C>(ray, &wt, walk, counters),
+            _ => self.any_hit_axis::<2, W, C>(ray, &wt, walk, counters),
         }
     }
 
@@ -221,12 +282,13 @@ impl TriangleAccel {
         &self,
         ray: &Ray,
         wt: &WatertightRay,
+        walk: Walk,
         counters: &mut C,
-    ) -> Option<Hit> {
+    ) -> (Option<Hit>, u32) {
         let mut t_best = ray.t_max;
         let mut leaf = ClosestLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, best: None, width: PhantomData };
-        self.traverse(ray, &mut t_best, counters, &mut leaf);
-        leaf.best
+        let at_best = self.traverse(ray, walk, &mut t_best, counters, &mut leaf);
+        (leaf.best, if leaf.best.is_some() { at_best } else { NO_LEAF })
     }
 
     #[inline(always)]
@@ -234,14 +296,36 @@ impl TriangleAccel {
         &self,
         ray: &Ray,
         wt: &WatertightRay,
+        walk: Walk,
         counters: &mut C,
     ) -> bool {
         let mut t_best = ray.t_max;
         let mut leaf =
             AnyLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, t_max: ray.t_max, hit: false, width: PhantomData };
-        self.traverse(ray, &mut t_best, counters, &mut leaf);
+        self.traverse(ray, walk, &mut t_best, counters, &mut leaf);
         leaf.hit
     }
+}
+
+const NO_LEAF: u32 = u32::MAX;
+
+/// Where a walk starts: from the root, from the root noting the leaf of the closest hit, or in a leaf.
+#[derive(Clone, Copy)]
+enum Walk {
+    Root,
+    Track,
+    From(u32),
+}
+
+/// A leaf of a [`TriangleAccel`] to start rays in: the leaf that held a closest hit's point
+/// ([`TriangleAccel::closest_hit_leaf`]). A hint: it speeds up rays leaving that point and never
+/// changes an answer; it belongs to the accelerator that gave it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct StartLeaf(pub u32);
+
+impl StartLeaf {
+    /// No leaf known: start from the root.
+    pub const NONE: StartLeaf = StartLeaf(NO_LEAF);
 }
 
 /// The closest-hit leaf test: folds each leaf's hits into `best`.

@@ -64,7 +64,7 @@ impl<C, F: FnMut(usize, usize, &mut f32, &mut C) -> bool> LeafVisitor<C> for F {
 
 const STACK: usize = 64;
 /// Relative slack on plane distances: a cell the ray passes within rounding error of is visited.
-const TOL: f32 = 4.0 * f32::EPSILON;
+pub(crate) const TOL: f32 = 4.0 * f32::EPSILON;
 
 /// The traversal stack: (node, t_min, t_max) of cells still to visit.
 ///
@@ -123,28 +123,65 @@ pub fn traverse_nodes<C: Counters>(
     ray: &Ray,
     t_best: &mut f32,
     counters: &mut C,
-    mut leaf: impl LeafVisitor<C>,
+    leaf: impl LeafVisitor<C>,
 ) {
-    // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
-    let inv_v = ray.dir.recip();
-    let Some((t0, t1)) = bounds.clip_ray_inv(ray, inv_v) else { return };
-    // The rounding bound of every plane distance that matters: those inside the clipped range
-    // [t0, t1] (or within `tol` of it) have |t_split| <= max(|t0|, |t1|) + tol, and their error is
-    // below `TOL` of that plus the origin's share |o| / |d|, largest over the axes the ray is not
-    // parallel to (on those t_split is infinite or NaN and needs none). One constant per ray instead
-    // of a bound per node measured 3-4% faster (examples/trace_prof.rs, dragon).
-    let err = (ray.origin.abs() * inv_v.abs()).to_array();
-    let err = (0..3).fold(0.0f32, |m, a| if inv_v[a].is_finite() && err[a] > m { err[a] } else { m });
-    let tol = (max_or_second(t0.abs(), t1.abs()) + err) * TOL;
-    let (inv, origin) = (inv_v.to_array(), ray.origin.to_array());
-    // The child a ray meets first is fixed per axis by its direction's sign: `below` when it moves
-    // up the axis. A sign bit, not `> 0`, so that a ray parallel to the plane (`dir` = +-0, `inv` =
-    // +-inf) gets a `t_split` of the matching infinity: +inf (never reaches the plane) on the near
-    // side, -inf on the far side, NaN in the plane (every comparison false: both children). This
-    // leaves two data-dependent branches per node where testing the origin's side took four, and
-    // measured 4% (primary), 9% (shadow) and 20% (bounce) faster on the dragon
-    // (`crates/kdsample-cli/examples/trace_prof.rs`, fast preset).
-    let neg = ray.dir.to_array().map(f32::is_sign_negative);
+    let mut unused = 0;
+    traverse_tracked::<false, C>(nodes, bounds, ray, t_best, counters, leaf, &mut unused)
+}
+
+/// Per-ray constants of a walk: the ray's range in the root cell, reciprocal direction, sign bits
+/// and the rounding slack `tol` on plane distances.
+#[derive(Clone, Copy)]
+pub(crate) struct RaySetup {
+    pub t0: f32,
+    pub t1: f32,
+    pub tol: f32,
+    pub inv: [f32; 3],
+    pub origin: [f32; 3],
+    pub neg: [bool; 3],
+}
+
+impl RaySetup {
+    /// The ray's constants, or `None` when it misses the root cell `bounds`.
+    #[inline(always)]
+    pub fn new(bounds: &Aabb, ray: &Ray) -> Option<Self> {
+        // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
+        let inv_v = ray.dir.recip();
+        let (t0, t1) = bounds.clip_ray_inv(ray, inv_v)?;
+        // The rounding bound of every plane distance that matters: those inside the clipped range
+        // [t0, t1] (or within `tol` of it) have |t_split| <= max(|t0|, |t1|) + tol, and their error is
+        // below `TOL` of that plus the origin's share |o| / |d|, largest over the axes the ray is not
+        // parallel to (on those t_split is infinite or NaN and needs none). One constant per ray instead
+        // of a bound per node measured 3-4% faster (examples/trace_prof.rs, dragon).
+        let err = (ray.origin.abs() * inv_v.abs()).to_array();
+        let err = (0..3).fold(0.0f32, |m, a| if inv_v[a].is_finite() && err[a] > m { err[a] } else { m });
+        let tol = (max_or_second(t0.abs(), t1.abs()) + err) * TOL;
+        // The child a ray meets first is fixed per axis by its direction's sign: `below` when it moves
+        // up the axis. A sign bit, not `> 0`, so that a ray parallel to the plane (`dir` = +-0, `inv` =
+        // +-inf) gets a `t_split` of the matching infinity: +inf (never reaches the plane) on the near
+        // side, -inf on the far side, NaN in the plane (every comparison false: both children). This
+        // leaves two data-dependent branches per node where testing the origin's side took four, and
+        // measured 4% (primary), 9% (shadow) and 20% (bounce) faster on the dragon
+        // (`crates/kdsample-cli/examples/trace_prof.rs`, fast preset).
+        let neg = ray.dir.to_array().map(f32::is_sign_negative);
+        Some(RaySetup { t0, t1, tol, inv: inv_v.to_array(), origin: ray.origin.to_array(), neg })
+    }
+}
+
+/// [`traverse_nodes`], and with `TRACK` also sets `*leaf_at_best` to the last leaf visited whose
+/// range along the ray (widened by the rounding slack) holds `*t_best` after its test: the leaf that
+/// holds the closest hit's point, which secondary rays from that point can start in.
+#[inline(always)]
+pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
+    nodes: &[KdNode],
+    bounds: &Aabb,
+    ray: &Ray,
+    t_best: &mut f32,
+    counters: &mut C,
+    mut leaf: impl LeafVisitor<C>,
+    leaf_at_best: &mut u32,
+) {
+    let Some(RaySetup { t0, t1, tol, inv, origin, neg }) = RaySetup::new(bounds, ray) else { return };
     let mut stack = Stack::new();
     let mut sp = 0;
     let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
@@ -170,6 +207,9 @@ pub fn traverse_nodes<C: Counters>(
         if n.is_leaf() {
             if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
                 return;
+            }
+            if TRACK && *t_best >= tmin - tol && *t_best <= tmax + tol {
+                *leaf_at_best = node as u32;
             }
             pop_or_return!();
             continue;
