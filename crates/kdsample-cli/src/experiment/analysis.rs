@@ -141,6 +141,67 @@ pub fn correlations(summary: &[SummaryRow]) -> Vec<Correlation> {
         .collect()
 }
 
+/// Which named cost model's SAH best predicts measured time for one scene and kind: Pearson r of each
+/// model's SAH with the measured seconds per ray (all three ray types, all threads) over every traced tree
+/// of the run (every mode, percent and seed).
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelFit {
+    pub scene: String,
+    pub kind: String,
+    /// Trees with both numbers.
+    pub trees: usize,
+    /// r per model, in `COST_MODELS` order (None for fewer than 3 trees or no spread).
+    pub correlations: Vec<ModelR>,
+    /// The model with the largest r, and its r (None when no r exists).
+    pub best_model: Option<String>,
+    pub best_r: Option<f64>,
+}
+
+/// One cost model's correlation with measured time.
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelR {
+    pub model: String,
+    pub r: Option<f64>,
+}
+
+/// A [`ModelFit`] for every scene x kind with traced trees, in row order.
+pub fn model_fits(rows: &[super::Row]) -> Vec<ModelFit> {
+    let mut keys: Vec<(String, String)> = Vec::new();
+    for r in rows.iter().filter(|r| r.seconds_per_ray.is_some()) {
+        if !keys.iter().any(|(s, k)| *s == r.scene && *k == r.kind) {
+            keys.push((r.scene.clone(), r.kind.clone()));
+        }
+    }
+    keys.into_iter()
+        .map(|(scene, kind)| {
+            let g: Vec<&super::Row> = rows.iter().filter(|r| r.scene == scene && r.kind == kind).collect();
+            let mut trees = 0;
+            let correlations: Vec<ModelR> = kdsample::kdtree::stats::COST_MODELS
+                .iter()
+                .map(|m| {
+                    let col = model_metric(m.name);
+                    let pairs: Vec<(f64, f64)> =
+                        g.iter().filter_map(|r| Some((metric(r, &col)?, r.seconds_per_ray?))).collect();
+                    trees = trees.max(pairs.len());
+                    ModelR { model: m.name.to_string(), r: pearson(&pairs) }
+                })
+                .collect();
+            let best = correlations.iter().filter_map(|c| Some((c.model.clone(), c.r?))).fold(
+                None,
+                |b: Option<(String, f64)>, c| if b.as_ref().is_none_or(|b| c.1 > b.1) { Some(c) } else { b },
+            );
+            ModelFit {
+                scene,
+                kind,
+                trees,
+                correlations,
+                best_model: best.as_ref().map(|b| b.0.clone()),
+                best_r: best.map(|b| b.1),
+            }
+        })
+        .collect()
+}
+
 /// The recommended mode and percent for a scene and kind by both criteria, chosen over every (mode,
 /// percent) pair of the run.
 #[derive(Clone, Debug, Serialize)]

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use anyhow::Result;
 
 use super::Plan;
+use super::table::*;
 use super::trace::{Heatmaps, RAY_TYPES};
 use super::{analysis::*, context::*, summary::*};
 use kdsample::kdtree::BuildParams;
@@ -29,6 +30,7 @@ pub(super) fn f(v: Option<f64>, digits: usize) -> String {
 /// What report.md shows besides the summary: correlations, heatmaps and plot files.
 pub(super) struct Extras<'a> {
     pub(super) corr: &'a [Correlation],
+    pub(super) fits: &'a [ModelFit],
     pub(super) heat: &'a [Heatmaps],
     pub(super) plots: &'a [String],
 }
@@ -109,6 +111,7 @@ pub(super) fn markdown(
     thesis_comparison(w, &thesis_lines, thesis_mode, all_modes.iter().any(|m| m == "refine"))?;
     let summary = &thesis_lines[..];
     let groups = groups(summary);
+    let mut appendix = String::new();
     for kind in [PrimKind::Points, PrimKind::Corners, PrimKind::Triangles] {
         let kname = kind.to_string();
         let scenes: Vec<&str> = groups.iter().filter(|(_, k)| *k == kname).map(|(s, _)| s.as_str()).collect();
@@ -116,9 +119,10 @@ pub(super) fn markdown(
             continue;
         }
         let get = |scene: &str, p: f64| summary.iter().find(|s| s.scene == scene && s.kind == kname && s.percent == p);
+        let lines: Vec<&SummaryRow> = summary.iter().filter(|s| s.kind == kname).collect();
         let percents: Vec<f64> = {
             let mut v: Vec<f64> = Vec::new();
-            for s in summary.iter().filter(|s| s.kind == kname) {
+            for s in &lines {
                 if !v.contains(&s.percent) {
                     v.push(s.percent);
                 }
@@ -126,27 +130,63 @@ pub(super) fn markdown(
             v
         };
         writeln!(w, "## {kname}\n")?;
-        // Figure 2
+        // Figure 2 (scenes in groups, so that no table is wider than the body allows)
         writeln!(w, "### Tree levels and primitive numbers (thesis Figure 2)\n")?;
-        writeln!(w, "| | {} |", scenes.join(" | "))?;
-        writeln!(w, "|---|{}", "---|".repeat(scenes.len()))?;
-        let row = |name: &str, val: &dyn Fn(&SummaryRow) -> String| -> String {
-            let cells: Vec<String> =
-                scenes.iter().map(|s| get(s, 100.0).or_else(|| get(s, percents[0])).map_or("-".into(), val)).collect();
-            format!("| {name} | {} |", cells.join(" | "))
-        };
-        writeln!(w, "{}", row("max tree levels allowed", &|s| s.max_depth_limit.to_string()))?;
-        writeln!(w, "{}", row("levels reached (full build)", &|s| f(s.med("max_depth"), 0)))?;
-        writeln!(w, "{}", row("primitives", &|s| s.primitives.to_string()))?;
-        writeln!(w)?;
+        for chunk in scenes.chunks(MAX_BODY_COLUMNS - 1) {
+            let mut t = Table::new(std::iter::once("").chain(chunk.iter().copied()));
+            let row = |name: &str, val: &dyn Fn(&SummaryRow) -> String| -> Vec<String> {
+                std::iter::once(name.to_string())
+                    .chain(chunk.iter().map(|s| get(s, 100.0).or_else(|| get(s, percents[0])).map_or("-".into(), val)))
+                    .collect()
+            };
+            t.row(row("max tree levels allowed", &|s| s.max_depth_limit.to_string()));
+            t.row(row("levels reached (full build)", &|s| f(s.med("max_depth"), 0)));
+            t.row(row("primitives", &|s| s.primitives.to_string()));
+            t.write(w, &no_times_caption("tree structure of the full build"))?;
+        }
         // Figures 3 and 4
+        let untraced = untraced_rays(&kname);
+        let build_rays = format!(
+            "none for these times ({})",
+            if kind == PrimKind::Triangles {
+                "rays are timed apart, in section \"Real rays\""
+            } else {
+                "points are never traced"
+            }
+        );
         let mut tables = vec![
-            ("SAH cost per percent (thesis Figure 3)".to_string(), "sah_cost", 3, 1.0),
-            ("Build time per percent, builder only, seconds (thesis Figure 4)".to_string(), "build_seconds", 3, 1.0),
-            ("Refill time per percent, seconds".to_string(), "refill_seconds", 3, 1.0),
-            ("Total time per percent: sample + build + refill + cost, seconds".to_string(), "total_seconds", 3, 1.0),
+            (
+                "SAH cost per percent (thesis Figure 3)".to_string(),
+                "sah_cost",
+                3,
+                1.0,
+                no_times_caption("SAH cost counted on the refilled tree, the preset's trav and isect"),
+            ),
+            (
+                "Build time per percent, builder only, seconds (thesis Figure 4)".to_string(),
+                "build_seconds",
+                3,
+                1.0,
+                caption(&build_rays, "build only (the builder on the sample; no sample, refill or cost)"),
+            ),
+            (
+                "Refill time per percent, seconds".to_string(),
+                "refill_seconds",
+                3,
+                1.0,
+                caption(&build_rays, "refill only (emptying the leaves and refilling them with all primitives)"),
+            ),
+            (
+                "Total time per percent: sample + build + refill + cost, seconds".to_string(),
+                "total_seconds",
+                3,
+                1.0,
+                caption(&build_rays, &total_stages(&lines)),
+            ),
         ];
         if kind == PrimKind::Triangles {
+            // ray_seconds: the primary and shadow rays' time (bounce rays are left out of this column).
+            let rays = rays_text(&lines, &["primary", "shadow"], plan.ray_view).unwrap_or_else(|| untraced.clone());
             tables.push((
                 format!(
                     "Measured time per ray, ns (standard view at {0}x{0}, primary + one shadow ray per hit, all \
@@ -156,80 +196,126 @@ pub(super) fn markdown(
                 "ray_seconds",
                 0,
                 1e9,
+                caption(
+                    &format!("{rays}; bounce rays are not in this column (section \"Real rays\" adds them)"),
+                    &format!("trace only, all threads, faster of {} runs; no build stage", super::trace::TIMING_RUNS),
+                ),
             ));
         }
-        for (title, m, digits, scale) in tables {
+        for (title, m, digits, scale, cap) in tables {
             writeln!(w, "### {title}\n")?;
-            writeln!(w, "| percent | {} |", scenes.join(" | "))?;
-            writeln!(w, "|---|{}", "---|".repeat(scenes.len()))?;
-            for &p in &percents {
-                let cells: Vec<String> =
-                    scenes.iter().map(|s| f(get(s, p).and_then(|r| r.med(m)).map(|v| v * scale), digits)).collect();
-                writeln!(w, "| {p} | {} |", cells.join(" | "))?;
+            for chunk in scenes.chunks(MAX_BODY_COLUMNS - 1) {
+                let mut t = Table::new(std::iter::once("percent").chain(chunk.iter().copied()));
+                for &p in &percents {
+                    let cells = chunk.iter().map(|s| f(get(s, p).and_then(|r| r.med(m)).map(|v| v * scale), digits));
+                    t.row(std::iter::once(p.to_string()).chain(cells).collect());
+                }
+                t.write(w, &cap)?;
             }
-            writeln!(w)?;
         }
         // Figures 5-8
         for s in &scenes {
             writeln!(w, "### Nodes and levels per percent: {s} (thesis Figures 5-8)\n")?;
-            writeln!(
-                w,
-                "| percent | sample | nodes | inner nodes | leaves | leaves with 1 primitive | empty leaves | levels | \
-                 primitive refs |"
-            )?;
-            writeln!(w, "|---|---|---|---|---|---|---|---|---|")?;
+            let mut t = Table::new([
+                "percent",
+                "sample",
+                "nodes",
+                "inner nodes",
+                "leaves",
+                "leaves with 1 primitive",
+                "empty leaves",
+                "levels",
+                "primitive refs",
+            ]);
             for &p in &percents {
                 let Some(r) = get(s, p) else { continue };
-                writeln!(
-                    w,
-                    "| {p} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                    r.sample_size,
+                t.row(vec![
+                    p.to_string(),
+                    r.sample_size.to_string(),
                     f(r.med("nodes"), 0),
                     f(r.med("inner_nodes"), 0),
                     f(r.med("leaves"), 0),
                     f(r.med("leaves_one_prim"), 0),
                     f(r.med("empty_leaves"), 0),
                     f(r.med("max_depth"), 0),
-                    f(r.med("prim_refs"), 0)
-                )?;
+                    f(r.med("prim_refs"), 0),
+                ]);
             }
-            writeln!(w)?;
+            t.write(w, &no_times_caption("node counts and levels of the refilled tree"))?;
         }
-        // Ratios beside the thesis's
-        writeln!(w, "### Ratios to 100%: SAH cost x, build time x (ours: total time), beside the thesis's\n")?;
+        // Ratios beside the thesis's: SAH and time in two narrow tables, the full width in the appendix.
+        let title = "Ratios to 100%: SAH cost x, build time x (ours: total time), beside the thesis's";
+        writeln!(w, "### {title}\n")?;
         writeln!(
             w,
             "Ours are {kname}; the thesis's columns are **the thesis's own figures** (points, its machine; from \
              `data/thesis.json`).\n"
         )?;
-        let mut head: Vec<String> = scenes.iter().map(|s| format!("{s} SAH x | {s} time x")).collect();
-        head.extend(th.scenes.iter().map(|t| format!("thesis {0} SAH x | thesis {0} time x", t.name)));
-        writeln!(w, "| percent | {} |", head.join(" | "))?;
-        writeln!(w, "|---|{}", "---|---|".repeat(scenes.len() + th.scenes.len()))?;
-        for &p in &percents {
-            let mut cells: Vec<String> = scenes
-                .iter()
-                .map(|s| {
-                    let r = get(s, p);
-                    format!("{} | {}", f(r.and_then(|r| r.sah_ratio), 3), f(r.and_then(|r| r.total_ratio), 3))
-                })
-                .collect();
-            let ti = th.percents.iter().position(|&q| q == p);
-            for t in &th.scenes {
-                let ratio = |m: &std::collections::BTreeMap<String, Vec<f64>>| {
-                    let v = m.get(&t.name)?;
-                    Some(v[ti?] / v[th.percents.iter().position(|&q| q == 100.0)?])
-                };
-                cells.push(format!("{} | {}", f(ratio(&th.sah_cost), 3), f(ratio(&th.build_seconds), 3)));
-            }
-            writeln!(w, "| {p} | {} |", cells.join(" | "))?;
+        let ti100 = th.percents.iter().position(|&q| q == 100.0);
+        let thesis_ratio = |m: &std::collections::BTreeMap<String, Vec<f64>>, name: &str, p: f64| {
+            let v = m.get(name)?;
+            Some(v[th.percents.iter().position(|&q| q == p)?] / v[ti100?])
+        };
+        let mut head: Vec<String> = vec!["percent".into()];
+        for s in &scenes {
+            head.extend([format!("{s} SAH x"), format!("{s} time x")]);
         }
-        writeln!(w)?;
+        for t in &th.scenes {
+            head.extend([format!("thesis {} SAH x", t.name), format!("thesis {} time x", t.name)]);
+        }
+        let mut wide = Table::new(head);
+        for &p in &percents {
+            let mut cells = vec![p.to_string()];
+            for s in &scenes {
+                let r = get(s, p);
+                cells.extend([f(r.and_then(|r| r.sah_ratio), 3), f(r.and_then(|r| r.total_ratio), 3)]);
+            }
+            for t in &th.scenes {
+                cells.extend([
+                    f(thesis_ratio(&th.sah_cost, &t.name, p), 3),
+                    f(thesis_ratio(&th.build_seconds, &t.name, p), 3),
+                ]);
+            }
+            wide.row(cells);
+        }
+        let thesis_cols = th.scenes.len();
+        let per_table = (MAX_BODY_COLUMNS - 1).saturating_sub(thesis_cols).max(1);
+        for (what, suffix, times) in [
+            ("SAH cost", "SAH x", no_times_caption("SAH cost ratios, ours and the thesis's")),
+            (
+                "Time",
+                "time x",
+                caption(
+                    &build_rays,
+                    &format!("ours: total, {}; the thesis's: its build time on its machine", total_stages(&lines)),
+                ),
+            ),
+        ] {
+            writeln!(w, "{what} as a ratio to 100%, ours beside the thesis's scenes:\n")?;
+            for chunk in scenes.chunks(per_table) {
+                let mut names: Vec<String> = vec!["percent".into()];
+                names.extend(chunk.iter().map(|s| format!("{s} {suffix}")));
+                names.extend(th.scenes.iter().map(|t| format!("thesis {} {suffix}", t.name)));
+                let mut t = wide.select(&names.iter().map(String::as_str).collect::<Vec<_>>());
+                // The body's headers name the scene alone (the paragraph says which ratio).
+                t.head =
+                    t.head.iter().map(|h| h.strip_suffix(&format!(" {suffix}")).unwrap_or(h).to_string()).collect();
+                t.write(w, &times)?;
+            }
+        }
+        if wide.head.len() > MAX_BODY_COLUMNS {
+            writeln!(w, "Both ratios in one table: appendix, *{kname}: ratios to 100%*.\n")?;
+            writeln!(appendix, "### {kname}: ratios to 100%, SAH cost x and time x in one table\n")?;
+            wide.write(
+                &mut appendix,
+                &caption(&build_rays, &format!("time x: ours {}; the thesis's its build time", total_stages(&lines))),
+            )?;
+        }
     }
-    super::thesis_table::section(w, &th, all, thesis_mode)?;
-    measured_section(w, plan, all, ex)?;
+    super::thesis_table::section(w, &mut appendix, &th, all, thesis_mode)?;
+    measured_section(w, &mut appendix, plan, all, ex)?;
     if all_modes.len() > 1 {
-        side_by_side(w, all, &all_modes)?;
+        side_by_side(w, all, &all_modes, ex.fits, plan.ray_view)?;
     }
     // Recommendations
     writeln!(w, "## Recommendations\n")?;
@@ -246,6 +332,22 @@ pub(super) fn markdown(
          For points (no surface, no rays) t_ray = C(p) x the scene's measured seconds per SAH unit on its 100% \
          triangle tree (\"scaled\"), or C(p) x 1 ns without one (\"nominal\", e.g. with `--no-trace`).\n",
         plan.ray_budget, plan.ray_view, plan.ray_view
+    )?;
+    let rec_lines: Vec<&SummaryRow> = all.iter().collect();
+    let rec_rays = match rays_text(&rec_lines, &["primary", "shadow", "bounce"], plan.ray_view) {
+        Some(r) => format!(
+            "R = {} rays priced at t_ray, the mean over {r} where measured, else estimated from the SAH",
+            ray_count(plan.ray_budget)
+        ),
+        None => format!("R = {} rays priced from the SAH (no ray was traced)", ray_count(plan.ray_budget)),
+    };
+    writeln!(
+        w,
+        "{}\n",
+        caption(
+            &rec_rays,
+            &format!("T = {}; T + R x t_ray adds the rays' trace time (all threads)", total_stages(&rec_lines))
+        )
     )?;
     writeln!(
         w,
@@ -287,9 +389,17 @@ pub(super) fn markdown(
         writeln!(w, "![{p}]({p})\n")?;
     }
     writeln!(w, "PNG versions of every plot are beside the SVGs in `plots/`.\n")?;
+    if !appendix.is_empty() {
+        writeln!(w, "{APPENDIX_HEADING}\n")?;
+        writeln!(w, "The tables the body shows in narrow parts, each whole, wider than {MAX_BODY_COLUMNS} columns.\n")?;
+        w.push_str(&appendix);
+    }
     writeln!(w, "---\nThesis data: {}. {}", th.source, th.note)?;
     Ok(md)
 }
+
+/// The heading of the appendix of full-width tables, at the end of report.md.
+pub const APPENDIX_HEADING: &str = "## Appendix: full-width tables";
 
 /// Whether a plot file belongs to the measured-rays section (drawn there, not in the general list).
 pub(super) fn is_ray_plot(p: &str) -> bool {
@@ -298,7 +408,13 @@ pub(super) fn is_ray_plot(p: &str) -> bool {
 
 /// The section on real rays: per scene, SAH beside measured cost, speed, build time and break-even rays;
 /// correlations; heatmaps; the two ray plots.
-pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRow], ex: &Extras) -> Result<()> {
+pub(super) fn measured_section(
+    w: &mut String,
+    appendix: &mut String,
+    plan: &Plan,
+    summary: &[SummaryRow],
+    ex: &Extras,
+) -> Result<()> {
     let scenes: Vec<String> = groups(summary)
         .into_iter()
         .filter(|(_, k)| k == "triangles")
@@ -369,23 +485,33 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
                 2 * super::trace::TIMING_RUNS
             )?;
         }
-        // With several modes, a first column names each line's mode (lines in plan order: mode, percent).
-        let (mode_head, mode_sep) = if multi { ("| mode ", "|---") } else { ("", "") };
-        let mode_cell = |s: &SummaryRow| if multi { format!("| {} ", s.mode) } else { String::new() };
-        writeln!(
-            w,
-            "{mode_head}| percent | SAH cost | SAH x | measured cost/ray | measured x | primary | shadow | bounce | \
-             Mrays/s 1 thread | Mrays/s all threads | T(p) s | trace s | ns/ray | ns/ray x | break-even rays |"
-        )?;
-        writeln!(w, "{mode_sep}|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+        // One wide table of every number per line (mode, percent), kept whole in the appendix; the body
+        // shows it in narrow parts. With several modes a first column names each line's mode.
+        let mut head: Vec<&str> = if multi { vec!["mode"] } else { Vec::new() };
+        head.extend([
+            "percent",
+            "SAH cost",
+            "SAH x",
+            "measured cost/ray",
+            "measured x",
+            "primary",
+            "shadow",
+            "bounce",
+            "Mrays/s 1 thread",
+            "Mrays/s all threads",
+            "T(p) s",
+            "trace s",
+            "ns/ray",
+            "ns/ray x",
+            "break-even rays",
+        ]);
+        let mut wide = Table::new(head);
         for s in &g {
             let rays: Option<f64> = RAY_TYPES.iter().map(|t| s.med(&format!("{}_rays", t.name()))).sum::<Option<f64>>();
             let mr = |secs: Option<f64>| Some(rays? / secs? * 1e-6);
-            writeln!(
-                w,
-                "{}| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                mode_cell(s),
-                s.percent,
+            let mut cells: Vec<String> = if multi { vec![s.mode.clone()] } else { Vec::new() };
+            cells.extend([
+                s.percent.to_string(),
                 f(s.med("sah_cost"), 1),
                 f(s.sah_ratio, 2),
                 f(s.med("measured_cost"), 1),
@@ -399,10 +525,36 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
                 f(s.med("trace_seconds"), 3),
                 f(s.med("seconds_per_ray").map(|v| v * 1e9), 0),
                 f(s.seconds_per_ray_ratio, 2),
-                s.break_even.map_or("-".into(), BreakEven::text)
-            )?;
+                s.break_even.map_or("-".into(), BreakEven::text),
+            ]);
+            wide.row(cells);
         }
-        writeln!(w)?;
+        let all_rays = rays_text(&g, &["primary", "shadow", "bounce"], plan.ray_view)
+            .unwrap_or_else(|| untraced_rays("triangles"));
+        let counted = format!(
+            "none (counted: measured cost = trav {} x nodes + isect {} x tests per ray; primary, shadow, bounce: \
+             per type)",
+            params.trav_cost, params.isect_cost
+        );
+        let timed = format!(
+            "T(p) = {}; trace s, Mrays/s and ns/ray: tracing all the tree's rays once (1 thread or all threads, \
+             faster of {} runs); break-even rays: both",
+            total_stages(&g),
+            super::trace::TIMING_RUNS
+        );
+        writeln!(w, "Counted cost per ray: the SAH estimate beside the measured cost.\n")?;
+        wide.select(&[
+            "mode",
+            "percent",
+            "SAH cost",
+            "SAH x",
+            "measured cost/ray",
+            "measured x",
+            "primary",
+            "shadow",
+            "bounce",
+        ])
+        .write(w, &caption(&all_rays, &counted))?;
         for c in ex.corr.iter().filter(|c| c.scene == *scene && c.kind == "triangles") {
             writeln!(
                 w,
@@ -419,18 +571,88 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
                 f(c.measured_vs_seconds_per_ray, 3)
             )?;
         }
+        // The SAH under the cost model whose SAH follows measured time best over this scene's trees.
+        let fit = ex.fits.iter().find(|m| m.scene == *scene && m.kind == "triangles");
+        let best = fit.and_then(|m| Some((m.best_model.clone()?, m.best_r?)));
+        let best_ratio = |s: &SummaryRow, model: &str| {
+            let col = model_metric(model);
+            Some(s.med(&col)? / full_line(summary, &s.scene, &s.kind)?.med(&col)?)
+        };
+        if let (Some(fit), Some((model, r))) = (fit, &best) {
+            let all_r: Vec<String> =
+                fit.correlations.iter().map(|c| format!("{} {}", model_label(&c.model), f(c.r, 3))).collect();
+            writeln!(
+                w,
+                "SAH under the cost model that best predicts measured time: Pearson r of each model's SAH with the \
+                 measured ns/ray over the {} traced trees of this scene (every mode, percent and seed): {}.\n",
+                fit.trees,
+                all_r.join(", ")
+            )?;
+            let best_head = format!("SAH (best-predicting model: {model}, r = {r:.3})");
+            let mut head: Vec<String> = if multi { vec!["mode".into()] } else { Vec::new() };
+            head.extend(
+                [
+                    "percent",
+                    &best_head,
+                    "best-model SAH x",
+                    "SAH x (preset's costs)",
+                    "measured x",
+                    "ns/ray",
+                    "ns/ray x",
+                ]
+                .map(String::from),
+            );
+            let mut t = Table::new(head);
+            for s in &g {
+                let mut cells: Vec<String> = if multi { vec![s.mode.clone()] } else { Vec::new() };
+                cells.extend([
+                    s.percent.to_string(),
+                    f(s.med(&model_metric(model)), 1),
+                    f(best_ratio(s, model), 2),
+                    f(s.sah_ratio, 2),
+                    f(s.measured_ratio, 2),
+                    f(s.med("seconds_per_ray").map(|v| v * 1e9), 0),
+                    f(s.seconds_per_ray_ratio, 2),
+                ]);
+                t.row(cells);
+            }
+            t.write(
+                w,
+                &caption(
+                    &all_rays,
+                    &format!(
+                        "ns/ray: tracing all the tree's rays, all threads, faster of {} runs, no build stage; SAH \
+                         and measured cost counted, not timed",
+                        super::trace::TIMING_RUNS
+                    ),
+                ),
+            )?;
+        } else {
+            writeln!(
+                w,
+                "No cost model's SAH could be set against measured time here (fewer than 3 traced trees with the \
+                 models' SAH, or no spread).\n"
+            )?;
+        }
         // Where counted cost and measured time part ways (e.g. x158 against x1.7 at 1%), say why.
         let smallest = g.iter().filter(|s| s.percent < 100.0).min_by(|a, b| a.percent.total_cmp(&b.percent));
         if let Some(s) = smallest
             && let (Some(mx), Some(tx)) = (s.measured_ratio, s.seconds_per_ray_ratio)
             && mx > 1.5 * tx.max(1e-9)
         {
+            let under_best = best.as_ref().and_then(|(model, r)| {
+                Some(format!(
+                    " Under the best-predicting model ({}, r = {r:.3}) the SAH there is x{:.2} of the full build's.",
+                    model_label(model),
+                    best_ratio(s, model)?
+                ))
+            });
             writeln!(
                 w,
                 "Counted cost and measured time disagree ({} at {}%: measured cost x{:.1}, ns/ray x{:.2}) because \
                  the counted cost prices a triangle test at the preset's isect ({}) against 1 per node, while on \
                  this kernel a 4-wide leaf test costs about a fifth of a node visit (`kdsample calibrate`: {:.1} ns \
-                 per node, {:.1} ns per test), so the extra tests of full leaves cost little time.\n",
+                 per node, {:.1} ns per test), so the extra tests of full leaves cost little time.{}\n",
                 s.mode,
                 s.percent,
                 mx,
@@ -438,23 +660,45 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
                 plan_isect(&s.preset),
                 kdsample::kdtree::stats::CALIBRATED_NS_PER_NODE,
                 kdsample::kdtree::stats::CALIBRATED_NS_PER_TEST,
+                under_best.unwrap_or_default(),
             )?;
         }
-        writeln!(w, "Per ray type: nodes visited and triangles tested per ray, Mrays/s on 1 thread / all threads.\n")?;
-        writeln!(
-            w,
-            "{mode_head}| percent | primary nodes | primary tests | shadow nodes | shadow tests | bounce nodes | \
-             bounce tests | primary Mrays/s | shadow Mrays/s | bounce Mrays/s |"
-        )?;
-        writeln!(w, "{mode_sep}|---|---|---|---|---|---|---|---|---|---|")?;
+        writeln!(w, "Build and trace time, and the break-even ray count.\n")?;
+        wide.select(&[
+            "mode",
+            "percent",
+            "T(p) s",
+            "trace s",
+            "Mrays/s 1 thread",
+            "Mrays/s all threads",
+            "ns/ray",
+            "ns/ray x",
+            "break-even rays",
+        ])
+        .write(w, &caption(&all_rays, &timed))?;
+        writeln!(appendix, "### {scene}: real rays, every column in one table\n")?;
+        wide.write(appendix, &caption(&all_rays, &format!("SAH and measured cost counted, not timed; {timed}")))?;
+        // Per ray type
+        let mut head: Vec<&str> = if multi { vec!["mode"] } else { Vec::new() };
+        head.extend([
+            "percent",
+            "primary nodes",
+            "primary tests",
+            "shadow nodes",
+            "shadow tests",
+            "bounce nodes",
+            "bounce tests",
+            "primary Mrays/s",
+            "shadow Mrays/s",
+            "bounce Mrays/s",
+        ]);
+        let mut per_type = Table::new(head);
         for s in &g {
             let m = |t: &str, x: &str| s.med(&format!("{t}_{x}"));
             let speed = |t: &str| format!("{} / {}", f(m(t, "mrays_1t"), 2), f(m(t, "mrays"), 2));
-            writeln!(
-                w,
-                "{}| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                mode_cell(s),
-                s.percent,
+            let mut cells: Vec<String> = if multi { vec![s.mode.clone()] } else { Vec::new() };
+            cells.extend([
+                s.percent.to_string(),
                 f(m("primary", "nodes_per_ray"), 1),
                 f(m("primary", "tests_per_ray"), 1),
                 f(m("shadow", "nodes_per_ray"), 1),
@@ -463,10 +707,34 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
                 f(m("bounce", "tests_per_ray"), 1),
                 speed("primary"),
                 speed("shadow"),
-                speed("bounce")
-            )?;
+                speed("bounce"),
+            ]);
+            per_type.row(cells);
         }
-        writeln!(w)?;
+        let speeds = format!(
+            "Mrays/s: tracing each type's rays alone, 1 thread / all threads, faster of {} runs; no build stage",
+            super::trace::TIMING_RUNS
+        );
+        writeln!(w, "Per ray type: nodes visited and triangles tested per ray, Mrays/s on 1 thread / all threads.\n")?;
+        per_type
+            .select(&[
+                "mode",
+                "percent",
+                "primary nodes",
+                "primary tests",
+                "shadow nodes",
+                "shadow tests",
+                "bounce nodes",
+                "bounce tests",
+            ])
+            .write(w, &caption(&all_rays, "none (counted nodes visited and triangles tested per ray of each type)"))?;
+        per_type
+            .select(&["mode", "percent", "primary Mrays/s", "shadow Mrays/s", "bounce Mrays/s"])
+            .write(w, &caption(&all_rays, &speeds))?;
+        if per_type.head.len() > MAX_BODY_COLUMNS {
+            writeln!(appendix, "### {scene}: per ray type, every column in one table\n")?;
+            per_type.write(appendix, &caption(&all_rays, &format!("nodes and tests counted; {speeds}")))?;
+        }
         if let Some(h) = ex.heat.iter().find(|h| h.scene == *scene) {
             let names: Vec<String> =
                 h.images.iter().map(|i| format!("{}% (largest pixel {})", i.percent, i.heat_max)).collect();
@@ -497,7 +765,13 @@ pub(super) fn measured_section(w: &mut String, plan: &Plan, summary: &[SummaryRo
 
 /// The modes side by side per scene, kind and percent: each cell holds one value per mode, in `modes`
 /// order, against the same full build, so a reader compares refill and refine at a glance.
-pub(super) fn side_by_side(w: &mut String, summary: &[SummaryRow], modes: &[String]) -> Result<()> {
+pub(super) fn side_by_side(
+    w: &mut String,
+    summary: &[SummaryRow],
+    modes: &[String],
+    fits: &[ModelFit],
+    plan_view: u32,
+) -> Result<()> {
     let order = modes.join(" / ");
     writeln!(w, "## Refill and refine side by side\n")?;
     writeln!(
@@ -519,13 +793,27 @@ pub(super) fn side_by_side(w: &mut String, summary: &[SummaryRow], modes: &[Stri
             }
         }
         writeln!(w, "### {scene} ({kind})\n")?;
+        let rays_caption = if rays {
+            rays_text(&g, &["primary", "shadow", "bounce"], plan_view).unwrap_or_else(|| untraced_rays(&kind))
+        } else {
+            untraced_rays(&kind)
+        };
+        let times = if rays {
+            format!(
+                "total s = {}; ns/ray: tracing each type's rays, all threads; break-even rays: both",
+                total_stages(&g)
+            )
+        } else {
+            format!("total s = {}", total_stages(&g))
+        };
+        writeln!(w, "{}\n", caption(&rays_caption, &times))?;
         let mut head = vec!["percent", "total s", "time x", "SAH x", "refined leaves"];
         if rays {
             head.extend(["primary ns/ray", "shadow ns/ray", "bounce ns/ray", "rays x", "break-even rays"]);
         }
         writeln!(w, "| {} |", head.join(" | "))?;
         writeln!(w, "|{}", "---|".repeat(head.len()))?;
-        for p in percents {
+        for &p in &percents {
             let cell = |val: &dyn Fn(&SummaryRow) -> String| -> String {
                 modes
                     .iter()
@@ -552,6 +840,33 @@ pub(super) fn side_by_side(w: &mut String, summary: &[SummaryRow], modes: &[Stri
             writeln!(w, "| {} |", cells.join(" | "))?;
         }
         writeln!(w)?;
+        // The SAH under the cost model that best predicts this scene's measured time, per percent.
+        if rays
+            && let Some(fit) = fits.iter().find(|m| m.scene == scene && m.kind == kind)
+            && let (Some(model), Some(r)) = (&fit.best_model, fit.best_r)
+        {
+            let col = model_metric(model);
+            let full = full_line(summary, &scene, &kind).and_then(|s| s.med(&col));
+            let cells: Vec<String> = percents
+                .iter()
+                .map(|&p| {
+                    let per_mode: Vec<String> = modes
+                        .iter()
+                        .map(|m| {
+                            let s = g.iter().find(|s| s.mode == *m && s.percent == p);
+                            f(s.and_then(|s| Some(s.med(&col)? / full?)), 2)
+                        })
+                        .collect();
+                    format!("{p}%: {}", per_mode.join(" / "))
+                })
+                .collect();
+            writeln!(
+                w,
+                "SAH (best-predicting model: {model}, r = {r:.3}; {}) as a ratio to the full build's, {order}: {}.\n",
+                model_label(model),
+                cells.join("; ")
+            )?;
+        }
     }
     Ok(())
 }
@@ -599,6 +914,7 @@ fn thesis_comparison(w: &mut String, lines: &[SummaryRow], mode: &str, refine: b
         "Per scene and kind at its smallest percent p (1% in a default run): SAH x to the full build, levels, \
          sample size and primitives per non-empty leaf after the refill.\n"
     )?;
+    writeln!(w, "{}\n", no_times_caption("SAH ratios, levels, sample sizes and leaf fill, all counted"))?;
     writeln!(
         w,
         "| scene | kind | preset | p | SAH x at p | levels at 100% / p | depth limit | sample at p | leaf holds after refill |"
@@ -674,4 +990,16 @@ fn plan_isect(preset: &str) -> String {
         .into_iter()
         .find(|p| p.name() == preset)
         .map_or("-".into(), |p| super::plot::short_number(kdsample::kdtree::BuildParams::preset(p).isect_cost as f64))
+}
+
+/// A cost model's name with its costs, e.g. `calibrated (trav 10.66 : isect 2.33)`.
+pub(super) fn model_label(name: &str) -> String {
+    kdsample::kdtree::stats::COST_MODELS.iter().find(|m| m.name == name).map_or(name.to_string(), |m| {
+        format!(
+            "{} (trav {} : isect {})",
+            m.name,
+            super::plot::short_number(m.trav),
+            super::plot::short_number(m.isect)
+        )
+    })
 }

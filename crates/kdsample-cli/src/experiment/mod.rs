@@ -8,6 +8,7 @@ pub mod markdown;
 pub mod plot;
 pub mod report;
 pub mod summary;
+pub mod table;
 pub mod thesis_table;
 pub mod trace;
 // Shards, merge and kill-safe runs (issue 14).
@@ -251,6 +252,17 @@ pub struct Row {
     /// too: it bounds the row's need rather than isolating it. Empty where the OS does not say.
     #[serde(default)]
     pub peak_rss_bytes: Option<u64>,
+    /// The tree's SAH cost under the named cost models of `kdsample::kdtree::stats::COST_MODELS` (the same
+    /// numbers as `build --json`'s `sah_costs`): pbrt-v3 1:80, pbrt-v4 1:5, Mitsuba 15:20 and the calibrated
+    /// kernel's ns per node and per test. Empty in rows written before these columns existed.
+    #[serde(default)]
+    pub sah_pbrt_v3: Option<f64>,
+    #[serde(default)]
+    pub sah_pbrt_v4: Option<f64>,
+    #[serde(default)]
+    pub sah_mitsuba: Option<f64>,
+    #[serde(default)]
+    pub sah_calibrated: Option<f64>,
 }
 
 /// The mode of a row written before the `mode` column existed.
@@ -586,6 +598,10 @@ fn run_row(
         refined_leaves: i.refined_leaves,
         top_rule: i.top_rule.clone(),
         peak_rss_bytes,
+        sah_pbrt_v3: Some(s.sah_costs.pbrt_v3),
+        sah_pbrt_v4: Some(s.sah_costs.pbrt_v4),
+        sah_mitsuba: Some(s.sah_costs.mitsuba),
+        sah_calibrated: Some(s.sah_costs.calibrated),
         ..Row::default()
     };
     let mut tree = b.tree;

@@ -28,6 +28,7 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
     let summary = summarize(rows);
     let recs = recommend(&summary, plan.ray_budget);
     let corr = correlations(&summary);
+    let fits = model_fits(rows);
     let heat: Vec<Heatmaps> = if plan.trace() {
         groups(&summary)
             .iter()
@@ -49,6 +50,7 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
         "recommendations": recs,
         "correlations": corr,
         "heatmaps": heat,
+        "cost_models": fits,
     });
     let p = out.join("results.json");
     write_atomic(&p, serde_json::to_string_pretty(&doc)?.as_bytes())?;
@@ -70,7 +72,7 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
         &ctx,
         &summary,
         &recs,
-        &Extras { corr: &corr, heat: &heat, plots: &plot_files },
+        &Extras { corr: &corr, fits: &fits, heat: &heat, plots: &plot_files },
         plot_error.as_deref(),
     )?;
     let p = out.join("report.md");

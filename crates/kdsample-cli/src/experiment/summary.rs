@@ -51,6 +51,15 @@ pub fn trace_metrics() -> Vec<String> {
 /// The refine stage's columns aggregated over seeds in summary.csv (after everything above and the mode).
 pub const REFINE_METRICS: [&str; 2] = ["refine_seconds", "refined_leaves"];
 
+/// The SAH under each named cost model (`kdsample::kdtree::stats::COST_MODELS`), aggregated over seeds in
+/// summary.csv (after everything above): `sah_{model}`.
+pub const MODEL_METRICS: [&str; 4] = ["sah_pbrt_v3", "sah_pbrt_v4", "sah_mitsuba", "sah_calibrated"];
+
+/// The summary and row column of the SAH under the cost model named `model` (`pbrt_v3`, ...).
+pub fn model_metric(model: &str) -> String {
+    format!("sah_{model}")
+}
+
 pub(super) fn metric(r: &Row, name: &str) -> Option<f64> {
     for t in super::trace::RAY_TYPES {
         if let Some(col) = name.strip_prefix(t.name()).and_then(|c| c.strip_prefix('_'))
@@ -62,6 +71,10 @@ pub(super) fn metric(r: &Row, name: &str) -> Option<f64> {
     Some(match name {
         "refine_seconds" => r.refine_seconds,
         "refined_leaves" => r.refined_leaves as f64,
+        "sah_pbrt_v3" => r.sah_pbrt_v3?,
+        "sah_pbrt_v4" => r.sah_pbrt_v4?,
+        "sah_mitsuba" => r.sah_mitsuba?,
+        "sah_calibrated" => r.sah_calibrated?,
         "nodes" => r.nodes as f64,
         "inner_nodes" => r.inner_nodes as f64,
         "leaves" => r.leaves as f64,
@@ -132,6 +145,8 @@ pub struct SummaryRow {
     pub break_even: Option<BreakEven>,
     /// The [`REFINE_METRICS`] over the seeds.
     pub refine_metrics: Vec<(String, Option<Agg>)>,
+    /// The [`MODEL_METRICS`] over the seeds (None for rows written before they existed).
+    pub model_metrics: Vec<(String, Option<Agg>)>,
 }
 
 impl SummaryRow {
@@ -141,7 +156,13 @@ impl SummaryRow {
 
     /// Median, min and max over the seeds of the named column.
     pub fn agg(&self, name: &str) -> Option<Agg> {
-        self.metrics.iter().chain(&self.trace_metrics).chain(&self.refine_metrics).find(|(n, _)| n == name)?.1
+        self.metrics
+            .iter()
+            .chain(&self.trace_metrics)
+            .chain(&self.refine_metrics)
+            .chain(&self.model_metrics)
+            .find(|(n, _)| n == name)?
+            .1
     }
 
     /// Median measured nanoseconds per ray of one type (`primary`, `shadow`, `bounce`; all threads).
@@ -192,6 +213,10 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             .iter()
             .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
             .collect();
+        let model_metrics = MODEL_METRICS
+            .iter()
+            .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
+            .collect();
         out.push(SummaryRow {
             scene: r0.scene.clone(),
             kind: r0.kind.clone(),
@@ -211,6 +236,7 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             seconds_per_ray_ratio: None,
             break_even: None,
             refine_metrics,
+            model_metrics,
         });
         i = j;
     }
@@ -272,6 +298,12 @@ pub(super) fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<(
             head.push(format!("{m}_{a}"));
         }
     }
+    // Added with the cost models: at the end again.
+    for m in MODEL_METRICS {
+        for a in ["median", "min", "max"] {
+            head.push(format!("{m}_{a}"));
+        }
+    }
     w.write_record(&head)?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for s in summary {
@@ -303,7 +335,7 @@ pub(super) fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<(
             opt(s.break_even.and_then(BreakEven::rays)),
         ]);
         rec.push(s.mode.clone());
-        for (_, a) in &s.refine_metrics {
+        for (_, a) in s.refine_metrics.iter().chain(&s.model_metrics) {
             rec.push(opt(a.map(|a| a.median)));
             rec.push(opt(a.map(|a| a.min)));
             rec.push(opt(a.map(|a| a.max)));
@@ -336,7 +368,7 @@ pub(super) fn summary_json(s: &SummaryRow) -> serde_json::Value {
     m.insert("measured_ratio".into(), json!(s.measured_ratio));
     m.insert("seconds_per_ray_ratio".into(), json!(s.seconds_per_ray_ratio));
     m.insert("break_even".into(), json!(s.break_even));
-    for (name, a) in &s.refine_metrics {
+    for (name, a) in s.refine_metrics.iter().chain(&s.model_metrics) {
         m.insert(name.clone(), json!(a));
     }
     serde_json::Value::Object(m)

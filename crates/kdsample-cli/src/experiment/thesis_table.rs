@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use anyhow::Result;
 
 use super::report::{SummaryRow, Thesis};
+use super::table::{Table, caption, no_times_caption};
 
 /// One percent of one of the thesis's scenes: SAH cost, nodes, levels and build time (its machine).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,7 +54,7 @@ fn num(v: Option<f64>, digits: usize) -> String {
 
 /// The section "The thesis's BMW beside ours": one table per BMW scene and kind of the `mode` rows, or
 /// nothing when the run has no BMW.
-pub fn section(w: &mut String, th: &Thesis, summary: &[SummaryRow], mode: &str) -> Result<()> {
+pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[SummaryRow], mode: &str) -> Result<()> {
     let lines = scene_lines(th, "bmw");
     let mut groups: Vec<(&str, &str, &str)> = Vec::new();
     for s in summary.iter().filter(|s| s.mode == mode && is_bmw(&s.scene)) {
@@ -81,12 +82,10 @@ pub fn section(w: &mut String, th: &Thesis, summary: &[SummaryRow], mode: &str) 
             th.scenes.iter().find(|t| t.name == "bmw").map_or(0, |t| t.primitives),
             first.seeds
         )?;
-        writeln!(
-            w,
-            "| percent | SAH | thesis | diff | SAH x | thesis x | nodes | thesis | diff | levels | thesis | diff | \
-             build s | thesis s | build x | thesis x |"
-        )?;
-        writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+        let mut t = Table::new([
+            "percent", "SAH", "thesis", "diff", "SAH x", "thesis x", "nodes", "thesis", "diff", "levels", "thesis",
+            "diff", "build s", "thesis s", "build x", "thesis x",
+        ]);
         let mut worst: Option<(f64, f64)> = None;
         for l in &lines {
             let Some(r) = rows.iter().find(|r| r.percent == l.percent) else { continue };
@@ -99,28 +98,40 @@ pub fn section(w: &mut String, th: &Thesis, summary: &[SummaryRow], mode: &str) 
                     worst = Some((l.percent, d));
                 }
             }
-            writeln!(
-                w,
-                "| {} | {} | {:.2} | {} | {} | {} | {} | {:.0} | {} | {} | {:.0} | {} | {} | {:.0} | {} | {} |",
-                l.percent,
+            t.row(vec![
+                l.percent.to_string(),
                 num(sah, 2),
-                l.sah_cost,
+                format!("{:.2}", l.sah_cost),
                 rel(sah, l.sah_cost),
                 num(r.sah_ratio, 2),
                 num(tx(l.sah_cost, |t| t.sah_cost), 2),
                 num(nodes, 0),
-                l.nodes,
+                format!("{:.0}", l.nodes),
                 rel(nodes, l.nodes),
                 num(levels, 0),
-                l.levels,
+                format!("{:.0}", l.levels),
                 rel(levels, l.levels),
                 num(build, 2),
-                l.build_seconds,
+                format!("{:.0}", l.build_seconds),
                 num(r.build_ratio, 3),
                 num(tx(l.build_seconds, |t| t.build_seconds), 3),
-            )?;
+            ]);
         }
-        writeln!(w)?;
+        // Narrow parts in the body (columns by position: the header repeats "thesis" and "diff").
+        let part = |cols: &[usize]| Table {
+            head: cols.iter().map(|&i| t.head[i].clone()).collect(),
+            rows: t.rows.iter().map(|r| cols.iter().map(|&i| r[i].clone()).collect()).collect(),
+        };
+        let no_rays = "none (the thesis's points and ours are never traced)";
+        part(&[0, 1, 2, 3, 4, 5]).write(w, &no_times_caption("SAH cost, ours and the thesis's"))?;
+        part(&[0, 6, 7, 8, 9, 10, 11]).write(w, &no_times_caption("node counts and levels, ours and the thesis's"))?;
+        let build_caption = caption(
+            no_rays,
+            "build only (ours: the builder on the sample, here; the thesis's: its build time, its machine)",
+        );
+        part(&[0, 12, 13, 14, 15]).write(w, &build_caption)?;
+        writeln!(appendix, "### The thesis's BMW beside ours: `{scene}`, {kind}, every column in one table\n")?;
+        t.write(appendix, &build_caption)?;
         if let Some((p, _)) = worst {
             writeln!(w, "The SAH differs most at {p}%.")?;
         }
