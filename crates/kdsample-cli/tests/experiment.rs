@@ -15,6 +15,8 @@ use kdsample::kdtree::traverse::RayCounters;
 use kdsample::kdtree::{BuildParams, Preset, TriangleAccel};
 use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
+use kdsample_cli::experiment::markdown::APPENDIX_HEADING;
+use kdsample_cli::experiment::table::{CAPTION_START, MAX_BODY_COLUMNS};
 use kdsample_cli::experiment::trace::{TraceRays, scene_view};
 use kdsample_cli::experiment::{Row, mode_named, read_rows, write_rows};
 
@@ -255,6 +257,119 @@ fn hundred_percent_rows_equal_build(rows: &[Row]) {
         assert_eq!(v["max_depth"], r.max_depth);
         assert_eq!(v["prim_refs"], r.prim_refs);
         assert_eq!(v["sah_cost"], r.sah_cost);
+        for (model, ours) in [
+            ("pbrt_v3", r.sah_pbrt_v3),
+            ("pbrt_v4", r.sah_pbrt_v4),
+            ("mitsuba", r.sah_mitsuba),
+            ("calibrated", r.sah_calibrated),
+        ] {
+            // serde_json's float parsing may miss by an ulp.
+            let (theirs, ours) = (v["sah_costs"][model].as_f64().unwrap(), ours.unwrap());
+            assert!((theirs - ours).abs() <= 1e-12 * ours.abs(), "{} {} {model}: {theirs} {ours}", r.scene, r.kind);
+        }
+    }
+}
+
+/// A markdown table of report.md: its first line's number, its column count and the caption line above it.
+struct MdTable {
+    line: usize,
+    columns: usize,
+    caption: String,
+}
+
+/// Every table of `md` (a run of lines starting with `|`), with the nearest non-empty line above it.
+fn md_tables(md: &str) -> Vec<MdTable> {
+    let lines: Vec<&str> = md.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        if !l.starts_with('|') || (i > 0 && lines[i - 1].starts_with('|')) {
+            continue;
+        }
+        let columns = l.trim().trim_matches('|').split('|').count();
+        let caption = lines[..i].iter().rev().find(|l| !l.trim().is_empty()).unwrap_or(&"").to_string();
+        out.push(MdTable { line: i + 1, columns, caption });
+    }
+    out
+}
+
+#[test]
+fn report_tables_are_narrow_in_the_body_captioned_and_show_the_best_predicting_sah() {
+    let out = out_dir("tables");
+    let scenes = scenes();
+    check_success(&run(&out, &scenes, &[]));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let rows = read_rows(&out.join("results.csv")).unwrap();
+    let appendix = md.find(APPENDIX_HEADING).expect("report.md has an appendix of full-width tables");
+    let body_lines = md[..appendix].lines().count();
+    let tables = md_tables(&md);
+    assert!(tables.len() > 20, "{} tables", tables.len());
+    for t in &tables {
+        if t.line <= body_lines {
+            assert!(t.columns <= MAX_BODY_COLUMNS, "report.md line {}: {} columns in the body", t.line, t.columns);
+        }
+        // The caption names the rays and the stages the table's times include.
+        let c = &t.caption;
+        assert!(c.starts_with(CAPTION_START) && c.contains(". Times: "), "line {}: no caption, above: {c}", t.line);
+        let (rays, times) = c.split_once(". Times: ").unwrap();
+        assert!(["primary", "none"].iter().any(|w| rays.contains(w)), "line {}: rays unnamed: {c}", t.line);
+        let stages = ["build", "refill", "refine", "trace", "none"];
+        assert!(stages.iter().any(|w| times.contains(w)), "line {}: stages unnamed: {c}", t.line);
+    }
+    // The split tables are whole in the appendix, wider than the body allows.
+    assert!(tables.iter().any(|t| t.line > body_lines && t.columns > MAX_BODY_COLUMNS), "nothing wide in the appendix");
+    // Captions come from the data: the shadow ray count of each traced scene, and the primary + shadow
+    // column says that it leaves the bounce rays out.
+    for scene in &scenes {
+        let tri: Vec<&Row> = rows.iter().filter(|r| r.scene == *scene && r.kind == "triangles").collect();
+        let shadow = tri[0].shadow_rays.unwrap();
+        assert!(tri.iter().all(|r| r.shadow_rays == Some(shadow)), "one set of rays per scene");
+        let section = md.split(&format!("### {scene}\n")).nth(1).unwrap().split("\n### ").next().unwrap();
+        let want = format!("{CAPTION_START}576 primary (24x24 view) + {shadow} shadow + {shadow} bounce per tree");
+        assert!(section.contains(&want), "{scene}: captions lack {want}");
+    }
+    let per_ray = md.split("### Measured time per ray, ns").nth(1).unwrap();
+    let cap = per_ray.lines().find(|l| l.starts_with(CAPTION_START)).unwrap();
+    assert!(cap.contains("primary") && cap.contains("bounce rays are not in this column"), "{cap}");
+    assert!(cap.contains("trace only") && !cap.contains("refill"), "{cap}");
+    // The SAH under the cost model that best predicts measured time, per scene: the largest r of
+    // results.json's cost_models, named in the report beside its SAH at every percent.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let fits = json["cost_models"].as_array().unwrap();
+    assert_eq!(fits.len(), scenes.len(), "one fit per traced scene: {fits:?}");
+    let summary = json["summary"].as_array().unwrap();
+    for fit in fits {
+        let scene = fit["scene"].as_str().unwrap();
+        assert_eq!(fit["kind"], "triangles");
+        assert_eq!(fit["trees"], MODES.len() * PERCENTS.len() * SEEDS as usize);
+        let rs: Vec<(String, f64)> = fit["correlations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|c| Some((c["model"].as_str()?.to_string(), c["r"].as_f64()?)))
+            .collect();
+        assert_eq!(rs.len(), 4, "{fit}");
+        assert!(rs.iter().all(|(_, r)| (-1.0..=1.0).contains(r)), "{fit}");
+        let best = rs.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+        assert_eq!(fit["best_model"], best.0.as_str(), "{fit}");
+        let head = format!("SAH (best-predicting model: {}, r = {:.3})", best.0, best.1);
+        let section = md.split(&format!("### {scene}\n")).nth(1).unwrap().split("\n### ").next().unwrap();
+        assert!(section.contains(&format!("| {head} |")), "{scene}: no column {head}");
+        // Its cells are the summary's medians of that model's SAH.
+        let col = format!("sah_{}", best.0);
+        for s in summary.iter().filter(|s| s["scene"] == scene && s["kind"] == "triangles") {
+            let v = s[&col]["median"].as_f64().unwrap();
+            let line = format!("| {} | {} | {v:.1} |", s["mode"].as_str().unwrap(), s["percent"].as_f64().unwrap());
+            assert!(section.contains(&line), "{scene}: no line {line}");
+        }
+        // And the side-by-side section names it too.
+        let side = md.split(&format!("### {scene} (triangles)\n")).nth(1).unwrap();
+        assert!(side.contains(&format!("SAH (best-predicting model: {}, r = {:.3};", best.0, best.1)), "{scene}");
+    }
+    let mut summary_csv = csv::Reader::from_path(out.join("summary.csv")).unwrap();
+    let head: Vec<String> = summary_csv.headers().unwrap().iter().map(String::from).collect();
+    for col in ["sah_pbrt_v3_median", "sah_pbrt_v4_min", "sah_mitsuba_max", "sah_calibrated_median"] {
+        assert!(head.iter().any(|h| h == col), "summary.csv lacks {col}");
     }
 }
 
@@ -498,6 +613,14 @@ fn modes_refill_alone_is_the_thesis_method_with_no_refine_rows() {
     }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(!md.contains("side by side") && !md.contains("| refine |"), "a refill-only report shows refine");
+    for t in md_tables(&md) {
+        assert!(
+            !t.caption.contains("+ refine"),
+            "line {}: a refill-only run's times include no refine: {}",
+            t.line,
+            t.caption
+        );
+    }
     for needle in ["Figure 3", "Ratios to 100%", "Break-even ray count", "knee", "Recommendations"] {
         assert!(md.contains(needle), "report.md lacks {needle}");
     }
