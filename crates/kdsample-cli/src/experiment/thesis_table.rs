@@ -122,7 +122,7 @@ pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[Su
             head: cols.iter().map(|&i| t.head[i].clone()).collect(),
             rows: t.rows.iter().map(|r| cols.iter().map(|&i| r[i].clone()).collect()).collect(),
         };
-        let no_rays = "none (the thesis's points and ours are never traced)";
+        let no_rays = "none (no ray is traced for these numbers)";
         part(&[0, 1, 2, 3, 4, 5]).write(w, &no_times_caption("SAH cost, ours and the thesis's"))?;
         part(&[0, 6, 7, 8, 9, 10, 11]).write(w, &no_times_caption("node counts and levels, ours and the thesis's"))?;
         let build_caption = caption(
