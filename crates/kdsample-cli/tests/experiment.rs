@@ -691,3 +691,32 @@ fn results_without_a_mode_column_resume_as_refill_and_only_refine_rows_run() {
     assert!(rows[2..].iter().all(|r| r.mode == "refine" && !r.top_rule.is_empty()), "{:?}", &rows[2..]);
     assert_eq!(rows[2..].iter().map(|r| r.percent).collect::<Vec<_>>(), [100.0, 10.0]);
 }
+
+#[test]
+fn verdict_says_whether_the_sah_at_50_percent_agrees_with_the_thesis() {
+    let out = out_dir("agree");
+    let mut args = vec!["experiment", "builtin:tetra:4", "--percents", "100,50", "--seeds", "1", "--no-trace"];
+    args.extend(["--modes", "refill", "--quiet", "--out", out.to_str().unwrap()]);
+    check_success(&kdsample(&args));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let ratios: Vec<f64> = json["summary"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["percent"] == 50.0)
+        .map(|s| s["sah_ratio"].as_f64().unwrap())
+        .collect();
+    assert_eq!(ratios.len(), 2);
+    // The thesis's SAH at 50% was x1.035-x1.214 of its full build's (data/thesis.json, Figure 3).
+    let within = ratios.iter().filter(|&&x| x <= 1.2145).count();
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let verdict = &md[md.find("## Verdict").unwrap()..md.find("Method:").unwrap()];
+    assert!(verdict.contains("x1.035-x1.214"), "{verdict}");
+    let want = match within {
+        0 => "None of the 2 lies within the thesis's range: at 50% we do not reproduce its figure".to_string(),
+        2 => "All 2 lie within the thesis's range: at 50% we agree with it.".to_string(),
+        k => format!("{k} of 2 lie within the thesis's range"),
+    };
+    assert!(verdict.contains(&want), "{ratios:?}: {verdict}");
+}

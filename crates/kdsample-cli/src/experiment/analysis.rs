@@ -408,6 +408,20 @@ pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
         .collect()
 }
 
+/// The thesis's SAH ratio to 100% at 50% over its scenes (its Figure 3, `data/thesis.json`), as (min, max).
+pub fn thesis_sah_at_50() -> (f64, f64) {
+    let ratios = super::context::thesis().ok().map(|t| {
+        let at = |p: f64| t.percents.iter().position(|&q| q == p);
+        let v: Vec<f64> = t.sah_cost.values().filter_map(|v| Some(v.get(at(50.0)?)? / v.get(at(100.0)?)?)).collect();
+        v
+    });
+    let v = ratios.unwrap_or_default();
+    match (v.iter().copied().reduce(f64::min), v.iter().copied().reduce(f64::max)) {
+        (Some(lo), Some(hi)) => (lo, hi),
+        _ => (1.035, 1.214),
+    }
+}
+
 /// One sentence on the thesis's choice of 50%: its SAH rose 3.5-21% there; ours at 50% in the refill
 /// mode (the thesis's method), per scene and kind, from the summary.
 pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
@@ -416,10 +430,28 @@ pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
         .filter(|r| r.percent == 50.0 && r.mode == "refill")
         .filter_map(|r| Some(format!("{} {} x{:.2}", r.scene, r.kind, r.sah_ratio?)))
         .collect();
+    // How many of ours fall within the thesis's range (up to its x1.21), the plain answer to "do we agree".
+    let ratios: Vec<f64> =
+        summary.iter().filter(|r| r.percent == 50.0 && r.mode == "refill").filter_map(|r| r.sah_ratio).collect();
+    let (lo, hi) = thesis_sah_at_50();
+    let within = ratios.iter().filter(|&&x| x <= hi + 5e-4).count();
+    let agree = match (ratios.len(), within) {
+        (0, _) => String::new(),
+        (n, k) if k == n => format!(" All {n} lie within the thesis's range: at 50% we agree with it."),
+        (n, 0) => format!(
+            " None of the {n} lies within the thesis's range: at 50% we do not reproduce its figure (section \
+             \"Thesis comparison\" says why)."
+        ),
+        (n, k) => format!(
+            " {k} of {n} lie within the thesis's range and {} rose more: at 50% we reproduce its figure only in \
+             part (section \"Thesis comparison\" says why).",
+            n - k
+        ),
+    };
     let ours = if ours.is_empty() { "no 50% refill rows in this run".to_string() } else { ours.join(", ") };
     format!(
-        "The thesis chose 50% for its scenes, where its SAH cost rose to x1.035-x1.21 of the full build's \
-         (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}. The tables \
+        "The thesis chose 50% for its scenes, where its SAH cost rose to x{lo:.3}-x{hi:.3} of the full build's \
+         (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}.{agree} The tables \
          \"Ratios to 100%\" below set every percent beside the thesis's."
     )
 }
