@@ -141,6 +141,67 @@ pub fn correlations(summary: &[SummaryRow]) -> Vec<Correlation> {
         .collect()
 }
 
+/// Which named cost model's SAH best predicts measured time for one scene and kind: Pearson r of each
+/// model's SAH with the measured seconds per ray (all three ray types, all threads) over every traced tree
+/// of the run (every mode, percent and seed).
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelFit {
+    pub scene: String,
+    pub kind: String,
+    /// Trees with both numbers.
+    pub trees: usize,
+    /// r per model, in `COST_MODELS` order (None for fewer than 3 trees or no spread).
+    pub correlations: Vec<ModelR>,
+    /// The model with the largest r, and its r (None when no r exists).
+    pub best_model: Option<String>,
+    pub best_r: Option<f64>,
+}
+
+/// One cost model's correlation with measured time.
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelR {
+    pub model: String,
+    pub r: Option<f64>,
+}
+
+/// A [`ModelFit`] for every scene x kind with traced trees, in row order.
+pub fn model_fits(rows: &[super::Row]) -> Vec<ModelFit> {
+    let mut keys: Vec<(String, String)> = Vec::new();
+    for r in rows.iter().filter(|r| r.seconds_per_ray.is_some()) {
+        if !keys.iter().any(|(s, k)| *s == r.scene && *k == r.kind) {
+            keys.push((r.scene.clone(), r.kind.clone()));
+        }
+    }
+    keys.into_iter()
+        .map(|(scene, kind)| {
+            let g: Vec<&super::Row> = rows.iter().filter(|r| r.scene == scene && r.kind == kind).collect();
+            let mut trees = 0;
+            let correlations: Vec<ModelR> = kdsample::kdtree::stats::COST_MODELS
+                .iter()
+                .map(|m| {
+                    let col = model_metric(m.name);
+                    let pairs: Vec<(f64, f64)> =
+                        g.iter().filter_map(|r| Some((metric(r, &col)?, r.seconds_per_ray?))).collect();
+                    trees = trees.max(pairs.len());
+                    ModelR { model: m.name.to_string(), r: pearson(&pairs) }
+                })
+                .collect();
+            let best = correlations.iter().filter_map(|c| Some((c.model.clone(), c.r?))).fold(
+                None,
+                |b: Option<(String, f64)>, c| if b.as_ref().is_none_or(|b| c.1 > b.1) { Some(c) } else { b },
+            );
+            ModelFit {
+                scene,
+                kind,
+                trees,
+                correlations,
+                best_model: best.as_ref().map(|b| b.0.clone()),
+                best_r: best.map(|b| b.1),
+            }
+        })
+        .collect()
+}
+
 /// The recommended mode and percent for a scene and kind by both criteria, chosen over every (mode,
 /// percent) pair of the run.
 #[derive(Clone, Debug, Serialize)]
@@ -347,6 +408,20 @@ pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
         .collect()
 }
 
+/// The thesis's SAH ratio to 100% at 50% over its scenes (its Figure 3, `data/thesis.json`), as (min, max).
+pub fn thesis_sah_at_50() -> (f64, f64) {
+    let ratios = super::context::thesis().ok().map(|t| {
+        let at = |p: f64| t.percents.iter().position(|&q| q == p);
+        let v: Vec<f64> = t.sah_cost.values().filter_map(|v| Some(v.get(at(50.0)?)? / v.get(at(100.0)?)?)).collect();
+        v
+    });
+    let v = ratios.unwrap_or_default();
+    match (v.iter().copied().reduce(f64::min), v.iter().copied().reduce(f64::max)) {
+        (Some(lo), Some(hi)) => (lo, hi),
+        _ => (1.035, 1.214),
+    }
+}
+
 /// One sentence on the thesis's choice of 50%: its SAH rose 3.5-21% there; ours at 50% in the refill
 /// mode (the thesis's method), per scene and kind, from the summary.
 pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
@@ -355,10 +430,28 @@ pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
         .filter(|r| r.percent == 50.0 && r.mode == "refill")
         .filter_map(|r| Some(format!("{} {} x{:.2}", r.scene, r.kind, r.sah_ratio?)))
         .collect();
+    // How many of ours fall within the thesis's range (up to its x1.21), the plain answer to "do we agree".
+    let ratios: Vec<f64> =
+        summary.iter().filter(|r| r.percent == 50.0 && r.mode == "refill").filter_map(|r| r.sah_ratio).collect();
+    let (lo, hi) = thesis_sah_at_50();
+    let within = ratios.iter().filter(|&&x| x <= hi + 5e-4).count();
+    let agree = match (ratios.len(), within) {
+        (0, _) => String::new(),
+        (n, k) if k == n => format!(" All {n} lie within the thesis's range: at 50% we agree with it."),
+        (n, 0) => format!(
+            " None of the {n} lies within the thesis's range: at 50% we do not reproduce its figure (section \
+             \"Thesis comparison\" says why)."
+        ),
+        (n, k) => format!(
+            " {k} of {n} lie within the thesis's range and {} rose more: at 50% we reproduce its figure only in \
+             part (section \"Thesis comparison\" says why).",
+            n - k
+        ),
+    };
     let ours = if ours.is_empty() { "no 50% refill rows in this run".to_string() } else { ours.join(", ") };
     format!(
-        "The thesis chose 50% for its scenes, where its SAH cost rose to x1.035-x1.21 of the full build's \
-         (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}. The tables \
+        "The thesis chose 50% for its scenes, where its SAH cost rose to x{lo:.3}-x{hi:.3} of the full build's \
+         (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}.{agree} The tables \
          \"Ratios to 100%\" below set every percent beside the thesis's."
     )
 }
