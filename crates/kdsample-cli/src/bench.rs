@@ -7,7 +7,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::experiment::trace::{RayType, TraceRays, count_from, start_leaves};
+use crate::experiment::trace::{RayType, TraceRays, count_from, primary_leaves, starts_of};
 use crate::render::StandardView;
 use kdsample::Accelerator;
 use kdsample::geometry::Ray;
@@ -91,7 +91,12 @@ impl ViewRays {
 
     /// Where each ray of type `t` starts in `accel` (see [`TraceRays::starts`]).
     pub fn starts<A: Accelerator>(&self, accel: &A, t: RayType) -> Vec<StartLeaf> {
-        start_leaves(accel, t, &self.primary, [&self.shadow_from, &self.bounce_from])
+        self.starts_in(&primary_leaves(accel, &self.primary), t)
+    }
+
+    /// [`Self::starts`] from the [`primary_leaves`] already found.
+    pub fn starts_in(&self, leaves: &[StartLeaf], t: RayType) -> Vec<StartLeaf> {
+        starts_of(t, leaves, [&self.shadow_from, &self.bounce_from])
     }
 
     /// The rays of one type.
@@ -154,9 +159,10 @@ pub fn trace_report(
 ) -> BenchReport {
     let repeat = repeat.max(1);
     // [one thread, all threads] seconds and the counted pass, per ray type.
+    let leaves = primary_leaves(accel, &rays.primary);
     let measure = |t: RayType| {
         let rs = rays.of(t);
-        let starts = rays.starts(accel, t);
+        let starts = rays.starts_in(&leaves, t);
         let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
         let one = time_median(repeat, || {
             std::hint::black_box(rs.iter().zip(&starts).map(q).sum::<usize>());

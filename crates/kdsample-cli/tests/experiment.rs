@@ -11,7 +11,7 @@ use common::check_success;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use kdsample::kdtree::traverse::RayCounters;
+use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, Preset, TriangleAccel};
 use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
@@ -458,17 +458,25 @@ fn measured_counts_equal_a_plain_counted_traversal() {
         if let Some(f) = &first_rays {
             assert_eq!((&f.primary, &f.shadow, &f.bounce), (&rays.primary, &rays.shadow, &rays.bounce));
         }
-        // A plain, single-threaded counted traversal of the same rays.
+        // A plain, single-threaded counted traversal of the same rays, secondary rays started in the
+        // leaf of the primary hit they leave (and giving the answers of a walk from the root).
         let (mut pc, mut sc, mut bc) = (RayCounters::default(), RayCounters::default(), RayCounters::default());
         let mut hits = [0usize; 3];
+        let mut leaves = Vec::new();
         for ray in &rays.primary {
-            hits[0] += accel.closest_hit(ray, &mut pc).is_some() as usize;
+            let (hit, leaf) = accel.closest_hit_leaf(ray, &mut pc);
+            hits[0] += hit.is_some() as usize;
+            leaves.push(leaf);
         }
-        for ray in &rays.shadow {
-            hits[1] += accel.any_hit(ray, &mut sc) as usize;
+        for (ray, &i) in rays.shadow.iter().zip(&rays.shadow_from) {
+            let blocked = accel.any_hit_from(ray, leaves[i as usize], &mut sc);
+            assert_eq!(blocked, accel.any_hit(ray, &mut NoCounters));
+            hits[1] += blocked as usize;
         }
-        for ray in &rays.bounce {
-            hits[2] += accel.closest_hit(ray, &mut bc).is_some() as usize;
+        for (ray, &i) in rays.bounce.iter().zip(&rays.bounce_from) {
+            let hit = accel.closest_hit_from(ray, leaves[i as usize], &mut bc);
+            assert_eq!(hit, accel.closest_hit(ray, &mut NoCounters));
+            hits[2] += hit.is_some() as usize;
         }
         let per = |x: u64, n: usize| x as f64 / n as f64;
         let (np, ns, nb) = (rays.primary.len(), rays.shadow.len(), rays.bounce.len());

@@ -26,6 +26,19 @@ pub enum RayKind {
     AtVertex,
     /// Along a triangle edge, starting before it.
     AlongEdge,
+    /// A secondary ray: from a point on a triangle (or just off it), in a random or axis direction,
+    /// traced from the root and also started in the leaf of the hit of a ray arriving at that point
+    /// ([`locator`]), as shadow and bounce rays are.
+    FromSurface,
+}
+
+/// The primary ray whose hit locates a [`RayKind::FromSurface`] ray's start: from outside the box
+/// `b`, straight at the ray's origin.
+pub fn locator(ray: &Ray, b: &Aabb) -> Ray {
+    let (c, d) = (b.center(), b.extent().length().max(f32::MIN_POSITIVE));
+    let away = (ray.origin - c).try_normalize().unwrap_or(Vec3::Z);
+    let o = c + away * 2.0 * d;
+    Ray::new(o, ray.origin - o)
 }
 
 /// Makes `n` verification rays for `tris` (in box `b`), deterministically from `seed`.
@@ -48,8 +61,14 @@ pub fn make_rays(tris: &[[Vec3; 3]], b: &Aabb, n: usize, seed: u64) -> Vec<(RayK
     let mut rays = Vec::with_capacity(n);
     for i in 0..n {
         let tri = tris[rng.random_range(0..tris.len())];
-        let kind =
-            [RayKind::AtTriangle, RayKind::Inside, RayKind::AxisParallel, RayKind::AtVertex, RayKind::AlongEdge][i % 5];
+        let kind = [
+            RayKind::AtTriangle,
+            RayKind::Inside,
+            RayKind::AxisParallel,
+            RayKind::AtVertex,
+            RayKind::AlongEdge,
+            RayKind::FromSurface,
+        ][i % 6];
         let ray = match kind {
             RayKind::AtTriangle => {
                 let (mut u, mut v) = (rng.random::<f32>(), rng.random::<f32>());
@@ -86,6 +105,25 @@ pub fn make_rays(tris: &[[Vec3; 3]], b: &Aabb, n: usize, seed: u64) -> Vec<(RayK
                 let dir = e - a;
                 Ray::new(a - dir * rng.random_range(0.0..2.0f32), dir)
             }
+            RayKind::FromSurface => {
+                let (mut u, mut v) = (rng.random::<f32>(), rng.random::<f32>());
+                if u + v > 1.0 {
+                    (u, v) = (1.0 - u, 1.0 - v);
+                }
+                // Inside, on an edge or at a vertex; on the surface or pushed off it either way.
+                let (u, v) = [(u, v), (u, 0.0), (0.0, 0.0)][rng.random_range(0..3usize)];
+                let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize_or_zero();
+                let push = [0.0, 1e-4, -1e-4][rng.random_range(0..3usize)] * d;
+                let o = tri[0] + u * (tri[1] - tri[0]) + v * (tri[2] - tri[0]) + n * push;
+                let dir = if rng.random::<bool>() {
+                    unit(&mut rng)
+                } else {
+                    let mut a = Vec3::ZERO;
+                    a[rng.random_range(0..3usize)] = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                    a
+                };
+                Ray::new(o, dir)
+            }
         };
         // Some rays get a finite segment so that any-hit queries see both answers.
         let ray = if rng.random::<f32>() < 0.3 {
@@ -121,6 +159,7 @@ pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
 }
 
 /// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
+/// [`RayKind::FromSurface`] rays also run started in a leaf (`closest_from`, `any_from`).
 pub fn verify<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
     verify_with(accel, tris, rays, &|_| {})
 }
@@ -133,6 +172,7 @@ pub fn verify_with<A: Accelerator>(
     done: &(dyn Fn(u64) + Sync),
 ) -> Vec<Mismatch> {
     let brute = BruteForce::new(tris);
+    let bounds = Aabb::from_points(tris.iter().flatten());
     // Rays in blocks, so that brute force reads the triangles once per block (see `closest_hits`).
     const RAYS_PER_BLOCK: usize = 64;
     let mut out: Vec<Mismatch> = rays
@@ -161,9 +201,20 @@ pub fn verify_with<A: Accelerator>(
                 // within t_max is the same test either way (tested in tree_exact).
                 let any_t = accel.any_hit(ray, &mut NoCounters);
                 let any_b = b.is_some();
+                let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
                 if any_t != any_b {
-                    let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
                     m.push(mk("any", f(any_t), f(any_b)));
+                }
+                if *kind == RayKind::FromSurface {
+                    let start = accel.closest_hit_leaf(&locator(ray, &bounds), &mut NoCounters).1;
+                    let a = accel.closest_hit_from(ray, start, &mut NoCounters);
+                    if !hits_agree(a, b) {
+                        m.push(mk("closest_from", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+                    }
+                    let any_t = accel.any_hit_from(ray, start, &mut NoCounters);
+                    if any_t != any_b {
+                        m.push(mk("any_from", f(any_t), f(any_b)));
+                    }
                 }
             }
             done(chunk.len() as u64);

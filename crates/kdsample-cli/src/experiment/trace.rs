@@ -105,7 +105,12 @@ impl TraceRays {
     /// primary ray's hit, from one untimed primary pass through `accel` (hints are per tree: each
     /// tree gets its own, as a renderer has them from its own primary hits); none for primary rays.
     pub fn starts<A: Accelerator>(&self, accel: &A, t: RayType) -> Vec<StartLeaf> {
-        start_leaves(accel, t, &self.primary, [&self.shadow_from, &self.bounce_from])
+        self.starts_in(&primary_leaves(accel, &self.primary), t)
+    }
+
+    /// [`Self::starts`] from the [`primary_leaves`] already found.
+    pub fn starts_in(&self, leaves: &[StartLeaf], t: RayType) -> Vec<StartLeaf> {
+        starts_of(t, leaves, [&self.shadow_from, &self.bounce_from])
     }
 
     pub fn of(&self, t: RayType) -> &[Ray] {
@@ -126,15 +131,21 @@ impl TraceRays {
     }
 }
 
-/// Start leaves in `accel` of the rays of type `t` that leave the hits of `primary`, `from` giving the
-/// primary ray of each shadow and each bounce ray ([`TraceRays::starts`]).
-pub fn start_leaves<A: Accelerator>(accel: &A, t: RayType, primary: &[Ray], from: [&[u32]; 2]) -> Vec<StartLeaf> {
+/// The leaf of each primary ray's closest hit in `accel` ([`StartLeaf::NONE`] for a miss): one
+/// untimed pass, from which [`starts_of`] gives every secondary ray its start.
+pub fn primary_leaves<A: Accelerator>(accel: &A, primary: &[Ray]) -> Vec<StartLeaf> {
+    primary.par_iter().map(|r| accel.closest_hit_leaf(r, &mut NoCounters).1).collect()
+}
+
+/// The starts of the rays of type `t`: each shadow and bounce ray starts in the leaf of the primary
+/// ray it leaves (`from` = [shadow, bounce] primary indices); primary rays start at the root.
+pub fn starts_of(t: RayType, leaves: &[StartLeaf], from: [&[u32]; 2]) -> Vec<StartLeaf> {
     let from = match t {
-        RayType::Primary => return vec![StartLeaf::NONE; primary.len()],
+        RayType::Primary => return vec![StartLeaf::NONE; leaves.len()],
         RayType::Shadow => from[0],
         RayType::Bounce => from[1],
     };
-    from.par_iter().map(|&i| accel.closest_hit_leaf(&primary[i as usize], &mut NoCounters).1).collect()
+    from.iter().map(|&i| leaves[i as usize]).collect()
 }
 
 /// One ray type through one tree: counts from a counted pass, times from uncounted passes.
@@ -217,9 +228,10 @@ fn fastest(runs: usize, mut f: impl FnMut() -> usize) -> f64 {
 /// timing on one thread and on all threads. Shadow and bounce rays start in the leaf of their primary
 /// hit in this tree ([`TraceRays::starts`], untimed).
 pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays) -> [TypeMeasure; 3] {
+    let leaves = primary_leaves(accel, &rays.primary);
     RAY_TYPES.map(|t| {
         let rs = rays.of(t);
-        let starts = rays.starts(accel, t);
+        let starts = rays.starts_in(&leaves, t);
         let (counters, hits) = count_from(accel, t, rs, &starts);
         let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
         let seconds_1t = fastest(TIMING_RUNS, || rs.iter().zip(&starts).map(q).sum());

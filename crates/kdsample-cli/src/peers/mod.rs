@@ -15,7 +15,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::bench::{BenchReport, PeerRatios, PeerRow, ViewRays, median};
-use crate::experiment::trace::RayType;
+use crate::experiment::trace::{RayType, primary_leaves};
 use kdsample::Accelerator;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::traverse::NoCounters;
@@ -148,7 +148,8 @@ fn median_of(repeat: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
 fn traces<A: Accelerator>(accel: &A, rays: &ViewRays, repeat: usize) -> [Trace; 3] {
     let p = trace(&rays.primary, repeat, || (), |_, _, r| accel.closest_hit(r, &mut NoCounters).is_some());
     // Shadow and bounce rays start in the leaf of their primary hit (trees that take no hint ignore it).
-    let (ss, bs) = (rays.starts(accel, RayType::Shadow), rays.starts(accel, RayType::Bounce));
+    let leaves = primary_leaves(accel, &rays.primary);
+    let (ss, bs) = (rays.starts_in(&leaves, RayType::Shadow), rays.starts_in(&leaves, RayType::Bounce));
     let s = trace(&rays.shadow, repeat, || (), |_, i, r| accel.any_hit_from(r, ss[i], &mut NoCounters));
     let b = trace(&rays.bounce, repeat, || (), |_, i, r| accel.closest_hit_from(r, bs[i], &mut NoCounters).is_some());
     [p, s, b]
