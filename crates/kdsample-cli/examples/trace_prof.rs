@@ -42,6 +42,9 @@ fn main() {
             / tree.nodes().iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
     );
     let mut accel = TriangleAccel::new(tree, &tris);
+    let t0 = Instant::now();
+    let ropes = accel.ropes().memory_bytes();
+    println!("ropes: {:.1} ms, {:.1} MB", t0.elapsed().as_secs_f64() * 1e3, ropes as f64 * 1e-6);
     let rays = ViewRays::new(&accel, &tris);
     let ty = match which.as_str() {
         "shadow" => RayType::Shadow,

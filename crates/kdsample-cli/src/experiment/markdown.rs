@@ -438,7 +438,9 @@ pub(super) fn measured_section(
         "For every triangles tree (every scene x percent x seed) the standard view's primary rays at {v}x{v} \
          pixels are traced, then one shadow ray per primary hit toward the point light and one cosine-weighted \
          diffuse bounce ray per primary hit (directions from a fixed seed, so every tree of a scene traces the very \
-         same rays; sampling changes speed, never hits). Each ray type is traced three times: once with counters \
+         same rays; sampling changes speed, never hits). Shadow and bounce rays start in the leaf of their primary \
+         ray's hit in the tree being traced (found by one untimed primary pass), as a renderer's would, instead of \
+         descending from the root; the answers are the same. Each ray type is traced three times: once with counters \
          (nodes visited, triangles tested, hits), then uncounted on 1 thread and on all threads, the faster of {runs} \
          runs each, so counting does not distort the timing. The **measured cost** per ray is \
          `trav x nodes + isect x tests` with the preset's own costs (trav {trav}, isect {isect}), the quantity the \

@@ -127,12 +127,13 @@ impl TriangleAccel {
         self.kernel = kernel;
     }
 
-    /// Bytes of the tree plus the packed triangles.
+    /// Bytes of the tree plus the packed triangles, and the ropes once made.
     pub fn memory_bytes(&self) -> usize {
         self.tree.memory_bytes()
             + self.lanes.len() * 4
             + self.lane_prims.len() * 4
             + self.nodes.len() * std::mem::size_of::<KdNode>()
+            + self.ropes.get().map_or(0, Ropes::memory_bytes)
     }
 
     /// Traverses the accelerator's own nodes as `walk` says; `leaf` gets (first lane, triangle count).
@@ -182,6 +183,9 @@ impl TriangleAccel {
     /// per leaf visited.
     #[inline]
     pub fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        // Make the ropes here, where starts are found, so that the first started ray is not the one
+        // that pays for them (a timed shadow pass would count it).
+        self.ropes();
         let (hit, leaf) = self.closest_walk(ray, Walk::Track, counters);
         (hit, StartLeaf(leaf))
     }
