@@ -2,27 +2,15 @@
 //! the others do and as brute force does, on soups and rays chosen to hit edges, vertices and planes.
 
 use glam::Vec3;
-use kdsample::geometry::{Ray, is_degenerate};
+use kdsample::geometry::Ray;
 use kdsample::kdtree::query::{Kernel, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, TriangleAccel, Triangles};
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
+use soups::{soup, vec3};
 
-/// Grid coordinates (shared vertices, coplanar and axis-aligned faces) mixed with arbitrary ones.
-fn coord() -> impl Strategy<Value = f32> {
-    prop_oneof![(-4i32..=4).prop_map(|i| i as f32 * 0.5), -2.0f32..2.0]
-}
-
-fn vec3() -> impl Strategy<Value = Vec3> {
-    (coord(), coord(), coord()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
-}
-
-fn soup() -> impl Strategy<Value = Vec<[Vec3; 3]>> {
-    prop::collection::vec((vec3(), vec3(), vec3()).prop_map(|(a, b, c)| [a, b, c]), 1..80)
-        .prop_map(|v| v.into_iter().filter(|t| !is_degenerate(t[0], t[1], t[2])).collect::<Vec<_>>())
-        .prop_filter("needs a triangle", |v| !v.is_empty())
-}
+mod soups;
 
 /// Leaf sizes up to 40 so that leaves of 1..4, 5..8, 9..16 and more triangles all occur, which
 /// exercises every width and the masked tail of the 16-wide test.
@@ -63,7 +51,7 @@ proptest! {
 
     #[test]
     fn every_kernel_agrees_with_brute_force_and_bit_for_bit_with_the_others(
-        tris in soup(),
+        tris in soup(80),
         p in params(),
         rays in prop::collection::vec((0u8..5, 0usize..1000, vec3(), vec3(),
             prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..30),

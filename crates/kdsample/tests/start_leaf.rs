@@ -3,29 +3,16 @@
 //! leaf of the tree, an inner node or a value out of range.
 
 use glam::Vec3;
-use kdsample::geometry::{Ray, is_degenerate};
+use kdsample::geometry::Ray;
 use kdsample::kdtree::query::{Kernel, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Preset, StartLeaf, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
+use soups::{soup, vec3};
 
-/// Grid coordinates (shared vertices, coplanar and axis-aligned faces on the split planes) mixed
-/// with arbitrary ones.
-fn coord() -> impl Strategy<Value = f32> {
-    prop_oneof![(-4i32..=4).prop_map(|i| i as f32 * 0.5), -2.0f32..2.0]
-}
-
-fn vec3() -> impl Strategy<Value = Vec3> {
-    (coord(), coord(), coord()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
-}
-
-fn soup() -> impl Strategy<Value = Vec<[Vec3; 3]>> {
-    prop::collection::vec((vec3(), vec3(), vec3()).prop_map(|(a, b, c)| [a, b, c]), 1..70)
-        .prop_map(|v| v.into_iter().filter(|t| !is_degenerate(t[0], t[1], t[2])).collect::<Vec<_>>())
-        .prop_filter("needs a triangle", |v| !v.is_empty())
-}
+mod soups;
 
 fn params() -> impl Strategy<Value = BuildParams> {
     (0usize..3, 1u32..20, 0u32..14, 1u32..4).prop_map(|(preset, leaf, depth, bad)| {
@@ -68,7 +55,7 @@ proptest! {
 
     #[test]
     fn rays_started_in_any_leaf_answer_as_brute_force(
-        tris in soup(),
+        tris in soup(70),
         p in params(),
         rays in prop::collection::vec((vec3(), (0usize..1000, 0.0f32..1.0, 0.0f32..1.0, 0u8..4), 0u8..12, prop_oneof![Just(0.0f32), Just(1e-4), Just(-1e-3), 0.0f32..0.3],
             vec3(), prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..16),

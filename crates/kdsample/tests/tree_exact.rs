@@ -2,7 +2,7 @@
 //! does, and its structure satisfies the builder's invariants.
 
 use glam::Vec3;
-use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds, is_degenerate};
+use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds};
 use kdsample::kdtree::node::mark_empty_children;
 use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
@@ -13,23 +13,10 @@ use kdsample::kdtree::{
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
+use soups::{soup, vec3};
+
+mod soups;
 use proptest::test_runner::TestCaseError;
-
-/// Coordinates on a coarse grid, so that vertices are shared, faces are coplanar and axis-aligned,
-/// and rays can run exactly along planes, edges and through vertices.
-fn grid_coord() -> impl Strategy<Value = f32> {
-    prop_oneof![(-4i32..=4).prop_map(|i| i as f32 * 0.5), -2.0f32..2.0]
-}
-
-fn vec3() -> impl Strategy<Value = Vec3> {
-    (grid_coord(), grid_coord(), grid_coord()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
-}
-
-fn soup() -> impl Strategy<Value = Vec<[Vec3; 3]>> {
-    prop::collection::vec((vec3(), vec3(), vec3()).prop_map(|(a, b, c)| [a, b, c]), 1..60)
-        .prop_map(|v| v.into_iter().filter(|t| !is_degenerate(t[0], t[1], t[2])).collect::<Vec<_>>())
-        .prop_filter("needs a triangle", |v| !v.is_empty())
-}
 
 fn params() -> impl Strategy<Value = BuildParams> {
     (0usize..2, 1u32..8, 0u32..40, 1u32..4, prop_oneof![Just(0.0f32), Just(0.5), Just(0.9)]).prop_map(
@@ -76,7 +63,7 @@ proptest! {
 
     #[test]
     fn tree_hits_equal_brute_force_hits(
-        tris in soup(),
+        tris in soup(60),
         p in params(),
         rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3(),
             prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..40),
@@ -103,7 +90,7 @@ proptest! {
     }
 
     #[test]
-    fn node_counts_and_references_are_consistent(tris in soup(), p in params()) {
+    fn node_counts_and_references_are_consistent(tris in soup(60), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
         let s = tree.stats(tris.len(), 0);
         prop_assert_eq!(s.nodes, s.inner_nodes + s.leaves);
@@ -117,14 +104,14 @@ proptest! {
     }
 
     #[test]
-    fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(), p in params()) {
+    fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(60), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
         check_leaf_membership(&tree, &tris)?;
     }
 
     #[test]
     fn refined_sampled_tree_hits_equal_brute_force_hits(
-        tris in soup(),
+        tris in soup(60),
         p in params(),
         (percent, seed, top) in sample_strategy(),
         rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3(),
@@ -143,7 +130,7 @@ proptest! {
     }
 
     #[test]
-    fn refined_trees_keep_the_builder_invariants(tris in soup(), p in params(), (percent, seed, top) in sample_strategy()) {
+    fn refined_trees_keep_the_builder_invariants(tris in soup(60), p in params(), (percent, seed, top) in sample_strategy()) {
         let spec = SampleSpec { top, ..SampleSpec::new(percent, seed).refined() };
         let b = sampled_triangles(&tris, &p, &spec).unwrap();
         let (tree, s) = (&b.tree, &b.stats);
@@ -163,7 +150,7 @@ proptest! {
 
     #[test]
     fn refining_a_leaf_equals_building_its_primitives_alone_in_its_cell(
-        tris in soup(),
+        tris in soup(60),
         p in params(),
         levels in 0u32..6,
         take in 1usize..4,
@@ -225,7 +212,7 @@ proptest! {
     }
 
     #[test]
-    fn sah_cost_equals_area_weighted_sum_over_nodes(tris in soup(), p in params()) {
+    fn sah_cost_equals_area_weighted_sum_over_nodes(tris in soup(60), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
         let s = tree.stats(tris.len(), 0);
         // Closed form: C = sum over inner nodes of trav * P(node) + over leaves of isect * n * P(leaf),
@@ -248,7 +235,7 @@ proptest! {
     }
 
     #[test]
-    fn refilling_with_the_build_primitives_reproduces_the_leaves(tris in soup(), p in params()) {
+    fn refilling_with_the_build_primitives_reproduces_the_leaves(tris in soup(60), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
         let mut refilled = tree.clone();
         refilled.refill(&Triangles(&tris));
