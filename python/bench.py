@@ -74,7 +74,11 @@ def bench_kdsample(v, f, rays, srays, sfar, repeat, **kw):
     cast = median_time(lambda: tree.cast_rays(rays), repeat)
     occ = tree.test_occlusion(srays, 0.0, sfar)
     shadow = median_time(lambda: tree.test_occlusion(srays, 0.0, sfar), repeat)
-    return build, cast, shadow, np.isfinite(hits["t_hit"]).mean(), occ.mean()
+    # The same shadow rays started in their primary hit's leaf (cast_rays' start_leaves).
+    starts = hits["start_leaves"][np.isfinite(hits["t_hit"])]
+    assert (tree.test_occlusion(srays, 0.0, sfar, start_leaves=starts) == occ).all()
+    from_leaf = median_time(lambda: tree.test_occlusion(srays, 0.0, sfar, start_leaves=starts), repeat)
+    return build, cast, shadow, np.isfinite(hits["t_hit"]).mean(), occ.mean(), from_leaf
 
 
 def bench_open3d(v, f, rays, srays, sfar, repeat):
@@ -103,7 +107,7 @@ def bench_open3d(v, f, rays, srays, sfar, repeat):
     t_s = o3d.core.Tensor(np.ascontiguousarray(s_rays))
     occ = scene.test_occlusions(t_s, tnear=0.0, tfar=1.0).numpy()
     shadow = median_time(lambda: scene.test_occlusions(t_s, tnear=0.0, tfar=1.0), repeat)
-    return build, cast, shadow, np.isfinite(hits["t_hit"].numpy()).mean(), occ.mean()
+    return build, cast, shadow, np.isfinite(hits["t_hit"].numpy()).mean(), occ.mean(), None
 
 
 def bench_trimesh(v, f, rays, repeat):
@@ -163,6 +167,7 @@ def main():
             build_plus_view_seconds=r[1] + r[2],
             hit_fraction=r[4],
             occluded_fraction=r[5],
+            shadow_from_leaf_mrays=(ns / r[6] * 1e-6) if len(r) > 6 and r[6] else None,
         )
         for r in rows
     ]
@@ -170,12 +175,16 @@ def main():
         print(json.dumps(dict(scene=a.scene, triangles=len(f), rays=n, shadow_rays=ns, rows=out), indent=1))
     else:
         print(f"{a.scene}: {len(f)} triangles, {n} primary and {ns} shadow rays, medians of {a.repeat}")
-        print("| library | build s | primary Mrays/s | shadow Mrays/s | build + view s | hit fraction |")
-        print("|---|---|---|---|---|---|")
+        print(
+            "| library | build s | primary Mrays/s | shadow Mrays/s | shadow from hit leaf Mrays/s "
+            "| build + view s | hit fraction |"
+        )
+        print("|---|---|---|---|---|---|---|")
         for r in out:
             sh = f"{r['shadow_mrays']:.2f}" if r["shadow_mrays"] else "-"
+            sl = f"{r['shadow_from_leaf_mrays']:.2f}" if r["shadow_from_leaf_mrays"] else "-"
             print(
-                f"| {r['name']} | {r['build_seconds']:.3f} | {r['primary_mrays']:.2f} | {sh} | "
+                f"| {r['name']} | {r['build_seconds']:.3f} | {r['primary_mrays']:.2f} | {sh} | {sl} | "
                 f"{r['build_plus_view_seconds']:.3f} | {r['hit_fraction']:.5f} |"
             )
     spread = max(r["hit_fraction"] for r in out) - min(r["hit_fraction"] for r in out)

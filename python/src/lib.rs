@@ -10,7 +10,7 @@ use glam::Vec3;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
 use kd::sample::{PrimSet, SampleInfo, SampleSpec};
 use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
-use kd::{Accel, Ray, Scene, TreeStats};
+use kd::{Accel, Ray, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods, ToPyArray};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -280,23 +280,30 @@ impl KdTree {
     /// Closest hits of `rays` ((N, 6) float32: origin, direction) within [tnear, tfar] (scalars or (N,)
     /// float32 arrays; default 0 and inf). Returns a dict like Open3D's `cast_rays`: `t_hit` (inf where
     /// missed), `geometry_ids` and `primitive_ids` (uint32, 2^32 - 1 where missed; primitive ids index
-    /// the faces given), `primitive_uvs` (N, 2) and `primitive_normals` (N, 3, unit, zero where missed).
-    #[pyo3(signature = (rays, tnear=None, tfar=None))]
+    /// the faces given), `primitive_uvs` (N, 2) and `primitive_normals` (N, 3, unit, zero where missed),
+    /// and `start_leaves` (uint32: the tree leaf holding each hit's point, 2^32 - 1 where missed or when
+    /// `start_leaves` was given). Pass them as `start_leaves` with rays that leave those hits (shadow
+    /// rays to `test_occlusion`, bounce rays here): each then starts in that leaf instead of at the
+    /// root. Starts never change an answer, only the speed.
+    #[pyo3(signature = (rays, tnear=None, tfar=None, start_leaves=None))]
     fn cast_rays<'py>(
         &self,
         py: Python<'py>,
         rays: &Bound<'py, PyAny>,
         tnear: Option<&Bound<'py, PyAny>>,
         tfar: Option<&Bound<'py, PyAny>>,
+        start_leaves: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let accel = self.surface()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let rays = args.view();
         let n = rays.len();
+        let starts = read_starts(start_leaves, n)?;
         let mut t_hit = vec![f32::INFINITY; n];
         let mut ids = vec![INVALID_ID; n];
         let mut uvs = vec![0f32; 2 * n];
         let mut normals = vec![0f32; 3 * n];
+        let mut leaves = vec![INVALID_ID; n];
         py.detach(|| {
             self.pool.install(|| {
                 t_hit
@@ -304,14 +311,21 @@ impl KdTree {
                     .zip(ids.par_chunks_mut(CHUNK))
                     .zip(uvs.par_chunks_mut(2 * CHUNK))
                     .zip(normals.par_chunks_mut(3 * CHUNK))
+                    .zip(leaves.par_chunks_mut(CHUNK))
                     .enumerate()
-                    .for_each(|(c, (((t, id), uv), nr))| {
+                    .for_each(|(c, ((((t, id), uv), nr), lf))| {
                         for k in 0..t.len() {
-                            if let Some(h) = accel.closest_hit(&rays.ray(c * CHUNK + k)) {
+                            let i = c * CHUNK + k;
+                            let (hit, leaf) = match &starts {
+                                Some(s) => (accel.closest_hit_from(&rays.ray(i), StartLeaf(s[i])), StartLeaf::NONE),
+                                None => accel.closest_hit_leaf(&rays.ray(i)),
+                            };
+                            if let Some(h) = hit {
                                 t[k] = h.t;
                                 id[k] = h.face;
                                 uv[2 * k..2 * k + 2].copy_from_slice(&[h.u, h.v]);
                                 nr[3 * k..3 * k + 3].copy_from_slice(&h.normal.to_array());
+                                lf[k] = leaf.0;
                             }
                         }
                     })
@@ -324,27 +338,35 @@ impl KdTree {
         d.set_item("primitive_ids", PyArray1::from_vec(py, ids))?;
         d.set_item("primitive_uvs", PyArray1::from_vec(py, uvs).reshape([n, 2])?)?;
         d.set_item("primitive_normals", PyArray1::from_vec(py, normals).reshape([n, 3])?)?;
+        d.set_item("start_leaves", PyArray1::from_vec(py, leaves))?;
         Ok(d)
     }
 
     /// Whether each of `rays` ((N, 6) float32) is blocked within [tnear, tfar]: a bool (N,) array.
-    #[pyo3(signature = (rays, tnear=None, tfar=None))]
+    /// `start_leaves` ((N,) uint32, from `cast_rays`) starts each ray in the leaf of the hit it leaves.
+    #[pyo3(signature = (rays, tnear=None, tfar=None, start_leaves=None))]
     fn test_occlusion<'py>(
         &self,
         py: Python<'py>,
         rays: &Bound<'py, PyAny>,
         tnear: Option<&Bound<'py, PyAny>>,
         tfar: Option<&Bound<'py, PyAny>>,
+        start_leaves: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
         let accel = self.surface()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let rays = args.view();
+        let starts = read_starts(start_leaves, rays.len())?;
         let mut out = vec![false; rays.len()];
         py.detach(|| {
             self.pool.install(|| {
                 out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| {
                     for (k, x) in o.iter_mut().enumerate() {
-                        *x = accel.any_hit(&rays.ray(c * CHUNK + k));
+                        let i = c * CHUNK + k;
+                        *x = match &starts {
+                            Some(s) => accel.any_hit_from(&rays.ray(i), StartLeaf(s[i])),
+                            None => accel.any_hit(&rays.ray(i)),
+                        };
                     }
                 })
             })
@@ -384,6 +406,24 @@ struct RayArgs<'py> {
 enum End<'py> {
     Const(f32),
     PerRay(PyReadonlyArray1<'py, f32>),
+}
+
+/// `start_leaves`: None, or one uint32 per ray (as `cast_rays` returns them; any value is safe).
+fn read_starts(a: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<u32>>> {
+    let Some(a) = a.filter(|a| !a.is_none()) else { return Ok(None) };
+    let arr = a.extract::<PyReadonlyArray1<u32>>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "start_leaves: expected a uint32 numpy array of shape (N,) (cast_rays' start_leaves), got {}",
+            describe(a)
+        ))
+    })?;
+    if arr.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "start_leaves: expected {n} values (one per ray), got {}",
+            arr.len()
+        )));
+    }
+    Ok(Some(arr.as_array().to_vec()))
 }
 
 /// Slices of [`RayArgs`], free of the GIL's lifetime, for the parallel casts.

@@ -90,6 +90,37 @@ def test_hits_agree_with_an_independent_numpy_ray_triangle_test():
     np.testing.assert_allclose(pts, want, atol=1e-3)
 
 
+def test_secondary_rays_started_in_their_hit_leaf_answer_as_from_the_root():
+    v, f = kdsample.load(shared("dragon_vrip_res4.ply.gz"))
+    tree = kdsample.KdTree(v, f, preset="fast")
+    primary = random_rays(v, 4000, seed=5)
+    hit = tree.cast_rays(primary)
+    assert hit["start_leaves"].dtype == np.uint32
+    ok = np.isfinite(hit["t_hit"])
+    assert (hit["start_leaves"][~ok] == 2**32 - 1).all() and (hit["start_leaves"][ok] != 2**32 - 1).all()
+    # From each hit, pushed off the surface: one ray toward a light (segment) and one bounce ray.
+    n = hit["primitive_normals"][ok]
+    n = np.where((np.einsum("ij,ij->i", n, primary[ok, 3:]) > 0)[:, None], -n, n)
+    o = primary[ok, :3] + hit["t_hit"][ok, None] * primary[ok, 3:] + 1e-4 * n
+    light = v.max(0) * 2.0
+    shadow = np.hstack([o, light - o]).astype(np.float32)
+    bounce = np.hstack([o, n + np.float32(0.3)]).astype(np.float32)
+    starts = hit["start_leaves"][ok]
+    assert len(starts) > 500
+    np.testing.assert_array_equal(tree.test_occlusion(shadow, 0.0, 1.0, start_leaves=starts),
+                                  tree.test_occlusion(shadow, 0.0, 1.0))
+    for key in ["t_hit", "primitive_ids"]:
+        np.testing.assert_array_equal(tree.cast_rays(bounce, start_leaves=starts)[key], tree.cast_rays(bounce)[key])
+    # Any start is safe: random values give the same answers.
+    junk = np.random.default_rng(1).integers(0, 2**32, len(starts), dtype=np.uint32)
+    np.testing.assert_array_equal(tree.test_occlusion(shadow, 0.0, 1.0, start_leaves=junk),
+                                  tree.test_occlusion(shadow, 0.0, 1.0))
+    with pytest.raises(TypeError, match="start_leaves"):
+        tree.test_occlusion(shadow, start_leaves=starts.astype(np.int64))
+    with pytest.raises(ValueError, match="start_leaves: expected"):
+        tree.cast_rays(bounce, start_leaves=starts[:-1])
+
+
 @pytest.mark.parametrize("percent,refine", [(50, True), (10, True), (1, True), (10, False), (1, False)])
 def test_sampled_trees_give_the_same_hits_as_full_ones(percent, refine):
     v, f = kdsample.load(shared("stanford-bunny.obj"))

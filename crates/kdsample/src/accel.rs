@@ -223,6 +223,45 @@ impl Accel {
         self.accel.any_hit(ray, &mut NoCounters)
     }
 
+    /// [`Self::closest_hit`] and the leaf holding the hit's point, to start rays that leave it in
+    /// ([`Self::any_hit_from`], [`Self::closest_hit_from`]: a shadow or bounce ray from that hit).
+    #[inline]
+    pub fn closest_hit_leaf(&self, ray: &Ray) -> (Option<RayHit>, StartLeaf) {
+        let (h, leaf) = self.accel.closest_hit_leaf(ray, &mut NoCounters);
+        (h.map(|h| self.ray_hit(h)), leaf)
+    }
+
+    /// [`Self::any_hit`] of a ray started in `start`: the same answer for any start, faster from the
+    /// leaf [`Self::closest_hit_leaf`] gave for the hit the ray leaves.
+    #[inline]
+    pub fn any_hit_from(&self, ray: &Ray, start: StartLeaf) -> bool {
+        self.accel.any_hit_from(ray, start, &mut NoCounters)
+    }
+
+    /// [`Self::closest_hit`] of a ray started in `start` (see [`Self::any_hit_from`]).
+    #[inline]
+    pub fn closest_hit_from(&self, ray: &Ray, start: StartLeaf) -> Option<RayHit> {
+        self.accel.closest_hit_from(ray, start, &mut NoCounters).map(|h| self.ray_hit(h))
+    }
+
+    /// [`Self::closest_hit_leaf`] of every ray, in parallel, in ray order.
+    pub fn closest_hits_leaf(&self, rays: &[Ray]) -> Vec<(Option<RayHit>, StartLeaf)> {
+        rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit_leaf(r)).collect()
+    }
+
+    /// [`Self::any_hit_from`] of every ray with its start (`starts[i]` for `rays[i]`; rays past the
+    /// end of `starts` start from the root), in parallel, in ray order.
+    pub fn occluded_from(&self, rays: &[Ray], starts: &[StartLeaf]) -> Vec<bool> {
+        let start = |i: usize| starts.get(i).copied().unwrap_or(StartLeaf::NONE);
+        rays.par_iter().enumerate().with_min_len(CHUNK).map(|(i, r)| self.any_hit_from(r, start(i))).collect()
+    }
+
+    /// [`Self::closest_hit_from`] of every ray with its start (as [`Self::occluded_from`]).
+    pub fn closest_hits_from(&self, rays: &[Ray], starts: &[StartLeaf]) -> Vec<Option<RayHit>> {
+        let start = |i: usize| starts.get(i).copied().unwrap_or(StartLeaf::NONE);
+        rays.par_iter().enumerate().with_min_len(CHUNK).map(|(i, r)| self.closest_hit_from(r, start(i))).collect()
+    }
+
     /// [`Self::closest_hit`] of every ray, in parallel (rayon, chunks of 1024 rays), in ray order.
     pub fn closest_hits(&self, rays: &[Ray]) -> Vec<Option<RayHit>> {
         rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit(r)).collect()

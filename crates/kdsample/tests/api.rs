@@ -97,6 +97,32 @@ fn batch_queries_equal_single_ray_queries_in_ray_order() {
 }
 
 #[test]
+fn secondary_rays_started_in_their_hit_leaf_answer_as_from_the_root() {
+    let (pos, faces) = mixed_faces(20);
+    let scene = Scene::from_indexed(&pos, &faces).unwrap();
+    let accel = Accel::build(&scene, &BuildParams::fast()).unwrap();
+    let primary = rays(10_000, 20.0, 3);
+    let hits = accel.closest_hits_leaf(&primary);
+    assert_eq!(hits.iter().map(|h| h.0).collect::<Vec<_>>(), accel.closest_hits(&primary));
+    // From each hit: toward a light (shadow) and back along the normal's side (bounce).
+    let light = Vec3::new(3.0, 40.0, 7.0);
+    let (mut rays, mut starts) = (Vec::new(), Vec::new());
+    for (r, (h, leaf)) in primary.iter().zip(&hits) {
+        let Some(h) = h else { continue };
+        let n = if h.normal.dot(r.dir) > 0.0 { -h.normal } else { h.normal };
+        let o = r.at(h.t) + 1e-4 * n;
+        rays.push(Ray::segment(o, light - o, 0.0, 1.0));
+        rays.push(Ray::new(o, n + Vec3::new(0.3, -0.2, 0.1)));
+        starts.extend([*leaf, *leaf]);
+    }
+    assert!(rays.len() > 2000, "{} secondary rays", rays.len());
+    assert_eq!(accel.occluded_from(&rays, &starts), accel.occluded(&rays));
+    assert_eq!(accel.closest_hits_from(&rays, &starts), accel.closest_hits(&rays));
+    // Missing starts (a shorter slice) start from the root.
+    assert_eq!(accel.occluded_from(&rays, &starts[..10]), accel.occluded(&rays));
+}
+
+#[test]
 fn hit_normal_is_the_unit_geometric_normal_and_uv_reconstruct_the_point() {
     let (pos, faces) = mixed_faces(8);
     let scene = Scene::from_indexed(&pos, &faces).unwrap();
