@@ -417,13 +417,16 @@ fn read_starts(a: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<u3
             describe(a)
         ))
     })?;
-    if arr.len() != n {
-        return Err(PyValueError::new_err(format!(
-            "start_leaves: expected {n} values (one per ray), got {}",
-            arr.len()
-        )));
-    }
+    one_per_ray("start_leaves", n, arr.len())?;
     Ok(Some(arr.as_array().to_vec()))
+}
+
+/// Checks that a per-ray argument `what` holds one value for each of `n` rays.
+fn one_per_ray(what: &str, n: usize, len: usize) -> PyResult<()> {
+    if len != n {
+        return Err(PyValueError::new_err(format!("{what}: expected {n} values (one per ray), got {len}")));
+    }
+    Ok(())
 }
 
 /// Slices of [`RayArgs`], free of the GIL's lifetime, for the parallel casts.
@@ -494,12 +497,7 @@ impl<'py> RayArgs<'py> {
                     describe(a)
                 ))
             })?;
-            if arr.len() != n {
-                return Err(PyValueError::new_err(format!(
-                    "{what}: expected {n} values (one per ray), got {}",
-                    arr.len()
-                )));
-            }
+            one_per_ray(what, n, arr.len())?;
             let s =
                 arr.as_slice().map_err(|_| PyValueError::new_err(format!("{what}: the array is not contiguous")))?;
             if let Some(i) = s.iter().position(|v| v.is_nan()) {

@@ -46,7 +46,7 @@ fn main() -> anyhow::Result<()> {
     let full_times: Vec<f64> = (0..repeat).map(|_| KdTree::build(&Triangles(&tris), &params).build_seconds()).collect();
     let full = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
     let full_sah = full.tree().stats(tris.len(), 0).sah_cost;
-    let rays = ViewRays::new(&full, &tris);
+    let rays = ViewRays::of_tree(&full, &tris);
     let full_build = median(&full_times);
     println!("{}: {} triangles, {} threads, medians of {repeat}", scene.name, tris.len(), rayon::current_num_threads());
     let (fnodes, ftests) = counted(&full, &rays);

@@ -45,7 +45,7 @@ fn main() {
     let t0 = Instant::now();
     let ropes = accel.ropes().memory_bytes();
     println!("ropes: {:.1} ms, {:.1} MB", t0.elapsed().as_secs_f64() * 1e3, ropes as f64 * 1e-6);
-    let rays = ViewRays::new(&accel, &tris);
+    let rays = ViewRays::of_tree(&accel, &tris);
     let ty = match which.as_str() {
         "shadow" => RayType::Shadow,
         "bounce" => RayType::Bounce,

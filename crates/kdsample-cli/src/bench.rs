@@ -7,9 +7,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::experiment::trace::{RayType, TraceRays, count_from, primary_leaves, starts_of};
-use crate::render::StandardView;
-use kdsample::Accelerator;
+use crate::experiment::trace::{RayType, TraceRays, count_from, primary_leaves};
 use kdsample::geometry::Ray;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, TriangleAccel, Triangles};
@@ -64,50 +62,8 @@ pub struct BenchReport {
 }
 
 /// The standard view's rays for a tree: primary rays, and per primary hit one shadow ray and one
-/// diffuse bounce ray, placed exactly as the experiment places them ([`TraceRays`]).
-pub struct ViewRays {
-    pub primary: Vec<Ray>,
-    pub shadow: Vec<Ray>,
-    pub bounce: Vec<Ray>,
-    /// The primary ray each shadow ray leaves from.
-    pub shadow_from: Vec<u32>,
-    /// The primary ray each bounce ray leaves from.
-    pub bounce_from: Vec<u32>,
-}
-
-impl ViewRays {
-    /// Traces the primary rays once (all threads) to place the secondary rays. The view is the
-    /// standard view of the tree's box (bit for bit the rays `bench` traced before bounce rays).
-    pub fn new(accel: &TriangleAccel, tris: &[[Vec3; 3]]) -> Self {
-        let t = TraceRays::new(accel, tris, &StandardView::new(&accel.tree().bounds()));
-        ViewRays {
-            primary: t.primary,
-            shadow: t.shadow,
-            bounce: t.bounce,
-            shadow_from: t.shadow_from,
-            bounce_from: t.bounce_from,
-        }
-    }
-
-    /// Where each ray of type `t` starts in `accel` (see [`TraceRays::starts`]).
-    pub fn starts<A: Accelerator>(&self, accel: &A, t: RayType) -> Vec<StartLeaf> {
-        self.starts_in(&primary_leaves(accel, &self.primary), t)
-    }
-
-    /// [`Self::starts`] from the [`primary_leaves`] already found.
-    pub fn starts_in(&self, leaves: &[StartLeaf], t: RayType) -> Vec<StartLeaf> {
-        starts_of(t, leaves, [&self.shadow_from, &self.bounce_from])
-    }
-
-    /// The rays of one type.
-    pub fn of(&self, t: RayType) -> &[Ray] {
-        match t {
-            RayType::Primary => &self.primary,
-            RayType::Shadow => &self.shadow,
-            RayType::Bounce => &self.bounce,
-        }
-    }
-}
+/// diffuse bounce ray, placed exactly as the experiment places them ([`TraceRays::of_tree`]).
+pub type ViewRays = TraceRays;
 
 /// Median of a non-empty slice.
 pub fn median(v: &[f64]) -> f64 {
@@ -141,7 +97,7 @@ pub fn run(
     let repeat = repeat.max(1);
     let (builds, tree, info) = build_repeated(tris, params, repeat, sample)?;
     let accel = TriangleAccel::new(tree, tris);
-    let rays = ViewRays::new(&accel, tris);
+    let rays = ViewRays::of_tree(&accel, tris);
     let mut report = trace_report(scene, tris.len(), &accel, &rays, builds, repeat);
     report.sample = info;
     Ok(report)

@@ -126,7 +126,7 @@ fn fast_preset_builds_exact_trees_with_fatter_leaves_than_pbrt() {
 fn bench_rays_are_the_experiments_rays() {
     let tris = soup("builtin:mountain:5");
     let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
-    let ours = ViewRays::new(&accel, &tris);
+    let ours = ViewRays::of_tree(&accel, &tris);
     let theirs = TraceRays::new(&accel, &tris, &scene_view(&tris, 1024));
     assert!(!ours.bounce.is_empty() && ours.bounce.len() <= ours.shadow.len());
     assert_eq!(ours.primary, theirs.primary);

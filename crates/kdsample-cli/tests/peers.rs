@@ -200,7 +200,7 @@ mod embree {
         let scene = Scene::load("builtin:mountain:6").unwrap();
         let tris = scene.triangle_soup();
         let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
-        let rays = ViewRays::new(&accel, &tris);
+        let rays = ViewRays::of_tree(&accel, &tris);
         let mesh = Mesh::new(&scene.positions, &scene.triangles).unwrap();
         for config in ["threads=1", ""] {
             let dev = Device::new(config).unwrap();

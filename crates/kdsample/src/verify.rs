@@ -58,6 +58,19 @@ pub fn make_rays(tris: &[[Vec3; 3]], b: &Aabb, n: usize, seed: u64) -> Vec<(RayK
         b.lo + Vec3::new(rng.random::<f32>() * e.x, rng.random::<f32>() * e.y, rng.random::<f32>() * e.z)
     };
     let outside = |rng: &mut Pcg64| c + unit(rng) * d * rng.random_range(0.6..2.0);
+    // Barycentrics (u, v) of a uniform point on a triangle.
+    let bary = |rng: &mut Pcg64| {
+        let (u, v) = (rng.random::<f32>(), rng.random::<f32>());
+        if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) }
+    };
+    let at = |t: &[Vec3; 3], (u, v): (f32, f32)| t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]);
+    // A random axis and a unit direction along it, either way.
+    let axis_dir = |rng: &mut Pcg64| {
+        let axis = rng.random_range(0..3usize);
+        let mut dir = Vec3::ZERO;
+        dir[axis] = if rng.random::<bool>() { 1.0 } else { -1.0 };
+        (axis, dir)
+    };
     let mut rays = Vec::with_capacity(n);
     for i in 0..n {
         let tri = tris[rng.random_range(0..tris.len())];
@@ -71,20 +84,14 @@ pub fn make_rays(tris: &[[Vec3; 3]], b: &Aabb, n: usize, seed: u64) -> Vec<(RayK
         ][i % 6];
         let ray = match kind {
             RayKind::AtTriangle => {
-                let (mut u, mut v) = (rng.random::<f32>(), rng.random::<f32>());
-                if u + v > 1.0 {
-                    (u, v) = (1.0 - u, 1.0 - v);
-                }
-                let target = tri[0] + u * (tri[1] - tri[0]) + v * (tri[2] - tri[0]);
+                let target = at(&tri, bary(&mut rng));
                 let o = outside(&mut rng);
                 Ray::new(o, target - o)
             }
             RayKind::Inside => Ray::new(in_box(&mut rng), unit(&mut rng)),
             RayKind::AxisParallel => {
-                let axis = rng.random_range(0..3usize);
-                let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
-                let mut dir = Vec3::ZERO;
-                dir[axis] = sign;
+                let (axis, dir) = axis_dir(&mut rng);
+                let sign = dir[axis];
                 // Half of them through a vertex exactly, starting outside the box.
                 let o = if rng.random::<bool>() {
                     let mut o = tri[rng.random_range(0..3usize)];
@@ -106,22 +113,13 @@ pub fn make_rays(tris: &[[Vec3; 3]], b: &Aabb, n: usize, seed: u64) -> Vec<(RayK
                 Ray::new(a - dir * rng.random_range(0.0..2.0f32), dir)
             }
             RayKind::FromSurface => {
-                let (mut u, mut v) = (rng.random::<f32>(), rng.random::<f32>());
-                if u + v > 1.0 {
-                    (u, v) = (1.0 - u, 1.0 - v);
-                }
+                let (u, v) = bary(&mut rng);
                 // Inside, on an edge or at a vertex; on the surface or pushed off it either way.
-                let (u, v) = [(u, v), (u, 0.0), (0.0, 0.0)][rng.random_range(0..3usize)];
+                let uv = [(u, v), (u, 0.0), (0.0, 0.0)][rng.random_range(0..3usize)];
                 let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize_or_zero();
                 let push = [0.0, 1e-4, -1e-4][rng.random_range(0..3usize)] * d;
-                let o = tri[0] + u * (tri[1] - tri[0]) + v * (tri[2] - tri[0]) + n * push;
-                let dir = if rng.random::<bool>() {
-                    unit(&mut rng)
-                } else {
-                    let mut a = Vec3::ZERO;
-                    a[rng.random_range(0..3usize)] = if rng.random::<bool>() { 1.0 } else { -1.0 };
-                    a
-                };
+                let o = at(&tri, uv) + n * push;
+                let dir = if rng.random::<bool>() { unit(&mut rng) } else { axis_dir(&mut rng).1 };
                 Ray::new(o, dir)
             }
         };

@@ -108,9 +108,21 @@ impl TraceRays {
         self.starts_in(&primary_leaves(accel, &self.primary), t)
     }
 
-    /// [`Self::starts`] from the [`primary_leaves`] already found.
+    /// [`Self::starts`] from the [`primary_leaves`] already found: each shadow and bounce ray starts in
+    /// the leaf of the primary ray it leaves; primary rays start at the root.
     pub fn starts_in(&self, leaves: &[StartLeaf], t: RayType) -> Vec<StartLeaf> {
-        starts_of(t, leaves, [&self.shadow_from, &self.bounce_from])
+        let from = match t {
+            RayType::Primary => return vec![StartLeaf::NONE; leaves.len()],
+            RayType::Shadow => &self.shadow_from,
+            RayType::Bounce => &self.bounce_from,
+        };
+        from.iter().map(|&i| leaves[i as usize]).collect()
+    }
+
+    /// The standard view of `accel`'s box (the rays `bench` traces): the primary rays traced once (all
+    /// threads) to place the secondary rays.
+    pub fn of_tree(accel: &TriangleAccel, tris: &[[Vec3; 3]]) -> Self {
+        Self::new(accel, tris, &StandardView::new(&accel.tree().bounds()))
     }
 
     pub fn of(&self, t: RayType) -> &[Ray] {
@@ -132,20 +144,9 @@ impl TraceRays {
 }
 
 /// The leaf of each primary ray's closest hit in `accel` ([`StartLeaf::NONE`] for a miss): one
-/// untimed pass, from which [`starts_of`] gives every secondary ray its start.
+/// untimed pass, from which [`TraceRays::starts_in`] gives every secondary ray its start.
 pub fn primary_leaves<A: Accelerator>(accel: &A, primary: &[Ray]) -> Vec<StartLeaf> {
     primary.par_iter().map(|r| accel.closest_hit_leaf(r, &mut NoCounters).1).collect()
-}
-
-/// The starts of the rays of type `t`: each shadow and bounce ray starts in the leaf of the primary
-/// ray it leaves (`from` = [shadow, bounce] primary indices); primary rays start at the root.
-pub fn starts_of(t: RayType, leaves: &[StartLeaf], from: [&[u32]; 2]) -> Vec<StartLeaf> {
-    let from = match t {
-        RayType::Primary => return vec![StartLeaf::NONE; leaves.len()],
-        RayType::Shadow => from[0],
-        RayType::Bounce => from[1],
-    };
-    from.iter().map(|&i| leaves[i as usize]).collect()
 }
 
 /// One ray type through one tree: counts from a counted pass, times from uncounted passes.

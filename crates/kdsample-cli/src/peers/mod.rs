@@ -219,7 +219,7 @@ pub fn run_presets(
         let (times, tree, _) = pool.install(|| crate::bench::build_repeated(tris, params, repeat, sample))?;
         let kd_1t = median(&times);
         let accel = TriangleAccel::new(tree, tris);
-        let rays = rays.get_or_insert_with(|| ViewRays::new(&accel, tris));
+        let rays = rays.get_or_insert_with(|| ViewRays::of_tree(&accel, tris));
         let mut rows = vec![kd_row("kdsample", &accel, n, rays, repeat, (bench.build_seconds, kd_1t))];
         drop(accel);
         for &peer in peers.iter().filter(|p| !p.is_embree()) {

@@ -195,7 +195,7 @@ impl TriangleAccel {
     /// (one that does not hold the ray's start, or `StartLeaf::NONE`, descends from the root).
     #[inline]
     pub fn closest_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> Option<Hit> {
-        self.closest_walk(ray, Walk::From(start.0), counters).0
+        self.closest_walk(ray, Walk::from_start(start), counters).0
     }
 
     /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
@@ -208,7 +208,7 @@ impl TriangleAccel {
     /// [`Self::closest_hit_from`]): a shadow ray from a hit found by [`Self::closest_hit_leaf`].
     #[inline]
     pub fn any_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> bool {
-        self.any_walk(ray, Walk::From(start.0), counters)
+        self.any_walk(ray, Walk::from_start(start), counters)
     }
 
     #[inline(always)]
@@ -319,6 +319,15 @@ enum Walk {
     Root,
     Track,
     From(u32),
+}
+
+impl Walk {
+    /// In `start`, or straight from the root when there is none (not through the ropes' fallback,
+    /// which would set the ray up twice).
+    #[inline(always)]
+    fn from_start(start: StartLeaf) -> Walk {
+        if start == StartLeaf::NONE { Walk::Root } else { Walk::From(start.0) }
+    }
 }
 
 /// A leaf of a [`TriangleAccel`] to start rays in: the leaf that held a closest hit's point

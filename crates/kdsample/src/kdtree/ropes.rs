@@ -9,8 +9,8 @@
 //! start cell. Anywhere else the walk hands the rest of the ray, from just before where it stands,
 //! to the stack traversal from the root, which is exact for any range.
 
+use super::KdNode;
 use super::traverse::{Counters, LeafVisitor, RaySetup, traverse_nodes};
-use super::{KdNode, KdTree};
 use crate::geometry::{Aabb, Ray};
 
 /// No neighbour: the face lies on the root cell's boundary.
@@ -101,13 +101,6 @@ fn push_down(nodes: &[KdNode], mut r: u32, face: usize, lo: &[f32; 3], hi: &[f32
         };
     }
     r
-}
-
-impl KdTree {
-    /// Ropes of this tree (for [`traverse_from`]).
-    pub fn ropes(&self) -> Ropes {
-        Ropes::new(&self.nodes, &self.bounds)
-    }
 }
 
 /// Visits the leaves the ray passes through, front to back, like [`traverse_nodes`], starting in the
