@@ -118,7 +118,7 @@ pub fn traverse_from<C: Counters>(
     counters: &mut C,
     mut leaf: impl LeafVisitor<C>,
 ) {
-    let Some(RaySetup { t0, tol, inv, origin, neg, .. }) = RaySetup::new(bounds, ray) else { return };
+    let Some(RaySetup { t0, tol, inv, origin, neg, neg_bits, .. }) = RaySetup::new(bounds, ray) else { return };
     // The rest of the ray, from just before `t`, by the stack traversal.
     macro_rules! rest_from {
         ($t:expr, $leaf:expr) => {{
@@ -190,14 +190,20 @@ pub fn traverse_from<C: Counters>(
             let b = n.axis();
             let t_split = (n.split() - origin[b]) * inv[b];
             let (below, above) = (node + 1, n.above_child() as usize);
-            let (near, far) = if neg[b] { (above, below) } else { (below, above) };
-            node = if t_split > t + tol {
-                near
-            } else if t_split < t - tol {
-                far
-            } else {
-                rest_from!(t, leaf);
-            };
+            // Written out per direction sign, so that the sign is a predicted branch, not a select
+            // that the next node's load waits on (as in `traverse_tracked`).
+            macro_rules! step {
+                ($near:expr, $far:expr) => {
+                    if t_split > t + tol {
+                        $near
+                    } else if t_split < t - tol {
+                        $far
+                    } else {
+                        rest_from!(t, leaf);
+                    }
+                };
+            }
+            node = if (neg_bits >> b) & 1 != 0 { step!(above, below) } else { step!(below, above) };
         }
         cell = &ropes.cells[ropes.slot[node] as usize];
     }

@@ -139,6 +139,9 @@ pub(crate) struct RaySetup {
     pub inv: [f32; 3],
     pub origin: [f32; 3],
     pub neg: [bool; 3],
+    /// `neg` as bits 0-2, kept in a register: the near child's index then waits on a shift, not on a
+    /// second load indexed by the node's axis.
+    pub neg_bits: u32,
 }
 
 impl RaySetup {
@@ -164,7 +167,8 @@ impl RaySetup {
         // measured 4% (primary), 9% (shadow) and 20% (bounce) faster on the dragon
         // (`crates/kdsample-cli/examples/trace_prof.rs`, fast preset).
         let neg = ray.dir.to_array().map(f32::is_sign_negative);
-        Some(RaySetup { t0, t1, tol, inv: inv_v.to_array(), origin: ray.origin.to_array(), neg })
+        let neg_bits = neg[0] as u32 | (neg[1] as u32) << 1 | (neg[2] as u32) << 2;
+        Some(RaySetup { t0, t1, tol, inv: inv_v.to_array(), origin: ray.origin.to_array(), neg, neg_bits })
     }
 }
 
@@ -181,7 +185,7 @@ pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
     mut leaf: impl LeafVisitor<C>,
     leaf_at_best: &mut u32,
 ) {
-    let Some(RaySetup { t0, t1, tol, inv, origin, neg }) = RaySetup::new(bounds, ray) else { return };
+    let Some(RaySetup { t0, t1, tol, inv, origin, neg_bits, .. }) = RaySetup::new(bounds, ray) else { return };
     let mut stack = Stack::new();
     let mut sp = 0;
     let (mut node, mut tmin, mut tmax) = (0usize, t0, t1);
@@ -217,43 +221,52 @@ pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
         let axis = n.axis();
         let t_split = (n.split() - origin[axis]) * inv[axis];
         let (above, below) = (n.above_child() as usize, node + 1);
-        let (near, far, near_empty, far_empty) = if neg[axis] {
-            (above, below, n.above_empty(), n.below_empty())
-        } else {
-            (below, above, n.below_empty(), n.above_empty())
-        };
-        if t_split > tmax + tol {
-            // The cell ends before the plane: near child only.
-            if near_empty {
-                pop_or_return!();
-            } else {
-                node = near;
-            }
-        } else if t_split < tmin - tol {
-            // The cell starts past the plane (or the plane is behind the origin): far child only.
-            if far_empty {
-                pop_or_return!();
-            } else {
-                node = far;
-            }
-        } else {
-            // Both, split at `t_split` widened by `tol` (a NaN `t_split` leaves both ranges whole).
-            let far_start = (t_split - tol).max(tmin);
-            if near_empty {
-                if far_empty {
-                    pop_or_return!();
+        // One step into the children, written out once per direction sign below: the sign is then a
+        // branch, which the predictor resolves ahead, not a select whose result the next node's load
+        // waits on. Measured A/B in one run (dragon, fast preset, examples/trace_prof.rs): primary
+        // rays 1.16x, shadow rays 1.20x, bounce rays unchanged; mansion 1.20x / 1.25x.
+        macro_rules! step {
+            ($near:expr, $far:expr, $near_empty:expr, $far_empty:expr) => {{
+                let (near, far, near_empty, far_empty) = ($near, $far, $near_empty, $far_empty);
+                if t_split > tmax + tol {
+                    // The cell ends before the plane: near child only.
+                    if near_empty {
+                        pop_or_return!();
+                    } else {
+                        node = near;
+                    }
+                } else if t_split < tmin - tol {
+                    // The cell starts past the plane (or the plane is behind the origin): far child only.
+                    if far_empty {
+                        pop_or_return!();
+                    } else {
+                        node = far;
+                    }
                 } else {
-                    node = far;
-                    tmin = far_start;
+                    // Both, split at `t_split` widened by `tol` (a NaN `t_split` leaves both ranges whole).
+                    let far_start = (t_split - tol).max(tmin);
+                    if near_empty {
+                        if far_empty {
+                            pop_or_return!();
+                        } else {
+                            node = far;
+                            tmin = far_start;
+                        }
+                    } else {
+                        if !far_empty {
+                            stack.set(sp, far, far_start, tmax);
+                            sp += 1;
+                        }
+                        node = near;
+                        tmax = (t_split + tol).min(tmax);
+                    }
                 }
-            } else {
-                if !far_empty {
-                    stack.set(sp, far, far_start, tmax);
-                    sp += 1;
-                }
-                node = near;
-                tmax = (t_split + tol).min(tmax);
-            }
+            }};
+        }
+        if (neg_bits >> axis) & 1 != 0 {
+            step!(above, below, n.above_empty(), n.below_empty())
+        } else {
+            step!(below, above, n.below_empty(), n.above_empty())
         }
     }
 }
