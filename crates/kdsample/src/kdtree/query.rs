@@ -137,9 +137,10 @@ impl TriangleAccel {
     }
 
     /// Traverses the accelerator's own nodes as `walk` says; `leaf` gets (first lane, triangle count).
-    /// Returns the leaf holding the closest hit's point when `walk` is [`Walk::Track`].
+    /// Returns the leaf holding the closest hit's point when `walk` is [`Walk::Track`]; only closest-hit
+    /// queries (`TRACKS`) track, so any-hit queries do not compile that loop.
     #[inline(always)]
-    fn traverse<C: Counters>(
+    fn traverse<const TRACKS: bool, C: Counters>(
         &self,
         ray: &Ray,
         walk: Walk,
@@ -150,6 +151,8 @@ impl TriangleAccel {
         let mut at_best = NO_LEAF;
         match walk {
             Walk::Root => traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf),
+            // Any-hit queries only walk from the root or from a start (`any_hit`, `any_hit_from`).
+            Walk::Track if !TRACKS => unreachable!("a tracking walk of an any-hit query"),
             Walk::Track => {
                 traverse_tracked::<true, C>(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf, &mut at_best)
             }
@@ -291,7 +294,7 @@ impl TriangleAccel {
     ) -> (Option<Hit>, u32) {
         let mut t_best = ray.t_max;
         let mut leaf = ClosestLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, best: None, width: PhantomData };
-        let at_best = self.traverse(ray, walk, &mut t_best, counters, &mut leaf);
+        let at_best = self.traverse::<true, C>(ray, walk, &mut t_best, counters, &mut leaf);
         (leaf.best, if leaf.best.is_some() { at_best } else { NO_LEAF })
     }
 
@@ -306,7 +309,7 @@ impl TriangleAccel {
         let mut t_best = ray.t_max;
         let mut leaf =
             AnyLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, t_max: ray.t_max, hit: false, width: PhantomData };
-        self.traverse(ray, walk, &mut t_best, counters, &mut leaf);
+        self.traverse::<false, C>(ray, walk, &mut t_best, counters, &mut leaf);
         leaf.hit
     }
 }
