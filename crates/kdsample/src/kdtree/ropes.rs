@@ -149,11 +149,9 @@ pub fn traverse_from<C: Counters>(
     loop {
         let n = nodes[node];
         counters.node();
-        if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
-            return;
-        }
         // The exit face: the nearest of the three planes the ray moves towards (+inf on an axis it
-        // runs along, whose slab it stays strictly inside).
+        // runs along, whose slab it stays strictly inside). Found before the leaf's test, so that the
+        // node its rope leads to is fetched while the triangles are tested.
         let mut t_exit = [0f32; 3];
         for a in 0..3 {
             let plane = if neg[a] { cell.lo[a] } else { cell.hi[a] };
@@ -166,6 +164,10 @@ pub fn traverse_from<C: Counters>(
         } else {
             2
         };
+        prefetch(nodes.as_ptr().wrapping_add(cell.rope[2 * ax + (!neg[ax]) as usize] as usize));
+        if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
+            return;
+        }
         let t = t_exit[ax];
         if t - tol > *t_best {
             return; // every cell further on starts beyond the closest hit
@@ -207,4 +209,16 @@ pub fn traverse_from<C: Counters>(
         }
         cell = &ropes.cells[ropes.slot[node] as usize];
     }
+}
+
+/// Asks for the cache line at `p` (a hint: any address is allowed, none is read).
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads no memory and cannot fault, whatever the address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast())
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
