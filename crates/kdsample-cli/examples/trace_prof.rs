@@ -3,7 +3,7 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+from` to start shadow and bounce rays in their primary hit's leaf; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+from` to start shadow and bounce rays in their primary hit's leaf; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, TriangleAccel, Triangles};
@@ -32,6 +32,7 @@ fn main() {
     params.trav_cost = env("TRAV").unwrap_or(params.trav_cost);
     params.leaf_size = env("LEAF").map_or(params.leaf_size, |l| l as u32);
     params.max_bad_refines = env("BAD").map_or(params.max_bad_refines, |b| b as u32);
+    params.empty_bonus = env("EB").unwrap_or(params.empty_bonus);
     let tree = KdTree::build(&Triangles(&tris), &params);
     let s = tree.stats(tris.len(), 0);
     println!(
