@@ -243,8 +243,9 @@ pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
                         node = far;
                     }
                 } else {
-                    // Both, split at `t_split` widened by `tol` (a NaN `t_split` leaves both ranges whole).
-                    let far_start = (t_split - tol).max(tmin);
+                    // Both, split at `t_split` widened by `tol` (a NaN `t_split` leaves both ranges whole:
+                    // the `_or_second` forms return the range end then, in one instruction each).
+                    let far_start = max_or_second(t_split - tol, tmin);
                     if near_empty {
                         if far_empty {
                             pop_or_return!();
@@ -258,7 +259,7 @@ pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
                             sp += 1;
                         }
                         node = near;
-                        tmax = (t_split + tol).min(tmax);
+                        tmax = min_or_second(t_split + tol, tmax);
                     }
                 }
             }};
@@ -271,8 +272,14 @@ pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
     }
 }
 
-/// `max(a, b)`, or `b` when either is NaN (one `maxss`).
+/// `max(a, b)`, or `b` when either is NaN (one `maxss`, where `f32::max` also tests for NaN).
 #[inline(always)]
 fn max_or_second(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
+}
+
+/// `min(a, b)`, or `b` when either is NaN (one `minss`).
+#[inline(always)]
+fn min_or_second(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
 }
