@@ -164,7 +164,8 @@ pub fn traverse_from<C: Counters>(
         } else {
             2
         };
-        prefetch(nodes.as_ptr().wrapping_add(cell.rope[2 * ax + (!neg[ax]) as usize] as usize));
+        let r = cell.rope[2 * ax + (!neg[ax]) as usize];
+        prefetch(nodes.as_ptr().wrapping_add(r as usize));
         if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
             return;
         }
@@ -176,7 +177,6 @@ pub fn traverse_from<C: Counters>(
         if !(t_exit[o1] > t + tol && t_exit[o2] > t + tol) {
             rest_from!(t, leaf); // an edge or corner exit (or NaN): not decided by one face
         }
-        let r = cell.rope[2 * ax + (!neg[ax]) as usize];
         if r == NONE {
             return; // out of the root cell
         }
