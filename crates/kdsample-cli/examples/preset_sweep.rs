@@ -11,7 +11,7 @@
 
 use std::io::Write;
 
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, MaxDepth, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample_cli::calibrate::{process_seconds, time_rays, view_rays};
 use kdsample_cli::experiment::trace::RayType;
@@ -77,6 +77,7 @@ fn main() {
                             leaf_size: l,
                             max_bad_refines: b,
                             max_depth: d,
+                            builder: BuilderKind::Exact,
                         });
                     }
                 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use kdsample::kdtree::{BuildParams, MaxDepth, Preset, TreeStats, TriangleAccel};
+use kdsample::kdtree::{BuildParams, BuilderKind, MaxDepth, Preset, TreeStats, TriangleAccel};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleInfo, SampleSpec, TopRule};
 use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::verify;
@@ -187,6 +187,10 @@ struct TreeArgs {
     /// Make a leaf after this many splits that cost more than a leaf.
     #[arg(long)]
     bad_refines: Option<u32>,
+    /// Split search (overrides the preset's): exact, binned (32 bins above 32768 primitives, the
+    /// exact sweep below) or binned:BINS:THRESHOLD. bench takes a comma list (exact,binned).
+    #[arg(long, value_name = "BUILDER", value_delimiter = ',')]
+    builder: Vec<String>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -263,9 +267,39 @@ impl TreeArgs {
         self.params_for(self.single_preset()?)
     }
 
-    /// Preset `preset` with the single-field flags applied, validated.
+    /// The builders named by `--builder`, repeats dropped, in order; `[None]` (the preset's) without it.
+    fn builders(&self) -> Result<Vec<Option<BuilderKind>>> {
+        let mut v = Vec::new();
+        for s in &self.builder {
+            let b = Some(BuilderKind::parse(s).map_err(anyhow::Error::msg).context("--builder")?);
+            if !v.contains(&b) {
+                v.push(b);
+            }
+        }
+        if v.is_empty() {
+            v.push(None);
+        }
+        Ok(v)
+    }
+
+    /// Preset `preset` with the single-field flags applied, validated (a command that builds one tree
+    /// takes one builder).
     fn params_for(&self, preset: Preset) -> Result<BuildParams> {
+        match self.builders()?[..] {
+            [b] => self.params_with(preset, b),
+            _ => bail!(
+                "--builder {}: this command builds one tree and takes one builder (only bench takes a list)",
+                self.builder.join(",")
+            ),
+        }
+    }
+
+    /// Preset `preset` with the single-field flags and builder `builder` (or the preset's) applied.
+    fn params_with(&self, preset: Preset, builder: Option<BuilderKind>) -> Result<BuildParams> {
         let mut p = BuildParams::preset(preset);
+        if let Some(b) = builder {
+            p.builder = b;
+        }
         if let Some(v) = self.isect_cost {
             p.isect_cost = v;
         }
@@ -338,6 +372,23 @@ struct BuildOutput<'a> {
     /// Peak resident memory of the process up to the end of the build (bytes, from the OS: VmHWM or
     /// ru_maxrss); it includes the loaded scene.
     peak_rss_bytes: Option<u64>,
+    /// The split search (`exact` or `binned:BINS:THRESHOLD`, as `--builder` reads it).
+    builder: String,
+    /// Wall seconds of the build's stages: binned top levels, exact subtrees (for a sampled build: the
+    /// sample's), the refill and the refine (0 where a stage did not run).
+    stage_seconds: StageSeconds,
+    /// Mean number of busy threads over the whole build (process CPU seconds over wall seconds,
+    /// statistics included); null where the OS does not tell.
+    busy_threads: Option<f64>,
+}
+
+/// `stage_seconds` of `kdsample build --json`.
+#[derive(Serialize)]
+struct StageSeconds {
+    top: f64,
+    bottom: f64,
+    refill: f64,
+    refine: f64,
 }
 
 fn cmd_formats() {
@@ -424,9 +475,18 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
     let (scene, params, load_seconds) = args.load()?;
     progress.inc(1);
     check_memory(&args.scene, kind, Some(&scene))?;
-    let (tree, stats, sample) =
-        PrimSet::from_scene(&scene, kind).tree(&params, sample.as_ref(), scene.degenerate_skipped)?;
+    let set = PrimSet::from_scene(&scene, kind);
+    let (built, busy_threads) =
+        kdsample_cli::memory::busy_threads(|| set.tree(&params, sample.as_ref(), scene.degenerate_skipped));
+    let (tree, stats, sample) = built?;
     let peak_rss_bytes = kdsample_cli::memory::peak_rss_bytes();
+    let st = tree.build_stages();
+    let stage_seconds = StageSeconds {
+        top: st.top_seconds,
+        bottom: st.bottom_seconds,
+        refill: sample.as_ref().map_or(0.0, |s| s.refill_seconds),
+        refine: sample.as_ref().map_or(0.0, |s| s.refine_seconds),
+    };
     progress.inc(1);
     progress.finish();
     if json {
@@ -441,6 +501,9 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             threads: rayon::current_num_threads(),
             sample,
             peak_rss_bytes,
+            builder: params.builder.name(),
+            stage_seconds,
+            busy_threads,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -461,7 +524,15 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             "", c.pbrt_v3, c.pbrt_v4, c.mitsuba, c.calibrated
         );
         println!("  memory           {:>12}   bytes", stats.memory_bytes);
-        println!("  build            {:>12.3}   s, {} threads", stats.build_seconds, rayon::current_num_threads());
+        println!(
+            "  build            {:>12.3}   s, {} threads ({:.2} busy), builder {} (top {:.3} s, bottom {:.3} s)",
+            stats.build_seconds,
+            rayon::current_num_threads(),
+            busy_threads.unwrap_or(f64::NAN),
+            params.builder.name(),
+            stage_seconds.top,
+            stage_seconds.bottom
+        );
         if let Some(s) = &sample {
             println!("{}", kdsample::sample::describe(s));
         }

@@ -59,6 +59,37 @@ fn ru_maxrss() -> Option<u64> {
     None
 }
 
+/// CPU seconds the process has used so far, user and system, over all its threads (`None` where
+/// getrusage is missing). Divided by a wall time, it is the mean number of busy threads.
+#[cfg(unix)]
+pub fn process_cpu_seconds() -> Option<f64> {
+    // SAFETY: getrusage fills the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return None;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Some(secs(u.ru_utime) + secs(u.ru_stime))
+}
+
+#[cfg(not(unix))]
+pub fn process_cpu_seconds() -> Option<f64> {
+    None
+}
+
+/// The mean number of busy threads while `f` ran: CPU seconds over wall seconds (`None` without
+/// getrusage or for a run too short to tell).
+pub fn busy_threads<T>(f: impl FnOnce() -> T) -> (T, Option<f64>) {
+    let (c0, t0) = (process_cpu_seconds(), std::time::Instant::now());
+    let out = f();
+    let wall = t0.elapsed().as_secs_f64();
+    let busy = match (c0, process_cpu_seconds()) {
+        (Some(a), Some(b)) if wall > 1e-3 => Some((b - a) / wall),
+        _ => None,
+    };
+    (out, busy)
+}
+
 /// Resets the peak resident set to the current one (Linux 4.0+, where /proc/self/clear_refs is
 /// writable); false where it is not, and the peak stays the process's.
 pub fn reset_peak_rss() -> bool {

@@ -10,7 +10,7 @@
 use glam::Vec3;
 
 use super::node::{KdNode, MAX_LEAF_PRIMS, MAX_NODES, mark_empty_children};
-use super::params::BuildParams;
+use super::params::{BuildParams, BuilderKind};
 use crate::geometry::{Aabb, clip_triangle_bounds};
 
 /// What the builder needs of its primitives.
@@ -119,7 +119,7 @@ fn push_events(lists: &mut [Vec<u64>; 3], b: &Aabb, prim: u32) {
 }
 
 /// A node still to be built.
-struct Work {
+pub(super) struct Work {
     cell: Aabb,
     /// Global indices of the node's primitives; events refer to positions in this list.
     prims: Vec<u32>,
@@ -128,12 +128,21 @@ struct Work {
     bad_refines: u32,
 }
 
+impl Work {
+    /// The exact builder's work for a node at `depth` holding `items`: (global index, bounds clipped
+    /// to `cell`).
+    pub(super) fn new(cell: Aabb, items: &[(u32, Aabb)], depth: u32, bad_refines: u32) -> Work {
+        let events = events_of(items.iter().map(|&(_, b)| b), items.len());
+        Work { cell, prims: items.iter().map(|&(p, _)| p).collect(), events, depth, bad_refines }
+    }
+}
+
 #[derive(Clone, Copy, Debug)]
-struct Split {
-    axis: usize,
-    pos: f32,
-    cost: f32,
-    planar_below: bool,
+pub(super) struct Split {
+    pub(super) axis: usize,
+    pub(super) pos: f32,
+    pub(super) cost: f32,
+    pub(super) planar_below: bool,
 }
 
 /// Nodes with more primitives than this have their children built as parallel tasks.
@@ -158,21 +167,21 @@ pub fn is_bad_refine(params: &BuildParams, cost: f32, n: usize) -> bool {
     cost > params.isect_cost * n as f32
 }
 
-struct Builder<'a, P: Primitives> {
-    prims: &'a P,
-    params: BuildParams,
-    max_depth: u32,
+pub(super) struct Builder<'a, P: Primitives> {
+    pub(super) prims: &'a P,
+    pub(super) params: BuildParams,
+    pub(super) max_depth: u32,
 }
 
 #[derive(Default)]
-struct Output {
-    nodes: Vec<KdNode>,
-    prim_indices: Vec<u32>,
+pub(super) struct Output {
+    pub(super) nodes: Vec<KdNode>,
+    pub(super) prim_indices: Vec<u32>,
 }
 
 impl Output {
     /// Appends a subtree built in its own index space.
-    fn append(&mut self, sub: Output) {
+    pub(super) fn append(&mut self, sub: Output) {
         let node_base = self.nodes.len() as u32;
         let prim_base = self.prim_indices.len() as u32;
         self.nodes.extend(sub.nodes.into_iter().map(|n| n.shifted(node_base, prim_base)));
@@ -180,24 +189,46 @@ impl Output {
     }
 }
 
+/// Wall time of a build's two phases: the binned upper levels (0 for the exact builder) and the exact
+/// subtrees below them (for the exact builder: the whole build).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BuildStages {
+    pub top_seconds: f64,
+    pub bottom_seconds: f64,
+}
+
 /// Builds an SAH k-d tree over `prims` whose nodes at depth `max_depth` become leaves.
 pub fn build<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> BuiltTree {
+    build_staged(prims, params, max_depth).0
+}
+
+/// [`build`], also returning the phases' times.
+pub fn build_staged<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> (BuiltTree, BuildStages) {
     let n = prims.len();
     assert!(n <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
     let max_depth = max_depth.min(super::params::MAX_SUPPORTED_DEPTH);
-    let bounds = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
     let builder = Builder { prims, params: *params, max_depth };
-    let mut out = Output::default();
-    if n > 0 {
-        let events = initial_events(prims);
-        let work = Work { cell: bounds, prims: (0..n as u32).collect(), events, depth: 0, bad_refines: 0 };
-        builder.build_node(work, &mut out);
-    } else {
-        out.nodes.push(KdNode::leaf(0, 0));
-    }
+    let t0 = std::time::Instant::now();
+    let (bounds, mut out, stages) = match params.builder {
+        BuilderKind::Binned { bins, threshold } if n > threshold as usize => {
+            super::binned::build(&builder, bins as usize, threshold as usize)
+        }
+        _ => {
+            let bounds = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
+            let mut out = Output::default();
+            if n > 0 {
+                let events = initial_events(prims);
+                let work = Work { cell: bounds, prims: (0..n as u32).collect(), events, depth: 0, bad_refines: 0 };
+                builder.build_node(work, &mut out);
+            } else {
+                out.nodes.push(KdNode::leaf(0, 0));
+            }
+            (bounds, out, BuildStages { top_seconds: 0.0, bottom_seconds: t0.elapsed().as_secs_f64() })
+        }
+    };
     assert!(out.nodes.len() <= MAX_NODES, "tree exceeds {MAX_NODES} nodes");
     mark_empty_children(&mut out.nodes);
-    BuiltTree { nodes: out.nodes, prim_indices: out.prim_indices, bounds, max_depth_limit: max_depth }
+    (BuiltTree { nodes: out.nodes, prim_indices: out.prim_indices, bounds, max_depth_limit: max_depth }, stages)
 }
 
 /// The root's event lists, sorted in parallel.
@@ -250,15 +281,21 @@ pub fn build_in_cell<P: Primitives>(
     let NodePlace { depth, max_depth, bad_refines } = place;
     assert!(items.len() <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
     let builder = Builder { prims, params: *params, max_depth };
-    let mut out = Output::default();
-    let events = events_of(items.iter().map(|&(_, b)| b), items.len());
-    let work = Work { cell, prims: items.iter().map(|&(p, _)| p).collect(), events, depth, bad_refines };
-    builder.build_node(work, &mut out);
+    let out = match params.builder {
+        BuilderKind::Binned { bins, threshold } if items.len() > threshold as usize => {
+            super::binned::build_in_cell(&builder, bins as usize, threshold as usize, cell, items, depth, bad_refines)
+        }
+        _ => {
+            let mut out = Output::default();
+            builder.build_node(Work::new(cell, items, depth, bad_refines), &mut out);
+            out
+        }
+    };
     Subtree { nodes: out.nodes, prim_indices: out.prim_indices }
 }
 
 impl<P: Primitives> Builder<'_, P> {
-    fn build_node(&self, work: Work, out: &mut Output) {
+    pub(super) fn build_node(&self, work: Work, out: &mut Output) {
         let n = work.prims.len();
         let split = if n as u32 <= self.params.leaf_size || work.depth >= self.max_depth {
             None
@@ -306,7 +343,7 @@ impl<P: Primitives> Builder<'_, P> {
         out.nodes[here] = KdNode::inner(split.axis, split.pos, above_index as u32, split.planar_below);
     }
 
-    fn make_leaf(&self, prims: &[u32], out: &mut Output) {
+    pub(super) fn make_leaf(&self, prims: &[u32], out: &mut Output) {
         assert!(prims.len() <= MAX_LEAF_PRIMS);
         out.nodes.push(KdNode::leaf(prims.len() as u32, out.prim_indices.len() as u32));
         out.prim_indices.extend_from_slice(prims);

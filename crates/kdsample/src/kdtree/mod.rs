@@ -1,5 +1,6 @@
 //! The SAH k-d tree: parameters, builder, node layout, traversal and statistics, each in its own file.
 
+pub mod binned;
 pub mod build;
 pub mod node;
 pub mod params;
@@ -12,9 +13,9 @@ pub mod traverse;
 
 use std::time::Instant;
 
-pub use build::{NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell};
+pub use build::{BuildStages, NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell};
 pub use node::KdNode;
-pub use params::{BuildParams, MaxDepth, Preset};
+pub use params::{BuildParams, BuilderKind, MaxDepth, Preset};
 pub use query::{StartLeaf, TriangleAccel};
 pub use refill::Refilled;
 pub use stats::TreeStats;
@@ -33,6 +34,8 @@ pub struct KdTree {
     pub(crate) max_depth_limit: u32,
     /// Wall time of the build, from primitives to finished tree.
     pub(crate) build_seconds: f64,
+    /// The builder's phases (binned top, exact bottom).
+    pub(crate) build_stages: BuildStages,
 }
 
 impl KdTree {
@@ -50,7 +53,7 @@ impl KdTree {
     /// Builds a tree whose nodes at depth `max_depth` become leaves.
     pub fn build_with_max_depth<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> KdTree {
         let t0 = Instant::now();
-        let b = build::build(prims, params, max_depth);
+        let (b, build_stages) = build::build_staged(prims, params, max_depth);
         KdTree {
             nodes: b.nodes,
             prim_indices: b.prim_indices,
@@ -58,6 +61,7 @@ impl KdTree {
             params: *params,
             max_depth_limit: b.max_depth_limit,
             build_seconds: t0.elapsed().as_secs_f64(),
+            build_stages,
         }
     }
 
@@ -85,7 +89,8 @@ impl KdTree {
                 return bad(format!("inner node {i} has above child {} out of order", n.above_child()));
             }
         }
-        Ok(KdTree { nodes, prim_indices, bounds, params, max_depth_limit, build_seconds })
+        let build_stages = BuildStages { top_seconds: 0.0, bottom_seconds: build_seconds };
+        Ok(KdTree { nodes, prim_indices, bounds, params, max_depth_limit, build_seconds, build_stages })
     }
 
     /// The flat node array, depth first: the root at 0, an inner node's below child right after it.
@@ -123,6 +128,11 @@ impl KdTree {
     /// build; the pipeline's stages are in [`crate::sample::SampleInfo`]).
     pub fn build_seconds(&self) -> f64 {
         self.build_seconds
+    }
+
+    /// The builder's phases: binned upper levels and exact subtrees (for a sampled build: the sample's).
+    pub fn build_stages(&self) -> BuildStages {
+        self.build_stages
     }
 
     /// Sets the recorded build time (the sampled pipeline records its own stages).

@@ -15,7 +15,59 @@ pub enum MaxDepth {
     Pbrt,
 }
 
-/// Settings of the SAH k-d tree builder, each as in pbrt-v3's `KdTreeAccel` constructor.
+/// How the builder finds a node's split plane.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BuilderKind {
+    /// The exact Wald-Havran event sweep at every node (every primitive boundary is a candidate).
+    #[default]
+    Exact,
+    /// Min-max binning (`bins` candidate planes per axis, minus one) for nodes above `threshold`
+    /// primitives, breadth-first and parallel over primitives; the exact sweep below `threshold`.
+    Binned { bins: u32, threshold: u32 },
+}
+
+impl BuilderKind {
+    /// The binned builder's default setting (chosen by measurement: README, "The binned builder").
+    pub const BINNED: BuilderKind = BuilderKind::Binned { bins: 32, threshold: 32 * 1024 };
+    /// Most bins per axis the binned builder takes.
+    pub const MAX_BINS: u32 = 1024;
+
+    /// `exact`, or `binned:BINS:THRESHOLD` (the syntax [`Self::parse`] reads).
+    pub fn name(&self) -> String {
+        match self {
+            BuilderKind::Exact => "exact".into(),
+            BuilderKind::Binned { bins, threshold } => format!("binned:{bins}:{threshold}"),
+        }
+    }
+
+    /// Parses `exact`, `binned` (the default bins and threshold) or `binned:BINS:THRESHOLD`.
+    pub fn parse(s: &str) -> Result<BuilderKind, String> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let num = |t: &str| t.parse::<u32>().map_err(|_| format!("builder {s}: '{t}' is not a count"));
+        let b = match parts.as_slice() {
+            ["exact"] => BuilderKind::Exact,
+            ["binned"] => BuilderKind::BINNED,
+            ["binned", b, t] => BuilderKind::Binned { bins: num(b)?, threshold: num(t)? },
+            _ => return Err(format!("builder {s}: expected exact, binned or binned:BINS:THRESHOLD")),
+        };
+        b.validate()?;
+        Ok(b)
+    }
+
+    /// Checks the bin count; returns a message naming the bad value.
+    pub fn validate(&self) -> Result<(), String> {
+        if let BuilderKind::Binned { bins, .. } = *self
+            && !(2..=Self::MAX_BINS).contains(&bins)
+        {
+            return Err(format!("bins must be in 2..={}, got {bins}", Self::MAX_BINS));
+        }
+        Ok(())
+    }
+}
+
+/// Settings of the SAH k-d tree builder, each as in pbrt-v3's `KdTreeAccel` constructor, and the
+/// split search.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BuildParams {
     /// Estimated cost of one traversal step.
@@ -31,6 +83,9 @@ pub struct BuildParams {
     /// A leaf is made once this many splits on the path from the root cost more than a leaf
     /// (pbrt's `badRefines == 3`). 1 means: leaf as soon as no split beats a leaf.
     pub max_bad_refines: u32,
+    /// How splits are found (results written before this field existed read as `exact`).
+    #[serde(default)]
+    pub builder: BuilderKind,
 }
 
 /// Named parameter sets.
@@ -75,6 +130,7 @@ impl BuildParams {
                 max_depth: MaxDepth::Pbrt,
                 leaf_size: 1,
                 max_bad_refines: 3,
+                builder: BuilderKind::Exact,
             },
             // See `Preset::Thesis` for how the costs were chosen (until 2026-12-14: pbrt's isect 80).
             Preset::Thesis => BuildParams {
@@ -92,6 +148,7 @@ impl BuildParams {
                 max_depth: MaxDepth::Pbrt,
                 leaf_size: 16,
                 max_bad_refines: 1,
+                builder: BuilderKind::Exact,
             },
         }
     }
@@ -137,6 +194,7 @@ impl BuildParams {
         if self.max_bad_refines == 0 {
             return Err("bad refines must be >= 1".into());
         }
+        self.builder.validate()?;
         if let MaxDepth::Fixed(d) = self.max_depth
             && d > MAX_SUPPORTED_DEPTH
         {

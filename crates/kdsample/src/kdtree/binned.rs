@@ -1,0 +1,333 @@
+//! The binned builder's upper levels: min-max binning (Wald 2007; Mitsuba's k-d builder above 65,536
+//! primitives), breadth-first and parallel over primitives, then the exact sweep of `build.rs` below a
+//! threshold.
+//!
+//! A node above the threshold counts, per axis, each primitive's clipped box minimum in one bin array
+//! and its maximum in another (one pass over the primitives for all three axes, in parallel chunks,
+//! merged); one sweep per axis then prices the bins' inner boundaries with the builder's SAH. The chosen
+//! plane splits the primitives by the exact builder's side rule, and the straddlers are clipped to each
+//! child ("perfect splits"). A level's nodes are processed together, so both threads are busy from the
+//! root; the nodes that fall to the threshold or below become tasks of the exact builder, largest first,
+//! and the finished subtrees are spliced into one depth-first node array.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::build::{BuildStages, Builder, Output, Primitives, Split, Work, is_bad_refine, split_cost};
+use super::node::KdNode;
+use crate::geometry::Aabb;
+
+/// A primitive reference of the binned levels: its bounds clipped to the node's cell, its global index.
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    lo: Vec3,
+    hi: Vec3,
+    prim: u32,
+}
+
+impl Item {
+    fn bounds(&self) -> Aabb {
+        Aabb::new(self.lo, self.hi)
+    }
+}
+
+/// A node of the binned levels still to be decided.
+struct Node {
+    cell: Aabb,
+    items: Vec<Item>,
+    depth: u32,
+    bad_refines: u32,
+}
+
+/// What a node of the upper levels became; indices point into the same list (inner nodes) or into
+/// the list of exact subtrees.
+enum Slot {
+    Inner {
+        split: Split,
+        below: usize,
+        above: usize,
+    },
+    Leaf(Vec<u32>),
+    Exact(usize),
+    /// Not decided yet (only while its level is processed).
+    Pending,
+}
+
+/// Primitives per parallel chunk of binning and partitioning.
+const CHUNK: usize = 16 * 1024;
+
+/// Builds the whole tree: binned levels from the root, exact below `threshold` primitives.
+pub(super) fn build<P: Primitives>(b: &Builder<'_, P>, bins: usize, threshold: usize) -> (Aabb, Output, BuildStages) {
+    let t0 = std::time::Instant::now();
+    let n = b.prims.len();
+    let items: Vec<Item> = (0..n as u32)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|i| {
+            let bb = b.prims.bounds(i);
+            Item { lo: bb.lo, hi: bb.hi, prim: i }
+        })
+        .collect();
+    let bounds = items
+        .par_chunks(CHUNK)
+        .map(|c| c.iter().fold(Aabb::EMPTY, |a, it| a.union(it.bounds())))
+        .reduce(|| Aabb::EMPTY, Aabb::union);
+    let (out, stages) = run(b, bins, threshold, Node { cell: bounds, items, depth: 0, bad_refines: 0 }, t0);
+    (bounds, out, stages)
+}
+
+/// Builds the subtree of a node at `depth` in `cell` holding `items` (global index, clipped bounds).
+pub(super) fn build_in_cell<P: Primitives>(
+    b: &Builder<'_, P>,
+    bins: usize,
+    threshold: usize,
+    cell: Aabb,
+    items: &[(u32, Aabb)],
+    depth: u32,
+    bad_refines: u32,
+) -> Output {
+    let t0 = std::time::Instant::now();
+    let items = items.iter().map(|&(prim, bb)| Item { lo: bb.lo, hi: bb.hi, prim }).collect();
+    run(b, bins, threshold, Node { cell, items, depth, bad_refines }, t0).0
+}
+
+fn run<P: Primitives>(
+    b: &Builder<'_, P>,
+    bins: usize,
+    threshold: usize,
+    root: Node,
+    t0: std::time::Instant,
+) -> (Output, BuildStages) {
+    let mut slots: Vec<Slot> = vec![Slot::Pending];
+    let mut exact: Vec<Node> = Vec::new();
+    let mut level: Vec<(usize, Node)> = vec![(0, root)];
+    while !level.is_empty() {
+        let decided: Vec<(usize, Decision)> =
+            level.into_par_iter().map(|(slot, node)| (slot, decide(b, bins, threshold, node))).collect();
+        let mut next = Vec::new();
+        for (slot, d) in decided {
+            slots[slot] = match d {
+                Decision::Leaf(prims) => Slot::Leaf(prims),
+                Decision::Exact(node) => {
+                    exact.push(node);
+                    Slot::Exact(exact.len() - 1)
+                }
+                Decision::Split(split, below, above) => {
+                    let (bi, ai) = (slots.len(), slots.len() + 1);
+                    slots.push(Slot::Pending);
+                    slots.push(Slot::Pending);
+                    next.push((bi, below));
+                    next.push((ai, above));
+                    Slot::Inner { split, below: bi, above: ai }
+                }
+            };
+        }
+        level = next;
+    }
+    let top_seconds = t0.elapsed().as_secs_f64();
+    // The exact subtrees, largest first so that the last task to start is a small one.
+    let mut order: Vec<usize> = (0..exact.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(exact[i].items.len()));
+    let mut jobs: Vec<Option<Node>> = exact.into_iter().map(Some).collect();
+    let jobs: Vec<(usize, Node)> = order.iter().map(|&i| (i, jobs[i].take().expect("each job once"))).collect();
+    let mut built: Vec<(usize, Output)> = jobs
+        .into_par_iter()
+        .with_max_len(1)
+        .map(|(i, node)| {
+            let items: Vec<(u32, Aabb)> = node.items.iter().map(|it| (it.prim, it.bounds())).collect();
+            drop(node.items);
+            let mut o = Output::default();
+            b.build_node(Work::new(node.cell, &items, node.depth, node.bad_refines), &mut o);
+            (i, o)
+        })
+        .collect();
+    built.sort_by_key(|&(i, _)| i);
+    let mut subtrees: Vec<Option<Output>> = built.into_iter().map(|(_, o)| Some(o)).collect();
+    let mut out = Output::default();
+    emit(&slots, 0, &mut subtrees, &mut out);
+    let bottom_seconds = t0.elapsed().as_secs_f64() - top_seconds;
+    (out, BuildStages { top_seconds, bottom_seconds })
+}
+
+/// Appends slot `i`'s subtree depth-first.
+fn emit(slots: &[Slot], i: usize, subtrees: &mut [Option<Output>], out: &mut Output) {
+    match &slots[i] {
+        Slot::Inner { split, below, above } => {
+            let here = out.nodes.len();
+            out.nodes.push(KdNode::leaf(0, 0));
+            emit(slots, *below, subtrees, out);
+            let above_index = out.nodes.len() as u32;
+            emit(slots, *above, subtrees, out);
+            out.nodes[here] = KdNode::inner(split.axis, split.pos, above_index, split.planar_below);
+        }
+        Slot::Leaf(prims) => {
+            out.nodes.push(KdNode::leaf(prims.len() as u32, out.prim_indices.len() as u32));
+            out.prim_indices.extend_from_slice(prims);
+        }
+        Slot::Exact(j) => out.append(subtrees[*j].take().expect("each subtree once")),
+        Slot::Pending => unreachable!("every slot is decided before the tree is emitted"),
+    }
+}
+
+enum Decision {
+    Leaf(Vec<u32>),
+    Exact(Node),
+    Split(Split, Node, Node),
+}
+
+/// Decides one node of the binned levels: small nodes and nodes whose binned split the stopping
+/// rules refuse go to the exact builder (which may still find a split the bins missed), nodes at the
+/// depth limit become leaves, the rest are split.
+fn decide<P: Primitives>(b: &Builder<'_, P>, bins: usize, threshold: usize, node: Node) -> Decision {
+    let n = node.items.len();
+    if n <= threshold || n as u32 <= b.params.leaf_size {
+        return Decision::Exact(node);
+    }
+    if node.depth >= b.max_depth {
+        return Decision::Leaf(node.items.iter().map(|it| it.prim).collect());
+    }
+    let Some(split) = find_split(b, bins, &node) else { return Decision::Exact(node) };
+    let mut bad_refines = node.bad_refines;
+    if is_bad_refine(&b.params, split.cost, n) {
+        bad_refines += 1;
+    }
+    if bad_refines >= b.params.max_bad_refines {
+        return Decision::Exact(node);
+    }
+    let (below, above) = partition(b, node, split, bad_refines);
+    Decision::Split(split, below, above)
+}
+
+/// Min and max counts per bin for the three axes (`counts[(2 * axis + {0 min, 1 max}) * bins + bin]`),
+/// and the items' own bounds (the exact extremes for empty-space cuts).
+struct Bins {
+    counts: Vec<u32>,
+    extent: Aabb,
+}
+
+impl Bins {
+    fn empty(bins: usize) -> Bins {
+        Bins { counts: vec![0; 6 * bins], extent: Aabb::EMPTY }
+    }
+
+    fn merge(mut self, o: Bins) -> Bins {
+        self.counts.iter_mut().zip(&o.counts).for_each(|(x, y)| *x += y);
+        self.extent = self.extent.union(o.extent);
+        self
+    }
+}
+
+/// Bins `items` of a node with cell `cell` (in parallel chunks when large).
+fn bin_counts(items: &[Item], cell: &Aabb, bins: usize) -> Bins {
+    let scale = Vec3::splat(bins as f32) / cell.extent();
+    let last = (bins - 1) as i32;
+    let count = |chunk: &[Item]| {
+        let mut b = Bins::empty(bins);
+        let (mut lo_min, mut hi_max) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for it in chunk {
+            lo_min = lo_min.min(it.lo);
+            hi_max = hi_max.max(it.hi);
+            let lo = (it.lo - cell.lo) * scale;
+            let hi = (it.hi - cell.lo) * scale;
+            for k in 0..3 {
+                // `as` saturates (NaN, from a zero extent, gives 0), the clamp keeps the last boundary in.
+                let bl = (lo[k] as i32).clamp(0, last) as usize;
+                let bh = (hi[k] as i32).clamp(0, last) as usize;
+                b.counts[(2 * k) * bins + bl] += 1;
+                b.counts[(2 * k + 1) * bins + bh] += 1;
+            }
+        }
+        b.extent = Aabb::new(lo_min, hi_max);
+        b
+    };
+    if items.len() <= 2 * CHUNK {
+        return count(items);
+    }
+    items.par_chunks(CHUNK).map(count).reduce(|| Bins::empty(bins), Bins::merge)
+}
+
+/// The cheapest split strictly inside the cell under the builder's SAH among the bins' inner
+/// boundaries and, per axis, the two exact empty-space cuts at the items' extremes (which bins would
+/// only approximate, leaving slivers of empty space that cost levels of the depth budget).
+fn find_split<P: Primitives>(b: &Builder<'_, P>, bins: usize, node: &Node) -> Option<Split> {
+    let n = node.items.len();
+    let cell = &node.cell;
+    let ext = cell.extent();
+    let Bins { counts, extent } = bin_counts(&node.items, cell, bins);
+    let mut best: Option<Split> = None;
+    let mut consider = |k: usize, pos: f32, nl: usize, nr: usize, planar_below: bool| {
+        if !(pos > cell.lo[k] && pos < cell.hi[k]) {
+            return;
+        }
+        let cost = split_cost(&b.params, cell, k, pos, nl, nr);
+        if best.is_none_or(|s| cost < s.cost) {
+            best = Some(Split { axis: k, pos, cost, planar_below });
+        }
+    };
+    for k in 0..3 {
+        if ext[k] <= 0.0 {
+            continue;
+        }
+        // Everything starts at or above extent.lo (lying there goes above) and ends at or below
+        // extent.hi (lying there goes below).
+        consider(k, extent.lo[k], 0, n, false);
+        consider(k, extent.hi[k], n, 0, true);
+        let mins = &counts[(2 * k) * bins..(2 * k + 1) * bins];
+        let maxs = &counts[(2 * k + 1) * bins..(2 * k + 2) * bins];
+        let (mut nl, mut gone) = (0usize, 0usize);
+        for j in 1..bins {
+            nl += mins[j - 1] as usize;
+            gone += maxs[j - 1] as usize;
+            let pos = cell.lo[k] + ext[k] * (j as f32 / bins as f32);
+            consider(k, pos, nl, n - gone, false);
+        }
+    }
+    best
+}
+
+/// Splits a node's items between its children by the exact builder's side rule (a box ending at the
+/// plane goes below, one starting there above, one lying in it by `planar_below`);
+/// straddlers are clipped to each child. Parallel in chunks; the order of items is kept.
+fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split, bad_refines: u32) -> (Node, Node) {
+    let (below_cell, above_cell) = node.cell.split(s.axis, s.pos);
+    let (k, pos) = (s.axis, s.pos);
+    let side = |chunk: &[Item]| {
+        let (mut bl, mut ab) = (Vec::with_capacity(chunk.len() / 2 + 16), Vec::with_capacity(chunk.len() / 2 + 16));
+        for it in chunk {
+            let (lo, hi) = (it.lo[k], it.hi[k]);
+            let below_only = if lo == hi { lo < pos || (lo == pos && s.planar_below) } else { hi <= pos };
+            let above_only = if lo == hi { !below_only } else { lo >= pos };
+            if below_only {
+                bl.push(*it);
+            } else if above_only {
+                ab.push(*it);
+            } else {
+                // Never drop a straddler: if rounding makes a clip empty, keep its box cut to the cell.
+                let clip = |cell: &Aabb| {
+                    let bb = b.prims.clip(it.prim, cell).unwrap_or_else(|| it.bounds().intersect(*cell));
+                    Item { lo: bb.lo, hi: bb.hi, prim: it.prim }
+                };
+                bl.push(clip(&below_cell));
+                ab.push(clip(&above_cell));
+            }
+        }
+        (bl, ab)
+    };
+    let (below, above) = if node.items.len() <= 2 * CHUNK {
+        side(&node.items)
+    } else {
+        let parts: Vec<(Vec<Item>, Vec<Item>)> = node.items.par_chunks(CHUNK).map(side).collect();
+        let (nb, na) = parts.iter().fold((0, 0), |(x, y), (b, a)| (x + b.len(), y + a.len()));
+        let (mut below, mut above) = (Vec::with_capacity(nb), Vec::with_capacity(na));
+        for (b, a) in parts {
+            below.extend_from_slice(&b);
+            above.extend_from_slice(&a);
+        }
+        (below, above)
+    };
+    let depth = node.depth + 1;
+    (
+        Node { cell: below_cell, items: below, depth, bad_refines },
+        Node { cell: above_cell, items: above, depth, bad_refines },
+    )
+}
