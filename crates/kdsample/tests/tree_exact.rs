@@ -8,7 +8,7 @@ use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{
-    BuildParams, KdNode, KdTree, MaxDepth, NodePlace, Points, Subtree, TriangleAccel, Triangles, build_in_cell,
+    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, Subtree, TriangleAccel, Triangles, build_in_cell,
 };
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
@@ -19,18 +19,25 @@ mod soups;
 use proptest::test_runner::TestCaseError;
 
 fn params() -> impl Strategy<Value = BuildParams> {
-    (0usize..2, 1u32..8, 0u32..40, 1u32..4, prop_oneof![Just(0.0f32), Just(0.5), Just(0.9)]).prop_map(
-        |(preset, leaf, depth, bad, eb)| {
+    (0usize..2, 1u32..8, 0u32..40, 1u32..4, prop_oneof![Just(0.0f32), Just(0.5), Just(0.9)], builder()).prop_map(
+        |(preset, leaf, depth, bad, eb, builder)| {
             let base = if preset == 0 { BuildParams::pbrt() } else { BuildParams::thesis() };
             BuildParams {
                 leaf_size: leaf,
                 max_depth: if depth == 0 { base.max_depth } else { MaxDepth::Fixed(depth) },
                 max_bad_refines: bad,
                 empty_bonus: eb,
+                builder,
                 ..base
             }
         },
     )
+}
+
+/// The exact builder, or the binned one with a threshold small enough that soups of a few dozen
+/// triangles are binned for several levels (and few bins, so that bin boundaries meet grid planes).
+fn builder() -> impl Strategy<Value = BuilderKind> {
+    prop_oneof![Just(BuilderKind::Exact), (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold })]
 }
 
 /// A ray of one of the awkward kinds, built from the soup's own vertices where it helps.
@@ -86,6 +93,40 @@ proptest! {
         let (rays, want): (Vec<_>, Vec<_>) = all.into_iter().unzip();
         for block in [1, 2, 3, 2048] {
             prop_assert_eq!(&packed.closest_hits_in_blocks(&rays, block), &want, "block {}", block);
+        }
+    }
+
+    #[test]
+    fn binned_trees_of_flat_duplicated_soups_hit_as_brute_force_does(
+        tris in soup(40),
+        flat in 0usize..4,
+        copies in 1usize..4,
+        p in params(),
+        bins in 2u32..6,
+        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3()), 1..30),
+    ) {
+        // All triangles in one axis plane (flat = axis; 3 keeps them), each repeated `copies` times:
+        // zero-extent cells, planar boxes on the split planes, and identical boxes.
+        let mut tris: Vec<[Vec3; 3]> = tris.iter().flat_map(|t| std::iter::repeat_n(*t, copies)).collect();
+        if flat < 3 {
+            for t in &mut tris {
+                for v in t.iter_mut() {
+                    v[flat] = 0.5;
+                }
+            }
+        }
+        tris.retain(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]));
+        prop_assume!(!tris.is_empty());
+        let p = BuildParams { builder: BuilderKind::Binned { bins, threshold: 0 }, ..p };
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        check_leaf_membership(&tree, &tris)?;
+        let accel = TriangleAccel::new(tree, &tris);
+        for (kind, i, j, o, d) in rays {
+            let ray = ray_for(&tris, kind, i, j, o * 2.0, d, f32::INFINITY);
+            let got = accel.closest_hit(&ray, &mut NoCounters);
+            let want = brute_closest_hit(&tris, &ray);
+            prop_assert!(hits_agree(got, want), "{:?}: {:?} vs {:?}", ray, got, want);
+            prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), want.is_some());
         }
     }
 
@@ -202,9 +243,10 @@ proptest! {
         pts in prop::collection::hash_set((-4i32..=4, -4i32..=4, -4i32..=4), 1..200),
         leaf in 1u32..40,
         (percent, seed, top) in sample_strategy(),
+        builder in builder(),
     ) {
         let pts: Vec<Vec3> = pts.into_iter().map(|(x, y, z)| Vec3::new(x as f32, y as f32, z as f32)).collect();
-        let params = BuildParams { leaf_size: leaf, ..BuildParams::thesis() };
+        let params = BuildParams { leaf_size: leaf, builder, ..BuildParams::thesis() };
         let spec = SampleSpec { top, ..SampleSpec::new(percent, seed).refined() };
         let b = sampled_points(&pts, &params, &spec).unwrap();
         prop_assert_eq!(kdsample::verify::verify_points(&b.tree, &pts), Vec::<usize>::new());
@@ -247,9 +289,10 @@ proptest! {
     fn every_point_lies_in_exactly_one_leaf_that_holds_it(
         pts in prop::collection::hash_set((-4i32..=4, -4i32..=4, -4i32..=4), 1..200),
         leaf in 1u32..40,
+        builder in builder(),
     ) {
         let pts: Vec<Vec3> = pts.into_iter().map(|(x, y, z)| Vec3::new(x as f32, y as f32, z as f32)).collect();
-        let tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: leaf, ..BuildParams::thesis() });
+        let tree = KdTree::build(&Points(&pts), &BuildParams { leaf_size: leaf, builder, ..BuildParams::thesis() });
         prop_assert_eq!(kdsample::verify::verify_points(&tree, &pts), Vec::<usize>::new());
         let mut refilled = tree.clone();
         refilled.refill(&Points(&pts));
