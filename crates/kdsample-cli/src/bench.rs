@@ -52,9 +52,12 @@ pub struct BenchReport {
     pub bounce_hit_fraction: f64,
     pub bounce_nodes_per_ray: f64,
     pub bounce_tests_per_ray: f64,
-    /// The preset named on the command line, when there is one.
+    /// The preset named on the command line, when there is one (with several builders: the preset and
+    /// the builder, `fast binned:32:32768`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
+    /// The split search the tree was built with (`exact` or `binned:BINS:THRESHOLD`).
+    pub builder: String,
     /// The sampled pipeline's fields (of the last build) with `--sample`; `build_seconds` is then the
     /// whole pipeline's median wall time.
     #[serde(flatten)]
@@ -167,6 +170,7 @@ pub fn trace_report(
         bounce_nodes_per_ray: per(bc.nodes, rays.bounce.len()),
         bounce_tests_per_ray: per(bc.tests, rays.bounce.len()),
         preset: None,
+        builder: accel.tree().params().builder.name(),
         sample: None,
     }
 }
@@ -203,9 +207,10 @@ pub fn build_repeated(
 pub fn render_presets(reports: &[BenchReport]) -> String {
     use std::fmt::Write;
     let mut s = String::new();
+    let w = reports.iter().filter_map(|r| r.preset.as_ref().map(|p| p.len())).max().unwrap_or(0).max(8);
     let _ = writeln!(
         s,
-        "  {:<8} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>10} {:>10}",
+        "  {:<w$} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>10} {:>10}",
         "preset",
         "build s",
         "nodes",
@@ -221,7 +226,7 @@ pub fn render_presets(reports: &[BenchReport]) -> String {
     for r in reports {
         let _ = writeln!(
             s,
-            "  {:<8} {:>8.3} {:>9} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.1} {:>10.1}",
+            "  {:<w$} {:>8.3} {:>9} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.1} {:>10.1}",
             r.preset.as_deref().unwrap_or("-"),
             r.build_seconds,
             r.nodes,

@@ -591,23 +591,36 @@ fn cmd_bench(
     quiet: bool,
 ) -> Result<ExitCode> {
     let peers = peers.map(kdsample_cli::peers::parse_list).transpose()?;
-    let presets = args.presets();
-    let params: Vec<BuildParams> = presets.iter().map(|&p| args.params_for(p)).collect::<Result<_>>()?;
+    // One row per preset and builder: (label, parameters).
+    let builders = args.builders()?;
+    let mut rows: Vec<(String, BuildParams)> = Vec::new();
+    for &preset in &args.presets() {
+        for &b in &builders {
+            let p = args.params_with(preset, b)?;
+            let label = if builders.len() > 1 {
+                format!("{} {}", preset.name(), p.builder.name())
+            } else {
+                preset.name().into()
+            };
+            rows.push((label, p));
+        }
+    }
+    let params: Vec<BuildParams> = rows.iter().map(|r| r.1).collect();
     if args.kind().is_points() {
         bail!("bench traces rays, which need --kind triangles");
     }
-    // Stages: loading, each preset's builds and rays, then the peers (one stage).
-    let stages = 1 + presets.len() as u64 + peers.is_some() as u64;
+    // Stages: loading, each row's builds and rays, then the peers (one stage).
+    let stages = 1 + rows.len() as u64 + peers.is_some() as u64;
     let progress = Progress::new("bench: load, presets, peers", stages, "stages", quiet);
     let (scene, _) = args.load_scene()?;
     progress.inc(1);
     let tris = scene.triangle_soup();
-    let multi = presets.len() > 1;
+    let multi = rows.len() > 1;
     let mut reports = Vec::new();
-    for (preset, p) in presets.iter().zip(&params) {
+    for (label, p) in &rows {
         let mut r = bench::run(&scene.name, &tris, p, repeat, sample.as_ref())?;
         if multi {
-            r.preset = Some(preset.name().to_string());
+            r.preset = Some(label.clone());
         }
         reports.push(r);
         progress.inc(1);

@@ -8,7 +8,8 @@ use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{
-    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, Subtree, TriangleAccel, Triangles, build_in_cell,
+    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, Subtree, TriangleAccel, Triangles,
+    build_in_cell,
 };
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
@@ -37,7 +38,10 @@ fn params() -> impl Strategy<Value = BuildParams> {
 /// The exact builder, or the binned one with a threshold small enough that soups of a few dozen
 /// triangles are binned for several levels (and few bins, so that bin boundaries meet grid planes).
 fn builder() -> impl Strategy<Value = BuilderKind> {
-    prop_oneof![Just(BuilderKind::Exact), (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold })]
+    prop_oneof![
+        Just(BuilderKind::Exact),
+        (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold })
+    ]
 }
 
 /// A ray of one of the awkward kinds, built from the soup's own vertices where it helps.
