@@ -187,8 +187,8 @@ struct TreeArgs {
     /// Make a leaf after this many splits that cost more than a leaf.
     #[arg(long)]
     bad_refines: Option<u32>,
-    /// Split search (overrides the preset's): exact, binned (32 bins above 32768 primitives, the
-    /// exact sweep below) or binned:BINS:THRESHOLD. bench takes a comma list (exact,binned).
+    /// Split search (overrides the preset's; fast bins, pbrt and thesis are exact): exact, binned (64
+    /// bins above 2048 primitives, the exact sweep below) or binned:BINS:THRESHOLD. bench takes a list.
     #[arg(long, value_name = "BUILDER", value_delimiter = ',')]
     builder: Vec<String>,
     /// Worker threads (default: all cores).

@@ -350,6 +350,7 @@ impl<P: Primitives> Builder<'_, P> {
     }
 
     /// Sweeps the three event lists and returns the cheapest split strictly inside the cell.
+    #[inline(never)]
     fn find_split(&self, w: &Work) -> Option<Split> {
         let n = w.prims.len();
         let cell = &w.cell;
@@ -410,6 +411,7 @@ impl<P: Primitives> Builder<'_, P> {
 
     /// Splits a node's primitives and event lists between its two children in linear time (plus
     /// sorting the events of the straddling primitives, which are clipped to each child).
+    #[inline(never)]
     fn partition(&self, w: Work, s: Split, bad_refines: u32) -> (Work, Work) {
         const BOTH: u8 = 0;
         const BELOW: u8 = 1;
@@ -491,32 +493,44 @@ impl<P: Primitives> Builder<'_, P> {
     }
 }
 
-/// Sorts `extra` and merges it into the sorted `list` (ordering by position and type only).
+/// Sorts `extra` and merges it into the sorted `list` (ordering by position and type only; on ties the
+/// list's events come first), in place from the back, so that no second list is allocated.
 fn merge_into(list: &mut Vec<u64>, extra: &mut [u64]) {
     if extra.is_empty() {
         return;
     }
     extra.sort_unstable();
-    let old = std::mem::take(list);
-    let mut out = Vec::with_capacity(old.len() + extra.len());
-    let (mut i, mut j) = (0, 0);
-    while i < old.len() && j < extra.len() {
-        if old[i] >> 30 <= extra[j] >> 30 {
-            out.push(old[i]);
-            i += 1;
+    let (n, m) = (list.len(), extra.len());
+    list.resize(n + m, 0);
+    let (mut i, mut j) = (n, m);
+    while j > 0 {
+        let k = i + j - 1;
+        if i > 0 && list[i - 1] >> 30 > extra[j - 1] >> 30 {
+            list[k] = list[i - 1];
+            i -= 1;
         } else {
-            out.push(extra[j]);
-            j += 1;
+            list[k] = extra[j - 1];
+            j -= 1;
         }
     }
-    out.extend_from_slice(&old[i..]);
-    out.extend_from_slice(&extra[j..]);
-    *list = out;
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn merge_keeps_the_order_of_position_and_type_with_list_events_first_on_ties() {
+        let key = |pos: f32, ty: u64, prim: u32| event(pos, ty, prim);
+        let mut list = vec![key(0.0, END, 1), key(1.0, START, 2), key(1.0, START, 3), key(4.0, END, 4)];
+        let mut extra = [key(5.0, START, 9), key(1.0, START, 7), key(-1.0, PLANAR, 8), key(1.0, END, 6)];
+        merge_into(&mut list, &mut extra);
+        let prims: Vec<usize> = list.iter().map(|&e| ev_prim(e)).collect();
+        assert_eq!(prims, vec![8, 1, 6, 2, 3, 7, 4, 9]);
+        let mut empty = Vec::new();
+        merge_into(&mut empty, &mut [key(2.0, END, 5)]);
+        assert_eq!(empty.len(), 1);
+    }
 
     #[test]
     fn event_keys_sort_by_position_then_type() {

@@ -28,8 +28,10 @@ pub enum BuilderKind {
 }
 
 impl BuilderKind {
-    /// The binned builder's default setting (chosen by measurement: README, "The binned builder").
-    pub const BINNED: BuilderKind = BuilderKind::Binned { bins: 32, threshold: 32 * 1024 };
+    /// The binned builder's default setting, chosen by `crates/kdsample-cli/examples/builder_sweep.rs`
+    /// (docs/BUILD.md): 64 bins down to 2048 primitives, SAH 0.99-1.01x of the exact builder's on the
+    /// dragon, mansion and Iceland at 0.62-0.75x its build time.
+    pub const BINNED: BuilderKind = BuilderKind::Binned { bins: 64, threshold: 2048 };
     /// Most bins per axis the binned builder takes.
     pub const MAX_BINS: u32 = 1024;
 
@@ -107,6 +109,8 @@ pub enum Preset {
     /// {0.25, 1, 4} x leaf {4..32} x bad refines {1, 3} with the least primary + shadow time per ray on
     /// dragon, mansion, mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the
     /// `pbrt` preset's time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x). README has the table.
+    /// Since 2026-12-17 it builds with the binned builder ([`BuilderKind::BINNED`]); `pbrt` and `thesis`
+    /// stay exact, as references.
     Fast,
 }
 
@@ -148,7 +152,7 @@ impl BuildParams {
                 max_depth: MaxDepth::Pbrt,
                 leaf_size: 16,
                 max_bad_refines: 1,
-                builder: BuilderKind::Exact,
+                builder: BuilderKind::BINNED,
             },
         }
     }
