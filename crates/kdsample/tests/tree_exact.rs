@@ -205,41 +205,61 @@ proptest! {
         let mut top = KdTree::build_with_max_depth(&Triangles(&subset), &p, levels);
         let filled = top.refill_tightening(&Triangles(&tris));
         let max_depth = p.max_depth_for(tris.len());
-        let places = top.leaf_places(&p, &filled.counts);
+        let places = top.refine_places(&p, &filled.counts, max_depth);
+        let whole: Vec<usize> = places.iter().filter(|r| r.whole).map(|r| r.place.node).collect();
         let mut refined = top.clone();
         refined.refine(&Triangles(&tris), &p, max_depth, &filled);
-        // Walk both trees together: each top leaf sits where its subtree starts in the refined tree.
+        // Walk both trees together: each top node sits where its subtree starts in the refined tree
+        // (down to the nodes built whole, whose sampled subtrees are gone).
         let mut at = vec![0usize; top.nodes().len()];
         let mut stack = vec![(0usize, 0usize)];
         while let Some((t, r)) = stack.pop() {
             at[t] = r;
             let n = top.nodes()[t];
-            if !n.is_leaf() {
+            if !n.is_leaf() && !whole.contains(&t) {
                 stack.push((t + 1, r + 1));
                 stack.push((n.above_child() as usize, refined.nodes()[r].above_child() as usize));
             }
         }
-        for l in places {
-            let leaf = top.nodes()[l.node];
-            // The leaf's primitives with their boxes as the refill clipped them (at the last split that
-            // straddled them, as the builder clips), each inside the cell.
-            let items: Vec<(u32, Aabb)> = top.leaf_items(&filled.boxes, &l);
+        for rp in places {
+            let l = rp.place;
+            // A leaf's primitives with their boxes as the refill clipped them (at the last split that
+            // straddled them, as the builder clips), each inside the cell; a node built whole: its
+            // leaves' distinct primitives clipped to its cell.
+            let items: Vec<(u32, Aabb)> = if rp.whole {
+                top.subtree_items(&Triangles(&tris), l.node, &l.cell)
+            } else {
+                top.leaf_items(&filled.boxes, &l)
+            };
             for &(_, b) in &items {
                 prop_assert!(b.lo.cmpge(l.cell.lo).all() && b.hi.cmple(l.cell.hi).all(), "{:?} outside {:?}", b, l.cell);
             }
             let place = NodePlace { depth: l.depth, max_depth, bad_refines: l.bad_refines };
             let mut sub = build_in_cell(&Triangles(&tris), &p, l.cell, &items, place);
-            if !KdTree::would_split(&p, items.len(), l.depth, max_depth, l.bad_refines) {
-                sub = Subtree { nodes: vec![KdNode::leaf(items.len() as u32, 0)], prim_indices: top.leaf_prims(&leaf).to_vec() };
-            }
             mark_empty_children(&mut sub.nodes);
             let r = at[l.node];
             let base = refined.nodes()[r..].iter().find(|n| n.is_leaf()).map(|n| n.prim_offset()).unwrap();
             let want: Vec<KdNode> = sub.nodes.iter().map(|n| n.shifted(r as u32, base)).collect();
-            prop_assert_eq!(&refined.nodes()[r..r + want.len()], &want[..], "leaf {} at depth {}", l.node, l.depth);
+            prop_assert_eq!(&refined.nodes()[r..r + want.len()], &want[..], "node {} at depth {}", l.node, l.depth);
             let refs = sub.prim_indices.len();
             prop_assert_eq!(&refined.prim_indices()[base as usize..base as usize + refs], &sub.prim_indices[..]);
         }
+    }
+
+    #[test]
+    fn refining_a_cut_full_build_reproduces_it(tris in soup(60), p in params(), levels in 0u32..6) {
+        let p = BuildParams { builder: BuilderKind::Exact, ..p };
+        // The builder's own top has no split it would refuse, so nothing is built whole and the
+        // refined tree is the full build. Exact builder only: a binned split whose bin counts were off
+        // by a rounding at the boundary can leave an empty child, which the refill moves to the extreme.
+        let max_depth = p.max_depth_for(tris.len());
+        let full = KdTree::build_with_max_depth(&Triangles(&tris), &p, max_depth);
+        let mut top = KdTree::build_with_max_depth(&Triangles(&tris), &p, levels.min(max_depth));
+        let filled = top.refill_tightening(&Triangles(&tris));
+        prop_assert!(top.refine_places(&p, &filled.counts, max_depth).iter().all(|r| !r.whole));
+        top.refine(&Triangles(&tris), &p, max_depth, &filled);
+        prop_assert_eq!(top.nodes(), full.nodes());
+        prop_assert_eq!(top.prim_indices(), full.prim_indices());
     }
 
     #[test]
