@@ -8,8 +8,7 @@ use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{
-    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, Subtree, TriangleAccel, Triangles,
-    build_in_cell,
+    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, TriangleAccel, Triangles, build_in_cell,
 };
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
