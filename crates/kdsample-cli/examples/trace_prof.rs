@@ -3,10 +3,10 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+from` to start shadow and bounce rays in their primary hit's leaf; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal and `+from` to start shadow and bounce rays in their primary hit's leaf; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
-use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample_cli::bench::{ViewRays, median};
 use kdsample_cli::experiment::trace::RayType;
@@ -46,6 +46,14 @@ fn main() {
     let t0 = Instant::now();
     let ropes = accel.ropes().memory_bytes();
     println!("ropes: {:.1} ms, {:.1} MB", t0.elapsed().as_secs_f64() * 1e3, ropes as f64 * 1e-6);
+    let t0 = Instant::now();
+    let wide = accel.wide();
+    println!(
+        "wide nodes: {:.1} ms, {} nodes, {:.1} MB",
+        t0.elapsed().as_secs_f64() * 1e3,
+        wide.len(),
+        wide.memory_bytes() as f64 * 1e-6
+    );
     let rays = ViewRays::of_tree(&accel, &tris);
     let ty = match which.as_str() {
         "shadow" => RayType::Shadow,
@@ -60,9 +68,7 @@ fn main() {
             // Rotate the order each round so that no variant always runs first.
             let i = (k + round) % variants.len();
             let name = variants[i].as_str();
-            let (kname, from) = name.strip_suffix("+from").map_or((name, false), |k| (k, true));
-            let kernel = *Kernel::ALL.iter().find(|k| k.name() == kname).expect("known kernel");
-            accel.set_kernel(kernel);
+            let from = set_variant(&mut accel, name);
             let (t0, c0) = (Instant::now(), cpu_seconds());
             let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
             let n = (0..rays.len()).filter(|&j| ty.query_from(&accel, &rays[j], start(j), &mut NoCounters)).count();
@@ -74,7 +80,7 @@ fn main() {
     }
     for name in &variants {
         let mut c = RayCounters::default();
-        let from = name.ends_with("+from");
+        let from = set_variant(&mut accel, name);
         for (j, r) in rays.iter().enumerate() {
             ty.query_from(&accel, r, if from { starts[j] } else { StartLeaf::NONE }, &mut c);
         }
@@ -92,6 +98,18 @@ fn main() {
             best / base_best
         );
     }
+}
+
+/// Selects the variant `name` (`KERNEL[+wide][+from]`); returns whether its rays start in a leaf.
+fn set_variant(accel: &mut TriangleAccel, name: &str) -> bool {
+    let mut parts = name.split('+');
+    let kname = parts.next().expect("a kernel");
+    let kernel = *Kernel::ALL.iter().find(|k| k.name() == kname).expect("known kernel");
+    accel.set_kernel(kernel);
+    let flags: Vec<&str> = parts.collect();
+    assert!(flags.iter().all(|f| ["wide", "from"].contains(f)), "unknown variant flag in {name}");
+    accel.set_traversal(if flags.contains(&"wide") { Traversal::Wide } else { Traversal::Binary });
+    flags.contains(&"from")
 }
 
 /// CPU time of this thread so far, from `/proc/thread-self/schedstat` (nanoseconds on the CPU), so

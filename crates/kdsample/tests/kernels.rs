@@ -1,11 +1,12 @@
-//! Every leaf-test kernel (4-, 8- and 16-wide, each forced in turn) answers every query exactly as
+//! Every leaf-test kernel (4-, 8- and 16-wide, each forced in turn), under both traversals (binary,
+//! and wide with its portable and AVX2 steps), answers every query exactly as
 //! the others do and as brute force does, on soups and rays chosen to hit edges, vertices and planes.
 
 use glam::Vec3;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::query::{Kernel, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Traversal, TriangleAccel, Triangles};
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
 use soups::{soup, vec3};
@@ -60,16 +61,26 @@ proptest! {
         for (kind, i, o, d, t_max) in rays {
             let ray = ray_for(&tris, kind, i, o * 2.0, d, t_max);
             let (brute, brute_any) = (brute_closest_hit(&tris, &ray), brute_any_hit(&tris, &ray));
-            let mut first = None;
-            for k in Kernel::available() {
-                accel.set_kernel(k);
-                let mut c = RayCounters::default();
-                let a = accel.closest_hit(&ray, &mut c);
-                prop_assert!(hits_agree(a, brute), "{:?} closest: tree {:?} brute {:?} ray {:?}", k, a, brute, ray);
-                prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any, "{:?} any: ray {:?}", k, ray);
-                match first {
-                    None => first = Some((bits(a), c)),
-                    Some(f) => prop_assert_eq!(f, (bits(a), c), "{:?} differs from {:?}", k, Kernel::Sse4),
+            let mut answer = None;
+            for w in Traversal::ALL {
+                accel.set_traversal(w);
+                // Every leaf kernel (and so both wide steps: portable under SSE, AVX2 under the
+                // others) counts the same nodes and tests as the others of its traversal.
+                let mut first = None;
+                for k in Kernel::available() {
+                    accel.set_kernel(k);
+                    let mut c = RayCounters::default();
+                    let a = accel.closest_hit(&ray, &mut c);
+                    prop_assert!(hits_agree(a, brute), "{:?} {:?} closest: tree {:?} brute {:?} ray {:?}", w, k, a, brute, ray);
+                    prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any, "{:?} {:?} any: ray {:?}", w, k, ray);
+                    match first {
+                        None => first = Some((bits(a), c)),
+                        Some(f) => prop_assert_eq!(f, (bits(a), c), "{:?} {:?} differs from {:?}", w, k, Kernel::Sse4),
+                    }
+                    match answer {
+                        None => answer = Some(bits(a)),
+                        Some(b) => prop_assert_eq!(b, bits(a), "{:?} {:?} differs from the binary walk", w, k),
+                    }
                 }
             }
         }

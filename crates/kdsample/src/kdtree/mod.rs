@@ -9,6 +9,7 @@ pub mod refine;
 pub mod ropes;
 pub mod stats;
 pub mod traverse;
+pub mod wide;
 
 use std::time::Instant;
 
@@ -18,6 +19,7 @@ pub use params::{BuildParams, MaxDepth, Preset};
 pub use query::{StartLeaf, TriangleAccel};
 pub use refill::Refilled;
 pub use stats::TreeStats;
+pub use wide::Traversal;
 
 use crate::geometry::Aabb;
 

@@ -9,8 +9,9 @@ use std::sync::OnceLock;
 
 use glam::Vec3;
 
-use super::ropes::{Ropes, traverse_from};
+use super::ropes::{RestWalk, Ropes, traverse_from, traverse_from_with};
 use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_tracked};
+use super::wide::{Traversal, WideTree, traverse_wide};
 use super::{KdNode, KdTree};
 use crate::geometry::wide::{WideHits, push_lane_block};
 use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
@@ -82,8 +83,12 @@ pub struct TriangleAccel {
     /// The primitive in each lane (`u32::MAX` for padding).
     lane_prims: Vec<u32>,
     kernel: Kernel,
+    /// Which node layout the walks use.
+    traversal: Traversal,
     /// Made on first use by [`Self::ropes`].
     ropes: OnceLock<Ropes>,
+    /// The wide nodes, made when [`Traversal::Wide`] is selected.
+    wide: OnceLock<WideTree>,
 }
 
 impl TriangleAccel {
@@ -103,7 +108,18 @@ impl TriangleAccel {
             lane_prims.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
         }
         assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
-        TriangleAccel { tree, nodes, lanes, lane_prims, kernel: Kernel::best(), ropes: OnceLock::new() }
+        let mut accel = TriangleAccel {
+            tree,
+            nodes,
+            lanes,
+            lane_prims,
+            kernel: Kernel::best(),
+            traversal: Traversal::Binary,
+            ropes: OnceLock::new(),
+            wide: OnceLock::new(),
+        };
+        accel.set_traversal(Traversal::best());
+        accel
     }
 
     /// The tree the accelerator was laid out from (its statistics, nodes and leaves).
@@ -127,6 +143,26 @@ impl TriangleAccel {
         self.kernel = kernel;
     }
 
+    /// The node layout the walks use.
+    pub fn traversal(&self) -> Traversal {
+        self.traversal
+    }
+
+    /// Selects the node layout the walks use (the wide nodes are collapsed here, once). Every
+    /// choice answers bit for bit alike; the wide walk steps with AVX2 when the leaf kernel does
+    /// (`Avx2`, `Avx512`), else with the portable loop.
+    pub fn set_traversal(&mut self, traversal: Traversal) {
+        if traversal == Traversal::Wide {
+            self.wide();
+        }
+        self.traversal = traversal;
+    }
+
+    /// The wide nodes, collapsed from the binary tree on first use.
+    pub fn wide(&self) -> &WideTree {
+        self.wide.get_or_init(|| WideTree::new(&self.nodes))
+    }
+
     /// Bytes of the tree plus the packed triangles, and the ropes once made.
     pub fn memory_bytes(&self) -> usize {
         self.tree.memory_bytes()
@@ -134,21 +170,63 @@ impl TriangleAccel {
             + self.lane_prims.len() * 4
             + self.nodes.len() * std::mem::size_of::<KdNode>()
             + self.ropes.get().map_or(0, Ropes::memory_bytes)
+            + self.wide.get().map_or(0, WideTree::memory_bytes)
     }
 
     /// Traverses the accelerator's own nodes as `walk` says; `leaf` gets (first lane, triangle count).
     /// Returns the leaf holding the closest hit's point when `walk` is [`Walk::Track`]; only closest-hit
     /// queries (`TRACKS`) track, so any-hit queries do not compile that loop.
     #[inline(always)]
-    fn traverse<const TRACKS: bool, C: Counters>(
+    fn traverse<const TRACKS: bool, W: LeafTest, C: Counters, V: LeafVisitor<C>>(
         &self,
         ray: &Ray,
         walk: Walk,
         t_best: &mut f32,
         counters: &mut C,
-        leaf: impl LeafVisitor<C>,
+        leaf: V,
     ) -> u32 {
         let mut at_best = NO_LEAF;
+        if self.traversal == Traversal::Wide {
+            let wide = self.wide();
+            match walk {
+                Walk::Root => traverse_wide::<false, C>(
+                    W::WIDE_AVX2,
+                    wide,
+                    &self.tree.bounds,
+                    ray,
+                    t_best,
+                    counters,
+                    leaf,
+                    &mut at_best,
+                ),
+                Walk::Track if !TRACKS => unreachable!("a tracking walk of an any-hit query"),
+                Walk::Track => traverse_wide::<true, C>(
+                    W::WIDE_AVX2,
+                    wide,
+                    &self.tree.bounds,
+                    ray,
+                    t_best,
+                    counters,
+                    leaf,
+                    &mut at_best,
+                ),
+                Walk::From(start) => {
+                    let rest = WideRest::<W> { wide, bounds: &self.tree.bounds, width: PhantomData };
+                    traverse_from_with(
+                        &self.nodes,
+                        self.ropes(),
+                        &self.tree.bounds,
+                        ray,
+                        start,
+                        t_best,
+                        counters,
+                        leaf,
+                        rest,
+                    )
+                }
+            }
+            return at_best;
+        }
         match walk {
             Walk::Root => traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf),
             // Any-hit queries only walk from the root or from a start (`any_hit`, `any_hit_from`).
@@ -294,7 +372,7 @@ impl TriangleAccel {
     ) -> (Option<Hit>, u32) {
         let mut t_best = ray.t_max;
         let mut leaf = ClosestLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, best: None, width: PhantomData };
-        let at_best = self.traverse::<true, C>(ray, walk, &mut t_best, counters, &mut leaf);
+        let at_best = self.traverse::<true, W, C, _>(ray, walk, &mut t_best, counters, &mut leaf);
         (leaf.best, if leaf.best.is_some() { at_best } else { NO_LEAF })
     }
 
@@ -309,7 +387,7 @@ impl TriangleAccel {
         let mut t_best = ray.t_max;
         let mut leaf =
             AnyLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, t_max: ray.t_max, hit: false, width: PhantomData };
-        self.traverse::<false, C>(ray, walk, &mut t_best, counters, &mut leaf);
+        self.traverse::<false, W, C, _>(ray, walk, &mut t_best, counters, &mut leaf);
         leaf.hit
     }
 }
@@ -406,8 +484,25 @@ fn take_hits<const W: usize>(h: &WideHits<W>, prims: &[u32], j: usize, t_best: &
     }
 }
 
+/// The wide walk from the root, for the rest of a ropes walk's ray.
+struct WideRest<'a, W> {
+    wide: &'a WideTree,
+    bounds: &'a crate::geometry::Aabb,
+    width: PhantomData<W>,
+}
+
+impl<W: LeafTest, C: Counters, V: LeafVisitor<C>> RestWalk<C, V> for WideRest<'_, W> {
+    #[inline(always)]
+    fn rest(self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: V) {
+        let mut unused = 0;
+        traverse_wide::<false, C>(W::WIDE_AVX2, self.wide, self.bounds, ray, t_best, counters, leaf, &mut unused)
+    }
+}
+
 /// A leaf-test width: tests a whole leaf's lane block for the closest hit or for any hit.
 trait LeafTest {
+    /// Whether the wide traversal steps with AVX2 under this kernel (its code runs with AVX2).
+    const WIDE_AVX2: bool;
     /// Folds the leaf's hits within `[t_min, *t_best]` into `best`, lowering `t_best`.
     fn closest<const KZ: usize>(
         wt: &WatertightRay,
@@ -426,6 +521,7 @@ trait LeafTest {
 struct Sse4;
 
 impl LeafTest for Sse4 {
+    const WIDE_AVX2: bool = false;
     #[inline(always)]
     fn closest<const KZ: usize>(
         wt: &WatertightRay,
@@ -466,6 +562,7 @@ struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 impl LeafTest for Avx2 {
+    const WIDE_AVX2: bool = true;
     #[inline(always)]
     fn closest<const KZ: usize>(
         wt: &WatertightRay,
@@ -510,6 +607,7 @@ struct Avx512;
 
 #[cfg(target_arch = "x86_64")]
 impl LeafTest for Avx512 {
+    const WIDE_AVX2: bool = true;
     #[inline(always)]
     fn closest<const KZ: usize>(
         wt: &WatertightRay,

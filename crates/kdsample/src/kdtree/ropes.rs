@@ -108,7 +108,7 @@ fn push_down(nodes: &[KdNode], mut r: u32, face: usize, lo: &[f32; 3], hi: &[f32
 /// `start` is a hint only: any value gives the same leaves' hits, a good one in fewer steps.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the walk's inputs, like `traverse_nodes`'s plus ropes and start
-pub fn traverse_from<C: Counters>(
+pub fn traverse_from<C: Counters, V: LeafVisitor<C>>(
     nodes: &[KdNode],
     ropes: &Ropes,
     bounds: &Aabb,
@@ -116,14 +116,51 @@ pub fn traverse_from<C: Counters>(
     start: u32,
     t_best: &mut f32,
     counters: &mut C,
-    mut leaf: impl LeafVisitor<C>,
+    leaf: V,
+) {
+    traverse_from_with(nodes, ropes, bounds, ray, start, t_best, counters, leaf, BinaryRest { nodes, bounds })
+}
+
+/// The walk from the root that a ropes walk hands the rest of its ray to.
+pub(crate) trait RestWalk<C, V> {
+    fn rest(self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: V);
+}
+
+/// The binary stack traversal, [`traverse_nodes`].
+struct BinaryRest<'a> {
+    nodes: &'a [KdNode],
+    bounds: &'a Aabb,
+}
+
+impl<C: Counters, V: LeafVisitor<C>> RestWalk<C, V> for BinaryRest<'_> {
+    #[inline(always)]
+    fn rest(self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: V) {
+        traverse_nodes(self.nodes, self.bounds, ray, t_best, counters, leaf)
+    }
+}
+
+/// [`traverse_from`] with the rest of the ray, wherever the walk hands over, traced by `rest` (a
+/// walk from the root: the binary or the wide traversal). A trait, not a closure, so that it is
+/// sure to be inlined with the caller's target features.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // `traverse_from`'s inputs and the walk to hand over to
+pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
+    nodes: &[KdNode],
+    ropes: &Ropes,
+    bounds: &Aabb,
+    ray: &Ray,
+    start: u32,
+    t_best: &mut f32,
+    counters: &mut C,
+    mut leaf: V,
+    rest: impl RestWalk<C, V>,
 ) {
     let Some(RaySetup { t0, tol, inv, origin, neg, neg_bits, .. }) = RaySetup::new(bounds, ray) else { return };
     // The rest of the ray, from just before `t`, by the stack traversal.
     macro_rules! rest_from {
         ($t:expr, $leaf:expr) => {{
-            let rest = Ray { t_min: ray.t_min.max($t - tol), ..*ray };
-            return traverse_nodes(nodes, bounds, &rest, t_best, counters, $leaf);
+            let rest_ray = Ray { t_min: ray.t_min.max($t - tol), ..*ray };
+            return rest.rest(&rest_ray, t_best, counters, $leaf);
         }};
     }
     let Some(&s) = ropes.slot.get(start as usize) else { rest_from!(t0, leaf) };
