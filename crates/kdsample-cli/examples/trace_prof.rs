@@ -108,7 +108,8 @@ fn set_variant(accel: &mut TriangleAccel, name: &str) -> bool {
     accel.set_kernel(kernel);
     let flags: Vec<&str> = parts.collect();
     assert!(flags.iter().all(|f| ["wide", "from"].contains(f)), "unknown variant flag in {name}");
-    accel.set_traversal(if flags.contains(&"wide") { Traversal::Wide } else { Traversal::Binary });
+    let t = Traversal::ALL.into_iter().find(|t| flags.contains(&t.name())).unwrap_or(Traversal::Binary);
+    accel.set_traversal(t);
     flags.contains(&"from")
 }
 

@@ -152,7 +152,7 @@ impl TriangleAccel {
     /// choice answers bit for bit alike; the wide walk steps with AVX2 when the leaf kernel does
     /// (`Avx2`, `Avx512`), else with the portable loop.
     pub fn set_traversal(&mut self, traversal: Traversal) {
-        if traversal == Traversal::Wide {
+        if traversal != Traversal::Binary {
             self.wide();
         }
         self.traversal = traversal;
@@ -186,46 +186,9 @@ impl TriangleAccel {
         leaf: V,
     ) -> u32 {
         let mut at_best = NO_LEAF;
-        if self.traversal == Traversal::Wide {
-            let wide = self.wide();
-            match walk {
-                Walk::Root => traverse_wide::<false, C>(
-                    W::WIDE_AVX2,
-                    wide,
-                    &self.tree.bounds,
-                    ray,
-                    t_best,
-                    counters,
-                    leaf,
-                    &mut at_best,
-                ),
-                Walk::Track if !TRACKS => unreachable!("a tracking walk of an any-hit query"),
-                Walk::Track => traverse_wide::<true, C>(
-                    W::WIDE_AVX2,
-                    wide,
-                    &self.tree.bounds,
-                    ray,
-                    t_best,
-                    counters,
-                    leaf,
-                    &mut at_best,
-                ),
-                Walk::From(start) => {
-                    let rest = WideRest::<W> { wide, bounds: &self.tree.bounds, width: PhantomData };
-                    traverse_from_with(
-                        &self.nodes,
-                        self.ropes(),
-                        &self.tree.bounds,
-                        ray,
-                        start,
-                        t_best,
-                        counters,
-                        leaf,
-                        rest,
-                    )
-                }
-            }
-            return at_best;
+        match self.traversal {
+            Traversal::Binary => {}
+            Traversal::Wide => return self.traverse_wide::<TRACKS, W, C, V>(ray, walk, t_best, counters, leaf),
         }
         match walk {
             Walk::Root => traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf),
@@ -236,6 +199,34 @@ impl TriangleAccel {
             }
             Walk::From(start) => {
                 traverse_from(&self.nodes, self.ropes(), &self.tree.bounds, ray, start, t_best, counters, leaf)
+            }
+        }
+        at_best
+    }
+
+    /// [`Self::traverse`] over the wide nodes.
+    #[inline(always)]
+    fn traverse_wide<const TRACKS: bool, W: LeafTest, C: Counters, V: LeafVisitor<C>>(
+        &self,
+        ray: &Ray,
+        walk: Walk,
+        t_best: &mut f32,
+        counters: &mut C,
+        leaf: V,
+    ) -> u32 {
+        let mut at_best = NO_LEAF;
+        let (wide, bounds) = (self.wide(), &self.tree.bounds);
+        match walk {
+            Walk::Root => {
+                traverse_wide::<false, C>(W::WIDE_AVX2, wide, bounds, ray, t_best, counters, leaf, &mut at_best)
+            }
+            Walk::Track if !TRACKS => unreachable!("a tracking walk of an any-hit query"),
+            Walk::Track => {
+                traverse_wide::<true, C>(W::WIDE_AVX2, wide, bounds, ray, t_best, counters, leaf, &mut at_best)
+            }
+            Walk::From(start) => {
+                let rest = WideRest::<W> { wide, bounds, width: PhantomData };
+                traverse_from_with(&self.nodes, self.ropes(), bounds, ray, start, t_best, counters, leaf, rest)
             }
         }
         at_best

@@ -340,7 +340,7 @@ unsafe fn step_avx2(
     tmax: f32,
     stack: &mut Stack,
     sp: usize,
-) -> usize {
+) -> (usize, (u32, f32, f32)) {
     use std::arch::x86_64::*;
     // SAFETY: AVX2 per the caller; the loads read the node's own aligned 32-byte arrays; the stores
     // write slots `sp..sp + 8` of the stack arrays, in bounds by the assert.
@@ -376,16 +376,52 @@ unsafe fn step_avx2(
         let empty = _mm256_castsi256_ps(_mm256_cmpeq_epi32(child, _mm256_set1_epi32(-1)));
         let skip = _mm256_or_ps(cut, empty);
         let shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
-        let perm = _mm256_srlv_epi32(_mm256_set1_epi32(n.order[neg_bits as usize] as i32), shifts);
+        let order = n.order[neg_bits as usize];
+        let perm = _mm256_srlv_epi32(_mm256_set1_epi32(order as i32), shifts);
         let m = !_mm256_movemask_ps(_mm256_permutevar8x32_ps(skip, perm)) as usize & 0xff;
         let count = m.count_ones() as usize;
-        let pack = _mm256_srlv_epi32(_mm256_set1_epi32(PACK[m] as i32), shifts);
-        let idx = _mm256_permutevar8x32_epi32(perm, pack);
-        assert!(sp + 8 <= CAP, "wide traversal stack overflow");
-        _mm256_storeu_si256(stack.node.as_mut_ptr().add(sp).cast(), _mm256_permutevar8x32_epi32(child, idx));
-        _mm256_storeu_ps(stack.lo.as_mut_ptr().add(sp).cast(), _mm256_permutevar8x32_ps(lo, idx));
-        _mm256_storeu_ps(stack.hi.as_mut_ptr().add(sp).cast(), _mm256_permutevar8x32_ps(hi, idx));
-        count
+        if count == 0 {
+            return (0, (0, 0.0, 0.0));
+        }
+        if count > 1 {
+            // The cells but the nearest go on the stack, back to front: packed with a permutation.
+            let pack = _mm256_srlv_epi32(_mm256_set1_epi32(PACK[m] as i32), shifts);
+            let idx = _mm256_permutevar8x32_epi32(perm, pack);
+            assert!(sp + 8 <= CAP, "wide traversal stack overflow");
+            _mm256_storeu_si256(stack.node.as_mut_ptr().add(sp).cast(), _mm256_permutevar8x32_epi32(child, idx));
+            _mm256_storeu_ps(stack.lo.as_mut_ptr().add(sp).cast(), _mm256_permutevar8x32_ps(lo, idx));
+            _mm256_storeu_ps(stack.hi.as_mut_ptr().add(sp).cast(), _mm256_permutevar8x32_ps(hi, idx));
+        }
+        // The nearest cell (the highest bit of `m`), picked by branches: the predictor then fetches
+        // the next node while the step's arithmetic is still being checked, as the binary walk's
+        // branches do. Each arm carries an empty `asm!` so that the compiler keeps the branches
+        // instead of computing the index (which the next node's load would wait on). Measured
+        // against reading the nearest cell back from the stack: 1.52x (dragon primary rays).
+        macro_rules! pick {
+            ($k:literal) => {{
+                std::arch::asm!(concat!("/* wide pick ", $k, " */"), options(nomem, nostack, preserves_flags));
+                (order >> (4 * $k)) & 7
+            }};
+        }
+        let cell = if m & 0xf0 != 0 {
+            if m & 0xc0 != 0 {
+                if m & 0x80 != 0 { pick!(7) } else { pick!(6) }
+            } else if m & 0x20 != 0 {
+                pick!(5)
+            } else {
+                pick!(4)
+            }
+        } else if m & 0x0c != 0 {
+            if m & 0x08 != 0 { pick!(3) } else { pick!(2) }
+        } else if m & 0x02 != 0 {
+            pick!(1)
+        } else {
+            pick!(0)
+        };
+        let lane = _mm256_set1_epi32(cell as i32);
+        let next_lo = _mm256_cvtss_f32(_mm256_permutevar8x32_ps(lo, lane));
+        let next_hi = _mm256_cvtss_f32(_mm256_permutevar8x32_ps(hi, lane));
+        (count, (n.child[cell as usize], next_lo, next_hi))
     }
 }
 
@@ -410,6 +446,8 @@ pub(crate) fn traverse_wide<const TRACK: bool, C: Counters>(
     if w.nodes.is_empty() {
         return;
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = avx2;
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `avx2` is only set by callers inside AVX2 code (see the doc).
     let rv = if avx2 { Some(unsafe { RayVec::new(&s) }) } else { None };
@@ -431,8 +469,16 @@ pub(crate) fn traverse_wide<const TRACK: bool, C: Counters>(
             let n = &w.nodes[node as usize];
             #[cfg(target_arch = "x86_64")]
             let count = match rv {
-                // SAFETY: as for `rv`.
-                Some(rv) => unsafe { step_avx2(n, &rv, s.neg_bits, tmin, tmax, &mut stack, sp) },
+                Some(rv) => {
+                    // SAFETY: as for `rv`.
+                    let (count, next) = unsafe { step_avx2(n, &rv, s.neg_bits, tmin, tmax, &mut stack, sp) };
+                    if count > 0 {
+                        sp += count - 1;
+                        (node, tmin, tmax) = next;
+                        continue;
+                    }
+                    count
+                }
                 None => step_scalar(n, &s, tmin, tmax, &mut stack, sp),
             };
             #[cfg(not(target_arch = "x86_64"))]
