@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use crate::geometry::{Hit, Ray};
 use crate::kdtree::query::BruteForce;
 use crate::kdtree::traverse::{Counters, NoCounters};
-use crate::kdtree::{BuildParams, KdTree, StartLeaf, TreeStats, TriangleAccel};
+use crate::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TreeStats, TriangleAccel};
 use crate::sample::{PrimSet, SampleInfo, SampleSpec};
 use crate::scene::Scene;
 use crate::{Error, Result};
@@ -290,6 +290,16 @@ impl Accel {
     /// The low-level accelerator (queries with counters, kernel selection).
     pub fn triangle_accel(&self) -> &TriangleAccel {
         &self.accel
+    }
+
+    /// The node layout the queries walk ([`Traversal::Binary`] by default, `$KDSAMPLE_TRAVERSAL`).
+    pub fn traversal(&self) -> Traversal {
+        self.accel.traversal()
+    }
+
+    /// Selects the node layout the queries walk; every choice gives the same answers.
+    pub fn set_traversal(&mut self, traversal: Traversal) {
+        self.accel.set_traversal(traversal)
     }
 
     /// Bytes of the tree, the packed leaf triangles and the face map.

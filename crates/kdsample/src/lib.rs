@@ -51,6 +51,6 @@ pub mod verify;
 pub use accel::{Accel, Accelerator, RayHit};
 pub use error::{Error, Result};
 pub use geometry::{Aabb, Hit, Ray};
-pub use kdtree::{BuildParams, KdTree, Preset, StartLeaf, TreeStats, TriangleAccel};
+pub use kdtree::{BuildParams, KdTree, Preset, StartLeaf, Traversal, TreeStats, TriangleAccel};
 pub use sample::{Mode, SampleSpec};
 pub use scene::{PrimKind, Scene, SceneError};

@@ -6,7 +6,7 @@ use glam::Vec3;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::query::{Kernel, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
-use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Preset, StartLeaf, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Preset, StartLeaf, Traversal, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
@@ -81,13 +81,15 @@ proptest! {
                 .chain(inner.map(StartLeaf))
                 .chain([StartLeaf::NONE, StartLeaf(nodes), StartLeaf(nodes + 1000)]);
             for s in starts {
-                for k in Kernel::available() {
+                for (w, k) in Traversal::ALL.into_iter().flat_map(|w| Kernel::available().into_iter().map(move |k| (w, k))) {
+                    accel.set_traversal(w);
                     accel.set_kernel(k);
                     let a = accel.closest_hit_from(&ray, s, &mut NoCounters);
-                    prop_assert!(hits_agree(a, want), "{:?} from {:?}: tree {:?} brute {:?} ray {:?}", k, s, a, want, ray);
-                    prop_assert_eq!(accel.any_hit_from(&ray, s, &mut NoCounters), want_any, "{:?} any from {:?}: ray {:?}", k, s, ray);
+                    prop_assert!(hits_agree(a, want), "{:?} {:?} from {:?}: tree {:?} brute {:?} ray {:?}", w, k, s, a, want, ray);
+                    prop_assert_eq!(accel.any_hit_from(&ray, s, &mut NoCounters), want_any, "{:?} {:?} any from {:?}: ray {:?}", w, k, s, ray);
                 }
             }
+            accel.set_traversal(Traversal::Binary);
         }
     }
 }
