@@ -68,7 +68,7 @@ fn ray_for(
             // Starting on a split plane, in any direction (often towards a vertex).
             let mut oo = o;
             oo[a] = s;
-            Ray::new(oo, if j % 2 == 0 { v - oo } else { d })
+            Ray::new(oo, if j.is_multiple_of(2) { v - oo } else { d })
         }
         (8, Some((a, s))) => {
             // Crossing a split plane exactly at a vertex lying in it, or grazing it.

@@ -270,10 +270,14 @@ fn step_scalar(n: &WideNode, s: &RaySetup, tmin: f32, tmax: f32, stack: &mut Sta
             let far = side(l, c) as u32 ^ ((s.neg_bits >> n.axis[p]) & 1) != 0;
             let (cl, ch) = (lo[c], hi[c]);
             if far {
-                active[c] &= !(ts > ch + s.tol);
+                if ts > ch + s.tol {
+                    active[c] = false; // the cell ends before the plane
+                }
                 lo[c] = max_or_second(ts - s.tol, cl);
             } else {
-                active[c] &= !(ts < cl - s.tol);
+                if ts < cl - s.tol {
+                    active[c] = false; // the cell starts past the plane
+                }
                 hi[c] = min_or_second(ts + s.tol, ch);
             }
         }
