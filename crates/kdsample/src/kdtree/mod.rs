@@ -10,6 +10,7 @@ pub mod refine;
 pub mod ropes;
 pub mod stats;
 pub mod traverse;
+pub mod wide;
 
 use std::time::Instant;
 
@@ -19,6 +20,7 @@ pub use params::{BuildParams, BuilderKind, MaxDepth, Preset};
 pub use query::{StartLeaf, TriangleAccel};
 pub use refill::Refilled;
 pub use stats::TreeStats;
+pub use wide::Traversal;
 
 use crate::geometry::Aabb;
 
