@@ -126,10 +126,8 @@ fn run<P: Primitives>(
     }
     let top_seconds = t0.elapsed().as_secs_f64();
     // The exact subtrees, largest first so that the last task to start is a small one.
-    let mut order: Vec<usize> = (0..exact.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(exact[i].items.len()));
-    let mut jobs: Vec<Option<Node>> = exact.into_iter().map(Some).collect();
-    let jobs: Vec<(usize, Node)> = order.iter().map(|&i| (i, jobs[i].take().expect("each job once"))).collect();
+    let mut jobs: Vec<(usize, Node)> = exact.into_iter().enumerate().collect();
+    jobs.sort_by_key(|(_, node)| std::cmp::Reverse(node.items.len()));
     let mut built: Vec<(usize, Output)> = jobs
         .into_par_iter()
         .with_max_len(1)

@@ -350,6 +350,7 @@ impl<P: Primitives> Builder<'_, P> {
     }
 
     /// Sweeps the three event lists and returns the cheapest split strictly inside the cell.
+    // Kept out of line (one call per node) so that profiles name the sweep and the partition.
     #[inline(never)]
     fn find_split(&self, w: &Work) -> Option<Split> {
         let n = w.prims.len();
@@ -411,6 +412,7 @@ impl<P: Primitives> Builder<'_, P> {
 
     /// Splits a node's primitives and event lists between its two children in linear time (plus
     /// sorting the events of the straddling primitives, which are clipped to each child).
+    // Out of line for profiles, as `find_split`.
     #[inline(never)]
     fn partition(&self, w: Work, s: Split, bad_refines: u32) -> (Work, Work) {
         const BOTH: u8 = 0;

@@ -30,30 +30,6 @@ pub struct LeafCell {
 }
 
 impl KdTree {
-    /// Every leaf with its cell, depth and the number of splits on its path that cost more than a leaf
-    /// under `params` with `counts[i]` primitives in node `i` (as [`Self::refill`] returns), in
-    /// depth-first order.
-    pub fn leaf_places(&self, params: &BuildParams, counts: &[u32]) -> Vec<LeafCell> {
-        let mut out = Vec::new();
-        let mut stack = vec![(0usize, self.bounds, 0u32, 0u32)];
-        while let Some((i, cell, depth, bad)) = stack.pop() {
-            let n = self.nodes[i];
-            if n.is_leaf() {
-                out.push(LeafCell { node: i, cell, depth, bad_refines: bad });
-                continue;
-            }
-            let (below, above) = cell.split(n.axis(), n.split());
-            let (bi, ai) = (i + 1, n.above_child() as usize);
-            // The builder's test at this node: does its split cost more than a leaf?
-            let (nb, na) = (counts[bi] as usize, counts[ai] as usize);
-            let cost = split_cost(params, &cell, n.axis(), n.split(), nb, na);
-            let bad = bad + is_bad_refine(params, cost, counts[i] as usize) as u32;
-            stack.push((ai, above, depth + 1, bad));
-            stack.push((bi, below, depth + 1, bad));
-        }
-        out
-    }
-
     /// What [`Self::refine`] builds on, in depth-first order: every leaf that [`Self::would_split`], and
     /// every inner node whose split the builder would refuse with the full counts (it takes the path's
     /// bad refines to `max_bad_refines`) while it would still split the node. Below such a node the
