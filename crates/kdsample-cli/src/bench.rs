@@ -56,7 +56,7 @@ pub struct BenchReport {
     /// the builder, `fast binned:32:32768`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
-    /// The split search the tree was built with (`exact` or `binned:BINS:THRESHOLD`).
+    /// The split search the tree was built with (`exact`, `pruned:BINS` or `binned:BINS:THRESHOLD`).
     pub builder: String,
     /// The sampled pipeline's fields (of the last build) with `--sample`; `build_seconds` is then the
     /// whole pipeline's median wall time.

@@ -187,8 +187,9 @@ struct TreeArgs {
     /// Make a leaf after this many splits that cost more than a leaf.
     #[arg(long)]
     bad_refines: Option<u32>,
-    /// Split search (overrides the preset's; fast bins, pbrt and thesis are exact): exact, binned (64
-    /// bins above 2048 primitives, the exact sweep below) or binned:BINS:THRESHOLD. bench takes a list.
+    /// Split search (overrides the preset's: fast is pruned, pbrt and thesis exact): exact, pruned (the
+    /// exact tree, faster), pruned:BINS, binned (64 bins above 2048 primitives) or binned:BINS:THRESHOLD.
+    /// bench takes a list.
     #[arg(long, value_name = "BUILDER", value_delimiter = ',')]
     builder: Vec<String>,
     /// Worker threads (default: all cores).
@@ -372,9 +373,10 @@ struct BuildOutput<'a> {
     /// Peak resident memory of the process up to the end of the build (bytes, from the OS: VmHWM or
     /// ru_maxrss); it includes the loaded scene.
     peak_rss_bytes: Option<u64>,
-    /// The split search (`exact` or `binned:BINS:THRESHOLD`, as `--builder` reads it).
+    /// The split search (`exact`, `pruned:BINS` or `binned:BINS:THRESHOLD`, as `--builder` reads it).
     builder: String,
-    /// Wall seconds of the build's stages: binned top levels, exact subtrees (for a sampled build: the
+    /// Wall seconds of the build's stages: the top levels decided breadth-first (binned, or pruned nodes
+    /// above 32K primitives), the subtrees built depth-first below them (for a sampled build: the
     /// sample's), the refill and the refine (0 where a stage did not run).
     stage_seconds: StageSeconds,
     /// Mean number of busy threads over the whole build (process CPU seconds over wall seconds,

@@ -34,13 +34,25 @@ fn params() -> impl Strategy<Value = BuildParams> {
     )
 }
 
-/// The exact builder, or the binned one with a threshold small enough that soups of a few dozen
-/// triangles are binned for several levels (and few bins, so that bin boundaries meet grid planes).
+/// The exact builder, the binned one with a threshold small enough that soups of a few dozen
+/// triangles are binned for several levels (and few bins, so that bin boundaries meet grid planes),
+/// or the pruned one.
 fn builder() -> impl Strategy<Value = BuilderKind> {
     prop_oneof![
         Just(BuilderKind::Exact),
-        (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold })
+        (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold }),
+        (2u32..9).prop_map(|bins| BuilderKind::Pruned { bins }),
     ]
+}
+
+/// Whether two trees have the same nodes, leaves and primitive lists.
+fn same_tree(a: &KdTree, b: &KdTree) -> Result<(), TestCaseError> {
+    prop_assert_eq!(a.nodes().len(), b.nodes().len(), "node counts");
+    for (i, (x, y)) in a.nodes().iter().zip(b.nodes()).enumerate() {
+        prop_assert_eq!(x, y, "node {}", i);
+    }
+    prop_assert_eq!(a.prim_indices(), b.prim_indices());
+    Ok(())
 }
 
 /// A ray of one of the awkward kinds, built from the soup's own vertices where it helps.
@@ -131,6 +143,39 @@ proptest! {
             prop_assert!(hits_agree(got, want), "{:?}: {:?} vs {:?}", ray, got, want);
             prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), want.is_some());
         }
+    }
+
+    #[test]
+    fn pruned_builder_and_binned_bottom_build_the_exact_builders_tree(
+        tris in soup(60),
+        flat in 0usize..5,
+        copies in 1usize..3,
+        p in params(),
+        bins in 2u32..9,
+    ) {
+        // Some soups flat (all triangles in one axis plane) or duplicated, as in the binned test.
+        let mut tris: Vec<[Vec3; 3]> = tris.iter().flat_map(|t| std::iter::repeat_n(*t, copies)).collect();
+        if flat < 3 {
+            tris.iter_mut().for_each(|t| t.iter_mut().for_each(|v| v[flat] = 0.5));
+        }
+        tris.retain(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]));
+        prop_assume!(!tris.is_empty());
+        let exact = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::Exact, ..p });
+        for builder in [BuilderKind::Pruned { bins }, BuilderKind::Binned { bins, threshold: u32::MAX }] {
+            let other = KdTree::build(&Triangles(&tris), &BuildParams { builder, ..p });
+            same_tree(&exact, &other)?;
+        }
+    }
+
+    #[test]
+    fn pruned_builder_builds_the_exact_builders_point_tree(
+        pts in prop::collection::vec(vec3(), 1..80),
+        p in params(),
+        bins in 2u32..9,
+    ) {
+        let exact = KdTree::build(&Points(&pts), &BuildParams { builder: BuilderKind::Exact, ..p });
+        let pruned = KdTree::build(&Points(&pts), &BuildParams { builder: BuilderKind::Pruned { bins }, ..p });
+        same_tree(&exact, &pruned)?;
     }
 
     #[test]
@@ -405,4 +450,27 @@ fn point_verification_flags_a_point_moved_to_the_wrong_leaf() {
     let tree = KdTree::from_parts(nodes, idx, b, p, d, 0.0).unwrap();
     let bad = kdsample::verify::verify_points(&tree, &pts);
     assert_eq!(bad.len(), 2, "{bad:?}");
+}
+
+/// Above 32K primitives the pruned builder decides the upper levels breadth-first with parallel
+/// passes: the tree is still the exact builder's.
+#[test]
+fn pruned_builder_builds_the_exact_builders_tree_from_parallel_upper_levels() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    // Small triangles in clusters on a grid (shared coordinates, many ties), 80K of them.
+    let tris: Vec<[Vec3; 3]> = (0..80_000)
+        .map(|i| {
+            let c = Vec3::new((i % 37) as f32, ((i / 37) % 29) as f32 * 0.5, rng.random_range(0..8) as f32 * 0.25);
+            let mut j =
+                || Vec3::new(rng.random_range(0.0..0.3), rng.random_range(0.0..0.3), rng.random_range(0.0..0.3));
+            [c, c + j(), c + j() + Vec3::X * 0.1]
+        })
+        .filter(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]))
+        .collect();
+    for preset in [BuildParams::fast(), BuildParams::pbrt()] {
+        let exact = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::Exact, ..preset });
+        let pruned = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::PRUNED, ..preset });
+        same_tree(&exact, &pruned).unwrap();
+    }
 }

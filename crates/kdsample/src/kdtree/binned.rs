@@ -13,30 +13,32 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::build::{BuildStages, Builder, Output, Primitives, Split, Work, is_bad_refine, split_cost};
+use super::build::{BuildStages, Builder, Output, Primitives, Split, is_bad_refine, split_cost};
 use super::node::KdNode;
+use super::pruned;
 use crate::geometry::Aabb;
 
 /// A primitive reference of the binned levels: its bounds clipped to the node's cell, its global index.
 #[derive(Clone, Copy, Debug)]
-struct Item {
-    lo: Vec3,
-    hi: Vec3,
-    prim: u32,
+pub(super) struct Item {
+    pub(super) lo: Vec3,
+    pub(super) hi: Vec3,
+    pub(super) prim: u32,
 }
 
 impl Item {
-    fn bounds(&self) -> Aabb {
+    pub(super) fn bounds(&self) -> Aabb {
         Aabb::new(self.lo, self.hi)
     }
 }
 
-/// A node of the binned levels still to be decided.
-struct Node {
-    cell: Aabb,
-    items: Vec<Item>,
-    depth: u32,
-    bad_refines: u32,
+/// A node still to be decided: its cell, its items, and the items' own bounds (inside the cell).
+pub(super) struct Node {
+    pub(super) cell: Aabb,
+    pub(super) items: Vec<Item>,
+    pub(super) extent: Aabb,
+    pub(super) depth: u32,
+    pub(super) bad_refines: u32,
 }
 
 /// What a node of the upper levels became; indices point into the same list (inner nodes) or into
@@ -54,10 +56,22 @@ enum Slot {
 }
 
 /// Primitives per parallel chunk of binning and partitioning.
-const CHUNK: usize = 16 * 1024;
+pub(super) const CHUNK: usize = 16 * 1024;
 
-/// Builds the whole tree: binned levels from the root, exact below `threshold` primitives.
-pub(super) fn build<P: Primitives>(b: &Builder<'_, P>, bins: usize, threshold: usize) -> (Aabb, Output, BuildStages) {
+/// Nodes of the pruned builder with at most this many items are built depth-first as one task.
+const PRUNED_TASK: usize = 32 * 1024;
+
+/// How the levels from the root are split.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Mode {
+    /// Min-max binning above `threshold` items, the exact split below.
+    Binned { bins: usize, threshold: usize },
+    /// The exact split everywhere, found by the pruned sweep with at most `bins` bins.
+    Pruned { bins: usize },
+}
+
+/// Builds the whole tree from the root.
+pub(super) fn build<P: Primitives>(b: &Builder<'_, P>, mode: Mode) -> (Aabb, Output, BuildStages) {
     let t0 = std::time::Instant::now();
     let n = b.prims.len();
     let items: Vec<Item> = (0..n as u32)
@@ -72,38 +86,33 @@ pub(super) fn build<P: Primitives>(b: &Builder<'_, P>, bins: usize, threshold: u
         .par_chunks(CHUNK)
         .map(|c| c.iter().fold(Aabb::EMPTY, |a, it| a.union(it.bounds())))
         .reduce(|| Aabb::EMPTY, Aabb::union);
-    let (out, stages) = run(b, bins, threshold, Node { cell: bounds, items, depth: 0, bad_refines: 0 }, t0);
+    let root = Node { cell: bounds, items, extent: bounds, depth: 0, bad_refines: 0 };
+    let (out, stages) = run(b, mode, root, t0);
     (bounds, out, stages)
 }
 
 /// Builds the subtree of a node at `depth` in `cell` holding `items` (global index, clipped bounds).
 pub(super) fn build_in_cell<P: Primitives>(
     b: &Builder<'_, P>,
-    bins: usize,
-    threshold: usize,
+    mode: Mode,
     cell: Aabb,
     items: &[(u32, Aabb)],
     depth: u32,
     bad_refines: u32,
 ) -> Output {
     let t0 = std::time::Instant::now();
+    let extent = items.iter().fold(Aabb::EMPTY, |a, &(_, bb)| a.union(bb));
     let items = items.iter().map(|&(prim, bb)| Item { lo: bb.lo, hi: bb.hi, prim }).collect();
-    run(b, bins, threshold, Node { cell, items, depth, bad_refines }, t0).0
+    run(b, mode, Node { cell, items, extent, depth, bad_refines }, t0).0
 }
 
-fn run<P: Primitives>(
-    b: &Builder<'_, P>,
-    bins: usize,
-    threshold: usize,
-    root: Node,
-    t0: std::time::Instant,
-) -> (Output, BuildStages) {
+fn run<P: Primitives>(b: &Builder<'_, P>, mode: Mode, root: Node, t0: std::time::Instant) -> (Output, BuildStages) {
     let mut slots: Vec<Slot> = vec![Slot::Pending];
     let mut exact: Vec<Node> = Vec::new();
     let mut level: Vec<(usize, Node)> = vec![(0, root)];
     while !level.is_empty() {
         let decided: Vec<(usize, Decision)> =
-            level.into_par_iter().map(|(slot, node)| (slot, decide(b, bins, threshold, node))).collect();
+            level.into_par_iter().map(|(slot, node)| (slot, decide(b, mode, node))).collect();
         let mut next = Vec::new();
         for (slot, d) in decided {
             slots[slot] = match d {
@@ -128,14 +137,16 @@ fn run<P: Primitives>(
     // The exact subtrees, largest first so that the last task to start is a small one.
     let mut jobs: Vec<(usize, Node)> = exact.into_iter().enumerate().collect();
     jobs.sort_by_key(|(_, node)| std::cmp::Reverse(node.items.len()));
+    let max_bins = match mode {
+        Mode::Binned { bins, .. } | Mode::Pruned { bins } => bins,
+    };
     let mut built: Vec<(usize, Output)> = jobs
         .into_par_iter()
         .with_max_len(1)
         .map(|(i, node)| {
-            let items: Vec<(u32, Aabb)> = node.items.iter().map(|it| (it.prim, it.bounds())).collect();
-            drop(node.items);
             let mut o = Output::default();
-            b.build_node(Work::new(node.cell, &items, node.depth, node.bad_refines), &mut o);
+            let mut scratch = pruned::Scratch::default();
+            pruned::build_depth_first(b, max_bins, node, &mut scratch, &mut o);
             (i, o)
         })
         .collect();
@@ -173,33 +184,51 @@ enum Decision {
     Split(Split, Node, Node),
 }
 
-/// Decides one node of the binned levels: small nodes and nodes whose binned split the stopping
-/// rules refuse go to the exact builder (which may still find a split the bins missed), nodes at the
-/// depth limit become leaves, the rest are split.
-fn decide<P: Primitives>(b: &Builder<'_, P>, bins: usize, threshold: usize, node: Node) -> Decision {
+/// Decides one node of the upper levels. Binned: small nodes and nodes whose binned split the
+/// stopping rules refuse go to the exact builder (which may still find a split the bins missed), nodes
+/// at the depth limit become leaves, the rest are split. Pruned: the exact builder's own rules (its
+/// split search and stopping rules), with nodes of up to [`PRUNED_TASK`] items left to depth-first tasks.
+fn decide<P: Primitives>(b: &Builder<'_, P>, mode: Mode, node: Node) -> Decision {
     let n = node.items.len();
-    if n <= threshold || n as u32 <= b.params.leaf_size {
-        return Decision::Exact(node);
+    match mode {
+        Mode::Binned { bins, threshold } => {
+            if n <= threshold || n as u32 <= b.params.leaf_size {
+                return Decision::Exact(node);
+            }
+            if node.depth >= b.max_depth {
+                return Decision::Leaf(node.items.iter().map(|it| it.prim).collect());
+            }
+            let Some(split) = find_split(b, bins, &node) else { return Decision::Exact(node) };
+            let mut bad_refines = node.bad_refines;
+            if is_bad_refine(&b.params, split.cost, n) {
+                bad_refines += 1;
+            }
+            if bad_refines >= b.params.max_bad_refines {
+                return Decision::Exact(node);
+            }
+            let (below, above) = partition(b, node, split, bad_refines);
+            Decision::Split(split, below, above)
+        }
+        Mode::Pruned { bins } => {
+            if n <= PRUNED_TASK {
+                return Decision::Exact(node);
+            }
+            let mut scratch = pruned::Scratch::default();
+            match pruned::choose_split(b, bins, &node, &mut scratch) {
+                None => Decision::Leaf(node.items.iter().map(|it| it.prim).collect()),
+                Some((split, bad_refines)) => {
+                    let (below, above) = partition(b, node, split, bad_refines);
+                    Decision::Split(split, below, above)
+                }
+            }
+        }
     }
-    if node.depth >= b.max_depth {
-        return Decision::Leaf(node.items.iter().map(|it| it.prim).collect());
-    }
-    let Some(split) = find_split(b, bins, &node) else { return Decision::Exact(node) };
-    let mut bad_refines = node.bad_refines;
-    if is_bad_refine(&b.params, split.cost, n) {
-        bad_refines += 1;
-    }
-    if bad_refines >= b.params.max_bad_refines {
-        return Decision::Exact(node);
-    }
-    let (below, above) = partition(b, node, split, bad_refines);
-    Decision::Split(split, below, above)
 }
 
 /// Min and max counts per bin for the three axes (`counts[(2 * axis + {0 min, 1 max}) * bins + bin]`),
 /// and the items' own bounds (the exact extremes for empty-space cuts).
-struct Bins {
-    counts: Vec<u32>,
+pub(super) struct Bins {
+    pub(super) counts: Vec<u32>,
     extent: Aabb,
 }
 
@@ -215,22 +244,28 @@ impl Bins {
     }
 }
 
-/// Bins `items` of a node with cell `cell` (in parallel chunks when large).
-fn bin_counts(items: &[Item], cell: &Aabb, bins: usize) -> Bins {
-    let scale = Vec3::splat(bins as f32) / cell.extent();
-    let last = (bins - 1) as i32;
+/// The bin of coordinate `v` in bins of `1 / scale` from `lo` (`last` is the last bin). `as` saturates
+/// (NaN, from a zero extent, gives 0), the clamp keeps the last boundary in. Monotone in `v`, which the
+/// pruned search relies on.
+#[inline(always)]
+pub(super) fn bin_of(v: f32, lo: f32, scale: f32, last: usize) -> usize {
+    (((v - lo) * scale) as i32).clamp(0, last as i32) as usize
+}
+
+/// Bins `items` over the box `frame` (the node's cell, or the items' extent) in parallel chunks when
+/// large.
+pub(super) fn bin_counts(items: &[Item], frame: &Aabb, bins: usize) -> Bins {
+    let scale = Vec3::splat(bins as f32) / frame.extent();
+    let last = bins - 1;
     let count = |chunk: &[Item]| {
         let mut b = Bins::empty(bins);
         let (mut lo_min, mut hi_max) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
         for it in chunk {
             lo_min = lo_min.min(it.lo);
             hi_max = hi_max.max(it.hi);
-            let lo = (it.lo - cell.lo) * scale;
-            let hi = (it.hi - cell.lo) * scale;
             for k in 0..3 {
-                // `as` saturates (NaN, from a zero extent, gives 0), the clamp keeps the last boundary in.
-                let bl = (lo[k] as i32).clamp(0, last) as usize;
-                let bh = (hi[k] as i32).clamp(0, last) as usize;
+                let bl = bin_of(it.lo[k], frame.lo[k], scale[k], last);
+                let bh = bin_of(it.hi[k], frame.lo[k], scale[k], last);
                 b.counts[(2 * k) * bins + bl] += 1;
                 b.counts[(2 * k + 1) * bins + bh] += 1;
             }
@@ -285,47 +320,58 @@ fn find_split<P: Primitives>(b: &Builder<'_, P>, bins: usize, node: &Node) -> Op
 
 /// Splits a node's items between its children by the exact builder's side rule (a box ending at the
 /// plane goes below, one starting there above, one lying in it by `planar_below`);
-/// straddlers are clipped to each child. Parallel in chunks; the order of items is kept.
-fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split, bad_refines: u32) -> (Node, Node) {
+/// straddlers are clipped to each child. Parallel in chunks when large; the order of items is kept.
+pub(super) fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split, bad_refines: u32) -> (Node, Node) {
     let (below_cell, above_cell) = node.cell.split(s.axis, s.pos);
     let (k, pos) = (s.axis, s.pos);
     let side = |chunk: &[Item]| {
         let (mut bl, mut ab) = (Vec::with_capacity(chunk.len() / 2 + 16), Vec::with_capacity(chunk.len() / 2 + 16));
+        let (mut be, mut ae) = (Aabb::EMPTY, Aabb::EMPTY);
         for it in chunk {
             let (lo, hi) = (it.lo[k], it.hi[k]);
             let below_only = if lo == hi { lo < pos || (lo == pos && s.planar_below) } else { hi <= pos };
             let above_only = if lo == hi { !below_only } else { lo >= pos };
             if below_only {
                 bl.push(*it);
+                be = be.union(it.bounds());
             } else if above_only {
                 ab.push(*it);
+                ae = ae.union(it.bounds());
             } else {
-                // Never drop a straddler: if rounding makes a clip empty, keep its box cut to the cell.
+                // Never drop a straddler: if rounding makes a clip empty, keep its box cut to the cell
+                // (as the exact builder does).
                 let clip = |cell: &Aabb| {
-                    let bb = b.prims.clip(it.prim, cell).unwrap_or_else(|| it.bounds().intersect(*cell));
+                    let bb = b.prims.clip(it.prim, cell).unwrap_or_else(|| b.prims.bounds(it.prim).intersect(*cell));
                     Item { lo: bb.lo, hi: bb.hi, prim: it.prim }
                 };
-                bl.push(clip(&below_cell));
-                ab.push(clip(&above_cell));
+                let (x, y) = (clip(&below_cell), clip(&above_cell));
+                be = be.union(x.bounds());
+                ae = ae.union(y.bounds());
+                bl.push(x);
+                ab.push(y);
             }
         }
-        (bl, ab)
+        (bl, ab, be, ae)
     };
-    let (below, above) = if node.items.len() <= 2 * CHUNK {
+    let (below, above, be, ae) = if node.items.len() <= 2 * CHUNK {
         side(&node.items)
     } else {
-        let parts: Vec<(Vec<Item>, Vec<Item>)> = node.items.par_chunks(CHUNK).map(side).collect();
-        let (nb, na) = parts.iter().fold((0, 0), |(x, y), (b, a)| (x + b.len(), y + a.len()));
+        let parts: Vec<(Vec<Item>, Vec<Item>, Aabb, Aabb)> = node.items.par_chunks(CHUNK).map(side).collect();
+        let (nb, na) = parts.iter().fold((0, 0), |(x, y), (b, a, _, _)| (x + b.len(), y + a.len()));
         let (mut below, mut above) = (Vec::with_capacity(nb), Vec::with_capacity(na));
-        for (b, a) in parts {
+        let (mut be, mut ae) = (Aabb::EMPTY, Aabb::EMPTY);
+        for (b, a, x, y) in parts {
             below.extend_from_slice(&b);
             above.extend_from_slice(&a);
+            be = be.union(x);
+            ae = ae.union(y);
         }
-        (below, above)
+        (below, above, be, ae)
     };
+    drop(node.items);
     let depth = node.depth + 1;
     (
-        Node { cell: below_cell, items: below, depth, bad_refines },
-        Node { cell: above_cell, items: above, depth, bad_refines },
+        Node { cell: below_cell, items: below, extent: be, depth, bad_refines },
+        Node { cell: above_cell, items: above, extent: ae, depth, bad_refines },
     )
 }

@@ -9,6 +9,7 @@
 
 use glam::Vec3;
 
+use super::binned::Mode;
 use super::node::{KdNode, MAX_LEAF_PRIMS, MAX_NODES, mark_empty_children};
 use super::params::{BuildParams, BuilderKind};
 use crate::geometry::{Aabb, clip_triangle_bounds};
@@ -69,29 +70,29 @@ pub struct BuiltTree {
 // Event encoding: one u64 per event, so that sorting the integers sorts by (position, type).
 // Bits 63..32: position, mapped to an order-preserving u32; bits 31..30: type; bits 29..0: the
 // primitive's index local to the node.
-const END: u64 = 0;
-const PLANAR: u64 = 1;
-const START: u64 = 2;
+pub(super) const END: u64 = 0;
+pub(super) const PLANAR: u64 = 1;
+pub(super) const START: u64 = 2;
 const PRIM_MASK: u64 = (1 << 30) - 1;
 
 #[inline(always)]
-fn ordered(f: f32) -> u32 {
+pub(super) fn ordered(f: f32) -> u32 {
     let b = (f + 0.0).to_bits(); // -0.0 -> 0.0
     if b >> 31 == 1 { !b } else { b | 0x8000_0000 }
 }
 
 #[inline(always)]
-fn unordered(u: u32) -> f32 {
+pub(super) fn unordered(u: u32) -> f32 {
     f32::from_bits(if u >> 31 == 1 { u & 0x7fff_ffff } else { !u })
 }
 
 #[inline(always)]
-fn event(pos: f32, ty: u64, prim: u32) -> u64 {
+pub(super) fn event(pos: f32, ty: u64, prim: u32) -> u64 {
     ((ordered(pos) as u64) << 32) | (ty << 30) | prim as u64
 }
 
 #[inline(always)]
-fn ev_type(e: u64) -> u64 {
+pub(super) fn ev_type(e: u64) -> u64 {
     (e >> 30) & 3
 }
 
@@ -101,7 +102,7 @@ fn ev_prim(e: u64) -> usize {
 }
 
 #[inline(always)]
-fn ev_pos(e: u64) -> u32 {
+pub(super) fn ev_pos(e: u64) -> u32 {
     (e >> 32) as u32
 }
 
@@ -189,8 +190,9 @@ impl Output {
     }
 }
 
-/// Wall time of a build's two phases: the binned upper levels (0 for the exact builder) and the exact
-/// subtrees below them (for the exact builder: the whole build).
+/// Wall time of a build's two phases: the upper levels decided breadth-first with parallel passes
+/// (binned, or the pruned builder's nodes above 32K primitives; 0 for the exact builder) and the
+/// subtrees built depth-first below them (for the exact builder: the whole build).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BuildStages {
     pub top_seconds: f64,
@@ -210,10 +212,11 @@ pub fn build_staged<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u
     let builder = Builder { prims, params: *params, max_depth };
     let t0 = std::time::Instant::now();
     let (bounds, mut out, stages) = match params.builder {
-        BuilderKind::Binned { bins, threshold } if n > threshold as usize => {
-            super::binned::build(&builder, bins as usize, threshold as usize)
+        BuilderKind::Binned { bins, threshold } => {
+            super::binned::build(&builder, Mode::Binned { bins: bins as usize, threshold: threshold as usize })
         }
-        _ => {
+        BuilderKind::Pruned { bins } => super::binned::build(&builder, Mode::Pruned { bins: bins as usize }),
+        BuilderKind::Exact => {
             let bounds = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
             let mut out = Output::default();
             if n > 0 {
@@ -282,10 +285,19 @@ pub fn build_in_cell<P: Primitives>(
     assert!(items.len() <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
     let builder = Builder { prims, params: *params, max_depth };
     let out = match params.builder {
-        BuilderKind::Binned { bins, threshold } if items.len() > threshold as usize => {
-            super::binned::build_in_cell(&builder, bins as usize, threshold as usize, cell, items, depth, bad_refines)
+        BuilderKind::Binned { bins, threshold } => {
+            let mode = Mode::Binned { bins: bins as usize, threshold: threshold as usize };
+            super::binned::build_in_cell(&builder, mode, cell, items, depth, bad_refines)
         }
-        _ => {
+        BuilderKind::Pruned { bins } => super::binned::build_in_cell(
+            &builder,
+            Mode::Pruned { bins: bins as usize },
+            cell,
+            items,
+            depth,
+            bad_refines,
+        ),
+        BuilderKind::Exact => {
             let mut out = Output::default();
             builder.build_node(Work::new(cell, items, depth, bad_refines), &mut out);
             out

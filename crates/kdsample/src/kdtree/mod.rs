@@ -4,6 +4,7 @@ pub mod binned;
 pub mod build;
 pub mod node;
 pub mod params;
+mod pruned;
 pub mod query;
 pub mod refill;
 pub mod refine;

@@ -25,6 +25,10 @@ pub enum BuilderKind {
     /// Min-max binning (`bins` candidate planes per axis, minus one) for nodes above `threshold`
     /// primitives, breadth-first and parallel over primitives; the exact sweep below `threshold`.
     Binned { bins: u32, threshold: u32 },
+    /// The exact builder's splits (the same tree), found in linear time per node: min-max bins of at
+    /// most `bins` per axis bound each bin's cost, and only the bins that may hold the optimum are
+    /// swept exactly (`kdtree/pruned.rs`); breadth-first and parallel over primitives from the root.
+    Pruned { bins: u32 },
 }
 
 impl BuilderKind {
@@ -32,18 +36,23 @@ impl BuilderKind {
     /// (docs/BUILD.md): 64 bins down to 2048 primitives, SAH 0.99-1.01x of the exact builder's on the
     /// dragon, mansion and Iceland at 0.62-0.75x its build time.
     pub const BINNED: BuilderKind = BuilderKind::Binned { bins: 64, threshold: 2048 };
+    /// The pruned builder's default: at most 64 bins per axis (a node takes one per 16 primitives); 64,
+    /// 256 and 1024 measured the same on the dragon (docs/BUILD.md).
+    pub const PRUNED: BuilderKind = BuilderKind::Pruned { bins: 64 };
     /// Most bins per axis the binned builder takes.
     pub const MAX_BINS: u32 = 1024;
 
-    /// `exact`, or `binned:BINS:THRESHOLD` (the syntax [`Self::parse`] reads).
+    /// `exact`, `binned:BINS:THRESHOLD` or `pruned:BINS` (the syntax [`Self::parse`] reads).
     pub fn name(&self) -> String {
         match self {
             BuilderKind::Exact => "exact".into(),
             BuilderKind::Binned { bins, threshold } => format!("binned:{bins}:{threshold}"),
+            BuilderKind::Pruned { bins } => format!("pruned:{bins}"),
         }
     }
 
-    /// Parses `exact`, `binned` (the default bins and threshold) or `binned:BINS:THRESHOLD`.
+    /// Parses `exact`, `binned` (the default bins and threshold), `binned:BINS:THRESHOLD`, `pruned` or
+    /// `pruned:BINS`.
     pub fn parse(s: &str) -> Result<BuilderKind, String> {
         let parts: Vec<&str> = s.split(':').collect();
         let num = |t: &str| t.parse::<u32>().map_err(|_| format!("builder {s}: '{t}' is not a count"));
@@ -51,7 +60,13 @@ impl BuilderKind {
             ["exact"] => BuilderKind::Exact,
             ["binned"] => BuilderKind::BINNED,
             ["binned", b, t] => BuilderKind::Binned { bins: num(b)?, threshold: num(t)? },
-            _ => return Err(format!("builder {s}: expected exact, binned or binned:BINS:THRESHOLD")),
+            ["pruned"] => BuilderKind::PRUNED,
+            ["pruned", b] => BuilderKind::Pruned { bins: num(b)? },
+            _ => {
+                return Err(format!(
+                    "builder {s}: expected exact, binned, binned:BINS:THRESHOLD, pruned or pruned:BINS"
+                ));
+            }
         };
         b.validate()?;
         Ok(b)
@@ -59,7 +74,7 @@ impl BuilderKind {
 
     /// Checks the bin count; returns a message naming the bad value.
     pub fn validate(&self) -> Result<(), String> {
-        if let BuilderKind::Binned { bins, .. } = *self
+        if let BuilderKind::Binned { bins, .. } | BuilderKind::Pruned { bins } = *self
             && !(2..=Self::MAX_BINS).contains(&bins)
         {
             return Err(format!("bins must be in 2..={}, got {bins}", Self::MAX_BINS));
@@ -109,8 +124,8 @@ pub enum Preset {
     /// {0.25, 1, 4} x leaf {4..32} x bad refines {1, 3} with the least primary + shadow time per ray on
     /// dragon, mansion, mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the
     /// `pbrt` preset's time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x). README has the table.
-    /// Since 2026-12-17 it builds with the binned builder ([`BuilderKind::BINNED`]); `pbrt` and `thesis`
-    /// stay exact, as references.
+    /// Since 2026-12-17 it builds with the pruned builder ([`BuilderKind::PRUNED`]: the exact builder's
+    /// tree in about half its time); `pbrt` and `thesis` keep the Wald-Havran sweep, as references.
     Fast,
 }
 
@@ -152,7 +167,7 @@ impl BuildParams {
                 max_depth: MaxDepth::Pbrt,
                 leaf_size: 16,
                 max_bad_refines: 1,
-                builder: BuilderKind::BINNED,
+                builder: BuilderKind::PRUNED,
             },
         }
     }
