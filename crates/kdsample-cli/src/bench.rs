@@ -62,6 +62,127 @@ pub struct BenchReport {
     /// whole pipeline's median wall time.
     #[serde(flatten)]
     pub sample: Option<SampleInfo>,
+    /// With several rows: the per-round ratios of this row's figures to the first row's (median, min,
+    /// max over the interleaved rounds).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_spread: Option<RatioSpread>,
+}
+
+/// Median, least and greatest of per-round values.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Spread {
+    pub median: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `v` (NaN entries, from a zero divisor, ignored; all NaN for none left).
+    pub fn of(v: &[f64]) -> Spread {
+        let v: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+        if v.is_empty() {
+            return Spread { median: f64::NAN, min: f64::NAN, max: f64::NAN };
+        }
+        Spread { median: median(&v), min: v.iter().copied().fold(f64::INFINITY, f64::min), max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max) }
+    }
+
+    /// `median (min-max)`, e.g. `0.62 (0.58-0.66)`.
+    pub fn describe(&self) -> String {
+        format!("{:.2} ({:.2}-{:.2})", self.median, self.min, self.max)
+    }
+}
+
+/// Per-round ratios of a row's figures to the reference row's, over the interleaved rounds of `bench`:
+/// build seconds (lower is faster) and Mrays/s (higher is faster).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct RatioSpread {
+    pub rounds: usize,
+    pub build_seconds: Spread,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub build_seconds_1t: Option<Spread>,
+    pub primary_mrays_1t: Spread,
+    pub shadow_mrays_1t: Spread,
+    pub bounce_mrays_1t: Spread,
+    pub primary_mrays: Spread,
+    pub shadow_mrays: Spread,
+    pub bounce_mrays: Spread,
+}
+
+/// The figures of one row in one round that [`RatioSpread`] divides.
+struct RoundFigures {
+    build: f64,
+    build_1t: Option<f64>,
+    mrays: [f64; 6],
+}
+
+impl From<&BenchReport> for RoundFigures {
+    fn from(r: &BenchReport) -> Self {
+        let m = [r.primary_mrays_1t, r.shadow_mrays_1t, r.bounce_mrays_1t, r.primary_mrays, r.shadow_mrays, r.bounce_mrays];
+        RoundFigures { build: r.build_seconds, build_1t: None, mrays: m }
+    }
+}
+
+impl From<&PeerRow> for RoundFigures {
+    fn from(r: &PeerRow) -> Self {
+        let m = [r.primary_mrays_1t, r.shadow_mrays_1t, r.bounce_mrays_1t, r.primary_mrays, r.shadow_mrays, r.bounce_mrays];
+        RoundFigures { build: r.build_seconds, build_1t: r.build_seconds_1t, mrays: m }
+    }
+}
+
+impl RatioSpread {
+    /// The spread of `rows[i] / reference[i]` over rounds i.
+    fn of(rows: &[RoundFigures], reference: &[RoundFigures]) -> RatioSpread {
+        let div = |a: f64, b: f64| if b == 0.0 { f64::NAN } else { a / b };
+        let pairs = || rows.iter().zip(reference);
+        let m = |k: usize| Spread::of(&pairs().map(|(a, b)| div(a.mrays[k], b.mrays[k])).collect::<Vec<_>>());
+        let one: Option<Vec<f64>> = pairs().map(|(a, b)| Some(div(a.build_1t?, b.build_1t?))).collect();
+        RatioSpread {
+            rounds: rows.len(),
+            build_seconds: Spread::of(&pairs().map(|(a, b)| div(a.build, b.build)).collect::<Vec<_>>()),
+            build_seconds_1t: one.map(|v| Spread::of(&v)),
+            primary_mrays_1t: m(0),
+            shadow_mrays_1t: m(1),
+            bounce_mrays_1t: m(2),
+            primary_mrays: m(3),
+            shadow_mrays: m(4),
+            bounce_mrays: m(5),
+        }
+    }
+}
+
+/// One row's reports of the interleaved rounds as one report: timed figures are medians over the
+/// rounds (`build_seconds_all` every round's build), the rest the last round's (they do not vary).
+pub fn merge_rounds(rounds: &[BenchReport]) -> BenchReport {
+    let last = rounds.last().expect("at least one round").clone();
+    let med = |f: fn(&BenchReport) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
+    BenchReport {
+        build_seconds: med(|r| r.build_seconds),
+        build_seconds_all: rounds.iter().flat_map(|r| r.build_seconds_all.iter().copied()).collect(),
+        repeat: rounds.len(),
+        primary_mrays_1t: med(|r| r.primary_mrays_1t),
+        shadow_mrays_1t: med(|r| r.shadow_mrays_1t),
+        primary_mrays: med(|r| r.primary_mrays),
+        shadow_mrays: med(|r| r.shadow_mrays),
+        bounce_mrays_1t: med(|r| r.bounce_mrays_1t),
+        bounce_mrays: med(|r| r.bounce_mrays),
+        ..last
+    }
+}
+
+/// Rows measured in interleaved rounds (`rounds[round][row]`) as one report per row, each with its
+/// per-round ratios to the first row when there are several rows.
+pub fn merge_row_rounds(rounds: &[Vec<BenchReport>]) -> Vec<BenchReport> {
+    let rows = rounds.first().map_or(0, |r| r.len());
+    let column = |i: usize| rounds.iter().map(|r| RoundFigures::from(&r[i])).collect::<Vec<_>>();
+    (0..rows)
+        .map(|i| {
+            let mut m = merge_rounds(&rounds.iter().map(|r| r[i].clone()).collect::<Vec<_>>());
+            if rows > 1 {
+                m.ratio_spread = Some(RatioSpread::of(&column(i), &column(0)));
+            }
+            m
+        })
+        .collect()
 }
 
 /// The standard view's rays for a tree: primary rays, and per primary hit one shadow ray and one
@@ -172,6 +293,7 @@ pub fn trace_report(
         preset: None,
         builder: accel.tree().params().builder.name(),
         sample: None,
+        ratio_spread: None,
     }
 }
 
@@ -240,6 +362,21 @@ pub fn render_presets(reports: &[BenchReport]) -> String {
             r.tests_per_ray
         );
     }
+    let first = reports.first().and_then(|r| r.preset.as_deref()).unwrap_or("-");
+    for r in reports.iter().skip(1) {
+        if let Some(sp) = &r.ratio_spread {
+            let _ = writeln!(
+                s,
+                "  {:<w$} / {first}, median of {} per-round ratios (min-max): build {}, prim 1t {}, shad 1t {}, bnc 1t {}",
+                r.preset.as_deref().unwrap_or("-"),
+                sp.rounds,
+                sp.build_seconds.describe(),
+                sp.primary_mrays_1t.describe(),
+                sp.shadow_mrays_1t.describe(),
+                sp.bounce_mrays_1t.describe()
+            );
+        }
+    }
     s
 }
 
@@ -272,6 +409,10 @@ pub struct PeerRow {
     pub bounce_mrays: f64,
     /// Fraction of bounce rays that hit.
     pub bounce_hit_fraction: f64,
+    /// The per-round ratios of this row's figures to the `kdsample` row's over `bench`'s interleaved
+    /// rounds (median, min, max); `ratios` are the ratios of the medians.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_spread: Option<RatioSpread>,
 }
 
 /// A row's figures divided by the `kdsample` row's (`None` where either is unknown).
@@ -326,6 +467,20 @@ pub struct PeerTable {
     /// kdsample against the better Embree row, when there is an Embree row.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_embree: Option<VsEmbree>,
+    /// `vs_embree` per round (against that round's better Embree row): median, min and max.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_embree_spread: Option<VsEmbreeSpread>,
+}
+
+/// [`VsEmbree`] over `bench`'s interleaved rounds.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct VsEmbreeSpread {
+    pub primary_1t: Spread,
+    pub shadow_1t: Spread,
+    pub bounce_1t: Spread,
+    pub primary: Spread,
+    pub shadow: Spread,
+    pub bounce: Spread,
 }
 
 impl PeerTable {
@@ -365,6 +520,7 @@ impl PeerTable {
         PeerTable {
             bounce_rays: bench.bounce_rays,
             vs_embree,
+            vs_embree_spread: None,
             rows,
             hit_fractions_agree: max_diff <= HIT_FRACTION_TOLERANCE,
             max_hit_difference_rays: (max_diff * bench.primary_rays as f64).round() as usize,
@@ -376,6 +532,50 @@ impl PeerTable {
             repeat: bench.repeat,
             bench,
         }
+    }
+
+    /// One table from the tables of the interleaved rounds (`rounds[round]`, rows in the same order
+    /// each round): medians of the rounds' figures, their ratios, and the spread of the per-round
+    /// ratios.
+    pub fn from_rounds(rounds: Vec<PeerTable>) -> PeerTable {
+        let n = rounds.len();
+        let benches: Vec<BenchReport> = rounds.iter().map(|t| t.bench.clone()).collect();
+        let bench = merge_rounds(&benches);
+        let rows_n = rounds[0].rows.len();
+        let column = |i: usize| rounds.iter().map(|t| RoundFigures::from(&t.rows[i])).collect::<Vec<_>>();
+        let rows: Vec<PeerRow> = (0..rows_n)
+            .map(|i| {
+                let all: Vec<&PeerRow> = rounds.iter().map(|t| &t.rows[i]).collect();
+                let med = |f: fn(&PeerRow) -> f64| median(&all.iter().map(|r| f(r)).collect::<Vec<_>>());
+                let one: Option<Vec<f64>> = all.iter().map(|r| r.build_seconds_1t).collect();
+                PeerRow {
+                    build_seconds: med(|r| r.build_seconds),
+                    build_seconds_1t: one.map(|v| median(&v)),
+                    primary_mrays_1t: med(|r| r.primary_mrays_1t),
+                    shadow_mrays_1t: med(|r| r.shadow_mrays_1t),
+                    primary_mrays: med(|r| r.primary_mrays),
+                    shadow_mrays: med(|r| r.shadow_mrays),
+                    bounce_mrays_1t: med(|r| r.bounce_mrays_1t),
+                    bounce_mrays: med(|r| r.bounce_mrays),
+                    ratio_spread: Some(RatioSpread::of(&column(i), &column(0))),
+                    ..all[n - 1].clone()
+                }
+            })
+            .collect();
+        let mut table = PeerTable::new(bench, rows);
+        let vs: Vec<&VsEmbree> = rounds.iter().filter_map(|t| t.vs_embree.as_ref()).collect();
+        if vs.len() == n {
+            let s = |f: fn(&VsEmbree) -> f64| Spread::of(&vs.iter().map(|v| f(v)).collect::<Vec<_>>());
+            table.vs_embree_spread = Some(VsEmbreeSpread {
+                primary_1t: s(|v| v.primary_1t),
+                shadow_1t: s(|v| v.shadow_1t),
+                bounce_1t: s(|v| v.bounce_1t),
+                primary: s(|v| v.primary),
+                shadow: s(|v| v.shadow),
+                bounce: s(|v| v.bounce),
+            });
+        }
+        table
     }
 
     /// The human-readable table: figures, then ratios to `kdsample`, then whether the hit fractions agree.
@@ -394,13 +594,26 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
     let _ = writeln!(
         s,
         "peers on the standard view: {} primary + {} shadow + {} bounce rays, the same for every row;\n  \
-         medians of {}; {} threads (\"1t\": one)",
+         medians of {} interleaved rounds; {} threads (\"1t\": one)",
         first.primary_rays, first.shadow_rays, first.bounce_rays, first.repeat, first.threads
     );
+    let label = |t: &PeerTable, r: &PeerRow| match (&t.bench.preset, tables.len() > 1 && !r.name.starts_with("embree"))
+    {
+        (Some(p), true) => format!("{} {p}", r.name),
+        _ => r.name.clone(),
+    };
+    // The first column fits the longest label ("kdsample fast binned:64:2048", "ratio to kd ...").
+    let w = tables
+        .iter()
+        .flat_map(|t| t.rows.iter().map(move |r| label(t, r).len()))
+        .chain(tables.iter().map(|t| t.bench.preset.as_ref().map_or(11, |p| 12 + p.len())))
+        .max()
+        .unwrap_or(16)
+        .max(16);
     let head = |s: &mut String, what: &str| {
         let _ = writeln!(
             s,
-            "  {:<16} {:>7} {:>8} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8}",
+            "  {:<w$} {:>7} {:>8} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8}",
             what,
             "build s",
             "build 1t",
@@ -428,16 +641,11 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
         n if n.starts_with("embree") => 1,
         _ => 2,
     });
-    let label = |t: &PeerTable, r: &PeerRow| match (&t.bench.preset, tables.len() > 1 && !r.name.starts_with("embree"))
-    {
-        (Some(p), true) => format!("{} {p}", r.name),
-        _ => r.name.clone(),
-    };
     head(&mut s, "structure");
     for &(t, r) in &rows {
         let _ = writeln!(
             s,
-            "  {:<16} {:>7.3} {:>8} {:>7} {:>8} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>8.4}",
+            "  {:<w$} {:>7.3} {:>8} {:>7} {:>8} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>8.4}",
             label(t, r),
             r.build_seconds,
             opt(r.build_seconds_1t, 3),
@@ -459,29 +667,64 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
             _ => "ratio to kd".to_string(),
         };
         head(&mut s, &what);
+        // Medians of the per-round ratios where there are rounds, else the ratios of the medians.
         for r in &t.rows {
             let q = &r.ratios;
+            let sp = r.ratio_spread.as_ref();
+            let m = |x: f64, f: fn(&RatioSpread) -> Spread| sp.map_or(x, |sp| f(sp).median);
+            let one = sp.and_then(|sp| sp.build_seconds_1t).map(|x| x.median).or(q.build_seconds_1t);
             let _ = writeln!(
                 s,
-                "  {:<16} {:>7.2} {:>8} {:>7} {:>8} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>8.4}",
+                "  {:<w$} {:>7.2} {:>8} {:>7} {:>8} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>8.4}",
                 label(t, r),
-                q.build_seconds,
-                opt(q.build_seconds_1t, 2),
+                m(q.build_seconds, |x| x.build_seconds),
+                opt(one, 2),
                 opt(q.memory_bytes, 2),
                 opt(q.sah_cost, 3),
-                q.primary_mrays_1t,
-                q.shadow_mrays_1t,
-                q.bounce_mrays_1t,
-                q.primary_mrays,
-                q.shadow_mrays,
-                q.bounce_mrays,
+                m(q.primary_mrays_1t, |x| x.primary_mrays_1t),
+                m(q.shadow_mrays_1t, |x| x.shadow_mrays_1t),
+                m(q.bounce_mrays_1t, |x| x.bounce_mrays_1t),
+                m(q.primary_mrays, |x| x.primary_mrays),
+                m(q.shadow_mrays, |x| x.shadow_mrays),
+                m(q.bounce_mrays, |x| x.bounce_mrays),
                 q.hit_fraction
             );
+        }
+        let spreads: Vec<(&PeerRow, &RatioSpread)> =
+            t.rows.iter().skip(1).filter_map(|r| Some((r, r.ratio_spread.as_ref()?))).collect();
+        if let Some((_, first)) = spreads.first().filter(|(_, sp)| sp.rounds > 1) {
+            let _ = writeln!(s, "  per-round ratios, min-max over {} rounds:", first.rounds);
+            for (r, sp) in &spreads {
+                let mm = |x: Spread| format!("{:.2}-{:.2}", x.min, x.max);
+                let _ = writeln!(
+                    s,
+                    "  {:<w$} build {}{}, prim 1t {}, shad 1t {}, bnc 1t {}",
+                    label(t, r),
+                    mm(sp.build_seconds),
+                    sp.build_seconds_1t.map_or(String::new(), |x| format!(" (1t {})", mm(x))),
+                    mm(sp.primary_mrays_1t),
+                    mm(sp.shadow_mrays_1t),
+                    mm(sp.bounce_mrays_1t)
+                );
+            }
         }
     }
     for t in tables {
         let name = t.bench.preset.as_ref().map_or("kdsample".to_string(), |p| format!("kdsample {p}"));
-        if let Some(v) = &t.vs_embree {
+        if let Some(v) = &t.vs_embree_spread {
+            let _ = writeln!(
+                s,
+                "{name} / better Embree, median of per-round ratios (min-max): primary {}, shadow {}, bounce {} \
+                 per thread; {}, {}, {} on {} threads",
+                v.primary_1t.describe(),
+                v.shadow_1t.describe(),
+                v.bounce_1t.describe(),
+                v.primary.describe(),
+                v.shadow.describe(),
+                v.bounce.describe(),
+                t.threads
+            );
+        } else if let Some(v) = &t.vs_embree {
             let _ = writeln!(
                 s,
                 "{name} / better Embree: primary {:.2}x, shadow {:.2}x, bounce {:.2}x per thread; \

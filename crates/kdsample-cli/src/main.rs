@@ -135,7 +135,8 @@ enum Command {
     Bench {
         #[command(flatten)]
         tree: TreeArgs,
-        /// Builds and trace runs to take the median of.
+        /// Interleaved rounds to take the medians of: each round builds and traces every row (presets,
+        /// builders, peers) once, in turn.
         #[arg(long, default_value_t = 5)]
         repeat: usize,
         /// Print one JSON object.
@@ -592,6 +593,7 @@ fn cmd_bench(
     sample: Option<SampleSpec>,
     quiet: bool,
 ) -> Result<ExitCode> {
+    let repeat = repeat.max(1);
     let peers = peers.map(kdsample_cli::peers::parse_list).transpose()?;
     // One row per preset and builder: (label, parameters).
     let builders = args.builders()?;
@@ -611,31 +613,39 @@ fn cmd_bench(
     if args.kind().is_points() {
         bail!("bench traces rays, which need --kind triangles");
     }
-    // Stages: loading, each row's builds and rays, then the peers (one stage).
-    let stages = 1 + rows.len() as u64 + peers.is_some() as u64;
-    let progress = Progress::new("bench: load, presets, peers", stages, "stages", quiet);
+    // Interleaved rounds: every row (kdsample's presets and builders, then the peers) once per round,
+    // in turn, so that a slow spell of the machine hits every row alike; medians over the rounds, and
+    // the per-round ratios' spread.
+    let progress = Progress::new("bench: load, rounds", 1 + repeat as u64, "stages", quiet);
     let (scene, _) = args.load_scene()?;
     progress.inc(1);
     let tris = scene.triangle_soup();
     let multi = rows.len() > 1;
-    let mut reports = Vec::new();
-    for (label, p) in &rows {
-        let mut r = bench::run(&scene.name, &tris, p, repeat, sample.as_ref())?;
-        if multi {
-            r.preset = Some(label.clone());
+    let mut report_rounds: Vec<Vec<bench::BenchReport>> = Vec::new();
+    let mut table_rounds: Vec<Vec<bench::PeerTable>> = Vec::new();
+    for _ in 0..repeat {
+        let mut reports = Vec::new();
+        for (label, p) in &rows {
+            let mut r = bench::run(&scene.name, &tris, p, 1, sample.as_ref())?;
+            if multi {
+                r.preset = Some(label.clone());
+            }
+            reports.push(r);
         }
-        reports.push(r);
+        if let Some(list) = &peers {
+            let pairs: Vec<(&BuildParams, &bench::BenchReport)> = params.iter().zip(&reports).collect();
+            let rows = kdsample_cli::peers::run_presets(&scene, &tris, &pairs, 1, list, sample.as_ref())?;
+            table_rounds.push(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect());
+        }
+        report_rounds.push(reports);
         progress.inc(1);
     }
-    let tables = match &peers {
-        Some(list) => {
-            let pairs: Vec<(&BuildParams, &bench::BenchReport)> = params.iter().zip(&reports).collect();
-            let rows = kdsample_cli::peers::run_presets(&scene, &tris, &pairs, repeat, list, sample.as_ref())?;
-            progress.inc(1);
-            Some(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect::<Vec<_>>())
-        }
-        None => None,
-    };
+    let reports = bench::merge_row_rounds(&report_rounds);
+    let tables = peers.as_ref().map(|_| {
+        (0..rows.len())
+            .map(|i| bench::PeerTable::from_rounds(table_rounds.iter().map(|t| t[i].clone()).collect()))
+            .collect::<Vec<_>>()
+    });
     progress.finish();
     if json {
         let text = match (&tables, multi) {

@@ -179,6 +179,7 @@ fn row(name: &str, build: (f64, f64), memory: Option<usize>, sah: Option<f64>, [
         bounce_mrays_1t: b.mrays_1t,
         bounce_mrays: b.mrays,
         bounce_hit_fraction: b.fraction(),
+        ratio_spread: None,
     }
 }
 
