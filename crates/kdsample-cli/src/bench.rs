@@ -83,7 +83,11 @@ impl Spread {
         if v.is_empty() {
             return Spread { median: f64::NAN, min: f64::NAN, max: f64::NAN };
         }
-        Spread { median: median(&v), min: v.iter().copied().fold(f64::INFINITY, f64::min), max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max) }
+        Spread {
+            median: median(&v),
+            min: v.iter().copied().fold(f64::INFINITY, f64::min),
+            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
     }
 
     /// `median (min-max)`, e.g. `0.62 (0.58-0.66)`.
@@ -117,14 +121,16 @@ struct RoundFigures {
 
 impl From<&BenchReport> for RoundFigures {
     fn from(r: &BenchReport) -> Self {
-        let m = [r.primary_mrays_1t, r.shadow_mrays_1t, r.bounce_mrays_1t, r.primary_mrays, r.shadow_mrays, r.bounce_mrays];
+        let m =
+            [r.primary_mrays_1t, r.shadow_mrays_1t, r.bounce_mrays_1t, r.primary_mrays, r.shadow_mrays, r.bounce_mrays];
         RoundFigures { build: r.build_seconds, build_1t: None, mrays: m }
     }
 }
 
 impl From<&PeerRow> for RoundFigures {
     fn from(r: &PeerRow) -> Self {
-        let m = [r.primary_mrays_1t, r.shadow_mrays_1t, r.bounce_mrays_1t, r.primary_mrays, r.shadow_mrays, r.bounce_mrays];
+        let m =
+            [r.primary_mrays_1t, r.shadow_mrays_1t, r.bounce_mrays_1t, r.primary_mrays, r.shadow_mrays, r.bounce_mrays];
         RoundFigures { build: r.build_seconds, build_1t: r.build_seconds_1t, mrays: m }
     }
 }
@@ -244,6 +250,9 @@ pub fn trace_report(
         let rs = rays.of(t);
         let starts = rays.starts_in(&leaves, t);
         let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
+        // One untimed pass first, so that no timed pass pays for first touches of a new tree's pages
+        // (each interleaved round traces a tree built just before).
+        std::hint::black_box(rs.par_iter().zip(&starts).map(q).sum::<usize>());
         let one = time_median(repeat, || {
             std::hint::black_box(rs.iter().zip(&starts).map(q).sum::<usize>());
         });

@@ -479,8 +479,12 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
     progress.inc(1);
     check_memory(&args.scene, kind, Some(&scene))?;
     let set = PrimSet::from_scene(&scene, kind);
+    // The tree is built from `set`: the mesh's own arrays go before the build (16 bytes per triangle and
+    // the vertices, which count in `peak_rss_bytes`).
+    let (scene_name, degenerate_skipped) = (scene.name.clone(), scene.degenerate_skipped);
+    drop(scene);
     let (built, busy_threads) =
-        kdsample_cli::memory::busy_threads(|| set.tree(&params, sample.as_ref(), scene.degenerate_skipped));
+        kdsample_cli::memory::busy_threads(|| set.tree(&params, sample.as_ref(), degenerate_skipped));
     let (tree, stats, sample) = built?;
     let peak_rss_bytes = kdsample_cli::memory::peak_rss_bytes();
     let st = tree.build_stages();
@@ -495,7 +499,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
     if json {
         let out = BuildOutput {
             stats: &stats,
-            scene: &scene.name,
+            scene: &scene_name,
             kind,
             preset: args.single_preset()?.name(),
             params,
@@ -510,7 +514,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene.name, args.single_preset()?.name());
+        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene_name, args.single_preset()?.name());
         println!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
         println!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
         println!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
@@ -635,7 +639,8 @@ fn cmd_bench(
         if let Some(list) = &peers {
             let pairs: Vec<(&BuildParams, &bench::BenchReport)> = params.iter().zip(&reports).collect();
             let rows = kdsample_cli::peers::run_presets(&scene, &tris, &pairs, 1, list, sample.as_ref())?;
-            table_rounds.push(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect());
+            table_rounds
+                .push(reports.iter().zip(rows).map(|(r, rows)| bench::PeerTable::new(r.clone(), rows)).collect());
         }
         report_rounds.push(reports);
         progress.inc(1);

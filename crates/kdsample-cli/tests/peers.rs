@@ -131,6 +131,7 @@ fn row(name: &str, build: f64, primary: f64, hit: f64) -> PeerRow {
         bounce_mrays_1t: 0.5 * primary,
         bounce_mrays: primary,
         bounce_hit_fraction: 0.5,
+        ratio_spread: None,
     }
 }
 
@@ -151,6 +152,30 @@ fn peer_table_divides_by_the_kdsample_row_and_checks_hit_fractions() {
     let off = PeerTable::new(bench, vec![row("kdsample", 1.0, 4.0, 0.35), row("pbrt3-kd", 2.0, 3.0, 0.36)]);
     assert!(!off.hit_fractions_agree);
     assert!(off.render().contains("DISAGREE"));
+}
+
+#[test]
+fn interleaved_rounds_report_medians_and_the_spread_of_per_round_ratios() {
+    let bench = bench_report();
+    // Three rounds: kdsample builds in 1, 2, 1 s, Embree in 0.5, 0.5, 0.6 s: per-round ratios 0.5, 0.25,
+    // 0.6; Embree's primary rays at 8, 4, 8 against kdsample's 4.
+    let round = |kd: f64, e: f64, ep: f64| {
+        PeerTable::new(bench.clone(), vec![row("kdsample", kd, 4.0, 0.35), row("embree-medium", e, ep, 0.35)])
+    };
+    let t = PeerTable::from_rounds(vec![round(1.0, 0.5, 8.0), round(2.0, 0.5, 4.0), round(1.0, 0.6, 8.0)]);
+    assert_eq!(t.rows[0].build_seconds, 1.0, "median of the rounds");
+    assert_eq!(t.rows[1].ratios.build_seconds, 0.5, "ratio of the medians");
+    let sp = t.rows[1].ratio_spread.expect("a spread per row");
+    assert_eq!(sp.rounds, 3);
+    assert_eq!((sp.build_seconds.median, sp.build_seconds.min, sp.build_seconds.max), (0.5, 0.25, 0.6));
+    let v = t.vs_embree_spread.expect("vs Embree per round");
+    assert_eq!((v.primary_1t.median, v.primary_1t.min, v.primary_1t.max), (0.5, 0.5, 1.0));
+    let text = t.render();
+    assert!(text.contains("per-round ratios, min-max over 3 rounds") && text.contains("build 0.25-0.60"), "{text}");
+    assert!(text.contains("primary 0.50 (0.50-1.00)"), "{text}");
+    let json = serde_json::to_value(&t).unwrap();
+    assert_eq!(json["rows"][1]["ratio_spread"]["build_seconds"]["min"], 0.25);
+    assert_eq!(json["vs_embree_spread"]["primary_1t"]["max"], 1.0);
 }
 
 #[test]

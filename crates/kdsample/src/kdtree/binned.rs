@@ -357,6 +357,9 @@ pub(super) fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split,
         side(&node.items)
     } else {
         let parts: Vec<(Vec<Item>, Vec<Item>, Aabb, Aabb)> = node.items.par_chunks(CHUNK).map(side).collect();
+        // The parent's items are no longer needed, and each part is freed once copied: at most about
+        // one node's items are held twice.
+        drop(node.items);
         let (nb, na) = parts.iter().fold((0, 0), |(x, y), (b, a, _, _)| (x + b.len(), y + a.len()));
         let (mut below, mut above) = (Vec::with_capacity(nb), Vec::with_capacity(na));
         let (mut be, mut ae) = (Aabb::EMPTY, Aabb::EMPTY);
@@ -368,7 +371,6 @@ pub(super) fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split,
         }
         (below, above, be, ae)
     };
-    drop(node.items);
     let depth = node.depth + 1;
     (
         Node { cell: below_cell, items: below, extent: be, depth, bad_refines },
