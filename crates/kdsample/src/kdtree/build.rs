@@ -163,6 +163,23 @@ pub fn split_cost(params: &BuildParams, cell: &Aabb, axis: usize, pos: f32, nl: 
     params.trav_cost + params.isect_cost * (1.0 - eb) * (pl * nl as f32 + pr * nr as f32)
 }
 
+/// pbrt's stopping rules for the cheapest split of a node of `n` primitives whose path holds
+/// `bad_refines`: the split and the bad refines including it, or `None` for a leaf (a split dearer
+/// than four leaves under 16 primitives, or the bad refines reaching the limit). Shared by the exact
+/// and pruned builders, which must decide alike.
+pub(super) fn accept_split(
+    params: &BuildParams,
+    split: Option<Split>,
+    n: usize,
+    bad_refines: u32,
+) -> Option<(Split, u32)> {
+    let s = split?;
+    let bad_refines = bad_refines + is_bad_refine(params, s.cost, n) as u32;
+    let leaf_cost = params.isect_cost * n as f32;
+    let refused = (s.cost > 4.0 * leaf_cost && n < 16) || bad_refines >= params.max_bad_refines;
+    (!refused).then_some((s, bad_refines))
+}
+
 /// Whether the builder counts a split of `cost` at a node of `n` primitives as a bad refine.
 pub fn is_bad_refine(params: &BuildParams, cost: f32, n: usize) -> bool {
     cost > params.isect_cost * n as f32
@@ -314,15 +331,7 @@ impl<P: Primitives> Builder<'_, P> {
         } else {
             self.find_split(&work)
         };
-        let leaf_cost = self.params.isect_cost * n as f32;
-        let mut bad_refines = work.bad_refines;
-        let split = split.filter(|s| {
-            if is_bad_refine(&self.params, s.cost, n) {
-                bad_refines += 1;
-            }
-            !((s.cost > 4.0 * leaf_cost && n < 16) || bad_refines >= self.params.max_bad_refines)
-        });
-        let Some(split) = split else {
+        let Some((split, bad_refines)) = accept_split(&self.params, split, n, work.bad_refines) else {
             self.make_leaf(&work.prims, out);
             return;
         };

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::binned::{CHUNK, Item, Node, partition};
 use super::build::{
-    Builder, END, Output, PLANAR, Primitives, START, Split, ev_pos, ev_type, event, is_bad_refine, ordered, unordered,
+    Builder, END, Output, PLANAR, Primitives, START, Split, accept_split, ev_pos, ev_type, event, ordered, unordered,
 };
 use super::node::{KdNode, MAX_LEAF_PRIMS};
 use super::params::BuildParams;
@@ -71,15 +71,7 @@ pub(super) fn choose_split<P: Primitives>(
     } else {
         find_split(b, bins_for(n, max_bins), node, scratch)
     };
-    let leaf_cost = b.params.isect_cost * n as f32;
-    let mut bad_refines = node.bad_refines;
-    let split = split.filter(|s| {
-        if is_bad_refine(&b.params, s.cost, n) {
-            bad_refines += 1;
-        }
-        !((s.cost > 4.0 * leaf_cost && n < 16) || bad_refines >= b.params.max_bad_refines)
-    });
-    split.map(|s| (s, bad_refines))
+    accept_split(&b.params, split, n, node.bad_refines)
 }
 
 /// Builds `node`'s subtree depth-first into `out` with the exact builder's splits and rules.
