@@ -44,7 +44,8 @@ fn bin_index(v: f32, lo: f32, scale: f32, last: usize) -> usize {
     (x.to_bits() & MANTISSA) as usize
 }
 
-/// Relative slack of the bin bounds: far above the rounding of a few f32 operations (about 1e-7 each).
+/// Slack of the bin bounds, relative to the size of their terms: far above the rounding of a few f32
+/// operations (about 1e-7 each).
 const BOUND_SLACK: f32 = 1e-5;
 
 /// Reused buffers of one depth-first task.
@@ -254,17 +255,20 @@ fn find_split<P: Primitives>(b: &Builder<'_, P>, bins: usize, node: &Node, scrat
             if m + x > 0 {
                 // Every other candidate in bin j lies between these edges with at least `below` (and
                 // at least one) boxes on its lower side and `above` (at least one) on its upper side.
-                // With those counts the cost is linear in the position, so its least value is at an
-                // edge; it is shrunk by a few ulps for the rounding of the two evaluations.
+                // With those counts the cost is linear in the position, so its least value on the
+                // interval is at an edge. The edges may lie a little outside the cell, where a child's
+                // area term is negative: it must stay so (clamping it would bend the line and lift
+                // the bound). The bound is lowered by a few ulps of its terms for rounding.
                 let e_lo = frame.lo[k] + (j as f32 - EDGE_MARGIN) * width[k];
                 let e_hi = frame.lo[k] + (j as f32 + 1.0 + EDGE_MARGIN) * width[k];
                 let (l, r) = (below.max(1) as f32, above.max(1) as f32);
                 let at = |pos: f32| {
-                    let pl = ((sah.face + (pos - sah.lo) * sah.rim) * sah.inv_area).max(0.0);
-                    let pr = ((sah.face + (sah.hi - pos) * sah.rim) * sah.inv_area).max(0.0);
-                    pl * l + pr * r
+                    let pl = (sah.face + (pos - sah.lo) * sah.rim) * sah.inv_area;
+                    let pr = (sah.face + (sah.hi - pos) * sah.rim) * sah.inv_area;
+                    (pl * l + pr * r, pl.abs() * l + pr.abs() * r)
                 };
-                let least = at(e_lo).min(at(e_hi)) * (1.0 - BOUND_SLACK);
+                let ((f_lo, m_lo), (f_hi, m_hi)) = (at(e_lo), at(e_hi));
+                let least = f_lo.min(f_hi) - BOUND_SLACK * m_lo.max(m_hi);
                 candidates.push((p.trav_cost + p.isect_cost * least, k, j));
             }
             below += m;
