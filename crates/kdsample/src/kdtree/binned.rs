@@ -14,32 +14,10 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::build::{BuildStages, Builder, Output, Primitives, Split, is_bad_refine, split_cost};
+use super::items::{CHUNK, Item, Node, partition};
 use super::node::KdNode;
 use super::pruned;
 use crate::geometry::Aabb;
-
-/// A primitive reference of the binned levels: its bounds clipped to the node's cell, its global index.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Item {
-    pub(super) lo: Vec3,
-    pub(super) hi: Vec3,
-    pub(super) prim: u32,
-}
-
-impl Item {
-    pub(super) fn bounds(&self) -> Aabb {
-        Aabb::new(self.lo, self.hi)
-    }
-}
-
-/// A node still to be decided: its cell, its items, and the items' own bounds (inside the cell).
-pub(super) struct Node {
-    pub(super) cell: Aabb,
-    pub(super) items: Vec<Item>,
-    pub(super) extent: Aabb,
-    pub(super) depth: u32,
-    pub(super) bad_refines: u32,
-}
 
 /// What a node of the upper levels became; indices point into the same list (inner nodes) or into
 /// the list of exact subtrees.
@@ -54,9 +32,6 @@ enum Slot {
     /// Not decided yet (only while its level is processed).
     Pending,
 }
-
-/// Primitives per parallel chunk of binning and partitioning.
-pub(super) const CHUNK: usize = 16 * 1024;
 
 /// Nodes of the pruned builder with at most this many items are built depth-first as one task.
 const PRUNED_TASK: usize = 32 * 1024;
@@ -227,8 +202,8 @@ fn decide<P: Primitives>(b: &Builder<'_, P>, mode: Mode, node: Node) -> Decision
 
 /// Min and max counts per bin for the three axes (`counts[(2 * axis + {0 min, 1 max}) * bins + bin]`),
 /// and the items' own bounds (the exact extremes for empty-space cuts).
-pub(super) struct Bins {
-    pub(super) counts: Vec<u32>,
+struct Bins {
+    counts: Vec<u32>,
     extent: Aabb,
 }
 
@@ -245,16 +220,15 @@ impl Bins {
 }
 
 /// The bin of coordinate `v` in bins of `1 / scale` from `lo` (`last` is the last bin). `as` saturates
-/// (NaN, from a zero extent, gives 0), the clamp keeps the last boundary in. Monotone in `v`, which the
-/// pruned search relies on.
+/// (NaN, from a zero extent, gives 0), the clamp keeps the last boundary in.
 #[inline(always)]
-pub(super) fn bin_of(v: f32, lo: f32, scale: f32, last: usize) -> usize {
+fn bin_of(v: f32, lo: f32, scale: f32, last: usize) -> usize {
     (((v - lo) * scale) as i32).clamp(0, last as i32) as usize
 }
 
 /// Bins `items` over the box `frame` (the node's cell, or the items' extent) in parallel chunks when
 /// large.
-pub(super) fn bin_counts(items: &[Item], frame: &Aabb, bins: usize) -> Bins {
+fn bin_counts(items: &[Item], frame: &Aabb, bins: usize) -> Bins {
     let scale = Vec3::splat(bins as f32) / frame.extent();
     let last = bins - 1;
     let count = |chunk: &[Item]| {
@@ -316,64 +290,4 @@ fn find_split<P: Primitives>(b: &Builder<'_, P>, bins: usize, node: &Node) -> Op
         }
     }
     best
-}
-
-/// Splits a node's items between its children by the exact builder's side rule (a box ending at the
-/// plane goes below, one starting there above, one lying in it by `planar_below`);
-/// straddlers are clipped to each child. Parallel in chunks when large; the order of items is kept.
-pub(super) fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split, bad_refines: u32) -> (Node, Node) {
-    let (below_cell, above_cell) = node.cell.split(s.axis, s.pos);
-    let (k, pos) = (s.axis, s.pos);
-    let side = |chunk: &[Item]| {
-        let (mut bl, mut ab) = (Vec::with_capacity(chunk.len() / 2 + 16), Vec::with_capacity(chunk.len() / 2 + 16));
-        let (mut be, mut ae) = (Aabb::EMPTY, Aabb::EMPTY);
-        for it in chunk {
-            let (lo, hi) = (it.lo[k], it.hi[k]);
-            let below_only = if lo == hi { lo < pos || (lo == pos && s.planar_below) } else { hi <= pos };
-            let above_only = if lo == hi { !below_only } else { lo >= pos };
-            if below_only {
-                bl.push(*it);
-                be = be.union(it.bounds());
-            } else if above_only {
-                ab.push(*it);
-                ae = ae.union(it.bounds());
-            } else {
-                // Never drop a straddler: if rounding makes a clip empty, keep its box cut to the cell
-                // (as the exact builder does).
-                let clip = |cell: &Aabb| {
-                    let bb = b.prims.clip(it.prim, cell).unwrap_or_else(|| b.prims.bounds(it.prim).intersect(*cell));
-                    Item { lo: bb.lo, hi: bb.hi, prim: it.prim }
-                };
-                let (x, y) = (clip(&below_cell), clip(&above_cell));
-                be = be.union(x.bounds());
-                ae = ae.union(y.bounds());
-                bl.push(x);
-                ab.push(y);
-            }
-        }
-        (bl, ab, be, ae)
-    };
-    let (below, above, be, ae) = if node.items.len() <= 2 * CHUNK {
-        side(&node.items)
-    } else {
-        let parts: Vec<(Vec<Item>, Vec<Item>, Aabb, Aabb)> = node.items.par_chunks(CHUNK).map(side).collect();
-        // The parent's items are no longer needed, and each part is freed once copied: at most about
-        // one node's items are held twice.
-        drop(node.items);
-        let (nb, na) = parts.iter().fold((0, 0), |(x, y), (b, a, _, _)| (x + b.len(), y + a.len()));
-        let (mut below, mut above) = (Vec::with_capacity(nb), Vec::with_capacity(na));
-        let (mut be, mut ae) = (Aabb::EMPTY, Aabb::EMPTY);
-        for (b, a, x, y) in parts {
-            below.extend_from_slice(&b);
-            above.extend_from_slice(&a);
-            be = be.union(x);
-            ae = ae.union(y);
-        }
-        (below, above, be, ae)
-    };
-    let depth = node.depth + 1;
-    (
-        Node { cell: below_cell, items: below, extent: be, depth, bad_refines },
-        Node { cell: above_cell, items: above, extent: ae, depth, bad_refines },
-    )
 }

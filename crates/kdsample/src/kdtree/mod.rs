@@ -2,6 +2,7 @@
 
 pub mod binned;
 pub mod build;
+mod items;
 pub mod node;
 pub mod params;
 mod pruned;

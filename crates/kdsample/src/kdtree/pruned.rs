@@ -12,10 +12,10 @@
 use glam::{IVec3, Vec3A};
 use rayon::prelude::*;
 
-use super::binned::{CHUNK, Item, Node, partition};
 use super::build::{
     Builder, END, Output, PLANAR, Primitives, START, Split, accept_split, ev_pos, ev_type, event, ordered, unordered,
 };
+use super::items::{CHUNK, Item, Node, partition};
 use super::node::{KdNode, MAX_LEAF_PRIMS};
 use super::params::BuildParams;
 use crate::geometry::Aabb;
