@@ -45,6 +45,17 @@ fn builder() -> impl Strategy<Value = BuilderKind> {
     ]
 }
 
+/// `tris` with every triangle repeated `copies` times and, for `flat` < 3, all of them moved into the
+/// plane `flat` = 0.5; triangles that became degenerate dropped.
+fn flat_duplicated(tris: &[[Vec3; 3]], flat: usize, copies: usize) -> Vec<[Vec3; 3]> {
+    let mut tris: Vec<[Vec3; 3]> = tris.iter().flat_map(|t| std::iter::repeat_n(*t, copies)).collect();
+    if flat < 3 {
+        tris.iter_mut().for_each(|t| t.iter_mut().for_each(|v| v[flat] = 0.5));
+    }
+    tris.retain(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]));
+    tris
+}
+
 /// Whether two trees have the same nodes, leaves and primitive lists.
 fn same_tree(a: &KdTree, b: &KdTree) -> Result<(), TestCaseError> {
     prop_assert_eq!(a.nodes().len(), b.nodes().len(), "node counts");
@@ -120,17 +131,8 @@ proptest! {
         bins in 2u32..6,
         rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3()), 1..30),
     ) {
-        // All triangles in one axis plane (flat = axis; 3 keeps them), each repeated `copies` times:
-        // zero-extent cells, planar boxes on the split planes, and identical boxes.
-        let mut tris: Vec<[Vec3; 3]> = tris.iter().flat_map(|t| std::iter::repeat_n(*t, copies)).collect();
-        if flat < 3 {
-            for t in &mut tris {
-                for v in t.iter_mut() {
-                    v[flat] = 0.5;
-                }
-            }
-        }
-        tris.retain(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]));
+        // Zero-extent cells, planar boxes on the split planes, and identical boxes.
+        let tris = flat_duplicated(&tris, flat, copies);
         prop_assume!(!tris.is_empty());
         let p = BuildParams { builder: BuilderKind::Binned { bins, threshold: 0 }, ..p };
         let tree = KdTree::build(&Triangles(&tris), &p);
@@ -153,12 +155,8 @@ proptest! {
         p in params(),
         bins in 2u32..9,
     ) {
-        // Some soups flat (all triangles in one axis plane) or duplicated, as in the binned test.
-        let mut tris: Vec<[Vec3; 3]> = tris.iter().flat_map(|t| std::iter::repeat_n(*t, copies)).collect();
-        if flat < 3 {
-            tris.iter_mut().for_each(|t| t.iter_mut().for_each(|v| v[flat] = 0.5));
-        }
-        tris.retain(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]));
+        // Some soups flat or duplicated, as in the binned test.
+        let tris = flat_duplicated(&tris, flat, copies);
         prop_assume!(!tris.is_empty());
         let exact = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::Exact, ..p });
         for builder in [BuilderKind::Pruned { bins }, BuilderKind::Binned { bins, threshold: u32::MAX }] {

@@ -180,6 +180,68 @@ pub(super) fn accept_split(
     (!refused).then_some((s, bad_refines))
 }
 
+/// One axis's SAH terms of a cell: child areas are 2 (e1 e2 + w (e1 + e2)) for child width w (a
+/// zero-area cell, a line, falls back to lengths).
+pub(super) struct AxisSah {
+    pub(super) lo: f32,
+    pub(super) hi: f32,
+    pub(super) face: f32,
+    pub(super) rim: f32,
+    pub(super) inv_area: f32,
+}
+
+impl AxisSah {
+    pub(super) fn new(cell: &Aabb, k: usize) -> AxisSah {
+        let ext = cell.extent();
+        let area = cell.area();
+        let (e1, e2) = (ext[(k + 1) % 3], ext[(k + 2) % 3]);
+        let (face, rim, inv_area) = if area > 0.0 { (e1 * e2, e1 + e2, 2.0 / area) } else { (0.0, 1.0, 0.5 / ext[k]) };
+        AxisSah { lo: cell.lo[k], hi: cell.hi[k], face, rim, inv_area }
+    }
+}
+
+/// Prices the candidate plane at position key `pk` on axis `k` with `nl` boxes starting below it, `nr`
+/// ending above it and `np` lying in it, and keeps it in `best` if it is better: planar boxes go to the
+/// cheaper side (below on a tie), and of equal costs the first in (axis, position) order wins. The
+/// exact and pruned builders both price every candidate here, so they choose alike.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn consider(
+    p: &BuildParams,
+    sah: &AxisSah,
+    k: usize,
+    pk: u32,
+    nl: usize,
+    nr: usize,
+    np: usize,
+    best: &mut Option<Split>,
+) {
+    if !(pk > ordered(sah.lo) && pk < ordered(sah.hi)) {
+        return;
+    }
+    let pos = unordered(pk);
+    let pl = (sah.face + (pos - sah.lo) * sah.rim) * sah.inv_area;
+    let pr = (sah.face + (sah.hi - pos) * sah.rim) * sah.inv_area;
+    let cost = |l: usize, r: usize| {
+        let eb = if l == 0 || r == 0 { p.empty_bonus } else { 0.0 };
+        p.trav_cost + p.isect_cost * (1.0 - eb) * (pl * l as f32 + pr * r as f32)
+    };
+    let c_below = cost(nl + np, nr);
+    let (c, planar_below) = if np == 0 {
+        (c_below, true)
+    } else {
+        let c_above = cost(nl, nr + np);
+        if c_below <= c_above { (c_below, true) } else { (c_above, false) }
+    };
+    let better = match best {
+        None => c < f32::INFINITY,
+        Some(s) => c < s.cost || (c == s.cost && (k < s.axis || (k == s.axis && pos < s.pos))),
+    };
+    if better {
+        *best = Some(Split { axis: k, pos, cost: c, planar_below });
+    }
+}
+
 /// Whether the builder counts a split of `cost` at a node of `n` primitives as a bad refine.
 pub fn is_bad_refine(params: &BuildParams, cost: f32, n: usize) -> bool {
     cost > params.isect_cost * n as f32
@@ -375,23 +437,13 @@ impl<P: Primitives> Builder<'_, P> {
     #[inline(never)]
     fn find_split(&self, w: &Work) -> Option<Split> {
         let n = w.prims.len();
-        let cell = &w.cell;
-        let ext = cell.extent();
-        let area = cell.area();
-        let BuildParams { trav_cost, isect_cost, empty_bonus, .. } = self.params;
+        let ext = w.cell.extent();
         let mut best: Option<Split> = None;
-        let mut best_cost = f32::INFINITY;
         for (k, ev) in w.events.iter().enumerate() {
             if ext[k] <= 0.0 {
                 continue;
             }
-            let (lo, hi) = (cell.lo[k], cell.hi[k]);
-            let (e1, e2) = (ext[(k + 1) % 3], ext[(k + 2) % 3]);
-            // Child areas are 2 (e1 e2 + w (e1 + e2)) for child width w; a zero-area cell (a line)
-            // falls back to lengths.
-            let (face, rim, inv_area) =
-                if area > 0.0 { (e1 * e2, e1 + e2, 2.0 / area) } else { (0.0, 1.0, 0.5 / ext[k]) };
-            let (lo_key, hi_key) = (ordered(lo), ordered(hi));
+            let sah = AxisSah::new(&w.cell, k);
             let (mut nl, mut nr) = (0usize, n);
             let mut i = 0;
             let len = ev.len();
@@ -405,26 +457,7 @@ impl<P: Primitives> Builder<'_, P> {
                 }
                 let [ne, np, ns] = count;
                 nr -= np + ne;
-                if pk > lo_key && pk < hi_key {
-                    let pos = unordered(pk);
-                    let pl = (face + (pos - lo) * rim) * inv_area;
-                    let pr = (face + (hi - pos) * rim) * inv_area;
-                    let cost = |l: usize, r: usize| {
-                        let eb = if l == 0 || r == 0 { empty_bonus } else { 0.0 };
-                        trav_cost + isect_cost * (1.0 - eb) * (pl * l as f32 + pr * r as f32)
-                    };
-                    let c_below = cost(nl + np, nr);
-                    let (c, planar_below) = if np == 0 {
-                        (c_below, true)
-                    } else {
-                        let c_above = cost(nl, nr + np);
-                        if c_below <= c_above { (c_below, true) } else { (c_above, false) }
-                    };
-                    if c < best_cost {
-                        best_cost = c;
-                        best = Some(Split { axis: k, pos, cost: c, planar_below });
-                    }
-                }
+                consider(&self.params, &sah, k, pk, nl, nr, np, &mut best);
                 nl += ns + np;
             }
         }

@@ -13,11 +13,11 @@ use glam::{IVec3, Vec3A};
 use rayon::prelude::*;
 
 use super::build::{
-    Builder, END, Output, PLANAR, Primitives, START, Split, accept_split, ev_pos, ev_type, event, ordered, unordered,
+    AxisSah, Builder, END, Output, PLANAR, Primitives, START, Split, accept_split, consider, ev_pos, ev_type, event,
+    ordered,
 };
 use super::items::{CHUNK, Item, Node, partition};
 use super::node::{KdNode, MAX_LEAF_PRIMS};
-use super::params::BuildParams;
 use crate::geometry::Aabb;
 
 /// A node's bins: at most the caller's maximum, about one per 16 items (one bin, a plain sort, for
@@ -99,25 +99,6 @@ pub(super) fn build_depth_first<P: Primitives>(
     out.nodes[here] = KdNode::inner(split.axis, split.pos, above_index, split.planar_below);
 }
 
-/// One axis's SAH terms, in the exact builder's arithmetic (`Builder::find_split`).
-struct AxisSah {
-    lo: f32,
-    hi: f32,
-    face: f32,
-    rim: f32,
-    inv_area: f32,
-}
-
-impl AxisSah {
-    fn new(cell: &Aabb, k: usize) -> AxisSah {
-        let ext = cell.extent();
-        let area = cell.area();
-        let (e1, e2) = (ext[(k + 1) % 3], ext[(k + 2) % 3]);
-        let (face, rim, inv_area) = if area > 0.0 { (e1 * e2, e1 + e2, 2.0 / area) } else { (0.0, 1.0, 0.5 / ext[k]) };
-        AxisSah { lo: cell.lo[k], hi: cell.hi[k], face, rim, inv_area }
-    }
-}
-
 /// Per axis and bin, the boxes' minima (`counts[(2 * axis) * bins + bin]`) and maxima
 /// (`counts[(2 * axis + 1) * bins + bin]`), and per axis the flat boxes lying at the node's extent's
 /// two ends.
@@ -172,47 +153,6 @@ fn count_bins(items: &[Item], frame: &Aabb, bins: usize) -> Counts {
             a
         },
     )
-}
-
-/// Prices the candidate plane at position key `pk` on axis `k` with `nl` boxes starting below it, `nr`
-/// ending above it and `np` lying in it, exactly as the exact builder's sweep does (its planar side
-/// rule, its first-least-cost order), and keeps it in `best` if it is better.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn consider(
-    p: &BuildParams,
-    sah: &AxisSah,
-    k: usize,
-    pk: u32,
-    nl: usize,
-    nr: usize,
-    np: usize,
-    best: &mut Option<Split>,
-) {
-    if !(pk > ordered(sah.lo) && pk < ordered(sah.hi)) {
-        return;
-    }
-    let pos = unordered(pk);
-    let pl = (sah.face + (pos - sah.lo) * sah.rim) * sah.inv_area;
-    let pr = (sah.face + (sah.hi - pos) * sah.rim) * sah.inv_area;
-    let cost = |l: usize, r: usize| {
-        let eb = if l == 0 || r == 0 { p.empty_bonus } else { 0.0 };
-        p.trav_cost + p.isect_cost * (1.0 - eb) * (pl * l as f32 + pr * r as f32)
-    };
-    let c_below = cost(nl + np, nr);
-    let (c, planar_below) = if np == 0 {
-        (c_below, true)
-    } else {
-        let c_above = cost(nl, nr + np);
-        if c_below <= c_above { (c_below, true) } else { (c_above, false) }
-    };
-    let better = match best {
-        None => c < f32::INFINITY,
-        Some(s) => c < s.cost || (c == s.cost && (k < s.axis || (k == s.axis && pos < s.pos))),
-    };
-    if better {
-        *best = Some(Split { axis: k, pos, cost: c, planar_below });
-    }
 }
 
 /// The exact builder's split of `node` (same cost, plane and planar side), or `None` if no plane lies
