@@ -42,38 +42,70 @@ const SEEDS: u64 = 2;
 /// The default `--modes`, in order.
 const MODES: [&str; 2] = ["refill", "refine"];
 
+/// `extra` plus `--full-builders none` unless it names full builders: the tests of the sampled rows
+/// count those alone.
+fn with_extra<'a>(mut args: Vec<&'a str>, extra: &[&'a str]) -> Vec<&'a str> {
+    if !extra.contains(&"--full-builders") {
+        args.extend(["--full-builders", "none"]);
+    }
+    args.extend(extra);
+    args
+}
+
 fn run(out: &Path, scenes: &[String], extra: &[&str]) -> Output {
     let mut args = vec!["experiment", "--percents", "100,20,2", "--seeds", "2", "--ray-view", "24", "--quiet", "--out"];
     let o = out.to_str().unwrap();
     args.push(o);
     args.extend(scenes.iter().map(|s| s.as_str()));
-    args.extend(extra);
-    kdsample(&args)
+    kdsample(&with_extra(args, extra))
 }
 
 #[test]
 fn experiment_writes_every_output_with_one_row_per_combination() {
     let out = out_dir("full");
     let scenes = scenes();
-    check_success(&run(&out, &scenes, &[]));
+    // `--full-builders pruned` is the default, named here because `run` turns it off otherwise.
+    check_success(&run(&out, &scenes, &["--full-builders", "pruned"]));
     let rows = read_rows(&out.join("results.csv")).unwrap();
-    assert_eq!(rows.len(), scenes.len() * 2 * MODES.len() * PERCENTS.len() * SEEDS as usize);
-    // Deterministic order: scene, kind (points, triangles), mode (refill, refine), percent as given, seed.
+    let per_kind = MODES.len() * PERCENTS.len() * SEEDS as usize + SEEDS as usize;
+    assert_eq!(rows.len(), scenes.len() * 2 * per_kind);
+    // Deterministic order: scene, kind (points, triangles), mode (refill, refine), percent as given, seed;
+    // then each kind's full builds by the pruned builder, one per seed.
     let mut expect = Vec::new();
     for s in &scenes {
         for k in ["points", "triangles"] {
             for m in MODES {
                 for p in PERCENTS {
                     for seed in 1..=SEEDS {
-                        expect.push((s.clone(), k.to_string(), m.to_string(), p, seed));
+                        expect.push((s.clone(), k.to_string(), m.to_string(), "exact".to_string(), p, seed));
                     }
                 }
             }
+            for seed in 1..=SEEDS {
+                expect.push((s.clone(), k.to_string(), "full".into(), "pruned:64".into(), 100.0, seed));
+            }
         }
     }
-    let got: Vec<_> =
-        rows.iter().map(|r| (r.scene.clone(), r.kind.clone(), r.mode.clone(), r.percent, r.seed)).collect();
+    let got: Vec<_> = rows
+        .iter()
+        .map(|r| (r.scene.clone(), r.kind.clone(), r.mode.clone(), r.builder.clone(), r.percent, r.seed))
+        .collect();
     assert_eq!(got, expect);
+    // The pruned builder builds the exact builder's tree: the full builds agree on everything but time.
+    for full in rows.iter().filter(|r| r.mode == "full") {
+        let exact = rows
+            .iter()
+            .find(|r| {
+                r.mode == "refill"
+                    && r.percent == 100.0
+                    && (&r.scene, &r.kind, r.seed) == (&full.scene, &full.kind, full.seed)
+            })
+            .unwrap();
+        assert_eq!(
+            (full.nodes, full.leaves, full.prim_refs, full.sah_cost),
+            (exact.nodes, exact.leaves, exact.prim_refs, exact.sah_cost)
+        );
+    }
     for r in &rows {
         assert_eq!(r.preset, if r.kind == "points" { "thesis" } else { "pbrt" });
         assert_eq!(r.ray_seconds.is_some(), r.kind == "triangles");
@@ -110,7 +142,7 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         }
     }
     let summary = summary.len();
-    assert_eq!(summary, scenes.len() * 2 * MODES.len() * PERCENTS.len());
+    assert_eq!(summary, scenes.len() * 2 * (MODES.len() * PERCENTS.len() + 1));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     for f in ["version", "parameters", "threads", "cpu_model", "date"] {
@@ -143,6 +175,8 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         "Break-even ray count",
         "Pearson",
         "heatmap",
+        "Full builds by builder",
+        "| pruned:64 |",
     ] {
         assert!(md.contains(needle), "report.md lacks {needle}");
     }
@@ -437,6 +471,8 @@ fn measured_counts_equal_a_plain_counted_traversal() {
         "--ray-view",
         "24",
         "--quiet",
+        "--full-builders",
+        "none",
         "--out",
         out.to_str().unwrap(),
     ]));
@@ -510,7 +546,9 @@ fn no_trace_and_ray_view_zero_make_a_build_only_sweep() {
         args.extend(flag);
         check_success(&kdsample(&args));
         let rows = read_rows(&out.join("results.csv")).unwrap();
-        assert_eq!(rows.len(), 2 * MODES.len());
+        // Two percents per mode and the pruned builder's full build (the default `--full-builders`).
+        assert_eq!(rows.len(), 2 * MODES.len() + 1);
+        assert_eq!(rows.last().map(|r| (r.mode.as_str(), r.builder.as_str())), Some(("full", "pruned:64")));
         for r in &rows {
             assert!(r.ray_seconds.is_none() && r.primary_rays.is_none() && r.seconds_per_ray.is_none(), "{r:?}");
         }
@@ -553,8 +591,7 @@ fn without_timing(r: &Row) -> Row {
 fn small_run(out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["experiment", "builtin:tetra:4", "--percents", "100,10", "--seeds", "1", "--ray-view", "16"];
     args.extend(["--quiet", "--out", out.to_str().unwrap()]);
-    args.extend(extra);
-    kdsample(&args)
+    kdsample(&with_extra(args, extra))
 }
 
 #[test]
@@ -650,6 +687,7 @@ fn mode_column_round_trips_through_csv() {
         scene: "builtin:tetra:4".into(),
         kind: "triangles".into(),
         preset: "pbrt".into(),
+        builder: "exact".into(),
         percent: 10.0,
         seed: 1,
         mode: mode.into(),
@@ -676,7 +714,7 @@ fn results_without_a_mode_column_resume_as_refill_and_only_refine_rows_run() {
     let refill = read_rows(&csv_path).unwrap();
     assert_eq!(refill.len(), 2);
     // Rewrite results.csv as a version before modes wrote it: without the mode's columns.
-    let new_cols = ["mode", "refine_seconds", "refined_leaves", "top_rule"];
+    let new_cols = ["mode", "refine_seconds", "refined_leaves", "top_rule", "builder"];
     let mut rd = csv::Reader::from_path(&csv_path).unwrap();
     let head = rd.headers().unwrap().clone();
     let keep: Vec<usize> = (0..head.len()).filter(|&i| !new_cols.contains(&&head[i])).collect();

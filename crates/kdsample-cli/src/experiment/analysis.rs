@@ -216,11 +216,16 @@ pub struct Recommendation {
     /// (b) The pair minimising T + R * t_ray.
     pub budget_percent: Option<f64>,
     pub budget_mode: Option<String>,
+    /// The builder of that choice (`full` mode: a full build by one of `--full-builders`).
+    pub budget_builder: Option<String>,
     /// T + R * t_ray of that pair, in seconds.
     pub budget_seconds: Option<f64>,
-    /// T + R * t_ray of the full build, in seconds.
+    /// T + R * t_ray of the fastest full build (the preset's builder's or one of `--full-builders`'), in
+    /// seconds.
     pub full_budget_seconds: Option<f64>,
-    /// The chosen pair's T and t_ray as ratios to the full build's.
+    /// The builder of that fastest full build.
+    pub full_builder: Option<String>,
+    /// The chosen pair's T and t_ray as ratios to the fastest full build's.
     pub budget_time_ratio: Option<f64>,
     pub budget_ray_ratio: Option<f64>,
     /// The ray counts R between which the chosen pair has the least T + R * t_ray of all pairs
@@ -266,8 +271,9 @@ pub(super) fn range_text(from: f64, to: Option<f64>) -> String {
     }
 }
 
-/// Both recommendations for every scene x kind in the summary.
-pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
+/// Both recommendations for every scene x kind in the summary; `alts` are the full builds by other
+/// builders (mode `full`), candidates of (b) beside the preset's full build.
+pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
     let mut out = Vec::new();
     for (scene, kind) in groups(summary) {
         let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
@@ -311,18 +317,27 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
             })
         };
         // (line, T, t_ray) of every pair with both numbers; the full build once, as its baseline line (the
-        // other modes' 100% lines build the same tree and differ from it only by timing noise).
+        // other modes' 100% lines build the same tree and differ from it only by timing noise), and the
+        // full builds by other builders.
         let full_ref = full_line(summary, &scene, &kind);
+        let my_alts = alts.iter().filter(|s| s.scene == scene && s.kind == kind);
         let cands: Vec<(&SummaryRow, f64, f64)> = g
             .iter()
-            .filter(|s| s.percent < 100.0 || full_ref.is_some_and(|f| std::ptr::eq(f, **s)))
-            .filter_map(|s| Some((*s, s.med("total_seconds")?, per_ray(s)?)))
+            .copied()
+            .filter(|s| s.percent < 100.0 || full_ref.is_some_and(|f| std::ptr::eq(f, *s)))
+            .chain(my_alts)
+            .filter_map(|s| Some((s, s.med("total_seconds")?, per_ray(s)?)))
             .collect();
-        let best = (0..cands.len()).fold(None, |b: Option<usize>, i| {
-            let v = |i: usize| cands[i].1 + ray_budget * cands[i].2;
-            if b.is_none_or(|b| v(i) < v(b)) { Some(i) } else { b }
-        });
-        let full = full_ref.and_then(|s| Some((s.med("total_seconds")?, per_ray(s)?)));
+        let value = |i: usize| cands[i].1 + ray_budget * cands[i].2;
+        let least = |keep: &dyn Fn(&SummaryRow) -> bool| {
+            (0..cands.len())
+                .filter(|&i| keep(cands[i].0))
+                .fold(None, |b: Option<usize>, i| if b.is_none_or(|b| value(i) < value(b)) { Some(i) } else { b })
+        };
+        let best = least(&|_| true);
+        // The baseline: the fastest full build at this ray budget.
+        let full_i = least(&|s| s.percent >= 100.0);
+        let full = full_i.map(|i| (cands[i].1, cands[i].2));
         let lines: Vec<(f64, f64)> = cands.iter().map(|c| (c.1, c.2)).collect();
         let range = best.and_then(|b| best_range(&lines, b));
         let b = best.map(|i| cands[i]);
@@ -332,7 +347,7 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
             None => format!("{scene} ({kind}): no pair with both a build time and a ray cost."),
             Some((s, t, r)) => {
                 let what = if s.percent == 100.0 {
-                    "the full build (100%)".to_string()
+                    format!("the full build (100%, {} builder)", s.builder)
                 } else {
                     format!("{} at {}%", s.mode, s.percent)
                 };
@@ -346,10 +361,11 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
                 let range = range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
                 let vs = match full {
                     Some((ft, fr)) if s.percent < 100.0 => format!(
-                        " (at {} rays: {:.3} s against the full build's {:.3} s)",
+                        " (at {} rays: {:.3} s against the fastest full build's {:.3} s, {} builder)",
                         ray_count(ray_budget),
                         t + ray_budget * r,
-                        ft + ray_budget * fr
+                        ft + ray_budget * fr,
+                        full_i.map_or("", |i| cands[i].0.builder.as_str())
                     ),
                     _ => format!(
                         " (at {} rays: {:.3} s; no sampled pair beats it)",
@@ -368,8 +384,10 @@ pub fn recommend(summary: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation>
             knee_score: knee.map(|k| k.0),
             budget_percent: b.map(|b| b.0.percent),
             budget_mode: b.map(|b| b.0.mode.clone()),
+            budget_builder: b.map(|b| b.0.builder.clone()),
             budget_seconds: b.map(|b| b.1 + ray_budget * b.2),
             full_budget_seconds: full.map(|f| f.0 + ray_budget * f.1),
+            full_builder: full_i.map(|i| cands[i].0.builder.clone()),
             budget_time_ratio: time_ratio,
             budget_ray_ratio: ray_ratio,
             best_from_rays: range.map(|r| r.0),
@@ -390,7 +408,13 @@ pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
             match (r.budget_percent, r.budget_seconds, r.full_budget_seconds) {
                 (Some(p), Some(t), Some(full)) => {
                     let mode = r.budget_mode.as_deref().unwrap_or("refill");
-                    let what = if p >= 100.0 { "the full build".to_string() } else { format!("{mode} at {p}%") };
+                    let builder = r.budget_builder.as_deref().unwrap_or("");
+                    let what = if p >= 100.0 {
+                        format!("the full build ({builder} builder)")
+                    } else {
+                        format!("{mode} at {p}%")
+                    };
+                    let full_by = r.full_builder.as_deref().unwrap_or("");
                     let saving = if full > 0.0 { 100.0 * (1.0 - t / full) } else { 0.0 };
                     let source = match r.ray_cost_source.as_str() {
                         "measured" => String::new(),
@@ -398,7 +422,7 @@ pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
                     };
                     format!(
                         "{head}: for {:.0} rays use {what}: {t:.2} s build + trace against {full:.2} s at 100% \
-                         ({saving:.0}% less{source})",
+                         ({saving:.0}% less than the fastest full build, {full_by} builder{source})",
                         r.ray_budget
                     )
                 }

@@ -33,6 +33,8 @@ pub(super) struct Extras<'a> {
     pub(super) fits: &'a [ModelFit],
     pub(super) heat: &'a [Heatmaps],
     pub(super) plots: &'a [String],
+    /// Full builds by `--full-builders` (mode `full`).
+    pub(super) alts: &'a [SummaryRow],
 }
 
 /// report.md: context, the thesis's Figures 2-8 regenerated, ratios beside the thesis's, measured rays,
@@ -351,25 +353,55 @@ pub(super) fn markdown(
     )?;
     writeln!(
         w,
-        "| scene | kind | (a) knee mode | (a) knee percent | knee score | (b) budget mode | (b) budget percent | \
-         T + R x t_ray (s) | full build's T + R x t_ray (s) | t_ray from |"
+        "| scene | kind | (a) knee mode | (a) knee percent | knee score | (b) budget mode, percent (builder) | \
+         T + R x t_ray (s) | fastest full build's T + R x t_ray (s, builder) | t_ray from |"
     )?;
-    writeln!(w, "|---|---|---|---|---|---|---|---|---|---|")?;
+    writeln!(w, "|---|---|---|---|---|---|---|---|---|")?;
+    let named = |v: String, b: &Option<String>| b.as_ref().map_or(v.clone(), |b| format!("{v} ({b})"));
     for r in recs {
+        let choice = match (&r.budget_mode, r.budget_percent) {
+            (Some(m), Some(p)) => named(format!("{m} {p}%"), &r.budget_builder),
+            _ => "-".into(),
+        };
         writeln!(
             w,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.scene,
             r.kind,
             r.knee_mode.as_deref().unwrap_or("-"),
             r.knee_percent.map_or("-".into(), |p| p.to_string()),
             f(r.knee_score, 2),
-            r.budget_mode.as_deref().unwrap_or("-"),
-            r.budget_percent.map_or("-".into(), |p| p.to_string()),
+            choice,
             f(r.budget_seconds, 3),
-            f(r.full_budget_seconds, 3),
+            named(f(r.full_budget_seconds, 3), &r.full_builder),
             r.ray_cost_source
         )?;
+    }
+    if !ex.alts.is_empty() {
+        writeln!(
+            w,
+            "\nFull builds by builder (`--full-builders`; the preset's own builder is the 100% line of the tables \
+             above; medians over the seeds; an exact and a pruned build give the same tree):\n"
+        )?;
+        writeln!(
+            w,
+            "| scene | kind | builder | build + cost T (s) | T x full | SAH x full | t_ray (ns) | t_ray x full |"
+        )?;
+        writeln!(w, "|---|---|---|---|---|---|---|---|")?;
+        for s in summary.iter().filter(|s| s.percent == 100.0 && s.mode == plan.thesis_mode().name()).chain(ex.alts) {
+            writeln!(
+                w,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                s.scene,
+                s.kind,
+                s.builder,
+                f(s.med("total_seconds"), 3),
+                f(s.total_ratio, 2),
+                f(s.sah_ratio, 3),
+                f(s.med("seconds_per_ray").map(|t| t * 1e9), 1),
+                f(s.seconds_per_ray_ratio, 2)
+            )?;
+        }
     }
     writeln!(
         w,

@@ -25,7 +25,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use shard::Shard;
 
-use kdsample::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
+use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, Preset, TriangleAccel};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene, builtin, detect_format, open_scene};
 use trace::TraceRays;
@@ -90,6 +90,11 @@ pub struct ExperimentArgs {
     /// full set's rules would still split; each row of the plan runs once per mode, in this order.
     #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values = ["refill", "refine"])]
     pub modes: Vec<Mode>,
+    /// Full builds (100%, every seed) by these builders besides the preset's own, as alternatives in the
+    /// verdict (mode `full` in results.csv): exact, pruned, pruned:BINS, binned, binned:BINS:THRESHOLD, or
+    /// none. A builder that is the preset's own adds nothing.
+    #[arg(long, value_name = "B", value_delimiter = ',', num_args = 1.., default_values = ["pruned"])]
+    pub full_builders: Vec<String>,
     /// Sample percentages, each in (0, 100] (default: the thesis's 11).
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     pub percents: Vec<f64>,
@@ -263,6 +268,21 @@ pub struct Row {
     pub sah_mitsuba: Option<f64>,
     #[serde(default)]
     pub sah_calibrated: Option<f64>,
+    /// The split search that built the tree (`BuilderKind::name`: exact, pruned:64, binned:64:2048). A
+    /// row written before this column existed reads as its preset's builder.
+    #[serde(default)]
+    pub builder: String,
+}
+
+/// The mode of a full build by one of `--full-builders` (an alternative to sampling in the verdict).
+pub const FULL_MODE: &str = "full";
+
+/// The builder of a preset by the preset's name in results.csv (None for an unknown name).
+pub fn preset_builder_name(preset: &str) -> Option<String> {
+    [Preset::Pbrt, Preset::Thesis, Preset::Fast]
+        .into_iter()
+        .find(|p| p.name() == preset)
+        .map(|p| BuildParams::preset(p).builder.name())
 }
 
 /// The mode of a row written before the `mode` column existed.
@@ -316,6 +336,7 @@ impl Row {
             self.scene.clone(),
             self.kind.clone(),
             self.preset.clone(),
+            self.builder.clone(),
             self.mode.clone(),
             self.percent.to_bits(),
             self.seed,
@@ -372,8 +393,26 @@ impl Row {
     }
 }
 
-/// scene, kind, preset, mode, percent's bits, seed.
-type RowKey = (String, String, String, String, u64, u64);
+/// scene, kind, preset, builder, mode, percent's bits, seed.
+type RowKey = (String, String, String, String, String, u64, u64);
+
+/// One build of a scene's plan: a sampled build in a mode, or (`builder` set) a full build by another
+/// builder than the preset's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Job {
+    pub kind: PrimKind,
+    pub mode: Mode,
+    pub percent: f64,
+    pub seed: u64,
+    pub builder: Option<BuilderKind>,
+}
+
+impl Job {
+    /// The mode's name in results.csv: the sample mode's, or [`FULL_MODE`].
+    pub fn mode_name(&self) -> &'static str {
+        if self.builder.is_some() { FULL_MODE } else { self.mode.name() }
+    }
+}
 
 /// The resolved run: scenes, kinds, modes, percents, seeds, presets and where to write.
 #[derive(Clone, Debug, Serialize)]
@@ -381,6 +420,8 @@ pub struct Plan {
     pub scenes: Vec<String>,
     pub kinds: Vec<PrimKind>,
     pub modes: Vec<Mode>,
+    /// Builders of the extra full builds ([`Job::builder`]), before removing each kind's own.
+    pub full_builders: Vec<BuilderKind>,
     pub percents: Vec<f64>,
     pub seeds: u64,
     pub points_preset: Preset,
@@ -435,6 +476,17 @@ impl Plan {
         if let Some(dup) = modes.iter().find(|m| !seen.insert(**m)) {
             bail!("--modes: {} is given twice", dup.name());
         }
+        let mut full_builders: Vec<BuilderKind> = Vec::new();
+        for b in &a.full_builders {
+            if b == "none" {
+                continue;
+            }
+            let b = BuilderKind::parse(b).map_err(|e| anyhow::anyhow!("--full-builders: {e}"))?;
+            if full_builders.contains(&b) {
+                bail!("--full-builders: {} is given twice", b.name());
+            }
+            full_builders.push(b);
+        }
         if a.seeds == 0 {
             bail!("--seeds must be at least 1");
         }
@@ -448,6 +500,7 @@ impl Plan {
             scenes,
             kinds: a.kind.kinds(),
             modes,
+            full_builders,
             percents,
             seeds: a.seeds,
             points_preset: a.preset.unwrap_or(Preset::Thesis),
@@ -476,9 +529,54 @@ impl Plan {
         }
     }
 
+    /// The full-build builders a kind gets besides its preset's own.
+    pub fn extra_builders(&self, kind: PrimKind) -> Vec<BuilderKind> {
+        let own = BuildParams::preset(self.preset(kind)).builder;
+        self.full_builders.iter().copied().filter(|b| *b != own).collect()
+    }
+
+    /// The builder name of a job's row.
+    fn builder_name(&self, j: &Job) -> String {
+        j.builder.unwrap_or(BuildParams::preset(self.preset(j.kind)).builder).name()
+    }
+
+    /// Every build of one scene in output order: per kind, modes x percents x seeds, then the extra full
+    /// builds x seeds.
+    pub fn jobs(&self) -> Vec<Job> {
+        let mut out = Vec::new();
+        for &kind in &self.kinds {
+            for &mode in &self.modes {
+                for &percent in &self.percents {
+                    for seed in 1..=self.seeds {
+                        out.push(Job { kind, mode, percent, seed, builder: None });
+                    }
+                }
+            }
+            for b in self.extra_builders(kind) {
+                for seed in 1..=self.seeds {
+                    out.push(Job { kind, mode: Mode::Refill, percent: 100.0, seed, builder: Some(b) });
+                }
+            }
+        }
+        out
+    }
+
+    /// The results.csv key of a job's row on `scene`.
+    pub fn key(&self, scene: &str, j: &Job) -> RowKey {
+        (
+            scene.to_string(),
+            j.kind.to_string(),
+            self.preset(j.kind).name().into(),
+            self.builder_name(j),
+            j.mode_name().into(),
+            j.percent.to_bits(),
+            j.seed,
+        )
+    }
+
     /// Number of rows a complete run has.
     pub fn row_count(&self) -> usize {
-        self.scenes.len() * self.kinds.len() * self.modes.len() * self.percents.len() * self.seeds as usize
+        self.scenes.len() * self.jobs().len()
     }
 
     /// The mode whose trees get heatmaps and whose rows fill the thesis's tables: refill when the plan
@@ -492,8 +590,17 @@ impl Plan {
     fn order(&self, r: &Row) -> Option<(usize, usize, usize, usize, u64)> {
         let s = self.scenes.iter().position(|x| *x == r.scene)?;
         let k = self.kinds.iter().position(|k| k.to_string() == r.kind && self.preset(*k).name() == r.preset)?;
-        let m = self.modes.iter().position(|m| m.name() == r.mode)?;
-        let p = self.percents.iter().position(|p| p.to_bits() == r.percent.to_bits())?;
+        let kind = self.kinds[k];
+        let (m, p) = if r.mode == FULL_MODE {
+            let b = self.extra_builders(kind).iter().position(|b| b.name() == r.builder)?;
+            (r.percent == 100.0).then_some((self.modes.len() + b, 0))?
+        } else {
+            if r.builder != BuildParams::preset(self.preset(kind)).builder.name() {
+                return None;
+            }
+            let m = self.modes.iter().position(|m| m.name() == r.mode)?;
+            (m, self.percents.iter().position(|p| p.to_bits() == r.percent.to_bits())?)
+        };
         (1..=self.seeds).contains(&r.seed).then_some((s, k, m, p, r.seed))
     }
 }
@@ -531,7 +638,11 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
     let mut rd = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     let mut rows = Vec::new();
     for (i, r) in rd.deserialize().enumerate() {
-        rows.push(r.with_context(|| format!("{}: row {}", path.display(), i + 2))?);
+        let mut r: Row = r.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
+        if r.builder.is_empty() {
+            r.builder = preset_builder_name(&r.preset).unwrap_or_default();
+        }
+        rows.push(r);
     }
     Ok(rows)
 }
@@ -559,11 +670,15 @@ fn run_row(
     set: &PrimSet,
     kind: PrimKind,
     plan: &Plan,
-    (mode, percent, seed): (Mode, f64, u64),
+    job: &Job,
     rays: &mut Option<TraceRays>,
 ) -> Result<(Row, KdTree)> {
+    let Job { mode, percent, seed, .. } = *job;
     let preset = plan.preset(kind);
-    let params = BuildParams::preset(preset);
+    let mut params = BuildParams::preset(preset);
+    if let Some(b) = job.builder {
+        params.builder = b;
+    }
     let spec = SampleSpec { depth_from: plan.depth_from, mode, ..SampleSpec::new(percent, seed) };
     crate::memory::reset_peak_rss();
     let b = set.sampled(&params, &spec, scene.degenerate_skipped)?;
@@ -593,7 +708,8 @@ fn run_row(
         refill_seconds: i.refill_seconds,
         cost_seconds: i.cost_seconds,
         total_seconds: i.total_seconds,
-        mode: mode.name().into(),
+        mode: job.mode_name().into(),
+        builder: params.builder.name(),
         refine_seconds: i.refine_seconds,
         refined_leaves: i.refined_leaves,
         top_rule: i.top_rule.clone(),
@@ -676,16 +792,9 @@ pub fn heatmap_scenes(plan: &Plan) -> Vec<String> {
 /// The row whose shard draws a scene's heatmaps: seed 1 of the largest heatmap percent, triangles, the
 /// thesis mode.
 fn heatmap_key(plan: &Plan, scene: &str) -> Option<RowKey> {
-    let p = *heatmap_percents(plan).first()?;
-    let k = PrimKind::Triangles;
-    Some((
-        scene.to_string(),
-        k.to_string(),
-        plan.preset(k).name().into(),
-        plan.thesis_mode().name().into(),
-        p.to_bits(),
-        1,
-    ))
+    let percent = *heatmap_percents(plan).first()?;
+    let job = Job { kind: PrimKind::Triangles, mode: plan.thesis_mode(), percent, seed: 1, builder: None };
+    Some(plan.key(scene, &job))
 }
 
 /// As [`run_rows`], and says whether the run was stopped early by Ctrl-C ([`lock::catch_interrupts`]):
@@ -727,14 +836,11 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         if lock::interrupted() {
             break;
         }
-        let todo: Vec<(PrimKind, Mode, f64, u64)> = plan
-            .kinds
-            .iter()
-            .flat_map(|&k| plan.modes.iter().map(move |&m| (k, m)))
-            .flat_map(|(k, m)| plan.percents.iter().flat_map(move |&p| (1..=plan.seeds).map(move |s| (k, m, p, s))))
-            .filter(|&(k, m, p, s)| {
-                let key =
-                    (scene_spec.clone(), k.to_string(), plan.preset(k).name().into(), m.name().into(), p.to_bits(), s);
+        let todo: Vec<Job> = plan
+            .jobs()
+            .into_iter()
+            .filter(|j| {
+                let key = plan.key(scene_spec, j);
                 mine.contains_key(&key) && !done.contains(&key)
             })
             .collect();
@@ -743,7 +849,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         let owns_heat = heatmap_key(plan, scene_spec).is_some_and(|k| mine.contains_key(&k));
         let need_heat = !heat.is_empty()
             && owns_heat
-            && (todo.iter().any(|t| t.0 == PrimKind::Triangles) || trace::read_heatmaps(&plan.out, &base).is_none());
+            && (todo.iter().any(|j| j.kind == PrimKind::Triangles) || trace::read_heatmaps(&plan.out, &base).is_none());
         if todo.is_empty() && !need_heat {
             continue;
         }
@@ -762,7 +868,8 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         let mut rays: Option<TraceRays> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();
         let mut stopped = false;
-        for (kind, mode, percent, seed) in todo {
+        for job in todo {
+            let Job { kind, mode, percent, seed, .. } = job;
             if lock::interrupted() {
                 stopped = true;
                 break;
@@ -771,9 +878,14 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
                 current = Some((kind, PrimSet::from_scene(&scene, kind)));
             }
             let set = &current.as_ref().expect("set just made").1;
-            bar.set_message(format!("{scene_spec} {kind} {} {percent}% seed {seed}", mode.name()));
-            let (row, tree) = run_row(&scene, set, kind, plan, (mode, percent, seed), &mut rays)?;
+            let what = match job.builder {
+                Some(b) => format!("full build by {}", b.name()),
+                None => format!("{} {percent}%", mode.name()),
+            };
+            bar.set_message(format!("{scene_spec} {kind} {what} seed {seed}"));
+            let (row, tree) = run_row(&scene, set, kind, plan, &job, &mut rays)?;
             if need_heat
+                && job.builder.is_none()
                 && kind == PrimKind::Triangles
                 && mode == plan.thesis_mode()
                 && seed == 1

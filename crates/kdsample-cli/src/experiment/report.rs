@@ -25,8 +25,12 @@ pub struct Outputs {
 /// Writes summary.csv, results.json, plots/ and report.md; returns the paths written and the verdict.
 pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_before: f64) -> Result<Outputs> {
     let out = &plan.out;
-    let summary = summarize(rows);
-    let recs = recommend(&summary, plan.ray_budget);
+    let all = summarize(rows);
+    // The full builds by other builders take part in the verdict and the CSV/JSON; the thesis's tables,
+    // the mode curves and the correlations keep to the preset's builder.
+    let (alts, summary): (Vec<SummaryRow>, Vec<SummaryRow>) =
+        all.iter().cloned().partition(|s| s.mode == super::FULL_MODE);
+    let recs = recommend(&summary, &alts, plan.ray_budget);
     let corr = correlations(&summary);
     let fits = model_fits(rows);
     let heat: Vec<Heatmaps> = if plan.trace() {
@@ -41,12 +45,12 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
     let ctx = context(plan, wall_seconds, wall_seconds_before);
     let mut written = vec![out.join("results.csv").display().to_string()];
     let p = out.join("summary.csv");
-    write_summary_csv(&p, &summary)?;
+    write_summary_csv(&p, &all)?;
     written.push(p.display().to_string());
     let doc = json!({
         "context": ctx,
         "rows": rows,
-        "summary": summary.iter().map(summary_json).collect::<Vec<_>>(),
+        "summary": all.iter().map(summary_json).collect::<Vec<_>>(),
         "recommendations": recs,
         "correlations": corr,
         "heatmaps": heat,
@@ -72,7 +76,7 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
         &ctx,
         &summary,
         &recs,
-        &Extras { corr: &corr, fits: &fits, heat: &heat, plots: &plot_files },
+        &Extras { corr: &corr, fits: &fits, heat: &heat, plots: &plot_files, alts: &alts },
         plot_error.as_deref(),
     )?;
     let p = out.join("report.md");
@@ -124,5 +128,59 @@ mod tests {
         assert!((pearson(&down).unwrap() + 1.0).abs() < 1e-12);
         assert_eq!(pearson(&[(1.0, 2.0), (1.0, 3.0), (1.0, 4.0)]), None);
         assert_eq!(pearson(&line[..2]), None);
+    }
+}
+
+#[cfg(test)]
+mod verdict_tests {
+    use super::*;
+
+    /// A summary line with the medians the verdict reads.
+    fn line(builder: &str, mode: &str, percent: f64, total: f64, per_ray: f64) -> SummaryRow {
+        let a = |v: f64| Some(Agg { median: v, min: v, max: v });
+        SummaryRow {
+            scene: "s".into(),
+            kind: "triangles".into(),
+            preset: "pbrt".into(),
+            builder: builder.into(),
+            mode: mode.into(),
+            percent,
+            seeds: 1,
+            primitives: 1000,
+            sample_size: 1000,
+            max_depth_limit: 20,
+            metrics: vec![("total_seconds".into(), a(total)), ("sah_cost".into(), a(100.0))],
+            sah_ratio: Some(1.0),
+            build_ratio: None,
+            total_ratio: None,
+            trace_metrics: vec![("seconds_per_ray".into(), a(per_ray))],
+            measured_ratio: None,
+            seconds_per_ray_ratio: None,
+            break_even: None,
+            refine_metrics: Vec::new(),
+            model_metrics: Vec::new(),
+        }
+    }
+
+    /// The verdict weighs the other builders' full builds beside the sampled ones, and its saving is
+    /// against the fastest full build, not the preset's.
+    #[test]
+    fn verdict_picks_a_faster_builders_full_build_and_measures_savings_against_it() {
+        let summary = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 1.0, 1.2e-6)];
+        let alts = vec![line("pruned:64", "full", 100.0, 1.1, 1e-6)];
+        // 1M rays: exact 3.0 s, 10% 2.2 s, pruned 2.1 s.
+        let r = &recommend(&summary, &alts, 1e6)[0];
+        assert_eq!((r.budget_mode.as_deref(), r.budget_builder.as_deref()), (Some("full"), Some("pruned:64")));
+        assert_eq!(r.full_builder.as_deref(), Some("pruned:64"));
+        assert!(r.sentence.contains("pruned:64 builder"), "{}", r.sentence);
+        // 100K rays: 10% 1.12 s beats pruned 1.2 s; the saving is against pruned's, not exact's 2.1 s.
+        let r = &recommend(&summary, &alts, 1e5)[0];
+        assert_eq!((r.budget_mode.as_deref(), r.budget_percent), (Some("refill"), Some(10.0)));
+        assert!((r.full_budget_seconds.unwrap() - 1.2).abs() < 1e-9, "{r:?}");
+        let v = &verdict_lines(std::slice::from_ref(r))[0];
+        assert!(v.contains("refill at 10%") && v.contains("7% less") && v.contains("pruned:64 builder"), "{v}");
+        // Without alternatives the preset's full build is the baseline, as before.
+        let r = &recommend(&summary, &[], 1e5)[0];
+        assert_eq!(r.full_builder.as_deref(), Some("exact"));
     }
 }

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use kdsample::kdtree::Preset;
+use kdsample::kdtree::{BuilderKind, Preset};
 use kdsample::sample::{DepthFrom, Mode};
 use kdsample::scene::{PrimKind, builtin};
 
@@ -82,25 +82,12 @@ fn kind_factor(kind: PrimKind) -> f64 {
 
 /// Every row of the plan in output order (scene, kind, mode, percent, seed), with its expected cost.
 pub fn planned_rows(plan: &Plan) -> Vec<(RowKey, f64)> {
-    let mut out = Vec::with_capacity(plan.row_count());
+    let jobs = plan.jobs();
+    let mut out = Vec::with_capacity(plan.scenes.len() * jobs.len());
     for scene in &plan.scenes {
         let prims = expected_primitives(scene);
-        for &k in &plan.kinds {
-            for &m in &plan.modes {
-                for &p in &plan.percents {
-                    for seed in 1..=plan.seeds {
-                        let key = (
-                            scene.clone(),
-                            k.to_string(),
-                            plan.preset(k).name().to_string(),
-                            m.name().to_string(),
-                            p.to_bits(),
-                            seed,
-                        );
-                        out.push((key, prims * kind_factor(k) * (p + FIXED_PERCENT)));
-                    }
-                }
-            }
+        for j in &jobs {
+            out.push((plan.key(scene, j), prims * kind_factor(j.kind) * (j.percent + FIXED_PERCENT)));
         }
     }
     out
@@ -143,6 +130,9 @@ pub struct RunId {
     pub scenes: Vec<String>,
     pub kinds: Vec<PrimKind>,
     pub modes: Vec<Mode>,
+    /// `--full-builders` by name (absent in shards written before it existed: none).
+    #[serde(default)]
+    pub full_builders: Vec<String>,
     pub refine_top_rule: String,
     pub percents: Vec<f64>,
     pub seeds: u64,
@@ -162,6 +152,7 @@ impl RunId {
             scenes: plan.scenes.clone(),
             kinds: plan.kinds.clone(),
             modes: plan.modes.clone(),
+            full_builders: plan.full_builders.iter().map(|b| b.name()).collect(),
             refine_top_rule: kdsample::sample::TopRule::DEFAULT.name(),
             percents: plan.percents.clone(),
             seeds: plan.seeds,
@@ -181,6 +172,7 @@ impl RunId {
             scenes: self.scenes.clone(),
             kinds: self.kinds.clone(),
             modes: self.modes.clone(),
+            full_builders: self.full_builders.iter().filter_map(|b| BuilderKind::parse(b).ok()).collect(),
             percents: self.percents.clone(),
             seeds: self.seeds,
             points_preset: self.points_preset,
@@ -271,7 +263,11 @@ fn read_shard_dir(dir: &Path) -> Result<ShardDir> {
 
 /// A row's key as text for messages.
 fn key_text(k: &RowKey) -> String {
-    format!("{} {} {} {}% seed {}", k.0, k.1, k.3, f64::from_bits(k.4), k.5)
+    if k.4 == super::FULL_MODE {
+        format!("{} {} full build by {} seed {}", k.0, k.1, k.3, k.6)
+    } else {
+        format!("{} {} {} {}% seed {}", k.0, k.1, k.4, f64::from_bits(k.5), k.6)
+    }
 }
 
 /// At most `n` keys as text, with "and K more".
@@ -449,7 +445,7 @@ mod tests {
     #[test]
     fn assignment_is_balanced_and_covers_every_row_once() {
         let rows: Vec<(RowKey, f64)> = (0..40u64)
-            .map(|i| (("s".into(), "t".into(), "p".into(), "m".into(), i, i), ((i * 37) % 11 + 1) as f64))
+            .map(|i| (("s".into(), "t".into(), "p".into(), "b".into(), "m".into(), i, i), ((i * 37) % 11 + 1) as f64))
             .collect();
         let a = assign(&rows, 3);
         assert_eq!(a, assign(&rows, 3), "deterministic");

@@ -124,6 +124,8 @@ pub struct SummaryRow {
     pub scene: String,
     pub kind: String,
     pub preset: String,
+    /// The builder of the line's trees (`Row::builder`).
+    pub builder: String,
     pub mode: String,
     pub percent: f64,
     pub seeds: usize,
@@ -175,7 +177,7 @@ impl SummaryRow {
 /// The full build of a scene and kind: its 100% line, refill mode's when present (the thesis's
 /// baseline), else any mode's (at 100% every mode is the full build).
 pub fn full_line<'a>(summary: &'a [SummaryRow], scene: &str, kind: &str) -> Option<&'a SummaryRow> {
-    let full = |s: &&SummaryRow| s.scene == scene && s.kind == kind && s.percent == 100.0;
+    let full = |s: &&SummaryRow| s.scene == scene && s.kind == kind && s.percent == 100.0 && s.mode != super::FULL_MODE;
     summary.iter().filter(full).find(|s| s.mode == "refill").or_else(|| summary.iter().find(full))
 }
 
@@ -198,7 +200,13 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
         let r0 = &rows[i];
         let j = i + rows[i..]
             .iter()
-            .take_while(|r| r.scene == r0.scene && r.kind == r0.kind && r.mode == r0.mode && r.percent == r0.percent)
+            .take_while(|r| {
+                r.scene == r0.scene
+                    && r.kind == r0.kind
+                    && r.builder == r0.builder
+                    && r.mode == r0.mode
+                    && r.percent == r0.percent
+            })
             .count();
         let g = &rows[i..j];
         let metrics = METRICS
@@ -221,6 +229,7 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             scene: r0.scene.clone(),
             kind: r0.kind.clone(),
             preset: r0.preset.clone(),
+            builder: r0.builder.clone(),
             mode: r0.mode.clone(),
             percent: r0.percent,
             seeds: g.len(),
@@ -304,6 +313,8 @@ pub(super) fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<(
             head.push(format!("{m}_{a}"));
         }
     }
+    // Added with `--full-builders`.
+    head.push("builder".into());
     w.write_record(&head)?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for s in summary {
@@ -340,6 +351,7 @@ pub(super) fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<(
             rec.push(opt(a.map(|a| a.min)));
             rec.push(opt(a.map(|a| a.max)));
         }
+        rec.push(s.builder.clone());
         w.write_record(&rec)?;
     }
     write_atomic(path, &w.into_inner().context("flushing CSV")?)
@@ -350,6 +362,7 @@ pub(super) fn summary_json(s: &SummaryRow) -> serde_json::Value {
     m.insert("scene".into(), json!(s.scene));
     m.insert("kind".into(), json!(s.kind));
     m.insert("preset".into(), json!(s.preset));
+    m.insert("builder".into(), json!(s.builder));
     m.insert("mode".into(), json!(s.mode));
     m.insert("percent".into(), json!(s.percent));
     m.insert("seeds".into(), json!(s.seeds));
