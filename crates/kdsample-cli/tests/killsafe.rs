@@ -17,7 +17,7 @@ fn dir(name: &str) -> PathBuf {
     d
 }
 
-/// Small scenes, 48 rows with 2 seeds, well under a second on an idle machine.
+/// Small scenes, 56 rows with 2 seeds, well under a second on an idle machine.
 fn args(out: &Path) -> Vec<String> {
     args_seeds(out, "2")
 }
@@ -42,7 +42,7 @@ fn args_seeds(out: &Path, seeds: &str) -> Vec<String> {
     v
 }
 
-const ROWS: usize = 2 * 2 * 2 * 3 * 2;
+const ROWS: usize = 2 * 2 * (2 * 3 + 1) * 2;
 
 fn spawn(out: &Path, extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_kdsample"))

@@ -88,11 +88,12 @@ fn three_concurrent_shards_merge_into_the_single_run() {
     let o = kdsample(&args);
     check_success(&o);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("merged 3 folders: 32 of 32 rows (0 duplicated, 0 missing)"), "{err}");
+    assert!(err.contains("merged 3 folders: 40 of 40 rows (0 duplicated, 0 missing)"), "{err}");
     let (head_m, rows_m) = rows_without_timings(&merged.join("results.csv"));
     let (head_s, rows_s) = rows_without_timings(&single.join("results.csv"));
     assert_eq!(head_m, head_s);
-    assert_eq!(rows_m.len(), 2 * 2 * 2 * 2 * 2);
+    // scenes x kinds x (modes x percents + the pruned full build) x seeds.
+    assert_eq!(rows_m.len(), 2 * 2 * (2 * 2 + 1) * 2);
     assert_eq!(rows_m, rows_s, "merged rows differ from the single run's");
     all.sort();
     let mut sorted = rows_s.clone();
@@ -116,7 +117,7 @@ fn three_concurrent_shards_merge_into_the_single_run() {
     assert_eq!(summary(&merged), summary(&single));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(merged.join("results.json")).unwrap()).unwrap();
-    assert_eq!(json["rows"].as_array().unwrap().len(), 32);
+    assert_eq!(json["rows"].as_array().unwrap().len(), 40);
     assert_eq!(json["context"]["merged_from"].as_array().unwrap().len(), 3);
     assert_eq!(json["context"]["shard"], serde_json::Value::Null);
 
@@ -220,11 +221,12 @@ fn one_shard_of_one_is_the_whole_run() {
         a.to_str().unwrap(),
     ]);
     check_success(&o);
-    assert_eq!(rows_without_timings(&a.join("results.csv")).1.len(), 2 * 2 * 2);
+    assert_eq!(rows_without_timings(&a.join("results.csv")).1.len(), 2 * (2 * 2 + 1));
     // More shards than rows: an empty shard still writes its folder, and the merge takes it.
     let base = dir("empty");
     let one = ["experiment", "builtin:tetra:2", "--percents", "100", "--seeds", "1", "--kind", "triangles"];
-    let one: Vec<&str> = one.into_iter().chain(["--modes", "refill", "--no-trace", "--quiet"]).collect();
+    let one: Vec<&str> =
+        one.into_iter().chain(["--modes", "refill", "--full-builders", "none", "--no-trace", "--quiet"]).collect();
     let mut dirs = Vec::new();
     for k in 1..=2 {
         let d = base.join(format!("s{k}"));

@@ -247,7 +247,7 @@ proptest! {
         let mut top = KdTree::build_with_max_depth(&Triangles(&subset), &p, levels);
         let filled = top.refill_tightening(&Triangles(&tris));
         let max_depth = p.max_depth_for(tris.len());
-        let places = top.refine_places(&p, &filled.counts, max_depth);
+        let places = top.refine_places(&p, &filled.counts, &filled.untrusted, max_depth);
         let whole: Vec<usize> = places.iter().filter(|r| r.whole).map(|r| r.place.node).collect();
         let mut refined = top.clone();
         refined.refine(&Triangles(&tris), &p, max_depth, &filled);
@@ -298,7 +298,7 @@ proptest! {
         let full = KdTree::build_with_max_depth(&Triangles(&tris), &p, max_depth);
         let mut top = KdTree::build_with_max_depth(&Triangles(&tris), &p, levels.min(max_depth));
         let filled = top.refill_tightening(&Triangles(&tris));
-        prop_assert!(top.refine_places(&p, &filled.counts, max_depth).iter().all(|r| !r.whole));
+        prop_assert!(top.refine_places(&p, &filled.counts, &filled.untrusted, max_depth).iter().all(|r| !r.whole));
         top.refine(&Triangles(&tris), &p, max_depth, &filled);
         prop_assert_eq!(top.nodes(), full.nodes());
         prop_assert_eq!(top.prim_indices(), full.prim_indices());
@@ -450,14 +450,12 @@ fn point_verification_flags_a_point_moved_to_the_wrong_leaf() {
     assert_eq!(bad.len(), 2, "{bad:?}");
 }
 
-/// Above 32K primitives the pruned builder decides the upper levels breadth-first with parallel
-/// passes: the tree is still the exact builder's.
-#[test]
-fn pruned_builder_builds_the_exact_builders_tree_from_parallel_upper_levels() {
+/// `n` small triangles in clusters on a grid (shared coordinates, many ties), seeded; the box is
+/// about 37 x 14.5 x 2.
+fn clustered_soup(n: usize, seed: u64) -> Vec<[Vec3; 3]> {
     use rand::{RngExt, SeedableRng};
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
-    // Small triangles in clusters on a grid (shared coordinates, many ties), 80K of them.
-    let tris: Vec<[Vec3; 3]> = (0..80_000)
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    (0..n)
         .map(|i| {
             let c = Vec3::new((i % 37) as f32, ((i / 37) % 29) as f32 * 0.5, rng.random_range(0..8) as f32 * 0.25);
             let mut j =
@@ -465,10 +463,67 @@ fn pruned_builder_builds_the_exact_builders_tree_from_parallel_upper_levels() {
             [c, c + j(), c + j() + Vec3::X * 0.1]
         })
         .filter(|t| !kdsample::geometry::is_degenerate(t[0], t[1], t[2]))
-        .collect();
+        .collect()
+}
+
+/// Above 32K primitives the pruned builder decides the upper levels breadth-first with parallel
+/// passes: the tree is still the exact builder's.
+#[test]
+fn pruned_builder_builds_the_exact_builders_tree_from_parallel_upper_levels() {
+    let tris = clustered_soup(80_000, 7);
     for preset in [BuildParams::fast(), BuildParams::pbrt()] {
         let exact = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::Exact, ..preset });
         let pruned = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::PRUNED, ..preset });
         same_tree(&exact, &pruned).unwrap();
+    }
+}
+
+/// The builder's own splits pass refine's check against the full set's binned best (an upper bound
+/// on the optimum they reach), so a cut full build refines back to itself with nothing rebuilt whole.
+#[test]
+fn the_builders_own_splits_pass_the_refine_trust_check() {
+    let tris = clustered_soup(20_000, 3);
+    for p in [BuildParams::fast(), BuildParams::pbrt()] {
+        let max_depth = p.max_depth_for(tris.len());
+        let full = KdTree::build(&Triangles(&tris), &p);
+        let mut top = KdTree::build_with_max_depth(&Triangles(&tris), &p, 5);
+        let filled = top.refill_tightening(&Triangles(&tris));
+        let checked = top.nodes().iter().enumerate().filter(|(i, n)| !n.is_leaf() && filled.counts[*i] >= 1024).count();
+        assert!(checked >= 10, "{checked} nodes checked");
+        assert!(filled.untrusted.iter().all(|u| !u), "the builder's own split failed the check");
+        top.refine(&Triangles(&tris), &p, max_depth, &filled);
+        same_tree(&top, &full).unwrap();
+    }
+}
+
+/// A top built on a biased sample (one end of the scene) splits where the full set would not: the
+/// refill's check finds those splits and refining rebuilds them whole, so the tree's SAH stays near the
+/// full build's; without the check it does not.
+#[test]
+fn sampled_splits_the_full_set_refutes_are_rebuilt_whole() {
+    let tris = clustered_soup(20_000, 5);
+    let p = BuildParams::pbrt();
+    let n = tris.len();
+    let max_depth = p.max_depth_for(n);
+    let full = KdTree::build(&Triangles(&tris), &p).stats(n, 0).sah_cost;
+    let biased: Vec<[Vec3; 3]> = tris.iter().filter(|t| t[0].x < 5.0).copied().collect();
+    let mut top = KdTree::build_with_max_depth(&Triangles(&biased), &p, 4);
+    let filled = top.refill_tightening(&Triangles(&tris));
+    assert!(filled.untrusted.iter().any(|&u| u), "no split refuted");
+    let mut unchecked = top.clone();
+    let mut refined = top;
+    refined.refine(&Triangles(&tris), &p, max_depth, &filled);
+    let checked_sah = refined.stats(n, 0).sah_cost;
+    let blind = kdsample::kdtree::Refilled { untrusted: Vec::new(), ..filled };
+    unchecked.refine(&Triangles(&tris), &p, max_depth, &blind);
+    let blind_sah = unchecked.stats(n, 0).sah_cost;
+    assert!(checked_sah <= 1.05 * full, "checked: SAH {checked_sah} against the full build's {full}");
+    assert!(blind_sah > 1.05 * full, "unchecked: SAH {blind_sah} against {full}: the case tests nothing");
+    check_leaf_membership(&refined, &tris).unwrap();
+    let accel = TriangleAccel::new(refined, &tris);
+    for (i, t) in tris.iter().enumerate().step_by(40) {
+        let o = Vec3::new(-3.0 + (i % 7) as f32, 20.0, 5.0 - (i % 5) as f32);
+        let ray = Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o);
+        assert!(hits_agree(accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray)), "{ray:?}");
     }
 }

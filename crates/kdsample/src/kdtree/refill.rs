@@ -43,7 +43,9 @@ impl KdTree {
             .with_min_len(4096)
             .filter_map(|p| prims.clip(p, &root).map(|b| (p, b)))
             .collect();
-        let mut out = Filled { keep_boxes, ..Filled::default() };
+        // Refining checks the sample's splits against the full set's own (`refine::trusted`).
+        let check = keep_boxes.then_some(self.params);
+        let mut out = Filled { keep_boxes, check, ..Filled::default() };
         fill(&self.nodes, prims, tighten, 0, root, items, &mut out);
         for &(node, moved) in &out.moved {
             self.nodes[node as usize] = moved;
@@ -62,7 +64,11 @@ impl KdTree {
         for &(node, count) in &out.leaves {
             counts[node as usize] = count;
         }
-        Refilled { counts, boxes: out.boxes }
+        let mut untrusted = vec![false; self.nodes.len()];
+        for &node in &out.untrusted {
+            untrusted[node as usize] = true;
+        }
+        Refilled { counts, boxes: out.boxes, untrusted }
     }
 
     /// Grows the root cell to hold every primitive of `prims`.
@@ -147,17 +153,23 @@ impl KdTree {
 }
 
 /// What a refill found: primitives per node (indexed like `nodes`) and, when asked for, each leaf
-/// reference's box (parallel to `prim_indices`).
+/// reference's box (parallel to `prim_indices`) and the inner nodes whose sampled split the full set
+/// does not confirm (`refine::trusted`; indexed like `nodes`, empty unless asked for).
 #[derive(Clone, Debug, Default)]
 pub struct Refilled {
     pub counts: Vec<u32>,
     pub boxes: Vec<Aabb>,
+    pub untrusted: Vec<bool>,
 }
 
 /// Leaves in node order (node index, count) and their primitives, concatenated.
 #[derive(Default)]
 struct Filled {
     keep_boxes: bool,
+    /// The full set's parameters, when the sampled splits are to be checked.
+    check: Option<super::BuildParams>,
+    /// Inner nodes whose split failed the check.
+    untrusted: Vec<u32>,
     boxes: Vec<Aabb>,
     leaves: Vec<(u32, u32)>,
     prims: Vec<u32>,
@@ -196,6 +208,7 @@ fn fill<P: Primitives>(
         out.moved.push((node as u32, m));
     }
     let n = &n;
+    let best = out.check.as_ref().and_then(|p| super::refine::binned_best_cost(p, &cell, &items));
     let (axis, s) = (n.axis(), n.split());
     let (bc, ac) = cell.split(axis, s);
     let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
@@ -209,9 +222,14 @@ fn fill<P: Primitives>(
             }
         }
     }
+    if let Some(params) = &out.check
+        && !super::refine::trusted(params, &cell, n, below.len(), above.len(), best)
+    {
+        out.untrusted.push(node as u32);
+    }
     let (bi, ai) = (node + 1, n.above_child() as usize);
     if below.len() + above.len() >= PARALLEL_REFILL {
-        let mut right = Filled { keep_boxes: out.keep_boxes, ..Filled::default() };
+        let mut right = Filled { keep_boxes: out.keep_boxes, check: out.check, ..Filled::default() };
         rayon::join(
             || fill(nodes, prims, tighten, bi, bc, below, out),
             || fill(nodes, prims, tighten, ai, ac, above, &mut right),
@@ -221,6 +239,7 @@ fn fill<P: Primitives>(
         out.inner.append(&mut right.inner);
         out.moved.append(&mut right.moved);
         out.boxes.append(&mut right.boxes);
+        out.untrusted.append(&mut right.untrusted);
     } else {
         fill(nodes, prims, tighten, bi, bc, below, out);
         fill(nodes, prims, tighten, ai, ac, above, out);

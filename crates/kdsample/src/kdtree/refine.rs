@@ -7,6 +7,7 @@ use rayon::prelude::*;
 
 use super::build::{NodePlace, Primitives, Subtree, build_in_cell, is_bad_refine, split_cost};
 use super::node::{MAX_NODES, mark_empty_children};
+use super::params::BuildParams as Params;
 use super::refill::Refilled;
 use super::{BuildParams, KdNode, KdTree};
 use crate::geometry::Aabb;
@@ -38,7 +39,16 @@ impl KdTree {
     /// seed 3: SAH 39x the full build's). Such a node is built whole, from its primitives clipped to
     /// its cell (`whole` true). A tree the builder made itself has no such node, so cutting a full build
     /// and refining it still gives the full build.
-    pub fn refine_places(&self, params: &BuildParams, counts: &[u32], max_depth: u32) -> Vec<RefinePlace> {
+    ///
+    /// With `untrusted` (from the refill, indexed like the nodes; empty: none), an inner node whose
+    /// sampled split the full set does not confirm ([`trusted`]) is built whole as well.
+    pub fn refine_places(
+        &self,
+        params: &BuildParams,
+        counts: &[u32],
+        untrusted: &[bool],
+        max_depth: u32,
+    ) -> Vec<RefinePlace> {
         let mut out = Vec::new();
         let mut stack = vec![(0usize, self.bounds, 0u32, 0u32)];
         while let Some((i, cell, depth, bad)) = stack.pop() {
@@ -55,7 +65,8 @@ impl KdTree {
             let (bi, ai) = (i + 1, n.above_child() as usize);
             let cost = split_cost(params, &cell, n.axis(), n.split(), counts[bi] as usize, counts[ai] as usize);
             let after = bad + is_bad_refine(params, cost, count) as u32;
-            if after >= params.max_bad_refines && Self::would_split(params, count, depth, max_depth, bad) {
+            let doubtful = untrusted.get(i).copied().unwrap_or(false) || after >= params.max_bad_refines;
+            if doubtful && Self::would_split(params, count, depth, max_depth, bad) {
                 out.push(RefinePlace { place, whole: true });
                 continue;
             }
@@ -102,7 +113,7 @@ impl KdTree {
         filled: &Refilled,
     ) -> usize {
         assert_eq!(filled.boxes.len(), self.prim_indices.len(), "refine needs the refill's boxes");
-        let mut todo = self.refine_places(params, &filled.counts, max_depth);
+        let mut todo = self.refine_places(params, &filled.counts, &filled.untrusted, max_depth);
         // Largest first, one task each, so the big leaves start early and the small ones fill the gaps.
         todo.sort_by_key(|r| std::cmp::Reverse(filled.counts[r.place.node]));
         let built: Vec<(usize, Subtree)> = todo
@@ -163,4 +174,69 @@ impl KdTree {
         self.splice(n.above_child() as usize, subtrees, nodes, prims);
         nodes[here] = KdNode::inner(n.axis(), n.split(), above, n.planar_below());
     }
+}
+
+/// Nodes of fewer primitives than this are not checked by [`trusted`]: the sample's error there costs
+/// little, and rebuilding them is cheap anyway.
+pub const TRUST_MIN_PRIMS: usize = 1024;
+
+/// Bins per axis of [`binned_best_cost`].
+const TRUST_BINS: usize = 32;
+
+/// How much dearer than the full set's best binned split a sampled split may be and still be kept.
+pub const TRUST_SLACK: f32 = 0.05;
+
+/// The least SAH cost (the builder's [`split_cost`]) over the planes between 32 equal bins per axis of
+/// `cell` and the items' extent ends (the empty-space cuts), with counts from min-max bins of the
+/// items' boxes (inside `cell`): an upper bound on the best split of these items, in one pass. None
+/// below [`TRUST_MIN_PRIMS`] items.
+pub fn binned_best_cost(params: &Params, cell: &Aabb, items: &[(u32, Aabb)]) -> Option<f32> {
+    let n = items.len();
+    if n < TRUST_MIN_PRIMS {
+        return None;
+    }
+    let mut best = f32::INFINITY;
+    for k in 0..3 {
+        let (lo, hi) = (cell.lo[k], cell.hi[k]);
+        if hi <= lo {
+            continue;
+        }
+        let scale = TRUST_BINS as f32 / (hi - lo);
+        let bin = |v: f32| (((v - lo) * scale) as usize).min(TRUST_BINS - 1);
+        let (mut starts, mut ends) = ([0usize; TRUST_BINS], [0usize; TRUST_BINS]);
+        let (mut emin, mut emax) = (f32::INFINITY, f32::NEG_INFINITY);
+        for (_, b) in items {
+            starts[bin(b.lo[k])] += 1;
+            ends[bin(b.hi[k])] += 1;
+            emin = emin.min(b.lo[k]);
+            emax = emax.max(b.hi[k]);
+        }
+        // A plane at a bin's lower edge: boxes starting in the bins below are below it; boxes ending
+        // in them end at or below it (those ending exactly on it counted above: an overcount).
+        let (mut nl, mut ended) = (0usize, 0usize);
+        for j in 1..TRUST_BINS {
+            nl += starts[j - 1];
+            ended += ends[j - 1];
+            let pos = lo + j as f32 / scale;
+            if pos > lo && pos < hi {
+                best = best.min(split_cost(params, cell, k, pos, nl, n - ended));
+            }
+        }
+        if emin > lo && emin < hi {
+            best = best.min(split_cost(params, cell, k, emin, 0, n));
+        }
+        if emax < hi && emax > lo {
+            best = best.min(split_cost(params, cell, k, emax, n, 0));
+        }
+    }
+    best.is_finite().then_some(best)
+}
+
+/// Whether a sampled split of `cell` that sends `nl` of the full set's primitives below and `nr` above
+/// is as good as the full set's own: its cost within [`TRUST_SLACK`] of `best` (from
+/// [`binned_best_cost`]; None: not checked, trusted). A split the sample placed where the full set
+/// would not (`builtin:city:60` at 10% with the `pbrt` preset: SAH 1.3-1.6x the full build's) fails,
+/// and refining rebuilds the node from all its primitives.
+pub fn trusted(params: &Params, cell: &Aabb, node: &KdNode, nl: usize, nr: usize, best: Option<f32>) -> bool {
+    best.is_none_or(|b| split_cost(params, cell, node.axis(), node.split(), nl, nr) <= b * (1.0 + TRUST_SLACK))
 }
