@@ -89,9 +89,13 @@ impl KdTree {
                 stack.push(i + 1);
             }
         }
-        ids.sort_unstable();
+        // A node rebuilt whole may hold most of the scene: sort and clip in parallel.
+        ids.par_sort_unstable();
         ids.dedup();
-        ids.into_iter().map(|g| (g, prims.clip(g, cell).unwrap_or_else(|| prims.bounds(g).intersect(*cell)))).collect()
+        ids.into_par_iter()
+            .with_min_len(4096)
+            .map(|g| (g, prims.clip(g, cell).unwrap_or_else(|| prims.bounds(g).intersect(*cell))))
+            .collect()
     }
 
     /// Whether the builder, with `params` and depth limit `max_depth`, would try to split a node of
