@@ -288,7 +288,7 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
             tree.refill(&wrap(items));
             None
         }
-        (false, true) => Some(tree.refill_tightening(&wrap(items))),
+        (false, true) => Some(tree.refill_for_refine(&wrap(items), params.max_depth_for(n))),
     };
     let refill_seconds = if full { 0.0 } else { t1.elapsed().as_secs_f64() };
     let t_refine = Instant::now();

@@ -247,7 +247,7 @@ proptest! {
         let mut top = KdTree::build_with_max_depth(&Triangles(&subset), &p, levels);
         let filled = top.refill_tightening(&Triangles(&tris));
         let max_depth = p.max_depth_for(tris.len());
-        let places = top.refine_places(&p, &filled.counts, &filled.untrusted, max_depth);
+        let places = top.refine_places(&p, &filled.counts, max_depth);
         let whole: Vec<usize> = places.iter().filter(|r| r.whole).map(|r| r.place.node).collect();
         let mut refined = top.clone();
         refined.refine(&Triangles(&tris), &p, max_depth, &filled);
@@ -298,7 +298,7 @@ proptest! {
         let full = KdTree::build_with_max_depth(&Triangles(&tris), &p, max_depth);
         let mut top = KdTree::build_with_max_depth(&Triangles(&tris), &p, levels.min(max_depth));
         let filled = top.refill_tightening(&Triangles(&tris));
-        prop_assert!(top.refine_places(&p, &filled.counts, &filled.untrusted, max_depth).iter().all(|r| !r.whole));
+        prop_assert!(top.refine_places(&p, &filled.counts, max_depth).iter().all(|r| !r.whole));
         top.refine(&Triangles(&tris), &p, max_depth, &filled);
         prop_assert_eq!(top.nodes(), full.nodes());
         prop_assert_eq!(top.prim_indices(), full.prim_indices());
@@ -487,10 +487,13 @@ fn the_builders_own_splits_pass_the_refine_trust_check() {
         let max_depth = p.max_depth_for(tris.len());
         let full = KdTree::build(&Triangles(&tris), &p);
         let mut top = KdTree::build_with_max_depth(&Triangles(&tris), &p, 5);
-        let filled = top.refill_tightening(&Triangles(&tris));
+        let before = top.nodes().to_vec();
+        let filled = top.refill_for_refine(&Triangles(&tris), max_depth);
         let checked = top.nodes().iter().enumerate().filter(|(i, n)| !n.is_leaf() && filled.counts[*i] >= 1024).count();
         assert!(checked >= 10, "{checked} nodes checked");
-        assert!(filled.untrusted.iter().all(|u| !u), "the builder's own split failed the check");
+        let shape =
+            |n: &[KdNode]| n.iter().map(|n| (n.is_leaf(), n.is_leaf() || n.above_child() > 0)).collect::<Vec<_>>();
+        assert_eq!(shape(top.nodes()), shape(&before), "the builder's own split failed the check");
         top.refine(&Triangles(&tris), &p, max_depth, &filled);
         same_tree(&top, &full).unwrap();
     }
@@ -507,14 +510,14 @@ fn sampled_splits_the_full_set_refutes_are_rebuilt_whole() {
     let max_depth = p.max_depth_for(n);
     let full = KdTree::build(&Triangles(&tris), &p).stats(n, 0).sah_cost;
     let biased: Vec<[Vec3; 3]> = tris.iter().filter(|t| t[0].x < 5.0).copied().collect();
-    let mut top = KdTree::build_with_max_depth(&Triangles(&biased), &p, 4);
-    let filled = top.refill_tightening(&Triangles(&tris));
-    assert!(filled.untrusted.iter().any(|&u| u), "no split refuted");
-    let mut unchecked = top.clone();
-    let mut refined = top;
+    let top = KdTree::build_with_max_depth(&Triangles(&biased), &p, 4);
+    let (mut refined, mut unchecked) = (top.clone(), top.clone());
+    let filled = refined.refill_for_refine(&Triangles(&tris), max_depth);
+    assert!(refined.nodes().len() < top.nodes().len(), "no split refuted");
+    check_leaf_membership(&refined, &tris).unwrap();
     refined.refine(&Triangles(&tris), &p, max_depth, &filled);
     let checked_sah = refined.stats(n, 0).sah_cost;
-    let blind = kdsample::kdtree::Refilled { untrusted: Vec::new(), ..filled };
+    let blind = unchecked.refill_tightening(&Triangles(&tris));
     unchecked.refine(&Triangles(&tris), &p, max_depth, &blind);
     let blind_sah = unchecked.stats(n, 0).sah_cost;
     assert!(checked_sah <= 1.05 * full, "checked: SAH {checked_sah} against the full build's {full}");
@@ -525,5 +528,35 @@ fn sampled_splits_the_full_set_refutes_are_rebuilt_whole() {
         let o = Vec3::new(-3.0 + (i % 7) as f32, 20.0, 5.0 - (i % 5) as f32);
         let ray = Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o);
         assert!(hits_agree(accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray)), "{ray:?}");
+    }
+}
+
+/// Sampled refined trees over soups large enough for the refill's check (nodes of 1,024+ primitives),
+/// so that nodes are cut and rebuilt: rays of every kind (along edges, through vertices, axis-parallel,
+/// grazing, from inside) hit as brute force does, and every triangle is in every leaf it enters.
+#[test]
+fn refined_trees_with_checked_splits_hit_as_brute_force_does() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    for case in 0..6u64 {
+        let tris = clustered_soup(3000 + 500 * case as usize, 20 + case);
+        let p = [BuildParams::pbrt(), BuildParams::fast(), BuildParams::thesis()][case as usize % 3];
+        let p = BuildParams { builder: [BuilderKind::Exact, BuilderKind::PRUNED][case as usize % 2], ..p };
+        let percent = [1.0, 5.0, 20.0][case as usize % 3];
+        let spec = SampleSpec::new(percent, case + 1).refined();
+        let b = sampled_triangles(&tris, &p, &spec).unwrap();
+        check_leaf_membership(&b.tree, &tris).unwrap();
+        let accel = TriangleAccel::new(b.tree, &tris);
+        fn v(rng: &mut rand_pcg::Pcg64) -> Vec3 {
+            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+        }
+        for r in 0..300 {
+            let (i, j) = (rng.random_range(0..tris.len()), rng.random_range(0..3));
+            let (o, d) = (v(&mut rng) * 20.0, v(&mut rng));
+            let ray = ray_for(&tris, (r % 6) as u8, i, j, o, d, f32::INFINITY);
+            let (a, want) = (accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray));
+            assert!(hits_agree(a, want), "case {case}: tree {a:?} brute {want:?} ray {ray:?}");
+            assert_eq!(accel.any_hit(&ray, &mut NoCounters), want.is_some(), "case {case}: {ray:?}");
+        }
     }
 }

@@ -21,7 +21,7 @@ impl KdTree {
     ///
     /// Returns how many primitives reached each node (indexed like `nodes`), which refining needs.
     pub fn refill<P: Primitives>(&mut self, prims: &P) -> Vec<u32> {
-        self.refill_with(prims, false, false).counts
+        self.refill_with(prims, false, false, None).counts
     }
 
     /// [`Self::refill`], moving every split that cut off an empty child to the full set's extreme in
@@ -32,10 +32,25 @@ impl KdTree {
     /// Also returns each reference's box (clipped as the builder clips: at the last split that
     /// straddled it), which [`Self::refine`] builds from.
     pub fn refill_tightening<P: Primitives>(&mut self, prims: &P) -> Refilled {
-        self.refill_with(prims, true, true)
+        self.refill_with(prims, true, true, None)
     }
 
-    fn refill_with<P: Primitives>(&mut self, prims: &P, tighten: bool, keep_boxes: bool) -> Refilled {
+    /// [`Self::refill_tightening`] for [`Self::refine`] with the full set's depth limit `max_depth`:
+    /// also checks each split of the tree (at nodes of [`TRUST_MIN_PRIMS`](super::refine::TRUST_MIN_PRIMS)
+    /// or more primitives) against the full set's own ([`trusted`](super::refine::trusted)). A node whose
+    /// split fails, and which the builder would still split, becomes a leaf holding all its primitives
+    /// (its sampled subtree is dropped), so refining builds it from them as the full builder would.
+    pub fn refill_for_refine<P: Primitives>(&mut self, prims: &P, max_depth: u32) -> Refilled {
+        self.refill_with(prims, true, true, Some(Check { params: self.params, max_depth }))
+    }
+
+    fn refill_with<P: Primitives>(
+        &mut self,
+        prims: &P,
+        tighten: bool,
+        keep_boxes: bool,
+        check: Option<Check>,
+    ) -> Refilled {
         self.grow_bounds(prims);
         let root = self.bounds;
         let items: Vec<(u32, Aabb)> = (0..prims.len() as u32)
@@ -43,10 +58,8 @@ impl KdTree {
             .with_min_len(4096)
             .filter_map(|p| prims.clip(p, &root).map(|b| (p, b)))
             .collect();
-        // Refining checks the sample's splits against the full set's own (`refine::trusted`).
-        let check = keep_boxes.then_some(self.params);
         let mut out = Filled { keep_boxes, check, ..Filled::default() };
-        fill(&self.nodes, prims, tighten, 0, root, items, &mut out);
+        fill(&self.nodes, prims, tighten, (0, root, Path::default()), items, &mut out);
         for &(node, moved) in &out.moved {
             self.nodes[node as usize] = moved;
         }
@@ -56,7 +69,6 @@ impl KdTree {
             offset += count;
         }
         self.prim_indices = out.prims;
-        mark_empty_children(&mut self.nodes);
         let mut counts = vec![0u32; self.nodes.len()];
         for &(node, count) in &out.inner {
             counts[node as usize] = count;
@@ -64,11 +76,33 @@ impl KdTree {
         for &(node, count) in &out.leaves {
             counts[node as usize] = count;
         }
-        let mut untrusted = vec![false; self.nodes.len()];
-        for &node in &out.untrusted {
-            untrusted[node as usize] = true;
+        if out.cut {
+            let kept = self.drop_unreachable();
+            counts = kept.iter().map(|&old| counts[old as usize]).collect();
         }
-        Refilled { counts, boxes: out.boxes, untrusted }
+        mark_empty_children(&mut self.nodes);
+        Refilled { counts, boxes: out.boxes }
+    }
+
+    /// Drops the nodes no longer reachable from the root (below inner nodes the refill made leaves),
+    /// keeping depth-first order; returns the old index of every node kept, in the new order.
+    fn drop_unreachable(&mut self) -> Vec<u32> {
+        fn keep(old: &[KdNode], i: usize, nodes: &mut Vec<KdNode>, kept: &mut Vec<u32>) {
+            let n = old[i];
+            let here = nodes.len();
+            nodes.push(n);
+            kept.push(i as u32);
+            if !n.is_leaf() {
+                keep(old, i + 1, nodes, kept);
+                let above = nodes.len() as u32;
+                keep(old, n.above_child() as usize, nodes, kept);
+                nodes[here] = KdNode::inner(n.axis(), n.split(), above, n.planar_below());
+            }
+        }
+        let (mut nodes, mut kept) = (Vec::with_capacity(self.nodes.len()), Vec::with_capacity(self.nodes.len()));
+        keep(&self.nodes, 0, &mut nodes, &mut kept);
+        self.nodes = nodes;
+        kept
     }
 
     /// Grows the root cell to hold every primitive of `prims`.
@@ -153,23 +187,35 @@ impl KdTree {
 }
 
 /// What a refill found: primitives per node (indexed like `nodes`) and, when asked for, each leaf
-/// reference's box (parallel to `prim_indices`) and the inner nodes whose sampled split the full set
-/// does not confirm (`refine::trusted`; indexed like `nodes`, empty unless asked for).
+/// reference's box (parallel to `prim_indices`).
 #[derive(Clone, Debug, Default)]
 pub struct Refilled {
     pub counts: Vec<u32>,
     pub boxes: Vec<Aabb>,
-    pub untrusted: Vec<bool>,
+}
+
+/// The checking of the sampled splits in [`KdTree::refill_for_refine`]: the full set's parameters and
+/// depth limit.
+#[derive(Clone, Copy, Debug)]
+struct Check {
+    params: super::BuildParams,
+    max_depth: u32,
+}
+
+/// A node's depth and the bad refines on its path (with the full counts), for the check.
+#[derive(Clone, Copy, Debug, Default)]
+struct Path {
+    depth: u32,
+    bad_refines: u32,
 }
 
 /// Leaves in node order (node index, count) and their primitives, concatenated.
 #[derive(Default)]
 struct Filled {
     keep_boxes: bool,
-    /// The full set's parameters, when the sampled splits are to be checked.
-    check: Option<super::BuildParams>,
-    /// Inner nodes whose split failed the check.
-    untrusted: Vec<u32>,
+    check: Option<Check>,
+    /// Whether an inner node became a leaf (its split failed the check).
+    cut: bool,
     boxes: Vec<Aabb>,
     leaves: Vec<(u32, u32)>,
     prims: Vec<u32>,
@@ -185,8 +231,7 @@ fn fill<P: Primitives>(
     nodes: &[KdNode],
     prims: &P,
     tighten: bool,
-    node: usize,
-    cell: Aabb,
+    (node, cell, path): (usize, Aabb, Path),
     items: Vec<(u32, Aabb)>,
     out: &mut Filled,
 ) {
@@ -208,8 +253,32 @@ fn fill<P: Primitives>(
         out.moved.push((node as u32, m));
     }
     let n = &n;
-    let best = out.check.as_ref().and_then(|p| super::refine::binned_best_cost(p, &cell, &items));
     let (axis, s) = (n.axis(), n.split());
+    let mut child_path = Path { depth: path.depth + 1, bad_refines: path.bad_refines };
+    if let Some(Check { params, max_depth }) = out.check {
+        let (mut nl, mut nr) = (0, 0);
+        for (_, b) in &items {
+            match side(n.planar_below(), axis, s, b) {
+                Side::Below => nl += 1,
+                Side::Above => nr += 1,
+                Side::Both => (nl, nr) = (nl + 1, nr + 1),
+            }
+        }
+        let count = items.len();
+        let cost = super::build::split_cost(&params, &cell, axis, s, nl, nr);
+        child_path.bad_refines += super::build::is_bad_refine(&params, cost, count) as u32;
+        let best = super::refine::binned_best_cost(&params, &cell, &items);
+        if !super::refine::trusted(cost, best)
+            && KdTree::would_split(&params, count, path.depth, max_depth, path.bad_refines)
+        {
+            // Not the full set's split: a leaf of all the node's primitives, for refining to build on.
+            out.cut = true;
+            out.leaves.push((node as u32, count as u32));
+            out.prims.extend(items.iter().map(|&(p, _)| p));
+            out.boxes.extend(items.iter().map(|&(_, b)| b));
+            return;
+        }
+    }
     let (bc, ac) = cell.split(axis, s);
     let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
     for (p, b) in items {
@@ -222,27 +291,22 @@ fn fill<P: Primitives>(
             }
         }
     }
-    if let Some(params) = &out.check
-        && !super::refine::trusted(params, &cell, n, below.len(), above.len(), best)
-    {
-        out.untrusted.push(node as u32);
-    }
     let (bi, ai) = (node + 1, n.above_child() as usize);
     if below.len() + above.len() >= PARALLEL_REFILL {
         let mut right = Filled { keep_boxes: out.keep_boxes, check: out.check, ..Filled::default() };
         rayon::join(
-            || fill(nodes, prims, tighten, bi, bc, below, out),
-            || fill(nodes, prims, tighten, ai, ac, above, &mut right),
+            || fill(nodes, prims, tighten, (bi, bc, child_path), below, out),
+            || fill(nodes, prims, tighten, (ai, ac, child_path), above, &mut right),
         );
         out.leaves.append(&mut right.leaves);
         out.prims.append(&mut right.prims);
         out.inner.append(&mut right.inner);
         out.moved.append(&mut right.moved);
         out.boxes.append(&mut right.boxes);
-        out.untrusted.append(&mut right.untrusted);
+        out.cut |= right.cut;
     } else {
-        fill(nodes, prims, tighten, bi, bc, below, out);
-        fill(nodes, prims, tighten, ai, ac, above, out);
+        fill(nodes, prims, tighten, (bi, bc, child_path), below, out);
+        fill(nodes, prims, tighten, (ai, ac, child_path), above, out);
     }
 }
 

@@ -39,16 +39,7 @@ impl KdTree {
     /// seed 3: SAH 39x the full build's). Such a node is built whole, from its primitives clipped to
     /// its cell (`whole` true). A tree the builder made itself has no such node, so cutting a full build
     /// and refining it still gives the full build.
-    ///
-    /// With `untrusted` (from the refill, indexed like the nodes; empty: none), an inner node whose
-    /// sampled split the full set does not confirm ([`trusted`]) is built whole as well.
-    pub fn refine_places(
-        &self,
-        params: &BuildParams,
-        counts: &[u32],
-        untrusted: &[bool],
-        max_depth: u32,
-    ) -> Vec<RefinePlace> {
+    pub fn refine_places(&self, params: &BuildParams, counts: &[u32], max_depth: u32) -> Vec<RefinePlace> {
         let mut out = Vec::new();
         let mut stack = vec![(0usize, self.bounds, 0u32, 0u32)];
         while let Some((i, cell, depth, bad)) = stack.pop() {
@@ -65,8 +56,7 @@ impl KdTree {
             let (bi, ai) = (i + 1, n.above_child() as usize);
             let cost = split_cost(params, &cell, n.axis(), n.split(), counts[bi] as usize, counts[ai] as usize);
             let after = bad + is_bad_refine(params, cost, count) as u32;
-            let doubtful = untrusted.get(i).copied().unwrap_or(false) || after >= params.max_bad_refines;
-            if doubtful && Self::would_split(params, count, depth, max_depth, bad) {
+            if after >= params.max_bad_refines && Self::would_split(params, count, depth, max_depth, bad) {
                 out.push(RefinePlace { place, whole: true });
                 continue;
             }
@@ -117,7 +107,7 @@ impl KdTree {
         filled: &Refilled,
     ) -> usize {
         assert_eq!(filled.boxes.len(), self.prim_indices.len(), "refine needs the refill's boxes");
-        let mut todo = self.refine_places(params, &filled.counts, &filled.untrusted, max_depth);
+        let mut todo = self.refine_places(params, &filled.counts, max_depth);
         // Largest first, one task each, so the big leaves start early and the small ones fill the gaps.
         todo.sort_by_key(|r| std::cmp::Reverse(filled.counts[r.place.node]));
         let built: Vec<(usize, Subtree)> = todo
@@ -236,11 +226,11 @@ pub fn binned_best_cost(params: &Params, cell: &Aabb, items: &[(u32, Aabb)]) -> 
     best.is_finite().then_some(best)
 }
 
-/// Whether a sampled split of `cell` that sends `nl` of the full set's primitives below and `nr` above
-/// is as good as the full set's own: its cost within [`TRUST_SLACK`] of `best` (from
-/// [`binned_best_cost`]; None: not checked, trusted). A split the sample placed where the full set
-/// would not (`builtin:city:60` at 10% with the `pbrt` preset: SAH 1.3-1.6x the full build's) fails,
-/// and refining rebuilds the node from all its primitives.
-pub fn trusted(params: &Params, cell: &Aabb, node: &KdNode, nl: usize, nr: usize, best: Option<f32>) -> bool {
-    best.is_none_or(|b| split_cost(params, cell, node.axis(), node.split(), nl, nr) <= b * (1.0 + TRUST_SLACK))
+/// Whether a sampled split whose cost with the full set's counts is `cost` is as good as the full set's
+/// own: within [`TRUST_SLACK`] of `best` (from [`binned_best_cost`]; None: not checked, trusted). A
+/// split the sample placed where the full set would not (`builtin:city:60` at 10% with the `pbrt`
+/// preset: SAH 1.3-1.6x the full build's) fails, and refining builds the node from all its primitives
+/// ([`KdTree::refill_for_refine`]).
+pub fn trusted(cost: f32, best: Option<f32>) -> bool {
+    best.is_none_or(|b| cost <= b * (1.0 + TRUST_SLACK))
 }
