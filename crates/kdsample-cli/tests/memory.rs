@@ -42,7 +42,8 @@ fn experiment_rows_carry_the_builds_peak() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = kdsample_cli::experiment::read_rows(&out.join("results.csv")).unwrap();
-    assert_eq!(rows.len(), 2 * 2 * 2);
+    // Two kinds x (two modes x two percents + the pruned builder's full build).
+    assert_eq!(rows.len(), 2 * (2 * 2 + 1));
     if linux() {
         assert!(rows.iter().all(|r| r.peak_rss_bytes.is_some_and(|b| b > 0)), "{rows:?}");
     }

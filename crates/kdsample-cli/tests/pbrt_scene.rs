@@ -495,7 +495,8 @@ fn experiment_on_a_bmw_named_scene_with_corners_writes_the_side_by_side_table() 
     let out_dir = dir.0.join("out");
     let out = Command::new(env!("CARGO_BIN_EXE_kdsample"))
         .args(["experiment", &scene, "--kind", "corners", "--preset", "thesis", "--seeds", "1"])
-        .args(["--percents", "100,10", "--modes", "refill", "--no-trace", "--quiet", "--out"])
+        .args(["--percents", "100,10", "--modes", "refill", "--full-builders", "none"])
+        .args(["--no-trace", "--quiet", "--out"])
         .arg(&out_dir)
         .output()
         .unwrap();
