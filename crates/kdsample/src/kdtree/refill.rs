@@ -254,8 +254,11 @@ fn fill<P: Primitives>(
     }
     let n = &n;
     let (axis, s) = (n.axis(), n.split());
-    let mut child_path = Path { depth: path.depth + 1, bad_refines: path.bad_refines };
-    if let Some(Check { params, max_depth }) = out.check {
+    let count = items.len();
+    // Only nodes the check applies to (large enough for `binned_best_cost`) count their sides before
+    // the partition; the others take the counts from it.
+    let check = out.check.map(|c| (c, super::refine::binned_best_cost(&c.params, &cell, &items)));
+    if let Some((Check { params, max_depth }, best @ Some(_))) = check {
         let (mut nl, mut nr) = (0, 0);
         for (_, b) in &items {
             match side(n.planar_below(), axis, s, b) {
@@ -264,10 +267,7 @@ fn fill<P: Primitives>(
                 Side::Both => (nl, nr) = (nl + 1, nr + 1),
             }
         }
-        let count = items.len();
         let cost = super::build::split_cost(&params, &cell, axis, s, nl, nr);
-        child_path.bad_refines += super::build::is_bad_refine(&params, cost, count) as u32;
-        let best = super::refine::binned_best_cost(&params, &cell, &items);
         if !super::refine::trusted(cost, best)
             && KdTree::would_split(&params, count, path.depth, max_depth, path.bad_refines)
         {
@@ -290,6 +290,11 @@ fn fill<P: Primitives>(
                 above.push((p, clip_or_box(prims, p, &ac)));
             }
         }
+    }
+    let mut child_path = Path { depth: path.depth + 1, bad_refines: path.bad_refines };
+    if let Some((Check { params, .. }, _)) = check {
+        let cost = super::build::split_cost(&params, &cell, axis, s, below.len(), above.len());
+        child_path.bad_refines += super::build::is_bad_refine(&params, cost, count) as u32;
     }
     let (bi, ai) = (node + 1, n.above_child() as usize);
     if below.len() + above.len() >= PARALLEL_REFILL {

@@ -7,7 +7,6 @@ use rayon::prelude::*;
 
 use super::build::{NodePlace, Primitives, Subtree, build_in_cell, is_bad_refine, split_cost};
 use super::node::{MAX_NODES, mark_empty_children};
-use super::params::BuildParams as Params;
 use super::refill::Refilled;
 use super::{BuildParams, KdNode, KdTree};
 use crate::geometry::Aabb;
@@ -184,7 +183,7 @@ pub const TRUST_SLACK: f32 = 0.05;
 /// `cell` and the items' extent ends (the empty-space cuts), with counts from min-max bins of the
 /// items' boxes (inside `cell`): an upper bound on the best split of these items, in one pass. None
 /// below [`TRUST_MIN_PRIMS`] items.
-pub fn binned_best_cost(params: &Params, cell: &Aabb, items: &[(u32, Aabb)]) -> Option<f32> {
+pub fn binned_best_cost(params: &BuildParams, cell: &Aabb, items: &[(u32, Aabb)]) -> Option<f32> {
     let n = items.len();
     if n < TRUST_MIN_PRIMS {
         return None;
