@@ -153,14 +153,16 @@ const PARALLEL_PRIMS: usize = 8 * 1024;
 /// above, in the sweep's own f32 arithmetic, so that other stages (refine's bad refines) decide
 /// exactly as the builder does.
 pub fn split_cost(params: &BuildParams, cell: &Aabb, axis: usize, pos: f32, nl: usize, nr: usize) -> f32 {
-    let ext = cell.extent();
-    let area = cell.area();
-    let (e1, e2) = (ext[(axis + 1) % 3], ext[(axis + 2) % 3]);
-    let (face, rim, inv_area) = if area > 0.0 { (e1 * e2, e1 + e2, 2.0 / area) } else { (0.0, 1.0, 0.5 / ext[axis]) };
-    let pl = (face + (pos - cell.lo[axis]) * rim) * inv_area;
-    let pr = (face + (cell.hi[axis] - pos) * rim) * inv_area;
-    let eb = if nl == 0 || nr == 0 { params.empty_bonus } else { 0.0 };
-    params.trav_cost + params.isect_cost * (1.0 - eb) * (pl * nl as f32 + pr * nr as f32)
+    let (pl, pr) = AxisSah::new(cell, axis).fractions(pos);
+    sah_cost(params, pl, pr, nl, nr)
+}
+
+/// The SAH cost of a split whose children, with area fractions `pl` and `pr`, hold `l` and `r`
+/// primitives (the empty bonus when one holds none): the one formula every builder and check prices with.
+#[inline(always)]
+pub(super) fn sah_cost(p: &BuildParams, pl: f32, pr: f32, l: usize, r: usize) -> f32 {
+    let eb = if l == 0 || r == 0 { p.empty_bonus } else { 0.0 };
+    p.trav_cost + p.isect_cost * (1.0 - eb) * (pl * l as f32 + pr * r as f32)
 }
 
 /// pbrt's stopping rules for the cheapest split of a node of `n` primitives whose path holds
@@ -198,6 +200,15 @@ impl AxisSah {
         let (face, rim, inv_area) = if area > 0.0 { (e1 * e2, e1 + e2, 2.0 / area) } else { (0.0, 1.0, 0.5 / ext[k]) };
         AxisSah { lo: cell.lo[k], hi: cell.hi[k], face, rim, inv_area }
     }
+
+    /// The children's areas as fractions of the cell's for a plane at `pos` (negative outside the cell).
+    #[inline(always)]
+    pub(super) fn fractions(&self, pos: f32) -> (f32, f32) {
+        (
+            (self.face + (pos - self.lo) * self.rim) * self.inv_area,
+            (self.face + (self.hi - pos) * self.rim) * self.inv_area,
+        )
+    }
 }
 
 /// Prices the candidate plane at position key `pk` on axis `k` with `nl` boxes starting below it, `nr`
@@ -220,12 +231,8 @@ pub(super) fn consider(
         return;
     }
     let pos = unordered(pk);
-    let pl = (sah.face + (pos - sah.lo) * sah.rim) * sah.inv_area;
-    let pr = (sah.face + (sah.hi - pos) * sah.rim) * sah.inv_area;
-    let cost = |l: usize, r: usize| {
-        let eb = if l == 0 || r == 0 { p.empty_bonus } else { 0.0 };
-        p.trav_cost + p.isect_cost * (1.0 - eb) * (pl * l as f32 + pr * r as f32)
-    };
+    let (pl, pr) = sah.fractions(pos);
+    let cost = |l: usize, r: usize| sah_cost(p, pl, pr, l, r);
     let c_below = cost(nl + np, nr);
     let (c, planar_below) = if np == 0 {
         (c_below, true)

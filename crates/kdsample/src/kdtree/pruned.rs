@@ -203,8 +203,7 @@ fn find_split<P: Primitives>(b: &Builder<'_, P>, bins: usize, node: &Node, scrat
                 let e_hi = frame.lo[k] + (j as f32 + 1.0 + EDGE_MARGIN) * width[k];
                 let (l, r) = (below.max(1) as f32, above.max(1) as f32);
                 let at = |pos: f32| {
-                    let pl = (sah.face + (pos - sah.lo) * sah.rim) * sah.inv_area;
-                    let pr = (sah.face + (sah.hi - pos) * sah.rim) * sah.inv_area;
+                    let (pl, pr) = sah.fractions(pos);
                     (pl * l + pr * r, pl.abs() * l + pr.abs() * r)
                 };
                 let ((f_lo, m_lo), (f_hi, m_hi)) = (at(e_lo), at(e_hi));
