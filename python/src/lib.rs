@@ -10,7 +10,8 @@ use glam::Vec3;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
 use kd::sample::{PrimSet, SampleInfo, SampleSpec};
 use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
-use kd::{Accel, Ray, Scene, StartLeaf, TreeStats};
+use kd::kdtree::packet::LANES as PACKET;
+use kd::{Accel, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods, ToPyArray};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -314,12 +315,7 @@ impl KdTree {
                     .zip(leaves.par_chunks_mut(CHUNK))
                     .enumerate()
                     .for_each(|(c, ((((t, id), uv), nr), lf))| {
-                        for k in 0..t.len() {
-                            let i = c * CHUNK + k;
-                            let (hit, leaf) = match &starts {
-                                Some(s) => (accel.closest_hit_from(&rays.ray(i), StartLeaf(s[i])), StartLeaf::NONE),
-                                None => accel.closest_hit_leaf(&rays.ray(i)),
-                            };
+                        let mut put = |k: usize, (hit, leaf): (Option<RayHit>, StartLeaf)| {
                             if let Some(h) = hit {
                                 t[k] = h.t;
                                 id[k] = h.face;
@@ -327,6 +323,21 @@ impl KdTree {
                                 nr[3 * k..3 * k + 3].copy_from_slice(&h.normal.to_array());
                                 lf[k] = leaf.0;
                             }
+                        };
+                        let len = t.len();
+                        match &starts {
+                            Some(s) => (0..len).for_each(|k| {
+                                let i = c * CHUNK + k;
+                                put(k, (accel.closest_hit_from(&rays.ray(i), StartLeaf(s[i])), StartLeaf::NONE))
+                            }),
+                            // From the root: packets of 8 neighbouring rays (the same answers, faster on coherent rays).
+                            None if accel.packets() => (0..len).step_by(PACKET).for_each(|k| {
+                                let m = PACKET.min(len - k);
+                                let buf: [Ray; PACKET] = std::array::from_fn(|j| rays.ray(c * CHUNK + k + j.min(m - 1)));
+                                let hits = accel.closest_hits_leaf_packet(&buf[..m]);
+                                hits.into_iter().take(m).enumerate().for_each(|(j, h)| put(k + j, h));
+                            }),
+                            None => (0..len).for_each(|k| put(k, accel.closest_hit_leaf(&rays.ray(c * CHUNK + k)))),
                         }
                     })
             })
@@ -360,14 +371,18 @@ impl KdTree {
         let mut out = vec![false; rays.len()];
         py.detach(|| {
             self.pool.install(|| {
-                out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| {
-                    for (k, x) in o.iter_mut().enumerate() {
+                out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| match &starts {
+                    Some(s) => o.iter_mut().enumerate().for_each(|(k, x)| {
                         let i = c * CHUNK + k;
-                        *x = match &starts {
-                            Some(s) => accel.any_hit_from(&rays.ray(i), StartLeaf(s[i])),
-                            None => accel.any_hit(&rays.ray(i)),
-                        };
-                    }
+                        *x = accel.any_hit_from(&rays.ray(i), StartLeaf(s[i]));
+                    }),
+                    None if accel.packets() => o.chunks_mut(PACKET).enumerate().for_each(|(p, x)| {
+                        let (k, m) = (p * PACKET, x.len());
+                        let buf: [Ray; PACKET] = std::array::from_fn(|j| rays.ray(c * CHUNK + k + j.min(m - 1)));
+                        let hits = accel.occluded_packet(&buf[..m]);
+                        x.iter_mut().enumerate().for_each(|(j, x)| *x = hits >> j & 1 != 0);
+                    }),
+                    None => o.iter_mut().enumerate().for_each(|(k, x)| *x = accel.any_hit(&rays.ray(c * CHUNK + k))),
                 })
             })
         });

@@ -3,7 +3,7 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal and `+from` to start shadow and bounce rays in their primary hit's leaf; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TriangleAccel, Triangles};
@@ -60,18 +60,34 @@ fn main() {
         "bounce" => RayType::Bounce,
         _ => RayType::Primary,
     };
-    let starts = rays.starts(&accel, ty);
-    let rays = rays.of(ty);
+    let mut starts = rays.starts(&accel, ty);
+    let mut rays = rays.of(ty).to_vec();
+    if std::env::var("SHUFFLE").is_ok_and(|s| s == "1") {
+        // Incoherent neighbours: a fixed permutation of the rays (and their starts).
+        let mut order: Vec<usize> = (0..rays.len()).collect();
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for i in (1..order.len()).rev() {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            order.swap(i, (x % (i as u64 + 1)) as usize);
+        }
+        (rays, starts) = (order.iter().map(|&i| rays[i]).collect(), order.iter().map(|&i| starts[i]).collect());
+    }
     let mut times = vec![Vec::new(); variants.len()];
     for round in 0..rounds {
         for k in 0..variants.len() {
             // Rotate the order each round so that no variant always runs first.
             let i = (k + round) % variants.len();
             let name = variants[i].as_str();
-            let from = set_variant(&mut accel, name);
+            let (from, packet) = set_variant(&mut accel, name);
             let (t0, c0) = (Instant::now(), cpu_seconds());
             let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
-            let n = (0..rays.len()).filter(|&j| ty.query_from(&accel, &rays[j], start(j), &mut NoCounters)).count();
+            let n = if packet {
+                rays.chunks(8).map(|c| packet_hits(&accel, ty, c, &mut NoCounters)).sum()
+            } else {
+                (0..rays.len()).filter(|&j| ty.query_from(&accel, &rays[j], start(j), &mut NoCounters)).count()
+            };
             let wall = rays.len() as f64 / t0.elapsed().as_secs_f64() * 1e-6;
             let mrays = rays.len() as f64 / (cpu_seconds() - c0) * 1e-6;
             println!("{which} {name}: {mrays:.3} Mrays/s per CPU second, {wall:.3} per wall second ({n} hits)");
@@ -80,9 +96,13 @@ fn main() {
     }
     for name in &variants {
         let mut c = RayCounters::default();
-        let from = set_variant(&mut accel, name);
-        for (j, r) in rays.iter().enumerate() {
-            ty.query_from(&accel, r, if from { starts[j] } else { StartLeaf::NONE }, &mut c);
+        let (from, packet) = set_variant(&mut accel, name);
+        if packet {
+            rays.chunks(8).for_each(|ch| _ = packet_hits(&accel, ty, ch, &mut c));
+        } else {
+            for (j, r) in rays.iter().enumerate() {
+                ty.query_from(&accel, r, if from { starts[j] } else { StartLeaf::NONE }, &mut c);
+            }
         }
         let n = rays.len() as f64;
         println!("{which} {name}: {:.2} nodes, {:.2} tests per ray", c.nodes as f64 / n, c.tests as f64 / n);
@@ -100,17 +120,31 @@ fn main() {
     }
 }
 
-/// Selects the variant `name` (`KERNEL[+wide][+from]`); returns whether its rays start in a leaf.
-fn set_variant(accel: &mut TriangleAccel, name: &str) -> bool {
+/// Hits among `rays` (at most 8) traced as packets from the root.
+fn packet_hits<C: kdsample::kdtree::traverse::Counters>(
+    accel: &TriangleAccel,
+    ty: RayType,
+    rays: &[kdsample::geometry::Ray],
+    c: &mut C,
+) -> usize {
+    match ty {
+        RayType::Shadow => accel.any_hits_packet(rays, c).count_ones() as usize,
+        _ => accel.closest_hits_packet(rays, c).iter().take(rays.len()).filter(|h| h.0.is_some()).count(),
+    }
+}
+
+/// Selects the variant `name` (`KERNEL[+wide][+from][+packet]`); returns whether its rays start in a
+/// leaf and whether they are traced as packets of 8 (from the root).
+fn set_variant(accel: &mut TriangleAccel, name: &str) -> (bool, bool) {
     let mut parts = name.split('+');
     let kname = parts.next().expect("a kernel");
     let kernel = *Kernel::ALL.iter().find(|k| k.name() == kname).expect("known kernel");
     accel.set_kernel(kernel);
     let flags: Vec<&str> = parts.collect();
-    assert!(flags.iter().all(|f| ["wide", "from"].contains(f)), "unknown variant flag in {name}");
+    assert!(flags.iter().all(|f| ["wide", "from", "packet"].contains(f)), "unknown variant flag in {name}");
     let t = Traversal::ALL.into_iter().find(|t| flags.contains(&t.name())).unwrap_or(Traversal::Binary);
     accel.set_traversal(t);
-    flags.contains(&"from")
+    (flags.contains(&"from"), flags.contains(&"packet"))
 }
 
 /// CPU time of this thread so far, from `/proc/thread-self/schedstat` (nanoseconds on the CPU), so

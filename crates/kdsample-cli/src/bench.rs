@@ -479,6 +479,13 @@ pub struct PeerTable {
     /// `vs_embree` per round (against that round's better Embree row): median, min and max.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_embree_spread: Option<VsEmbreeSpread>,
+    /// The `kdsample-8` row (packets of 8) against the better Embree packet row (`rtcIntersect8`),
+    /// when both were measured (`--peers packets`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_embree_packets: Option<VsEmbree>,
+    /// `vs_embree_packets` per round.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_embree_packets_spread: Option<VsEmbreeSpread>,
 }
 
 /// [`VsEmbree`] over `bench`'s interleaved rounds.
@@ -516,17 +523,25 @@ impl PeerTable {
             };
             max_diff = max_diff.max((r.hit_fraction - kd.hit_fraction).abs());
         }
-        let embree: Vec<&PeerRow> = rows.iter().filter(|r| r.name.starts_with("embree")).collect();
-        let best = |f: fn(&PeerRow) -> f64| embree.iter().map(|r| f(r)).fold(0.0, f64::max);
-        let vs_embree = (!embree.is_empty()).then(|| VsEmbree {
-            primary_1t: div(kd.primary_mrays_1t, best(|r| r.primary_mrays_1t)),
-            shadow_1t: div(kd.shadow_mrays_1t, best(|r| r.shadow_mrays_1t)),
-            bounce_1t: div(kd.bounce_mrays_1t, best(|r| r.bounce_mrays_1t)),
-            primary: div(kd.primary_mrays, best(|r| r.primary_mrays)),
-            shadow: div(kd.shadow_mrays, best(|r| r.shadow_mrays)),
-            bounce: div(kd.bounce_mrays, best(|r| r.bounce_mrays)),
-        });
+        let vs = |kd: &PeerRow, packets: bool| {
+            let is_packet = |r: &PeerRow| r.name.ends_with("-8");
+            let embree: Vec<&PeerRow> =
+                rows.iter().filter(|r| r.name.starts_with("embree") && is_packet(r) == packets).collect();
+            let best = |f: fn(&PeerRow) -> f64| embree.iter().map(|r| f(r)).fold(0.0, f64::max);
+            (!embree.is_empty()).then(|| VsEmbree {
+                primary_1t: div(kd.primary_mrays_1t, best(|r| r.primary_mrays_1t)),
+                shadow_1t: div(kd.shadow_mrays_1t, best(|r| r.shadow_mrays_1t)),
+                bounce_1t: div(kd.bounce_mrays_1t, best(|r| r.bounce_mrays_1t)),
+                primary: div(kd.primary_mrays, best(|r| r.primary_mrays)),
+                shadow: div(kd.shadow_mrays, best(|r| r.shadow_mrays)),
+                bounce: div(kd.bounce_mrays, best(|r| r.bounce_mrays)),
+            })
+        };
+        let vs_embree = vs(&kd, false);
+        let vs_embree_packets = rows.iter().find(|r| r.name == "kdsample-8").and_then(|k| vs(k, true));
         PeerTable {
+            vs_embree_packets,
+            vs_embree_packets_spread: None,
             bounce_rays: bench.bounce_rays,
             vs_embree,
             vs_embree_spread: None,
@@ -572,18 +587,20 @@ impl PeerTable {
             })
             .collect();
         let mut table = PeerTable::new(bench, rows);
-        let vs: Vec<&VsEmbree> = rounds.iter().filter_map(|t| t.vs_embree.as_ref()).collect();
-        if vs.len() == n {
+        let spread = |get: fn(&PeerTable) -> Option<&VsEmbree>| {
+            let vs: Vec<&VsEmbree> = rounds.iter().filter_map(get).collect();
             let s = |f: fn(&VsEmbree) -> f64| Spread::of(&vs.iter().map(|v| f(v)).collect::<Vec<_>>());
-            table.vs_embree_spread = Some(VsEmbreeSpread {
+            (vs.len() == n).then(|| VsEmbreeSpread {
                 primary_1t: s(|v| v.primary_1t),
                 shadow_1t: s(|v| v.shadow_1t),
                 bounce_1t: s(|v| v.bounce_1t),
                 primary: s(|v| v.primary),
                 shadow: s(|v| v.shadow),
                 bounce: s(|v| v.bounce),
-            });
-        }
+            })
+        };
+        table.vs_embree_spread = spread(|t| t.vs_embree.as_ref());
+        table.vs_embree_packets_spread = spread(|t| t.vs_embree_packets.as_ref());
         table
     }
 
@@ -720,6 +737,20 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
     }
     for t in tables {
         let name = t.bench.preset.as_ref().map_or("kdsample".to_string(), |p| format!("kdsample {p}"));
+        if let Some(v) = &t.vs_embree_packets_spread {
+            let _ = writeln!(
+                s,
+                "{name} packets of 8 / better Embree rtcIntersect8, median of per-round ratios (min-max): primary {}, \
+                 shadow {}, bounce {} per thread; {}, {}, {} on {} threads",
+                v.primary_1t.describe(),
+                v.shadow_1t.describe(),
+                v.bounce_1t.describe(),
+                v.primary.describe(),
+                v.shadow.describe(),
+                v.bounce.describe(),
+                t.threads
+            );
+        }
         if let Some(v) = &t.vs_embree_spread {
             let _ = writeln!(
                 s,

@@ -5,6 +5,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::geometry::{Hit, Ray};
+use crate::kdtree::packet::LANES;
 use crate::kdtree::query::BruteForce;
 use crate::kdtree::traverse::{Counters, NoCounters};
 use crate::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TreeStats, TriangleAccel};
@@ -43,6 +44,19 @@ pub trait Accelerator: Sync {
     fn any_hit_from<C: Counters>(&self, ray: &Ray, _start: StartLeaf, counters: &mut C) -> bool {
         self.any_hit(ray, counters)
     }
+    /// [`Self::closest_hit_leaf`] of up to 8 rays traced together, where the structure has packets
+    /// (ours: [`TriangleAccel::closest_hits_packet`]); by default ray by ray.
+    fn closest_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> [(Option<Hit>, StartLeaf); LANES] {
+        let mut out = [(None, StartLeaf::NONE); LANES];
+        for (o, r) in out.iter_mut().zip(rays) {
+            *o = self.closest_hit_leaf(r, counters);
+        }
+        out
+    }
+    /// [`Self::any_hit`] of up to 8 rays traced together (bit i: ray i); by default ray by ray.
+    fn any_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> u32 {
+        rays.iter().enumerate().fold(0, |m, (i, r)| m | (self.any_hit(r, counters) as u32) << i)
+    }
     /// Bytes the structure holds, where known.
     fn memory_bytes(&self) -> Option<usize> {
         None
@@ -70,6 +84,12 @@ impl<A: Accelerator> Accelerator for &A {
     fn any_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> bool {
         (**self).any_hit_from(ray, start, counters)
     }
+    fn closest_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> [(Option<Hit>, StartLeaf); LANES] {
+        (**self).closest_hits_packet(rays, counters)
+    }
+    fn any_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> u32 {
+        (**self).any_hits_packet(rays, counters)
+    }
     fn memory_bytes(&self) -> Option<usize> {
         (**self).memory_bytes()
     }
@@ -79,6 +99,12 @@ impl Accelerator for TriangleAccel {
     #[inline(always)]
     fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
         TriangleAccel::closest_hit(self, ray, counters)
+    }
+    fn closest_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> [(Option<Hit>, StartLeaf); LANES] {
+        TriangleAccel::closest_hits_packet(self, rays, counters)
+    }
+    fn any_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> u32 {
+        TriangleAccel::any_hits_packet(self, rays, counters)
     }
     #[inline(always)]
     fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
@@ -118,6 +144,12 @@ impl Accelerator for Accel {
     #[inline(always)]
     fn closest_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> Option<Hit> {
         self.accel.closest_hit(ray, counters)
+    }
+    fn closest_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> [(Option<Hit>, StartLeaf); LANES] {
+        self.accel.closest_hits_packet(rays, counters)
+    }
+    fn any_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> u32 {
+        self.accel.any_hits_packet(rays, counters)
     }
     #[inline(always)]
     fn any_hit<C: Counters>(&self, ray: &Ray, counters: &mut C) -> bool {
@@ -184,6 +216,8 @@ pub struct Accel {
     tris: Vec<[Vec3; 3]>,
     stats: TreeStats,
     sample: Option<SampleInfo>,
+    /// Whether the batch queries from the root trace packets (see [`Self::set_packets`]).
+    packets: bool,
 }
 
 impl Accel {
@@ -208,7 +242,9 @@ impl Accel {
         let set = PrimSet::Triangles(tris);
         let (tree, stats, sample) = set.tree(params, spec, scene.degenerate_skipped)?;
         let PrimSet::Triangles(tris) = set else { unreachable!("built over triangles") };
-        Ok(Accel { accel: TriangleAccel::new(tree, &tris), face_ids: scene.face_ids.clone(), tris, stats, sample })
+        let accel = TriangleAccel::new(tree, &tris);
+        let packets = std::env::var("KDSAMPLE_PACKETS").map_or(true, |v| v != "0");
+        Ok(Accel { accel, face_ids: scene.face_ids.clone(), tris, stats, sample, packets })
     }
 
     /// The closest hit of `ray` within `[ray.t_min, ray.t_max]`.
@@ -244,9 +280,43 @@ impl Accel {
         self.accel.closest_hit_from(ray, start, &mut NoCounters).map(|h| self.ray_hit(h))
     }
 
-    /// [`Self::closest_hit_leaf`] of every ray, in parallel, in ray order.
+    /// [`Self::closest_hit_leaf`] of every ray, in parallel, in ray order (as packets of 8 neighbours,
+    /// unless [`Self::set_packets`] turned them off).
     pub fn closest_hits_leaf(&self, rays: &[Ray]) -> Vec<(Option<RayHit>, StartLeaf)> {
-        rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit_leaf(r)).collect()
+        if !self.packets {
+            return rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit_leaf(r)).collect();
+        }
+        rays.par_chunks(LANES)
+            .with_min_len(CHUNK / LANES)
+            .flat_map_iter(|c| self.closest_hits_leaf_packet(c).into_iter().take(c.len()))
+            .collect()
+    }
+
+    /// [`Self::closest_hit_leaf`] of up to 8 rays traced together: rays with the same direction signs
+    /// walk the tree as one packet (one node visit for all), which pays when they are neighbours (a
+    /// camera's adjacent pixels, shadow rays from neighbouring hits to one light). The same answers as
+    /// ray by ray.
+    pub fn closest_hits_leaf_packet(&self, rays: &[Ray]) -> [(Option<RayHit>, StartLeaf); LANES] {
+        self.accel.closest_hits_packet(rays, &mut NoCounters).map(|(h, s)| (h.map(|h| self.ray_hit(h)), s))
+    }
+
+    /// [`Self::any_hit`] of up to 8 rays traced together (see [`Self::closest_hits_leaf_packet`]):
+    /// bit i of the result is ray i's answer.
+    pub fn occluded_packet(&self, rays: &[Ray]) -> u32 {
+        self.accel.any_hits_packet(rays, &mut NoCounters)
+    }
+
+    /// Whether the batch queries from the root ([`Self::closest_hits`], [`Self::closest_hits_leaf`],
+    /// [`Self::occluded`]) trace packets of 8 neighbouring rays (the default, unless
+    /// `KDSAMPLE_PACKETS=0`) or ray by ray. The answers are the same; packets are faster on
+    /// coherent rays (dragon, standard view: primary 1.5x, shadow rays from the root 1.9x).
+    pub fn set_packets(&mut self, on: bool) {
+        self.packets = on;
+    }
+
+    /// See [`Self::set_packets`].
+    pub fn packets(&self) -> bool {
+        self.packets
     }
 
     /// [`Self::any_hit_from`] of every ray with its start (`starts[i]` for `rays[i]`; rays past the
@@ -262,14 +332,34 @@ impl Accel {
         rays.par_iter().enumerate().with_min_len(CHUNK).map(|(i, r)| self.closest_hit_from(r, start(i))).collect()
     }
 
-    /// [`Self::closest_hit`] of every ray, in parallel (rayon, chunks of 1024 rays), in ray order.
+    /// [`Self::closest_hit`] of every ray, in parallel (rayon, chunks of 1024 rays), in ray order
+    /// (as packets of 8 neighbours unless [`Self::set_packets`] turned them off).
     pub fn closest_hits(&self, rays: &[Ray]) -> Vec<Option<RayHit>> {
-        rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit(r)).collect()
+        if !self.packets {
+            return rays.par_iter().with_min_len(CHUNK).map(|r| self.closest_hit(r)).collect();
+        }
+        rays.par_chunks(LANES)
+            .with_min_len(CHUNK / LANES)
+            .flat_map_iter(|c| {
+                let hits = self.accel.closest_hits_packet_untracked(c, &mut NoCounters);
+                hits.into_iter().take(c.len()).map(|h| h.map(|h| self.ray_hit(h)))
+            })
+            .collect()
     }
 
-    /// [`Self::any_hit`] of every ray, in parallel, in ray order.
+    /// [`Self::any_hit`] of every ray, in parallel, in ray order (as packets of 8 neighbours unless
+    /// [`Self::set_packets`] turned them off).
     pub fn occluded(&self, rays: &[Ray]) -> Vec<bool> {
-        rays.par_iter().with_min_len(CHUNK).map(|r| self.any_hit(r)).collect()
+        if !self.packets {
+            return rays.par_iter().with_min_len(CHUNK).map(|r| self.any_hit(r)).collect();
+        }
+        rays.par_chunks(LANES)
+            .with_min_len(CHUNK / LANES)
+            .flat_map_iter(|c| {
+                let hits = self.occluded_packet(c);
+                (0..c.len()).map(move |i| hits >> i & 1 != 0)
+            })
+            .collect()
     }
 
     /// The tree's statistics (the names of `kdsample build --json`).

@@ -157,7 +157,8 @@ pub fn hits_agree(a: Option<Hit>, b: Option<Hit>) -> bool {
 }
 
 /// Traces every ray through the tree and by brute force (closest hit and any hit), in parallel.
-/// [`RayKind::FromSurface`] rays also run started in a leaf (`closest_from`, `any_from`).
+/// [`RayKind::FromSurface`] rays also run started in a leaf (`closest_from`, `any_from`); every ray
+/// also runs in a packet (`closest_packet`: bit for bit the single walk's hit; `any_packet`).
 pub fn verify<A: Accelerator>(accel: &A, tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Mismatch> {
     verify_with(accel, tris, rays, &|_| {})
 }
@@ -179,6 +180,7 @@ pub fn verify_with<A: Accelerator>(
         .flat_map_iter(|(block, chunk)| {
             let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
             let brute_hits = brute.closest_hits(&plain);
+            let packets = packet_answers(accel, &plain);
             let mut m = Vec::new();
             for (j, ((kind, ray), b)) in chunk.iter().zip(brute_hits).enumerate() {
                 let index = block * RAYS_PER_BLOCK + j;
@@ -203,6 +205,12 @@ pub fn verify_with<A: Accelerator>(
                 if any_t != any_b {
                     m.push(mk("any", f(any_t), f(any_b)));
                 }
+                if packets.0[j] != a.map(|h| (h.t.to_bits(), h.prim)) {
+                    m.push(mk("closest_packet", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+                }
+                if (packets.1 >> j & 1 != 0) != any_b {
+                    m.push(mk("any_packet", f(packets.1 >> j & 1 != 0), f(any_b)));
+                }
                 if *kind == RayKind::FromSurface {
                     let start = accel.closest_hit_leaf(&locator(ray, &bounds), &mut NoCounters).1;
                     let a = accel.closest_hit_from(ray, start, &mut NoCounters);
@@ -221,6 +229,26 @@ pub fn verify_with<A: Accelerator>(
         .collect();
     out.sort_by_key(|m| m.index);
     out
+}
+
+/// Every ray's closest hit (as `(t bits, primitive)`) and any hit (bit i) traced in packets: the
+/// block's rays grouped by direction signs, eight at a time, so that the packets are full although the
+/// rays are not coherent. The answers must be bit for bit the single walk's.
+fn packet_answers<A: Accelerator>(accel: &A, rays: &[Ray]) -> (Vec<Option<(u32, u32)>>, u64) {
+    assert!(rays.len() <= 64);
+    let mut order: Vec<usize> = (0..rays.len()).collect();
+    order.sort_by_key(|&i| crate::kdtree::packet::neg_bits(&rays[i]));
+    let (mut closest, mut any) = (vec![None; rays.len()], 0u64);
+    for group in order.chunks(crate::kdtree::packet::LANES) {
+        let rs: Vec<Ray> = group.iter().map(|&i| rays[i]).collect();
+        let hits = accel.closest_hits_packet(&rs, &mut NoCounters);
+        let blocked = accel.any_hits_packet(&rs, &mut NoCounters);
+        for (k, &i) in group.iter().enumerate() {
+            closest[i] = hits[k].0.map(|h| (h.t.to_bits(), h.prim));
+            any |= ((blocked >> k & 1) as u64) << i;
+        }
+    }
+    (closest, any)
 }
 
 /// Checks a tree over points: every point is referenced by exactly one leaf, and that leaf's cell

@@ -2,7 +2,9 @@
 //! binary traversal and brute force do, with each wide step forced (the portable loop under the SSE
 //! leaf kernel, AVX2 under the others): full and refined sampled trees of random soups, rays at
 //! vertices, along edges, axis-parallel, from inside, lying in a split plane, starting on one, and
-//! rays started in a leaf (the ropes walk handing over to the wide walk).
+//! rays started in a leaf (the ropes walk handing over to the wide walk). Packets of up to eight rays
+//! (`kdtree/packet.rs`, every leaf kernel so both lane types) give each ray the single walk's hit and
+//! start leaf, bit for bit.
 
 use glam::Vec3;
 use kdsample::geometry::{Hit, Ray};
@@ -230,4 +232,82 @@ fn wide_walk_of_a_built_in_scene_agrees_and_takes_fewer_steps() {
     let wide = counts.iter().find(|(w, _)| *w == Traversal::Wide).unwrap().1;
     assert!(wide.tests <= binary.tests, "no leaf beyond the binary walk's is tested");
     assert!((wide.nodes as f64) < 0.6 * binary.nodes as f64, "wide {} vs binary {} steps", wide.nodes, binary.nodes);
+}
+
+/// Packets of the rays (chunks of up to eight, in order, mixing signs and kinds) and of coherent
+/// bundles around each ray (one origin, directions a few ulps to a few degrees apart, as a camera's
+/// neighbouring pixels), checked ray for ray against the single walk and brute force.
+fn check_packets(
+    accel: &mut TriangleAccel,
+    tris: &[[Vec3; 3]],
+    rays: &[Ray],
+    spread: f32,
+) -> Result<(), TestCaseError> {
+    let mut packets: Vec<Vec<Ray>> = rays.chunks(8).map(|c| c.to_vec()).collect();
+    for (i, r) in rays.iter().enumerate() {
+        let n = 2 + i % 7;
+        let jitter = |k: usize| Vec3::new(k as f32, (k * k % 5) as f32, (k % 3) as f32) * spread;
+        packets.push((0..n).map(|k| Ray { dir: r.dir + jitter(k) * r.dir.length(), ..*r }).collect());
+    }
+    accel.set_traversal(Traversal::Binary);
+    for k in Kernel::available() {
+        accel.set_kernel(k);
+        for rs in &packets {
+            let got = accel.closest_hits_packet(rs, &mut NoCounters);
+            let any = accel.any_hits_packet(rs, &mut NoCounters);
+            for (i, ray) in rs.iter().enumerate() {
+                let (want, at) = accel.closest_hit_leaf(ray, &mut NoCounters);
+                prop_assert!(hits_agree(want, brute_closest_hit(tris, ray)));
+                prop_assert_eq!(bits(got[i].0), bits(want), "{:?} packet lane {}: ray {:?}", k, i, ray);
+                prop_assert_eq!(got[i].1, at, "{:?} packet lane {} start leaf: ray {:?}", k, i, ray);
+                prop_assert_eq!(
+                    any >> i & 1 != 0,
+                    brute_any_hit(tris, ray),
+                    "{:?} packet lane {} any: {:?}",
+                    k,
+                    i,
+                    ray
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(
+        std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(192)
+    ))]
+
+    #[test]
+    fn packets_answer_every_ray_as_its_single_walk(
+        tris in soup(80),
+        p in params(),
+        specs in ray_specs(),
+        spread in prop_oneof![Just(0.0f32), Just(1e-7), Just(1e-3), Just(0.05)],
+    ) {
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        let rays: Vec<Ray> = specs
+            .iter()
+            .map(|&(kind, i, j, o, d, t_max)| ray_for(&tris, plane_of(&tree, i + j), kind, i, j, o * 2.0, d, t_max))
+            .collect();
+        let mut accel = TriangleAccel::new(tree, &tris);
+        check_packets(&mut accel, &tris, &rays, spread)?;
+    }
+
+    #[test]
+    fn packets_through_refined_sampled_trees_answer_as_single_walks(
+        tris in soup(80),
+        p in params(),
+        (percent, seed) in (prop_oneof![Just(10.0f64), Just(30.0)], 0u64..100),
+        specs in ray_specs(),
+    ) {
+        let b = sampled_triangles(&tris, &p, &SampleSpec::new(percent, seed).refined()).unwrap();
+        let rays: Vec<Ray> = specs
+            .iter()
+            .map(|&(kind, i, j, o, d, t_max)| ray_for(&tris, plane_of(&b.tree, i), kind, i, j, o * 2.0, d, t_max))
+            .collect();
+        let mut accel = TriangleAccel::new(b.tree, &tris);
+        check_packets(&mut accel, &tris, &rays, 1e-3)?;
+    }
 }

@@ -35,6 +35,7 @@ mod ffi {
     pub const RTC_BUILD_QUALITY_MEDIUM: u32 = 1;
     pub const RTC_BUILD_QUALITY_HIGH: u32 = 2;
     pub const RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT: u32 = 0;
+    pub const RTC_INTERSECT_CONTEXT_FLAG_COHERENT: u32 = 1;
     pub const RTC_INVALID_GEOMETRY_ID: u32 = u32::MAX;
 
     /// `struct RTC_ALIGN(16) RTCRay`.
@@ -85,6 +86,52 @@ mod ffi {
         pub inst_id: [c_uint; 1],
     }
 
+    /// `struct RTC_ALIGN(32) RTCRay8`.
+    #[repr(C, align(32))]
+    #[derive(Clone, Copy)]
+    pub struct RTCRay8 {
+        pub org_x: [f32; 8],
+        pub org_y: [f32; 8],
+        pub org_z: [f32; 8],
+        pub tnear: [f32; 8],
+        pub dir_x: [f32; 8],
+        pub dir_y: [f32; 8],
+        pub dir_z: [f32; 8],
+        pub time: [f32; 8],
+        pub tfar: [f32; 8],
+        pub mask: [c_uint; 8],
+        pub id: [c_uint; 8],
+        pub flags: [c_uint; 8],
+    }
+
+    /// `struct RTC_ALIGN(32) RTCHit8` with `instID[RTC_MAX_INSTANCE_LEVEL_COUNT == 1][8]`.
+    #[repr(C, align(32))]
+    #[derive(Clone, Copy)]
+    pub struct RTCHit8 {
+        pub ng_x: [f32; 8],
+        pub ng_y: [f32; 8],
+        pub ng_z: [f32; 8],
+        pub u: [f32; 8],
+        pub v: [f32; 8],
+        pub prim_id: [c_uint; 8],
+        pub geom_id: [c_uint; 8],
+        pub inst_id: [[c_uint; 8]; 1],
+    }
+
+    /// `struct RTCRayHit8`.
+    #[repr(C)]
+    #[derive(Clone, Copy)]
+    pub struct RTCRayHit8 {
+        pub ray: RTCRay8,
+        pub hit: RTCHit8,
+    }
+
+    /// The `valid` mask of the packet calls: -1 for an active lane, 0 for an inactive one, 32-byte aligned.
+    #[repr(C, align(32))]
+    pub struct Valid8(pub [i32; 8]);
+
+    const _: () = assert!(std::mem::size_of::<RTCRay8>() == 384 && std::mem::size_of::<RTCHit8>() == 256);
+
     pub type RTCMemoryMonitorFunction = Option<unsafe extern "C" fn(*mut c_void, ssize_t, bool) -> bool>;
 
     const _: () = assert!(std::mem::size_of::<RTCRay>() == 48 && std::mem::size_of::<RTCHit>() == 32);
@@ -117,6 +164,13 @@ mod ffi {
         );
         pub fn rtcIntersect1(scene: RTCScene, context: *mut RTCIntersectContext, rayhit: *mut RTCRayHit);
         pub fn rtcOccluded1(scene: RTCScene, context: *mut RTCIntersectContext, ray: *mut RTCRay);
+        pub fn rtcIntersect8(
+            valid: *const i32,
+            scene: RTCScene,
+            context: *mut RTCIntersectContext,
+            rayhit: *mut RTCRayHit8,
+        );
+        pub fn rtcOccluded8(valid: *const i32, scene: RTCScene, context: *mut RTCIntersectContext, ray: *mut RTCRay8);
     }
 }
 
@@ -327,6 +381,72 @@ impl<'a> Scene<'a> {
     }
 }
 
+impl Scene<'_> {
+    /// Closest hits of up to 8 rays by one `rtcIntersect8` call (a coherent context, as Embree advises
+    /// for packets of neighbouring rays): per lane `(t, primitive)`, or `None`.
+    pub fn intersect8(&self, rays: &[Ray]) -> [Option<(f32, u32)>; 8] {
+        let (valid, mut rh) = (valid8(rays.len()), ffi::RTCRayHit8 { ray: ray8(rays), hit: hit8() });
+        let mut ctx = Context::coherent();
+        // SAFETY: as in `intersect_uv`; `valid` and `rh` are 32-byte aligned (their types' `align(32)`),
+        // initialised and live on our stack for the call, and lanes past `rays.len()` are marked invalid.
+        unsafe { ffi::rtcIntersect8(valid.0.as_ptr(), self.raw.as_ptr(), &mut ctx.0, &mut rh) };
+        std::array::from_fn(|i| {
+            (i < rays.len() && rh.hit.geom_id[i] != ffi::RTC_INVALID_GEOMETRY_ID)
+                .then(|| (rh.ray.tfar[i], rh.hit.prim_id[i]))
+        })
+    }
+
+    /// Whether each of up to 8 rays is blocked, by one `rtcOccluded8` call: bit i for ray i.
+    pub fn occluded8(&self, rays: &[Ray]) -> u32 {
+        let (valid, mut r) = (valid8(rays.len()), ray8(rays));
+        let mut ctx = Context::coherent();
+        // SAFETY: as in `intersect8`.
+        unsafe { ffi::rtcOccluded8(valid.0.as_ptr(), self.raw.as_ptr(), &mut ctx.0, &mut r) };
+        (0..rays.len()).fold(0, |m, i| m | ((r.tfar[i] < 0.0) as u32) << i)
+    }
+}
+
+/// The valid mask of the first `n` lanes.
+fn valid8(n: usize) -> ffi::Valid8 {
+    ffi::Valid8(std::array::from_fn(|i| if i < n { -1 } else { 0 }))
+}
+
+/// Up to 8 of our rays as Embree's packet (unused lanes repeat the last ray and are marked invalid).
+fn ray8(rays: &[Ray]) -> ffi::RTCRay8 {
+    assert!(!rays.is_empty() && rays.len() <= 8, "1 to 8 rays per packet");
+    let r = |i: usize| &rays[i.min(rays.len() - 1)];
+    let f = |g: fn(&Ray) -> f32| std::array::from_fn(|i| g(r(i)));
+    ffi::RTCRay8 {
+        org_x: f(|r| r.origin.x),
+        org_y: f(|r| r.origin.y),
+        org_z: f(|r| r.origin.z),
+        tnear: f(|r| r.t_min),
+        dir_x: f(|r| r.dir.x),
+        dir_y: f(|r| r.dir.y),
+        dir_z: f(|r| r.dir.z),
+        time: [0.0; 8],
+        tfar: f(|r| r.t_max),
+        mask: [u32::MAX; 8],
+        id: [0; 8],
+        flags: [0; 8],
+    }
+}
+
+/// An empty packet hit record.
+fn hit8() -> ffi::RTCHit8 {
+    let inv = [ffi::RTC_INVALID_GEOMETRY_ID; 8];
+    ffi::RTCHit8 {
+        ng_x: [0.0; 8],
+        ng_y: [0.0; 8],
+        ng_z: [0.0; 8],
+        u: [0.0; 8],
+        v: [0.0; 8],
+        prim_id: inv,
+        geom_id: inv,
+        inst_id: [inv],
+    }
+}
+
 impl Drop for Scene<'_> {
     fn drop(&mut self) {
         // SAFETY: `self.raw` came from `rtcNewScene` and is released exactly once, while the device
@@ -361,6 +481,13 @@ impl Context {
             filter: None,
             inst_id: [ffi::RTC_INVALID_GEOMETRY_ID],
         })
+    }
+
+    /// A context for packets of neighbouring rays (`RTC_INTERSECT_CONTEXT_FLAG_COHERENT`).
+    pub fn coherent() -> Context {
+        let mut c = Context::new();
+        c.0.flags = ffi::RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        c
     }
 }
 

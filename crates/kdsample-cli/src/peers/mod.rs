@@ -32,16 +32,31 @@ pub enum Peer {
     EmbreeHigh,
     /// pbrt-v3's k-d tree builder, traced by kdsample's traversal.
     Pbrt3Kd,
+    /// kdsample's tree (the `kdsample` row's) traced in packets of 8 neighbouring rays from the root.
+    KdPackets,
+    /// Embree MEDIUM traced in packets of 8 (`rtcIntersect8` / `rtcOccluded8`, coherent context).
+    EmbreeMedium8,
+    /// Embree HIGH traced in packets of 8.
+    EmbreeHigh8,
 }
 
 /// Every peer, in the order of `bench`'s table (kdsample's own row comes first): its name on the
 /// command line and in the output, and whether it is Embree (feature `embree`). Adding a peer is one
 /// row here, one [`Peer`] variant, and an [`Accelerator`] implementation.
-pub const PEERS: [(&str, Peer); 3] =
-    [("embree-medium", Peer::EmbreeMedium), ("embree-high", Peer::EmbreeHigh), ("pbrt3-kd", Peer::Pbrt3Kd)];
+pub const PEERS: [(&str, Peer); 6] = [
+    ("embree-medium", Peer::EmbreeMedium),
+    ("embree-high", Peer::EmbreeHigh),
+    ("pbrt3-kd", Peer::Pbrt3Kd),
+    ("kdsample-8", Peer::KdPackets),
+    ("embree-medium-8", Peer::EmbreeMedium8),
+    ("embree-high-8", Peer::EmbreeHigh8),
+];
 
 /// `--peers` names that stand for several peers.
-const ALIASES: [(&str, &[Peer]); 1] = [("embree", &[Peer::EmbreeMedium, Peer::EmbreeHigh])];
+const ALIASES: [(&str, &[Peer]); 2] = [
+    ("embree", &[Peer::EmbreeMedium, Peer::EmbreeHigh]),
+    ("packets", &[Peer::KdPackets, Peer::EmbreeMedium8, Peer::EmbreeHigh8]),
+];
 
 impl Peer {
     pub fn name(self) -> &'static str {
@@ -49,7 +64,12 @@ impl Peer {
     }
 
     fn is_embree(self) -> bool {
-        matches!(self, Peer::EmbreeMedium | Peer::EmbreeHigh)
+        matches!(self, Peer::EmbreeMedium | Peer::EmbreeHigh | Peer::EmbreeMedium8 | Peer::EmbreeHigh8)
+    }
+
+    /// Whether the peer traces packets of 8 rays (its rows are compared with each other).
+    pub fn is_packet(self) -> bool {
+        matches!(self, Peer::KdPackets | Peer::EmbreeMedium8 | Peer::EmbreeHigh8)
     }
 }
 
@@ -109,16 +129,29 @@ pub fn trace<S>(
     init: impl Fn() -> S + Sync,
     query: impl Fn(&mut S, usize, &Ray) -> bool + Sync,
 ) -> Trace {
+    trace_by(rays, 1, repeat, init, |s, i, c| query(s, i, &c[0]) as usize)
+}
+
+/// [`trace`] with `query(state, first index, rays)` answering `size` rays at a time (the last group
+/// may be shorter; `size` divides 256) and returning how many it answered `true` for.
+pub fn trace_by<S>(
+    rays: &[Ray],
+    size: usize,
+    repeat: usize,
+    init: impl Fn() -> S + Sync,
+    query: impl Fn(&mut S, usize, &[Ray]) -> usize + Sync,
+) -> Trace {
+    debug_assert!(256 % size == 0);
     let one = || {
         let mut s = init();
-        rays.iter().enumerate().filter(|(i, r)| query(&mut s, *i, r)).count()
+        rays.chunks(size).enumerate().map(|(i, c)| query(&mut s, size * i, c)).sum::<usize>()
     };
     let all = || {
         rays.par_chunks(256)
             .enumerate()
             .map(|(k, c)| {
                 let mut s = init();
-                c.iter().enumerate().filter(|(i, r)| query(&mut s, 256 * k + i, r)).count()
+                c.chunks(size).enumerate().map(|(i, g)| query(&mut s, 256 * k + size * i, g)).sum::<usize>()
             })
             .sum::<usize>()
     };
@@ -152,6 +185,22 @@ fn traces<A: Accelerator>(accel: &A, rays: &ViewRays, repeat: usize) -> [Trace; 
     let (ss, bs) = (rays.starts_in(&leaves, RayType::Shadow), rays.starts_in(&leaves, RayType::Bounce));
     let s = trace(&rays.shadow, repeat, || (), |_, i, r| accel.any_hit_from(r, ss[i], &mut NoCounters));
     let b = trace(&rays.bounce, repeat, || (), |_, i, r| accel.closest_hit_from(r, bs[i], &mut NoCounters).is_some());
+    [p, s, b]
+}
+
+/// kdsample's packet traces: every ray type in packets of 8 neighbours from the root.
+fn kd_packet_traces(accel: &TriangleAccel, rays: &ViewRays, repeat: usize) -> [Trace; 3] {
+    let closest =
+        |c: &[Ray]| accel.closest_hits_packet_untracked(c, &mut NoCounters).iter().filter(|h| h.is_some()).count();
+    let p = trace_by(&rays.primary, 8, repeat, || (), |_, _, c| closest(c));
+    let s = trace_by(
+        &rays.shadow,
+        8,
+        repeat,
+        || (),
+        |_, _, c| accel.any_hits_packet(c, &mut NoCounters).count_ones() as usize,
+    );
+    let b = trace_by(&rays.bounce, 8, repeat, || (), |_, _, c| closest(c));
     [p, s, b]
 }
 
@@ -222,8 +271,13 @@ pub fn run_presets(
         let accel = TriangleAccel::new(tree, tris);
         let rays = rays.get_or_insert_with(|| ViewRays::of_tree(&accel, tris));
         let mut rows = vec![kd_row("kdsample", &accel, n, rays, repeat, (bench.build_seconds, kd_1t))];
+        if peers.contains(&Peer::KdPackets) {
+            let (build, sah) = ((bench.build_seconds, kd_1t), rows[0].sah_cost);
+            let traces = kd_packet_traces(&accel, rays, repeat);
+            rows.push(row(Peer::KdPackets.name(), build, Accelerator::memory_bytes(&accel), sah, traces));
+        }
         drop(accel);
-        for &peer in peers.iter().filter(|p| !p.is_embree()) {
+        for &peer in peers.iter().filter(|p| !p.is_embree() && **p != Peer::KdPackets) {
             // pbrt-v3's builder is single-threaded: its one-thread time is its all-thread time.
             debug_assert_eq!(peer, Peer::Pbrt3Kd);
             let mut tree = None;
@@ -263,11 +317,13 @@ pub fn run_presets(
 }
 
 /// Embree's rows: BVH builds (rtcCommitScene) on a one-thread device and a device with kdsample's
-/// thread count, then rtcIntersect1 (primary, bounce) / rtcOccluded1 (shadow) over `rays` on the latter's scene.
+/// thread count, then rtcIntersect1 (primary, bounce) / rtcOccluded1 (shadow) over `rays` on the latter's scene
+/// (rtcIntersect8 / rtcOccluded8 over groups of 8 neighbouring rays for the `-8` peers).
 #[cfg(feature = "embree")]
 fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) -> Result<Vec<PeerRow>> {
     use embree::{Device, Mesh, Quality, Scene as EScene};
-    let quality = |p: Peer| if p == Peer::EmbreeHigh { Quality::High } else { Quality::Medium };
+    let quality =
+        |p: Peer| if matches!(p, Peer::EmbreeHigh | Peer::EmbreeHigh8) { Quality::High } else { Quality::Medium };
     let mesh = Mesh::new(&scene.positions, &scene.triangles)?;
     // Median of `repeat` commits after one warm-up, as ../shared/peers/embree_peer.c times them.
     let builds = |dev: &Device, q: Quality| -> Result<f64> {
@@ -295,7 +351,15 @@ fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) ->
         // What Embree allocated for this scene (BVH and its leaf triangles); the shared vertex and
         // index buffers are ours and not counted.
         let memory = usize::try_from(dev.bytes() - before).ok();
-        rows.push(row(p.name(), (b, b1), memory, None, traces(&s, rays, repeat)));
+        let traced = if p.is_packet() {
+            let closest = |c: &[Ray]| s.intersect8(c).iter().filter(|h| h.is_some()).count();
+            let pr = trace_by(&rays.primary, 8, repeat, || (), |_, _, c| closest(c));
+            let sh = trace_by(&rays.shadow, 8, repeat, || (), |_, _, c| s.occluded8(c).count_ones() as usize);
+            [pr, sh, trace_by(&rays.bounce, 8, repeat, || (), |_, _, c| closest(c))]
+        } else {
+            traces(&s, rays, repeat)
+        };
+        rows.push(row(p.name(), (b, b1), memory, None, traced));
     }
     Ok(rows)
 }

@@ -4,6 +4,7 @@ pub mod binned;
 pub mod build;
 mod items;
 pub mod node;
+pub mod packet;
 pub mod params;
 mod pruned;
 pub mod query;

@@ -9,6 +9,9 @@ use std::sync::OnceLock;
 
 use glam::Vec3;
 
+#[cfg(target_arch = "x86_64")]
+use super::packet::Avx8;
+use super::packet::{LANES, Lanes, Packet, PacketLeaf, Scalar8, neg_bits, traverse_packet};
 use super::ropes::{RestWalk, Ropes, traverse_from, traverse_from_with};
 use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_tracked};
 use super::wide::{Traversal, WideTree, traverse_wide};
@@ -380,6 +383,235 @@ impl TriangleAccel {
             AnyLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, t_max: ray.t_max, hit: false, width: PhantomData };
         self.traverse::<false, W, C, _>(ray, walk, &mut t_best, counters, &mut leaf);
         leaf.hit
+    }
+}
+
+/// Packets (see [`super::packet`]): rays grouped by direction signs, each group of two or more walking
+/// the tree together; a lone ray walks alone.
+impl TriangleAccel {
+    /// [`Self::closest_hit_leaf`] of up to [`LANES`] rays, traced as packets of rays with equal
+    /// direction signs: the same answers and start leaves, ray for ray, as the single walk's.
+    /// Pays on coherent rays (a camera's neighbouring pixels), costs on incoherent ones.
+    pub fn closest_hits_packet<C: Counters>(
+        &self,
+        rays: &[Ray],
+        counters: &mut C,
+    ) -> [(Option<Hit>, StartLeaf); LANES] {
+        self.ropes();
+        self.closest_packets::<true, C>(rays, counters)
+    }
+
+    /// [`Self::closest_hit`] of up to [`LANES`] rays as packets (see [`Self::closest_hits_packet`]);
+    /// the start leaves are left at [`StartLeaf::NONE`].
+    pub fn closest_hits_packet_untracked<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> [Option<Hit>; LANES] {
+        self.closest_packets::<false, C>(rays, counters).map(|h| h.0)
+    }
+
+    #[inline(always)]
+    fn closest_packets<const TRACK: bool, C: Counters>(
+        &self,
+        rays: &[Ray],
+        counters: &mut C,
+    ) -> [(Option<Hit>, StartLeaf); LANES] {
+        assert!(rays.len() <= LANES, "at most {LANES} rays per packet");
+        let mut out = [(None, StartLeaf::NONE); LANES];
+        for_sign_groups(rays, |lanes| {
+            let i = lanes.trailing_zeros() as usize;
+            if lanes.count_ones() > 1 {
+                self.closest_packet::<TRACK, C>(rays, lanes, &mut out, counters);
+            } else if TRACK {
+                out[i] = self.closest_hit_leaf(&rays[i], counters);
+            } else {
+                out[i].0 = self.closest_hit(&rays[i], counters);
+            }
+        });
+        out
+    }
+
+    /// [`Self::any_hit`] of up to [`LANES`] rays as packets (see [`Self::closest_hits_packet`]):
+    /// bit i of the result is ray i's answer.
+    pub fn any_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> u32 {
+        assert!(rays.len() <= LANES, "at most {LANES} rays per packet");
+        let mut hits = 0;
+        for_sign_groups(rays, |lanes| {
+            if lanes.count_ones() == 1 {
+                let i = lanes.trailing_zeros() as usize;
+                hits |= (self.any_hit(&rays[i], counters) as u32) << i;
+            } else {
+                hits |= self.any_packet(rays, lanes, counters);
+            }
+        });
+        hits
+    }
+
+    #[inline(always)]
+    fn closest_packet<const TRACK: bool, C: Counters>(
+        &self,
+        rays: &[Ray],
+        lanes: u32,
+        out: &mut [(Option<Hit>, StartLeaf); LANES],
+        counters: &mut C,
+    ) {
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected, and
+            // both AVX kernels include AVX2.
+            Kernel::Avx2 | Kernel::Avx512 => unsafe {
+                self.closest_packet_avx2::<TRACK, C>(rays, lanes, out, counters)
+            },
+            _ => self.closest_packet_w::<TRACK, Sse4, Scalar8, C>(rays, lanes, out, counters),
+        }
+    }
+
+    #[inline(always)]
+    fn any_packet<C: Counters>(&self, rays: &[Ray], lanes: u32, counters: &mut C) -> u32 {
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `closest_packet`.
+            Kernel::Avx2 | Kernel::Avx512 => unsafe { self.any_packet_avx2(rays, lanes, counters) },
+            _ => self.any_packet_w::<Sse4, Scalar8, C>(rays, lanes, counters),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn closest_packet_avx2<const TRACK: bool, C: Counters>(
+        &self,
+        rays: &[Ray],
+        lanes: u32,
+        out: &mut [(Option<Hit>, StartLeaf); LANES],
+        counters: &mut C,
+    ) {
+        self.closest_packet_w::<TRACK, Avx2, Avx8, C>(rays, lanes, out, counters)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn any_packet_avx2<C: Counters>(&self, rays: &[Ray], lanes: u32, counters: &mut C) -> u32 {
+        self.any_packet_w::<Avx2, Avx8, C>(rays, lanes, counters)
+    }
+
+    #[inline(always)]
+    fn closest_packet_w<const TRACK: bool, W: LeafTest, L: Lanes, C: Counters>(
+        &self,
+        rays: &[Ray],
+        lanes: u32,
+        out: &mut [(Option<Hit>, StartLeaf); LANES],
+        counters: &mut C,
+    ) {
+        let p = Packet::new(&self.tree.bounds, rays, lanes);
+        let mut t_best = std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_max));
+        let mut leaf = ClosestPacket::<W> {
+            accel: self,
+            wts: std::array::from_fn(|i| WatertightRay::new(&rays[i.min(rays.len() - 1)])),
+            t_min: std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_min)),
+            best: [None; LANES],
+            width: PhantomData,
+        };
+        let mut at_best = [NO_LEAF; LANES];
+        traverse_packet::<TRACK, L, C, _>(&self.nodes, &p, &mut t_best, counters, &mut leaf, &mut at_best);
+        let mut m = lanes;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let best = leaf.best[i];
+            out[i] = (best, StartLeaf(if best.is_some() { at_best[i] } else { NO_LEAF }));
+        }
+    }
+
+    #[inline(always)]
+    fn any_packet_w<W: LeafTest, L: Lanes, C: Counters>(&self, rays: &[Ray], lanes: u32, counters: &mut C) -> u32 {
+        let p = Packet::new(&self.tree.bounds, rays, lanes);
+        let mut t_best = std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_max));
+        let mut leaf = AnyPacket::<W> {
+            accel: self,
+            wts: std::array::from_fn(|i| WatertightRay::new(&rays[i.min(rays.len() - 1)])),
+            t_min: std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_min)),
+            hits: 0,
+            width: PhantomData,
+        };
+        let mut unused = [NO_LEAF; LANES];
+        traverse_packet::<false, L, C, _>(&self.nodes, &p, &mut t_best, counters, &mut leaf, &mut unused);
+        leaf.hits
+    }
+}
+
+/// Calls `f(lanes)` once per direction-sign class of `rays`, with the bits of its rays.
+#[inline(always)]
+fn for_sign_groups(rays: &[Ray], mut f: impl FnMut(u32)) {
+    let mut signs = [0u32; LANES];
+    for (s, r) in signs.iter_mut().zip(rays) {
+        *s = neg_bits(r);
+    }
+    let mut left = if rays.len() == LANES { u32::MAX >> (32 - LANES) } else { (1u32 << rays.len()) - 1 };
+    while left != 0 {
+        let s = signs[left.trailing_zeros() as usize];
+        let lanes = (0..rays.len()).fold(0, |m, i| m | ((left >> i & 1 != 0 && signs[i] == s) as u32) << i);
+        left &= !lanes;
+        f(lanes);
+    }
+}
+
+/// The closest-hit leaf test of a packet: each lane's rays through the single ray's test.
+struct ClosestPacket<'a, W> {
+    accel: &'a TriangleAccel,
+    wts: [WatertightRay; LANES],
+    t_min: [f32; LANES],
+    best: [Option<Hit>; LANES],
+    width: PhantomData<W>,
+}
+
+impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut ClosestPacket<'_, W> {
+    #[inline(always)]
+    fn leaf(&mut self, first: usize, count: usize, mask: u32, t_best: &mut [f32; LANES], c: &mut C) -> u32 {
+        let (block, stride, prims) = self.accel.leaf_block(first, count);
+        let mut m = mask;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            c.tests(count);
+            let (wt, t_min, tb, best) = (&self.wts[i], self.t_min[i], &mut t_best[i], &mut self.best[i]);
+            match wt.dominant_axis() {
+                0 => W::closest::<0>(wt, block, stride, prims, t_min, tb, best),
+                1 => W::closest::<1>(wt, block, stride, prims, t_min, tb, best),
+                _ => W::closest::<2>(wt, block, stride, prims, t_min, tb, best),
+            }
+        }
+        0
+    }
+}
+
+/// The any-hit leaf test of a packet: a lane is finished at its first hit.
+struct AnyPacket<'a, W> {
+    accel: &'a TriangleAccel,
+    wts: [WatertightRay; LANES],
+    t_min: [f32; LANES],
+    hits: u32,
+    width: PhantomData<W>,
+}
+
+impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut AnyPacket<'_, W> {
+    #[inline(always)]
+    fn leaf(&mut self, first: usize, count: usize, mask: u32, t_best: &mut [f32; LANES], c: &mut C) -> u32 {
+        let (block, stride, _) = self.accel.leaf_block(first, count);
+        let mut m = mask;
+        let mut done = 0;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let (wt, t_min, t_max) = (&self.wts[i], self.t_min[i], t_best[i]);
+            let tested = match wt.dominant_axis() {
+                0 => W::any::<0>(wt, block, stride, t_min, t_max),
+                1 => W::any::<1>(wt, block, stride, t_min, t_max),
+                _ => W::any::<2>(wt, block, stride, t_min, t_max),
+            };
+            c.tests(tested.map_or(count, |n| n.min(count)));
+            if tested.is_some() {
+                done |= 1 << i;
+            }
+        }
+        self.hits |= done;
+        done
     }
 }
 
