@@ -7,10 +7,10 @@
 use std::path::Path;
 
 use glam::Vec3;
+use kd::kdtree::packet::LANES as PACKET;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
 use kd::sample::{PrimSet, SampleInfo, SampleSpec};
 use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
-use kd::kdtree::packet::LANES as PACKET;
 use kd::{Accel, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods, ToPyArray};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
@@ -315,6 +315,7 @@ impl KdTree {
                     .zip(leaves.par_chunks_mut(CHUNK))
                     .enumerate()
                     .for_each(|(c, ((((t, id), uv), nr), lf))| {
+                        let len = t.len();
                         let mut put = |k: usize, (hit, leaf): (Option<RayHit>, StartLeaf)| {
                             if let Some(h) = hit {
                                 t[k] = h.t;
@@ -324,7 +325,6 @@ impl KdTree {
                                 lf[k] = leaf.0;
                             }
                         };
-                        let len = t.len();
                         match &starts {
                             Some(s) => (0..len).for_each(|k| {
                                 let i = c * CHUNK + k;
@@ -333,7 +333,8 @@ impl KdTree {
                             // From the root: packets of 8 neighbouring rays (the same answers, faster on coherent rays).
                             None if accel.packets() => (0..len).step_by(PACKET).for_each(|k| {
                                 let m = PACKET.min(len - k);
-                                let buf: [Ray; PACKET] = std::array::from_fn(|j| rays.ray(c * CHUNK + k + j.min(m - 1)));
+                                let buf: [Ray; PACKET] =
+                                    std::array::from_fn(|j| rays.ray(c * CHUNK + k + j.min(m - 1)));
                                 let hits = accel.closest_hits_leaf_packet(&buf[..m]);
                                 hits.into_iter().take(m).enumerate().for_each(|(j, h)| put(k + j, h));
                             }),
