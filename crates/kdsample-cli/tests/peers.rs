@@ -107,11 +107,32 @@ fn peers_list_parses_names_and_rejects_unknown_ones() {
     assert!(e.contains("unknown peer") && e.contains("bvh"), "{e}");
     assert!(peers::parse_list(",").is_err());
     let embree = peers::parse_list("embree,pbrt3-kd");
+    let packets = peers::parse_list("packets").unwrap();
     if peers::EMBREE_AVAILABLE {
         assert_eq!(embree.unwrap(), vec![Peer::EmbreeMedium, Peer::EmbreeHigh, Peer::Pbrt3Kd]);
+        assert_eq!(packets, vec![Peer::KdPackets, Peer::EmbreeMedium8, Peer::EmbreeHigh8]);
     } else {
         assert!(embree.unwrap_err().to_string().contains("--features embree"));
+        assert_eq!(packets, vec![Peer::KdPackets]);
     }
+}
+
+#[test]
+fn packet_rows_are_compared_with_embrees_packet_rows_only() {
+    let rows = vec![
+        row("kdsample", 1.0, 4.0, 0.3),
+        row("embree-medium", 0.5, 8.0, 0.3),
+        row("kdsample-8", 1.0, 10.0, 0.3),
+        row("embree-medium-8", 0.5, 5.0, 0.3),
+        row("embree-high-8", 1.5, 12.5, 0.3),
+    ];
+    let t = PeerTable::new(bench_report(), rows);
+    let vs = t.vs_embree.as_ref().unwrap();
+    assert!((vs.primary_1t - 0.5).abs() < 1e-12, "single rows against Embree's single row: {}", vs.primary_1t);
+    let vp = t.vs_embree_packets.as_ref().unwrap();
+    assert!((vp.primary_1t - 0.8).abs() < 1e-12, "packets against the better packet row: {}", vp.primary_1t);
+    let t = PeerTable::from_rounds(vec![t.clone(), t]);
+    assert!(t.render().contains("kdsample packets of 8 / better Embree rtcIntersect8"), "{}", t.render());
 }
 
 fn row(name: &str, build: f64, primary: f64, hit: f64) -> PeerRow {
@@ -254,6 +275,24 @@ mod embree {
                     }
                 }
                 assert!(hits > 1000 && differ * 1000 <= hits, "{differ} of {hits} hits differ");
+                // Embree's packet calls answer as its single-ray calls on the same groups of 8 (but for
+                // rays through a shared edge, which either kernel may give to either triangle).
+                let (mut n8, mut differ8) = (0, 0);
+                for c in rays.primary.chunks(8).step_by(11) {
+                    let e8 = s.intersect8(c);
+                    for (i, r) in c.iter().enumerate() {
+                        n8 += 1;
+                        differ8 += (e8[i].map(|h| h.1) != s.intersect(&mut ctx, r).map(|h| h.1)) as usize;
+                    }
+                }
+                for c in rays.shadow.chunks(8).step_by(3) {
+                    let o8 = s.occluded8(c);
+                    for (i, r) in c.iter().enumerate() {
+                        n8 += 1;
+                        differ8 += ((o8 >> i & 1 != 0) != s.occluded(&mut ctx, r)) as usize;
+                    }
+                }
+                assert!(n8 > 1000 && differ8 * 1000 <= n8, "{differ8} of {n8} packet answers differ");
                 let blocked = rays.shadow.iter().filter(|r| accel.any_hit(r, &mut NoCounters)).count();
                 let e_blocked = rays.shadow.iter().filter(|r| s.occluded(&mut ctx, r)).count();
                 assert!(blocked.abs_diff(e_blocked) * 1000 <= rays.shadow.len(), "{blocked} vs {e_blocked}");

@@ -76,8 +76,9 @@ impl Peer {
 /// Whether this build can run the Embree peers (cargo feature `embree`).
 pub const EMBREE_AVAILABLE: bool = cfg!(feature = "embree");
 
-/// Parses `--peers`: comma-separated names of [`PEERS`] or `embree` (both qualities); repeats are
-/// dropped. Embree names are an error in a build without the feature.
+/// Parses `--peers`: comma-separated names of [`PEERS`], `embree` (both qualities) or `packets`
+/// (`kdsample-8` and both Embree qualities in packets of 8); repeats are dropped. Embree names are an
+/// error in a build without the feature (`packets` then keeps `kdsample-8`).
 pub fn parse_list(list: &str) -> Result<Vec<Peer>> {
     let mut out = Vec::new();
     for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -86,13 +87,14 @@ pub fn parse_list(list: &str) -> Result<Vec<Peer>> {
             let known: Vec<&str> = ALIASES.iter().map(|(n, _)| *n).chain(PEERS.iter().map(|(n, _)| *n)).collect();
             bail!("--peers: unknown peer {name:?} (known: {})", known.join(", "));
         };
-        if peers[0].is_embree() && !EMBREE_AVAILABLE {
+        if peers.iter().all(|p| p.is_embree()) && !EMBREE_AVAILABLE {
             bail!(
                 "--peers {name}: this kdsample was built without Embree; rebuild with `--features embree` \
                  (needs libembree-dev)"
             );
         }
-        for p in peers {
+        // A mixed alias (`packets`) keeps its own rows in a build without Embree.
+        for p in peers.iter().filter(|p| EMBREE_AVAILABLE || !p.is_embree()) {
             if !out.contains(p) {
                 out.push(*p);
             }

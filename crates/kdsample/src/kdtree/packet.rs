@@ -203,7 +203,7 @@ impl Packet {
     }
 }
 
-/// The sign bits of a ray's direction as [`RaySetup`] takes them (bit a: `dir[a]` is negative,
+/// The sign bits of a ray's direction as the single walk takes them (bit a: `dir[a]` is negative,
 /// -0 included): rays with equal bits can share a packet.
 #[inline(always)]
 pub fn neg_bits(ray: &Ray) -> u32 {
