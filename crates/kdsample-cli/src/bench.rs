@@ -737,33 +737,28 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
     }
     for t in tables {
         let name = t.bench.preset.as_ref().map_or("kdsample".to_string(), |p| format!("kdsample {p}"));
+        // "primary 0.71 (0.56-0.75), shadow ..., bounce ... per thread; ..., ..., ... on 2 threads".
+        let spread_line = |v: &VsEmbreeSpread| {
+            format!(
+                "primary {}, shadow {}, bounce {} per thread; {}, {}, {} on {} threads",
+                v.primary_1t.describe(),
+                v.shadow_1t.describe(),
+                v.bounce_1t.describe(),
+                v.primary.describe(),
+                v.shadow.describe(),
+                v.bounce.describe(),
+                t.threads
+            )
+        };
         if let Some(v) = &t.vs_embree_packets_spread {
             let _ = writeln!(
                 s,
-                "{name} packets of 8 / better Embree rtcIntersect8, median of per-round ratios (min-max): primary {}, \
-                 shadow {}, bounce {} per thread; {}, {}, {} on {} threads",
-                v.primary_1t.describe(),
-                v.shadow_1t.describe(),
-                v.bounce_1t.describe(),
-                v.primary.describe(),
-                v.shadow.describe(),
-                v.bounce.describe(),
-                t.threads
+                "{name} packets of 8 / better Embree rtcIntersect8, median of per-round ratios (min-max): {}",
+                spread_line(v)
             );
         }
         if let Some(v) = &t.vs_embree_spread {
-            let _ = writeln!(
-                s,
-                "{name} / better Embree, median of per-round ratios (min-max): primary {}, shadow {}, bounce {} \
-                 per thread; {}, {}, {} on {} threads",
-                v.primary_1t.describe(),
-                v.shadow_1t.describe(),
-                v.bounce_1t.describe(),
-                v.primary.describe(),
-                v.shadow.describe(),
-                v.bounce.describe(),
-                t.threads
-            );
+            let _ = writeln!(s, "{name} / better Embree, median of per-round ratios (min-max): {}", spread_line(v));
         } else if let Some(v) = &t.vs_embree {
             let _ = writeln!(
                 s,

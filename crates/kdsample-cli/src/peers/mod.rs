@@ -190,20 +190,25 @@ fn traces<A: Accelerator>(accel: &A, rays: &ViewRays, repeat: usize) -> [Trace; 
     [p, s, b]
 }
 
-/// kdsample's packet traces: every ray type in packets of 8 neighbours from the root.
+/// The primary, shadow and bounce traces in packets of 8 neighbours from the root: `closest` and
+/// `any` answer a group and return how many of its rays hit.
+fn packet_traces(
+    rays: &ViewRays,
+    repeat: usize,
+    closest: impl Fn(&[Ray]) -> usize + Sync,
+    any: impl Fn(&[Ray]) -> usize + Sync,
+) -> [Trace; 3] {
+    let p = trace_by(&rays.primary, 8, repeat, || (), |_, _, c| closest(c));
+    let s = trace_by(&rays.shadow, 8, repeat, || (), |_, _, c| any(c));
+    let b = trace_by(&rays.bounce, 8, repeat, || (), |_, _, c| closest(c));
+    [p, s, b]
+}
+
+/// kdsample's packet traces (see [`packet_traces`]).
 fn kd_packet_traces(accel: &TriangleAccel, rays: &ViewRays, repeat: usize) -> [Trace; 3] {
     let closest =
         |c: &[Ray]| accel.closest_hits_packet_untracked(c, &mut NoCounters).iter().filter(|h| h.is_some()).count();
-    let p = trace_by(&rays.primary, 8, repeat, || (), |_, _, c| closest(c));
-    let s = trace_by(
-        &rays.shadow,
-        8,
-        repeat,
-        || (),
-        |_, _, c| accel.any_hits_packet(c, &mut NoCounters).count_ones() as usize,
-    );
-    let b = trace_by(&rays.bounce, 8, repeat, || (), |_, _, c| closest(c));
-    [p, s, b]
+    packet_traces(rays, repeat, closest, |c| accel.any_hits_packet(c, &mut NoCounters).count_ones() as usize)
 }
 
 /// A row from a k-d tree (kdsample's or pbrt3-kd's), traced by kdsample's traversal.
@@ -355,9 +360,7 @@ fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) ->
         let memory = usize::try_from(dev.bytes() - before).ok();
         let traced = if p.is_packet() {
             let closest = |c: &[Ray]| s.intersect8(c).iter().filter(|h| h.is_some()).count();
-            let pr = trace_by(&rays.primary, 8, repeat, || (), |_, _, c| closest(c));
-            let sh = trace_by(&rays.shadow, 8, repeat, || (), |_, _, c| s.occluded8(c).count_ones() as usize);
-            [pr, sh, trace_by(&rays.bounce, 8, repeat, || (), |_, _, c| closest(c))]
+            packet_traces(rays, repeat, closest, |c| s.occluded8(c).count_ones() as usize)
         } else {
             traces(&s, rays, repeat)
         };

@@ -415,10 +415,11 @@ impl TriangleAccel {
     ) -> [(Option<Hit>, StartLeaf); LANES] {
         assert!(rays.len() <= LANES, "at most {LANES} rays per packet");
         let mut out = [(None, StartLeaf::NONE); LANES];
+        let lane_rays = LaneRays::new(rays);
         for_sign_groups(rays, |lanes| {
             let i = lanes.trailing_zeros() as usize;
             if lanes.count_ones() > 1 {
-                self.closest_packet::<TRACK, C>(rays, lanes, &mut out, counters);
+                self.closest_packet::<TRACK, C>(rays, &lane_rays, lanes, &mut out, counters);
             } else if TRACK {
                 out[i] = self.closest_hit_leaf(&rays[i], counters);
             } else {
@@ -433,12 +434,13 @@ impl TriangleAccel {
     pub fn any_hits_packet<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> u32 {
         assert!(rays.len() <= LANES, "at most {LANES} rays per packet");
         let mut hits = 0;
+        let lane_rays = LaneRays::new(rays);
         for_sign_groups(rays, |lanes| {
             if lanes.count_ones() == 1 {
                 let i = lanes.trailing_zeros() as usize;
                 hits |= (self.any_hit(&rays[i], counters) as u32) << i;
             } else {
-                hits |= self.any_packet(rays, lanes, counters);
+                hits |= self.any_packet(rays, &lane_rays, lanes, counters);
             }
         });
         hits
@@ -448,6 +450,7 @@ impl TriangleAccel {
     fn closest_packet<const TRACK: bool, C: Counters>(
         &self,
         rays: &[Ray],
+        lr: &LaneRays,
         lanes: u32,
         out: &mut [(Option<Hit>, StartLeaf); LANES],
         counters: &mut C,
@@ -457,19 +460,19 @@ impl TriangleAccel {
             // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected, and
             // both AVX kernels include AVX2.
             Kernel::Avx2 | Kernel::Avx512 => unsafe {
-                self.closest_packet_avx2::<TRACK, C>(rays, lanes, out, counters)
+                self.closest_packet_avx2::<TRACK, C>(rays, lr, lanes, out, counters)
             },
-            _ => self.closest_packet_w::<TRACK, Sse4, Scalar8, C>(rays, lanes, out, counters),
+            _ => self.closest_packet_w::<TRACK, Sse4, Scalar8, C>(rays, lr, lanes, out, counters),
         }
     }
 
     #[inline(always)]
-    fn any_packet<C: Counters>(&self, rays: &[Ray], lanes: u32, counters: &mut C) -> u32 {
+    fn any_packet<C: Counters>(&self, rays: &[Ray], lr: &LaneRays, lanes: u32, counters: &mut C) -> u32 {
         match self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as in `closest_packet`.
-            Kernel::Avx2 | Kernel::Avx512 => unsafe { self.any_packet_avx2(rays, lanes, counters) },
-            _ => self.any_packet_w::<Sse4, Scalar8, C>(rays, lanes, counters),
+            Kernel::Avx2 | Kernel::Avx512 => unsafe { self.any_packet_avx2(rays, lr, lanes, counters) },
+            _ => self.any_packet_w::<Sse4, Scalar8, C>(rays, lr, lanes, counters),
         }
     }
 
@@ -478,36 +481,32 @@ impl TriangleAccel {
     fn closest_packet_avx2<const TRACK: bool, C: Counters>(
         &self,
         rays: &[Ray],
+        lr: &LaneRays,
         lanes: u32,
         out: &mut [(Option<Hit>, StartLeaf); LANES],
         counters: &mut C,
     ) {
-        self.closest_packet_w::<TRACK, Avx2, Avx8, C>(rays, lanes, out, counters)
+        self.closest_packet_w::<TRACK, Avx2, Avx8, C>(rays, lr, lanes, out, counters)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn any_packet_avx2<C: Counters>(&self, rays: &[Ray], lanes: u32, counters: &mut C) -> u32 {
-        self.any_packet_w::<Avx2, Avx8, C>(rays, lanes, counters)
+    fn any_packet_avx2<C: Counters>(&self, rays: &[Ray], lr: &LaneRays, lanes: u32, counters: &mut C) -> u32 {
+        self.any_packet_w::<Avx2, Avx8, C>(rays, lr, lanes, counters)
     }
 
     #[inline(always)]
     fn closest_packet_w<const TRACK: bool, W: LeafTest, L: Lanes, C: Counters>(
         &self,
         rays: &[Ray],
+        lr: &LaneRays,
         lanes: u32,
         out: &mut [(Option<Hit>, StartLeaf); LANES],
         counters: &mut C,
     ) {
         let p = Packet::new(&self.tree.bounds, rays, lanes);
-        let mut t_best = std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_max));
-        let mut leaf = ClosestPacket::<W> {
-            accel: self,
-            wts: std::array::from_fn(|i| WatertightRay::new(&rays[i.min(rays.len() - 1)])),
-            t_min: std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_min)),
-            best: [None; LANES],
-            width: PhantomData,
-        };
+        let mut t_best = lr.t_max;
+        let mut leaf = ClosestPacket::<W> { accel: self, rays: lr, best: [None; LANES], width: PhantomData };
         let mut at_best = [NO_LEAF; LANES];
         traverse_packet::<TRACK, L, C, _>(&self.nodes, &p, &mut t_best, counters, &mut leaf, &mut at_best);
         let mut m = lanes;
@@ -520,16 +519,16 @@ impl TriangleAccel {
     }
 
     #[inline(always)]
-    fn any_packet_w<W: LeafTest, L: Lanes, C: Counters>(&self, rays: &[Ray], lanes: u32, counters: &mut C) -> u32 {
+    fn any_packet_w<W: LeafTest, L: Lanes, C: Counters>(
+        &self,
+        rays: &[Ray],
+        lr: &LaneRays,
+        lanes: u32,
+        counters: &mut C,
+    ) -> u32 {
         let p = Packet::new(&self.tree.bounds, rays, lanes);
-        let mut t_best = std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_max));
-        let mut leaf = AnyPacket::<W> {
-            accel: self,
-            wts: std::array::from_fn(|i| WatertightRay::new(&rays[i.min(rays.len() - 1)])),
-            t_min: std::array::from_fn(|i| rays.get(i).map_or(0.0, |r| r.t_min)),
-            hits: 0,
-            width: PhantomData,
-        };
+        let mut t_best = lr.t_max;
+        let mut leaf = AnyPacket::<W> { accel: self, rays: lr, hits: 0, width: PhantomData };
         let mut unused = [NO_LEAF; LANES];
         traverse_packet::<false, L, C, _>(&self.nodes, &p, &mut t_best, counters, &mut leaf, &mut unused);
         leaf.hits
@@ -543,7 +542,7 @@ fn for_sign_groups(rays: &[Ray], mut f: impl FnMut(u32)) {
     for (s, r) in signs.iter_mut().zip(rays) {
         *s = neg_bits(r);
     }
-    let mut left = if rays.len() == LANES { u32::MAX >> (32 - LANES) } else { (1u32 << rays.len()) - 1 };
+    let mut left = (1u32 << rays.len()) - 1;
     while left != 0 {
         let s = signs[left.trailing_zeros() as usize];
         let lanes = (0..rays.len()).fold(0, |m, i| m | ((left >> i & 1 != 0 && signs[i] == s) as u32) << i);
@@ -552,11 +551,30 @@ fn for_sign_groups(rays: &[Ray], mut f: impl FnMut(u32)) {
     }
 }
 
+/// Each lane's constants of the single ray's leaf test, made once for all the sign groups of a call.
+struct LaneRays {
+    wts: [WatertightRay; LANES],
+    t_min: [f32; LANES],
+    t_max: [f32; LANES],
+}
+
+impl LaneRays {
+    /// Lanes past `rays.len()` repeat the last ray; no packet uses them.
+    #[inline(always)]
+    fn new(rays: &[Ray]) -> LaneRays {
+        let r = |i: usize| &rays[i.min(rays.len() - 1)];
+        LaneRays {
+            wts: std::array::from_fn(|i| WatertightRay::new(r(i))),
+            t_min: std::array::from_fn(|i| r(i).t_min),
+            t_max: std::array::from_fn(|i| r(i).t_max),
+        }
+    }
+}
+
 /// The closest-hit leaf test of a packet: each lane's rays through the single ray's test.
 struct ClosestPacket<'a, W> {
     accel: &'a TriangleAccel,
-    wts: [WatertightRay; LANES],
-    t_min: [f32; LANES],
+    rays: &'a LaneRays,
     best: [Option<Hit>; LANES],
     width: PhantomData<W>,
 }
@@ -570,7 +588,7 @@ impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut ClosestPacket<'_, W> {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
             c.tests(count);
-            let (wt, t_min, tb, best) = (&self.wts[i], self.t_min[i], &mut t_best[i], &mut self.best[i]);
+            let (wt, t_min, tb, best) = (&self.rays.wts[i], self.rays.t_min[i], &mut t_best[i], &mut self.best[i]);
             match wt.dominant_axis() {
                 0 => W::closest::<0>(wt, block, stride, prims, t_min, tb, best),
                 1 => W::closest::<1>(wt, block, stride, prims, t_min, tb, best),
@@ -584,8 +602,7 @@ impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut ClosestPacket<'_, W> {
 /// The any-hit leaf test of a packet: a lane is finished at its first hit.
 struct AnyPacket<'a, W> {
     accel: &'a TriangleAccel,
-    wts: [WatertightRay; LANES],
-    t_min: [f32; LANES],
+    rays: &'a LaneRays,
     hits: u32,
     width: PhantomData<W>,
 }
@@ -599,7 +616,7 @@ impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut AnyPacket<'_, W> {
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
-            let (wt, t_min, t_max) = (&self.wts[i], self.t_min[i], t_best[i]);
+            let (wt, t_min, t_max) = (&self.rays.wts[i], self.rays.t_min[i], t_best[i]);
             let tested = match wt.dominant_axis() {
                 0 => W::any::<0>(wt, block, stride, t_min, t_max),
                 1 => W::any::<1>(wt, block, stride, t_min, t_max),
