@@ -195,12 +195,9 @@ impl KdTree {
         max_depth: Option<u32>,
         bad_refines: Option<u32>,
     ) -> PyResult<Self> {
-        let preset = match preset {
-            "pbrt" => Preset::Pbrt,
-            "thesis" => Preset::Thesis,
-            "fast" => Preset::Fast,
-            p => return Err(PyValueError::new_err(format!("preset: {p:?} is not one of 'pbrt', 'thesis', 'fast'"))),
-        };
+        let preset = Preset::from_name(preset).ok_or_else(|| {
+            PyValueError::new_err(format!("preset: {preset:?} is not one of 'pbrt', 'thesis', 'thesis-pbrt', 'fast'"))
+        })?;
         let mut params = BuildParams::preset(preset);
         if let Some(c) = isect_cost {
             params.isect_cost = c;

@@ -33,11 +33,7 @@ fn ray_seconds(accel: &TriangleAccel, rays: &ViewRays) -> f64 {
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let scene = Scene::load(args.first().map_or("builtin:mountain", |s| s.as_str()))?;
-    let preset = match args.get(1).map_or("fast", |s| s.as_str()) {
-        "pbrt" => Preset::Pbrt,
-        "thesis" => Preset::Thesis,
-        _ => Preset::Fast,
-    };
+    let preset = Preset::from_name(args.get(1).map_or("fast", |s| s.as_str())).unwrap_or(Preset::Fast);
     let builders: Vec<BuilderKind> = args
         .get(2)
         .map_or("exact,binned", |s| s.as_str())

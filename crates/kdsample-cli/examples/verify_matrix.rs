@@ -32,12 +32,7 @@ fn main() -> anyhow::Result<()> {
     eprintln!("{name}: {} triangles, brute force of {n} rays {:.1} s", tris.len(), t0.elapsed().as_secs_f64());
     let mut bad_total = 0;
     for preset in &presets {
-        let preset = match *preset {
-            "pbrt" => Preset::Pbrt,
-            "fast" => Preset::Fast,
-            "thesis" => Preset::Thesis,
-            other => anyhow::bail!("unknown preset {other}"),
-        };
+        let Some(preset) = Preset::from_name(preset) else { anyhow::bail!("unknown preset {preset}") };
         let params = BuildParams::preset(preset);
         for &p in &percents {
             let spec = SampleSpec::new(p, seed).refined();

@@ -10,7 +10,8 @@ use rand::seq::SliceRandom;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use crate::kdtree::{BuildParams, KdTree, Points, Primitives, TreeStats, Triangles};
+use crate::geometry::Aabb;
+use crate::kdtree::{BuildParams, BuilderKind, KdTree, Points, Primitives, TreeStats, Triangles};
 use crate::scene::{PrimKind, Scene};
 
 /// Which primitive count the count-dependent depth rule (pbrt's 8 + 1.3 log2 N) is evaluated for.
@@ -274,7 +275,12 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
         KdTree::build(&wrap(items), params)
     } else {
         let (top, max_depth) = spec.top_params(params, idx.len(), n);
-        let mut t = KdTree::build_with_max_depth(&wrap(&subset), &top, max_depth);
+        // The thesis's builder splits the whole scene's box, whatever the sample's own box is.
+        let root = matches!(params.builder, BuilderKind::Sorted { .. }).then(|| {
+            let all = wrap(items);
+            (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(all.bounds(i)))
+        });
+        let mut t = KdTree::build_in_root(&wrap(&subset), &top, max_depth, root);
         t.params = *params;
         t
     };

@@ -8,7 +8,8 @@ use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{
-    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, TriangleAccel, Triangles, build_in_cell,
+    BuildParams, BuilderKind, KdNode, KdTree, MaxDepth, NodePlace, Points, SortedAxes, SortedStop, TriangleAccel,
+    Triangles, build_in_cell,
 };
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
@@ -36,12 +37,16 @@ fn params() -> impl Strategy<Value = BuildParams> {
 
 /// The exact builder, the binned one with a threshold small enough that soups of a few dozen
 /// triangles are binned for several levels (and few bins, so that bin boundaries meet grid planes),
-/// or the pruned one.
+/// the pruned one, or the thesis's sorted builder in any of its readings.
 fn builder() -> impl Strategy<Value = BuilderKind> {
     prop_oneof![
         Just(BuilderKind::Exact),
         (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold }),
         (2u32..9).prop_map(|bins| BuilderKind::Pruned { bins }),
+        (any::<bool>(), any::<bool>()).prop_map(|(all, cheaper)| BuilderKind::Sorted {
+            axes: if all { SortedAxes::All } else { SortedAxes::Longest },
+            stop: if cheaper { SortedStop::Cheaper } else { SortedStop::Inside },
+        }),
     ]
 }
 

@@ -20,8 +20,8 @@ use soups::{soup, vec3};
 mod soups;
 
 fn params() -> impl Strategy<Value = BuildParams> {
-    (0usize..3, 1u32..12, 0u32..30, 1u32..4).prop_map(|(preset, leaf, depth, bad)| {
-        let base = BuildParams::preset([Preset::Pbrt, Preset::Thesis, Preset::Fast][preset]);
+    (0usize..4, 1u32..12, 0u32..30, 1u32..4).prop_map(|(preset, leaf, depth, bad)| {
+        let base = BuildParams::preset(Preset::ALL[preset]);
         BuildParams {
             leaf_size: leaf,
             max_depth: if depth == 0 { base.max_depth } else { MaxDepth::Fixed(depth) },

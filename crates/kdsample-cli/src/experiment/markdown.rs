@@ -1020,9 +1020,7 @@ fn thesis_comparison(w: &mut String, lines: &[SummaryRow], mode: &str, refine: b
 
 /// The intersection cost of a preset named in a summary line ("-" for an unknown name).
 fn plan_isect(preset: &str) -> String {
-    [kdsample::kdtree::Preset::Pbrt, kdsample::kdtree::Preset::Thesis, kdsample::kdtree::Preset::Fast]
-        .into_iter()
-        .find(|p| p.name() == preset)
+    kdsample::kdtree::Preset::from_name(preset)
         .map_or("-".into(), |p| super::plot::short_number(kdsample::kdtree::BuildParams::preset(p).isect_cost as f64))
 }
 

@@ -279,10 +279,7 @@ pub const FULL_MODE: &str = "full";
 
 /// The builder of a preset by the preset's name in results.csv (None for an unknown name).
 pub fn preset_builder_name(preset: &str) -> Option<String> {
-    [Preset::Pbrt, Preset::Thesis, Preset::Fast]
-        .into_iter()
-        .find(|p| p.name() == preset)
-        .map(|p| BuildParams::preset(p).builder.name())
+    Preset::from_name(preset).map(|p| BuildParams::preset(p).builder.name())
 }
 
 /// The mode of a row written before the `mode` column existed.

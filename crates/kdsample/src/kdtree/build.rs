@@ -292,6 +292,18 @@ pub fn build<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> 
 
 /// [`build`], also returning the phases' times.
 pub fn build_staged<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> (BuiltTree, BuildStages) {
+    build_staged_in(prims, params, max_depth, None)
+}
+
+/// [`build_staged`] with the root cell `root` for the sorted builder (the thesis builds every sample's
+/// tree in the whole scene's box; it must hold the primitives); the other builders take the primitives'
+/// box.
+pub fn build_staged_in<P: Primitives>(
+    prims: &P,
+    params: &BuildParams,
+    max_depth: u32,
+    root: Option<Aabb>,
+) -> (BuiltTree, BuildStages) {
     let n = prims.len();
     assert!(n <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
     let max_depth = max_depth.min(super::params::MAX_SUPPORTED_DEPTH);
@@ -312,6 +324,14 @@ pub fn build_staged<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u
             } else {
                 out.nodes.push(KdNode::leaf(0, 0));
             }
+            (bounds, out, BuildStages { top_seconds: 0.0, bottom_seconds: t0.elapsed().as_secs_f64() })
+        }
+        BuilderKind::Sorted { .. } => {
+            let own = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
+            let bounds = root.map_or(own, |r| r.union(own));
+            let items: Vec<(u32, Aabb)> =
+                (0..n as u32).filter_map(|i| prims.clip(i, &bounds).map(|b| (i, b))).collect();
+            let out = super::sorted::build_filled(prims, params, max_depth, bounds, items);
             (bounds, out, BuildStages { top_seconds: 0.0, bottom_seconds: t0.elapsed().as_secs_f64() })
         }
     };
@@ -387,6 +407,11 @@ pub fn build_in_cell<P: Primitives>(
             let mut out = Output::default();
             builder.build_node(Work::new(cell, items, depth, bad_refines), &mut out);
             out
+        }
+        BuilderKind::Sorted { .. } => {
+            // The depth left below this node; the sorted builder has no bad refines.
+            let left = max_depth.saturating_sub(depth);
+            super::sorted::build_filled(prims, params, left, cell, items.to_vec())
         }
     };
     Subtree { nodes: out.nodes, prim_indices: out.prim_indices }

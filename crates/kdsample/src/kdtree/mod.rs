@@ -11,6 +11,7 @@ pub mod query;
 pub mod refill;
 pub mod refine;
 pub mod ropes;
+mod sorted;
 pub mod stats;
 pub mod traverse;
 pub mod wide;
@@ -19,7 +20,7 @@ use std::time::Instant;
 
 pub use build::{BuildStages, NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell};
 pub use node::KdNode;
-pub use params::{BuildParams, BuilderKind, MaxDepth, Preset};
+pub use params::{BuildParams, BuilderKind, MaxDepth, Preset, SortedAxes, SortedStop};
 pub use query::{StartLeaf, TriangleAccel};
 pub use refill::Refilled;
 pub use stats::TreeStats;
@@ -57,8 +58,14 @@ impl KdTree {
 
     /// Builds a tree whose nodes at depth `max_depth` become leaves.
     pub fn build_with_max_depth<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32) -> KdTree {
+        Self::build_in_root(prims, params, max_depth, None)
+    }
+
+    /// [`Self::build_with_max_depth`] with root cell `root` for the sorted builder (the thesis builds a
+    /// sample's tree in the whole scene's box; see [`build::build_staged_in`]).
+    pub fn build_in_root<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32, root: Option<Aabb>) -> KdTree {
         let t0 = Instant::now();
-        let (b, build_stages) = build::build_staged(prims, params, max_depth);
+        let (b, build_stages) = build::build_staged_in(prims, params, max_depth, root);
         KdTree {
             nodes: b.nodes,
             prim_indices: b.prim_indices,

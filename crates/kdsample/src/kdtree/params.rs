@@ -29,6 +29,48 @@ pub enum BuilderKind {
     /// most `bins` per axis bound each bin's cost, and only the bins that may hold the optimum are
     /// swept exactly (`kdtree/pruned.rs`); breadth-first and parallel over primitives from the root.
     Pruned { bins: u32 },
+    /// The thesis's own builder (section 4.3.1, `kdtree/sorted.rs`): the points (a primitive's box
+    /// centre) sorted per axis, splits at an index (no child empty), (1 - eb) on every split's cost.
+    Sorted { axes: SortedAxes, stop: SortedStop },
+}
+
+/// Which axes the sorted builder searches at a node (the thesis: "for each axis", then "repeated 2
+/// more times" when no split is found, which admits both readings).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SortedAxes {
+    /// The cell's longest axis; the two others in turn when it has no suitable split (pbrt-v3's retries).
+    Longest,
+    /// The cheapest split over all three axes.
+    All,
+}
+
+/// Which splits the sorted builder finds suitable (the thesis leaves "suitable" undefined).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SortedStop {
+    /// Any plane strictly inside the cell: the tree stops only at the leaf size or the depth limit.
+    Inside,
+    /// A plane strictly inside the cell whose cost is below a leaf's (`isect * n`).
+    Cheaper,
+}
+
+impl SortedAxes {
+    fn name(self) -> &'static str {
+        match self {
+            SortedAxes::Longest => "longest",
+            SortedAxes::All => "all",
+        }
+    }
+}
+
+impl SortedStop {
+    fn name(self) -> &'static str {
+        match self {
+            SortedStop::Inside => "inside",
+            SortedStop::Cheaper => "cheaper",
+        }
+    }
 }
 
 impl BuilderKind {
@@ -41,18 +83,22 @@ impl BuilderKind {
     pub const PRUNED: BuilderKind = BuilderKind::Pruned { bins: 64 };
     /// Most bins per axis the binned builder takes.
     pub const MAX_BINS: u32 = 1024;
+    /// The thesis's builder as the `thesis` preset reads it (see [`Preset::Thesis`]).
+    pub const SORTED: BuilderKind = BuilderKind::Sorted { axes: SortedAxes::Longest, stop: SortedStop::Inside };
 
-    /// `exact`, `binned:BINS:THRESHOLD` or `pruned:BINS` (the syntax [`Self::parse`] reads).
+    /// `exact`, `binned:BINS:THRESHOLD`, `pruned:BINS` or `sorted:AXES:STOP` (the syntax [`Self::parse`]
+    /// reads).
     pub fn name(&self) -> String {
         match self {
             BuilderKind::Exact => "exact".into(),
             BuilderKind::Binned { bins, threshold } => format!("binned:{bins}:{threshold}"),
             BuilderKind::Pruned { bins } => format!("pruned:{bins}"),
+            BuilderKind::Sorted { axes, stop } => format!("sorted:{}:{}", axes.name(), stop.name()),
         }
     }
 
-    /// Parses `exact`, `binned` (the default bins and threshold), `binned:BINS:THRESHOLD`, `pruned` or
-    /// `pruned:BINS`.
+    /// Parses `exact`, `binned` (the default bins and threshold), `binned:BINS:THRESHOLD`, `pruned`,
+    /// `pruned:BINS`, `sorted` ([`Self::SORTED`]) or `sorted:longest|all:inside|cheaper`.
     pub fn parse(s: &str) -> Result<BuilderKind, String> {
         let parts: Vec<&str> = s.split(':').collect();
         let num = |t: &str| t.parse::<u32>().map_err(|_| format!("builder {s}: '{t}' is not a count"));
@@ -62,9 +108,24 @@ impl BuilderKind {
             ["binned", b, t] => BuilderKind::Binned { bins: num(b)?, threshold: num(t)? },
             ["pruned"] => BuilderKind::PRUNED,
             ["pruned", b] => BuilderKind::Pruned { bins: num(b)? },
+            ["sorted"] => BuilderKind::SORTED,
+            ["sorted", a, t] => {
+                let axes = match *a {
+                    "longest" => SortedAxes::Longest,
+                    "all" => SortedAxes::All,
+                    _ => return Err(format!("builder {s}: axes '{a}' is not longest or all")),
+                };
+                let stop = match *t {
+                    "inside" => SortedStop::Inside,
+                    "cheaper" => SortedStop::Cheaper,
+                    _ => return Err(format!("builder {s}: stop '{t}' is not inside or cheaper")),
+                };
+                BuilderKind::Sorted { axes, stop }
+            }
             _ => {
                 return Err(format!(
-                    "builder {s}: expected exact, binned, binned:BINS:THRESHOLD, pruned or pruned:BINS"
+                    "builder {s}: expected exact, binned, binned:BINS:THRESHOLD, pruned, pruned:BINS, sorted or \
+                     sorted:longest|all:inside|cheaper"
                 ));
             }
         };
@@ -113,10 +174,16 @@ pub enum Preset {
     /// pbrt-v3's KdTreeAccel defaults: isect 80, trav 1, empty bonus 0.5, 1 primitive per leaf,
     /// max depth 8 + 1.3 log2 N, 3 bad refines.
     Pbrt,
-    /// The thesis's builder: max depth 50, leaf at <= 32 primitives, leaf as soon as no split on any axis
-    /// beats a leaf; isect 1, trav 1, empty bonus 0.5, the constants that reproduce its BMW best among
-    /// isect {1, 80} x empty bonus {0.5, 0} (`crates/kdsample-cli/examples/thesis_fit.rs`, README "The thesis's BMW").
+    /// The thesis's own builder, as its section 4.3.1 describes it ([`BuilderKind::SORTED`]): points
+    /// sorted per axis, splits at an index (no child empty), (1 - eb) on every split, leaf at 1..=32
+    /// points or depth 50, two retries on the other axes; costs fitted to its BMW (docs/THESIS.md).
     Thesis,
+    /// What `thesis` was until 2026-12-17: pbrt's builder (Wald-Havran sweep, empty bonus only for an
+    /// empty side) with the thesis's depth 50 and leaf size 32, leaf as soon as no split on any axis beats
+    /// a leaf; isect 1, trav 1, empty bonus 0.5.
+    #[cfg_attr(feature = "clap", value(name = "thesis-pbrt"))]
+    #[serde(rename = "thesis-pbrt")]
+    ThesisPbrt,
     /// Tuned to our kernel: isect 0.25, trav 1, empty bonus 0.5, leaf at <= 16 primitives, pbrt's depth
     /// rule, leaf as soon as no split beats a leaf. `kdsample calibrate` measured a node visit at about
     /// 4.6x a triangle test (4-wide SIMD leaf test, so a leaf of a few triangles costs about one), hence a low
@@ -130,12 +197,21 @@ pub enum Preset {
 }
 
 impl Preset {
+    /// Every preset, in the order `--help` lists them.
+    pub const ALL: [Preset; 4] = [Preset::Pbrt, Preset::Thesis, Preset::ThesisPbrt, Preset::Fast];
+
     pub fn name(self) -> &'static str {
         match self {
             Preset::Pbrt => "pbrt",
             Preset::Thesis => "thesis",
+            Preset::ThesisPbrt => "thesis-pbrt",
             Preset::Fast => "fast",
         }
+    }
+
+    /// The preset named `name` ([`Self::name`]), if any.
+    pub fn from_name(name: &str) -> Option<Preset> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
     }
 }
 
@@ -151,8 +227,18 @@ impl BuildParams {
                 max_bad_refines: 3,
                 builder: BuilderKind::Exact,
             },
-            // See `Preset::Thesis` for how the costs were chosen (until 2026-12-14: pbrt's isect 80).
+            // See docs/THESIS.md for how the costs were fitted.
             Preset::Thesis => BuildParams {
+                trav_cost: 1.0,
+                isect_cost: 1.0,
+                empty_bonus: 0.5,
+                max_depth: MaxDepth::Fixed(50),
+                leaf_size: 32,
+                max_bad_refines: 1,
+                builder: BuilderKind::SORTED,
+            },
+            // The `thesis` preset until 2026-12-17 (isect 1 since 2026-12-14, before: pbrt's 80).
+            Preset::ThesisPbrt => BuildParams {
                 isect_cost: 1.0,
                 max_depth: MaxDepth::Fixed(50),
                 leaf_size: 32,

@@ -186,6 +186,24 @@ impl KdTree {
     }
 }
 
+/// Fills the leaves of the tree shape `nodes` (its root cell `cell`) with `items` (primitive, box
+/// clipped to `cell`) by the side rule, as [`KdTree::refill`] does; returns the leaves' primitives.
+pub(super) fn fill_shape<P: Primitives>(
+    nodes: &mut [KdNode],
+    prims: &P,
+    cell: Aabb,
+    items: Vec<(u32, Aabb)>,
+) -> Vec<u32> {
+    let mut out = Filled::default();
+    fill(nodes, prims, false, (0, cell, Path::default()), items, &mut out);
+    let mut offset = 0u32;
+    for &(node, count) in &out.leaves {
+        nodes[node as usize] = KdNode::leaf(count, offset);
+        offset += count;
+    }
+    out.prims
+}
+
 /// What a refill found: primitives per node (indexed like `nodes`) and, when asked for, each leaf
 /// reference's box (parallel to `prim_indices`).
 #[derive(Clone, Debug, Default)]
