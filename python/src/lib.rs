@@ -196,7 +196,8 @@ impl KdTree {
         bad_refines: Option<u32>,
     ) -> PyResult<Self> {
         let preset = Preset::from_name(preset).ok_or_else(|| {
-            PyValueError::new_err(format!("preset: {preset:?} is not one of 'pbrt', 'thesis', 'thesis-pbrt', 'fast'"))
+            let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+            PyValueError::new_err(format!("preset: {preset:?} is not one of {}", names.join(", ")))
         })?;
         let mut params = BuildParams::preset(preset);
         if let Some(c) = isect_cost {

@@ -83,6 +83,10 @@ struct Scores {
     nodes_worst: f64,
     levels_log2: f64,
     levels_deepest: f64,
+    /// The least worst-case |ours / thesis - 1| of the SAH's ratio to 100% that any cost mix gives this
+    /// tree shape (the ratio does not depend on the scale), and that mix's trav / (trav + isect).
+    ratio_best_worst: f64,
+    ratio_best_mix: f64,
 }
 
 fn score(pts: &[(Point, Target)]) -> Scores {
@@ -105,7 +109,22 @@ fn score(pts: &[(Point, Target)]) -> Scores {
         .filter(|(p, _)| [100.0, 50.0, 10.0, 1.0].contains(&p.percent))
         .map(|(p, t)| (p.nodes / t.nodes - 1.0).abs())
         .fold(0.0, f64::max);
+    // Every mix of the two parts, trav share 0..1 in 1/1000 steps.
+    let (mut ratio_best_worst, mut ratio_best_mix) = (f64::NAN, f64::NAN);
+    if let Some((p100, t100)) = base {
+        for i in 0..=1000 {
+            let w = i as f64 / 1000.0;
+            let mix = |p: &Point| w * p.visits + (1.0 - w) * p.tests;
+            let worst =
+                pts.iter().map(|(p, t)| (mix(p) / mix(p100) / (t.sah / t100.sah) - 1.0).abs()).fold(0.0, f64::max);
+            if ratio_best_worst.is_nan() || worst < ratio_best_worst {
+                (ratio_best_worst, ratio_best_mix) = (worst, w);
+            }
+        }
+    }
     Scores {
+        ratio_best_worst,
+        ratio_best_mix,
         trav,
         isect,
         sah: pts.iter().map(|(p, t)| lnabs(sah(p), t.sah)).sum::<f64>() / k,
@@ -216,17 +235,20 @@ fn main() {
     }
     rows.sort_by(|a, b| (a.1.ratio + a.1.nodes).total_cmp(&(b.1.ratio + b.1.nodes)));
     println!(
-        "\n| variant | trav | isect | SAH | SAH / 100% | worst | nodes | worst (100/50/10/1) | levels log2 | levels deepest |"
+        "\n| variant | trav | isect | SAH | SAH / 100% | worst | best mix worst | at trav share | nodes | worst \
+         (100/50/10/1) | levels log2 | levels deepest |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (label, s) in &rows {
         println!(
-            "| {label} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0}% | {:.3} | {:.0}% | {:.3} | {:.3} |",
+            "| {label} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0}% | {:.0}% | {:.3} | {:.3} | {:.0}% | {:.3} | {:.3} |",
             s.trav,
             s.isect,
             s.sah,
             s.ratio,
             100.0 * s.ratio_worst,
+            100.0 * s.ratio_best_worst,
+            s.ratio_best_mix,
             s.nodes,
             100.0 * s.nodes_worst,
             s.levels_log2,
@@ -242,6 +264,8 @@ fn main() {
             "sah_residual",
             "ratio_residual",
             "ratio_worst",
+            "ratio_best_mix_worst",
+            "ratio_best_mix_trav_share",
             "nodes_residual",
             "nodes_worst",
             "levels_log2_residual",
@@ -257,6 +281,8 @@ fn main() {
                 f(s.sah),
                 f(s.ratio),
                 f(s.ratio_worst),
+                f(s.ratio_best_worst),
+                f(s.ratio_best_mix),
                 f(s.nodes),
                 f(s.nodes_worst),
                 f(s.levels_log2),

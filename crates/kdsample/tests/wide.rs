@@ -20,7 +20,7 @@ use soups::{soup, vec3};
 mod soups;
 
 fn params() -> impl Strategy<Value = BuildParams> {
-    (0usize..4, 1u32..12, 0u32..30, 1u32..4).prop_map(|(preset, leaf, depth, bad)| {
+    (0usize..Preset::ALL.len(), 1u32..12, 0u32..30, 1u32..4).prop_map(|(preset, leaf, depth, bad)| {
         let base = BuildParams::preset(Preset::ALL[preset]);
         BuildParams {
             leaf_size: leaf,

@@ -174,37 +174,51 @@ pub enum Preset {
     /// pbrt-v3's KdTreeAccel defaults: isect 80, trav 1, empty bonus 0.5, 1 primitive per leaf,
     /// max depth 8 + 1.3 log2 N, 3 bad refines.
     Pbrt,
-    /// The thesis's own builder, as its section 4.3.1 describes it ([`BuilderKind::SORTED`]): points
-    /// sorted per axis, splits at an index (no child empty), (1 - eb) on every split, leaf at 1..=32
-    /// points or depth 50, two retries on the other axes; costs fitted to its BMW (docs/THESIS.md).
+    /// The thesis's own builder (section 4.3.1): sorted points, index splits, leaf at 1..32, depth 50.
+    //
+    // [`BuilderKind::SORTED`]: points sorted per axis, splits at an index (no child empty), (1 - eb) on
+    // every split, leaf at 1..=32 points or depth 50, two retries on the other axes; costs fitted to its
+    // BMW (docs/THESIS.md).
     Thesis,
-    /// What `thesis` was until 2026-12-17: pbrt's builder (Wald-Havran sweep, empty bonus only for an
-    /// empty side) with the thesis's depth 50 and leaf size 32, leaf as soon as no split on any axis beats
-    /// a leaf; isect 1, trav 1, empty bonus 0.5.
+    /// pbrt's builder with the thesis's depth 50 and leaf 32 (`thesis` until 2026-12-17).
+    //
+    // The Wald-Havran sweep, the empty bonus only for an empty side, leaf as soon as no split on any
+    // axis beats a leaf; isect 1, trav 1, empty bonus 0.5.
     #[cfg_attr(feature = "clap", value(name = "thesis-pbrt"))]
     #[serde(rename = "thesis-pbrt")]
     ThesisPbrt,
-    /// Tuned to our kernel: isect 0.25, trav 1, empty bonus 0.5, leaf at <= 16 primitives, pbrt's depth
-    /// rule, leaf as soon as no split beats a leaf. `kdsample calibrate` measured a node visit at about
-    /// 4.6x a triangle test (4-wide SIMD leaf test, so a leaf of a few triangles costs about one), hence a low
-    /// isect cost and fat leaves; `crates/kdsample-cli/examples/preset_sweep.rs` then picked the setting among isect
-    /// {0.25, 1, 4} x leaf {4..32} x bad refines {1, 3} with the least primary + shadow time per ray on
-    /// dragon, mansion, mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the
-    /// `pbrt` preset's time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x). README has the table.
-    /// Since 2026-12-17 it builds with the pruned builder ([`BuilderKind::PRUNED`]: the exact builder's
-    /// tree in about half its time); `pbrt` and `thesis` keep the Wald-Havran sweep, as references.
+    /// The thesis's builder with the bounds that reproduce its node counts: leaf at 1, depth 19.
+    //
+    // Not what its text says (leaf at 1..32, depth 50), but the variant of `thesis` whose trees match
+    // its Figures 5-8 on the BMW (nodes within 15% at 100, 50, 10 and 1%, floor(log2 nodes) + 1 equal to
+    // its levels at 10 of 11 percents; docs/THESIS.md); costs fitted there.
+    #[cfg_attr(feature = "clap", value(name = "thesis-fit"))]
+    #[serde(rename = "thesis-fit")]
+    ThesisFit,
+    /// Tuned to our kernel: isect 0.25, trav 1, leaf at 16, the pruned builder; the fastest rays.
+    //
+    // `kdsample calibrate` measured a node visit at about 4.6x a triangle test (4-wide SIMD leaf test,
+    // so a leaf of a few triangles costs about one), hence a low isect cost and fat leaves;
+    // `crates/kdsample-cli/examples/preset_sweep.rs` then picked the setting among isect {0.25, 1, 4} x
+    // leaf {4..32} x bad refines {1, 3} with the least primary + shadow time per ray on dragon, mansion,
+    // mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the `pbrt` preset's
+    // time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x); empty bonus 0.5, pbrt's depth
+    // rule, leaf as soon as no split beats a leaf. Since 2026-12-17 it builds with the pruned builder
+    // ([`BuilderKind::PRUNED`]: the exact builder's tree in about half its time); `pbrt` and
+    // `thesis-pbrt` keep the Wald-Havran sweep, as references.
     Fast,
 }
 
 impl Preset {
     /// Every preset, in the order `--help` lists them.
-    pub const ALL: [Preset; 4] = [Preset::Pbrt, Preset::Thesis, Preset::ThesisPbrt, Preset::Fast];
+    pub const ALL: [Preset; 5] = [Preset::Pbrt, Preset::Thesis, Preset::ThesisPbrt, Preset::ThesisFit, Preset::Fast];
 
     pub fn name(self) -> &'static str {
         match self {
             Preset::Pbrt => "pbrt",
             Preset::Thesis => "thesis",
             Preset::ThesisPbrt => "thesis-pbrt",
+            Preset::ThesisFit => "thesis-fit",
             Preset::Fast => "fast",
         }
     }
@@ -229,13 +243,21 @@ impl BuildParams {
             },
             // See docs/THESIS.md for how the costs were fitted.
             Preset::Thesis => BuildParams {
-                trav_cost: 1.0,
-                isect_cost: 1.0,
+                trav_cost: 4.1,
+                isect_cost: 0.038,
                 empty_bonus: 0.5,
                 max_depth: MaxDepth::Fixed(50),
                 leaf_size: 32,
                 max_bad_refines: 1,
                 builder: BuilderKind::SORTED,
+            },
+            // See docs/THESIS.md: the best-fitting variant and its least-squares costs.
+            Preset::ThesisFit => BuildParams {
+                trav_cost: 3.0,
+                isect_cost: 0.099,
+                max_depth: MaxDepth::Fixed(19),
+                leaf_size: 1,
+                ..BuildParams::preset(Preset::Thesis)
             },
             // The `thesis` preset until 2026-12-17 (isect 1 since 2026-12-14, before: pbrt's 80).
             Preset::ThesisPbrt => BuildParams {

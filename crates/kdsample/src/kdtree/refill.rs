@@ -40,8 +40,12 @@ impl KdTree {
     /// or more primitives) against the full set's own ([`trusted`](super::refine::trusted)). A node whose
     /// split fails, and which the builder would still split, becomes a leaf holding all its primitives
     /// (its sampled subtree is dropped), so refining builds it from them as the full builder would.
+    /// The thesis's sorted builder has no such check (its splits are not pbrt's SAH sweep's): nothing is
+    /// cut.
     pub fn refill_for_refine<P: Primitives>(&mut self, prims: &P, max_depth: u32) -> Refilled {
-        self.refill_with(prims, true, true, Some(Check { params: self.params, max_depth }))
+        let sorted = matches!(self.params.builder, super::BuilderKind::Sorted { .. });
+        let check = (!sorted).then_some(Check { params: self.params, max_depth });
+        self.refill_with(prims, true, true, check)
     }
 
     fn refill_with<P: Primitives>(

@@ -54,7 +54,9 @@ impl KdTree {
             let (below, above) = cell.split(n.axis(), n.split());
             let (bi, ai) = (i + 1, n.above_child() as usize);
             let cost = split_cost(params, &cell, n.axis(), n.split(), counts[bi] as usize, counts[ai] as usize);
-            let after = bad + is_bad_refine(params, cost, count) as u32;
+            // The sorted builder (the thesis's) counts no bad refines: it stops by leaf size and depth.
+            let sorted = matches!(params.builder, super::BuilderKind::Sorted { .. });
+            let after = bad + (!sorted && is_bad_refine(params, cost, count)) as u32;
             if after >= params.max_bad_refines && Self::would_split(params, count, depth, max_depth, bad) {
                 out.push(RefinePlace { place, whole: true });
                 continue;
