@@ -986,15 +986,16 @@ fn thesis_comparison(w: &mut String, lines: &[SummaryRow], mode: &str, refine: b
          2,378,178 primitives are 3 x 792,746 triangles; `--kind corners` reproduces it). A point lies in \
          exactly one leaf; a triangle is referenced by every leaf its clipped box overlaps, so a triangle tree \
          holds more references per leaf and its refilled leaves grow faster as p falls.\n\
-         - **Cost constants.** The thesis states none; its BMW figures fit isect 1, trav 1 (the `thesis` \
-         preset; README \"The thesis's BMW\"). Triangles here use pbrt-v3's isect 80, under which the SAH of a \
+         - **Cost constants.** The thesis states none; least-squares fits to its BMW give its own builder \
+         trav 3-4.1 and isect 0.04-0.1 (the `thesis` and `thesis-fit` presets; docs/THESIS.md). Triangles here use pbrt-v3's isect 80, under which the SAH of a \
          leaf grows 80 times faster with its count than a node's traversal: absolute SAH values differ by that \
          factor, and a refilled leaf that holds 1/p times too many primitives costs 1/p times more.\n\
-         - **Depth.** The thesis's builder stopped a node as soon as no split beat a leaf (its trees {l_lo:.0}-{l_hi:.0} \
-         levels); pbrt's rule splits down to one primitive per leaf within 8 + 1.3 log2 N levels. A deep tree \
+         - **Depth.** The thesis's text says depth 50 and leaves of 1..32 points, but its trees were {l_lo:.0}-{l_hi:.0} \
+         levels, and its BMW's node counts fit a depth limit of 19 with leaves of one point (`thesis-fit`, \
+         docs/THESIS.md); pbrt's rule splits down to one primitive per leaf within 8 + 1.3 log2 N levels. A deep tree \
          built on a sample has leaves sized for the sample (the table's last column), which the refill then \
-         fills with about 100/p times as many primitives; the thesis's shallow trees had large leaves already, \
-         so refilling them changed their cost by less: by its node counts a thesis leaf held x{}-x{} as many \
+         fills with about 100/p times as many primitives; the thesis's trees, bounded by depth, had large leaves \
+         at high percents already, so refilling them changed their cost by less: by its node counts a thesis leaf held x{}-x{} as many \
          primitives at 1% as at 100%; ours hold x{}-x{} at p (the table's last column).\n\
          - **Sample size at 1%.** The thesis's scenes had 0.43M-5.5M primitives, so its 1% samples were \
          {}-{}; the built-in scenes of a quick run are far smaller (the table's 1% sample column), and a tree \

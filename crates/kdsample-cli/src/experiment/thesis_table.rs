@@ -138,7 +138,7 @@ pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[Su
         writeln!(
             w,
             "`{scene}`, {kind} ({} primitives; the thesis's: {}), preset `{preset}`, {mode} mode, medians over \
-             {} seed(s). *x* is the ratio to the same column's 100% line; *diff* is ours / thesis - 1; *levels* \
+             {} seed(s). *x* is the ratio to the same column's 100% line; *diff* is ours / thesis - 1; *deepest* \
              is our deepest leaf's depth, the root at 0. Build times: ours are the builder's wall seconds here, the thesis's are on its machine, so compare \
              their ratios.\n",
             first.primitives,
@@ -219,15 +219,28 @@ pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[Su
         let thesis_1 = lines.iter().find(|l| l.percent == 1.0);
         let ours_1 = rows.iter().find(|r| r.percent == 1.0);
         let bmw_n = th.scenes.iter().find(|t| t.name == "bmw").map_or(0, |t| t.primitives) as f64;
+        let params = kdsample::kdtree::Preset::from_name(preset).map(kdsample::kdtree::BuildParams::preset);
         if first.builder.starts_with("sorted") {
-            write!(
-                w,
-                "Why they differ: this is the thesis's builder as its section 4.3.1 reads (sorted points, index \
-                 splits, (1 - eb) on every split, leaf at 1..32 or depth 50, retries on the other axes). Its trees \
-                 grow with the sample, about 2 nodes per 16-32 sampled points, where the thesis's barely do (its \
-                 nodes fall only {:.1}x from 100% to 1% for 100x fewer points)",
-                lines.first().zip(thesis_1).map_or(f64::NAN, |(a, b)| a.nodes / b.nodes),
-            )?;
+            let (leaf, depth) = params.map_or((0, 0), |p| (p.leaf_size, p.max_depth_for(0)));
+            if (leaf, depth) == (32, 50) {
+                write!(
+                    w,
+                    "Why they differ: this is the thesis's builder as its section 4.3.1 reads (sorted points, \
+                     index splits, (1 - eb) on every split, leaf at 1..32 or depth 50, retries on the other axes). \
+                     Its trees grow with the sample, about 2 nodes per 16-32 sampled points, where the thesis's \
+                     barely do (its nodes fall only {:.1}x from 100% to 1% for 100x fewer points)",
+                    lines.first().zip(thesis_1).map_or(f64::NAN, |(a, b)| a.nodes / b.nodes),
+                )?;
+            } else {
+                write!(
+                    w,
+                    "Why they differ: this is the thesis's builder (section 4.3.1: sorted points, index splits, \
+                     (1 - eb) on every split, retries on the other axes) with a leaf at 1..{leaf} and depth \
+                     {depth}, the bounds that reproduce its node counts, not its text's (1..32 and 50; \
+                     `--preset thesis`). Its nodes fall only {:.1}x from 100% to 1% for 100x fewer points",
+                    lines.first().zip(thesis_1).map_or(f64::NAN, |(a, b)| a.nodes / b.nodes),
+                )?;
+            }
             if let (Some(t1), Some(o1)) = (thesis_1, ours_1) {
                 write!(
                     w,
@@ -243,8 +256,9 @@ pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[Su
                 w,
                 ". So something the text does not describe bounded the thesis's trees at high percents and let \
                  them split further at low ones; docs/THESIS.md sets every reading and bound tried beside it \
-                 (`cargo run --release --example thesis_fit`), and the costs the thesis leaves open are fitted \
-                 there. Build times are its machine's and its builder's.\n"
+                 (`cargo run --release --example thesis_fit`), with the costs the thesis leaves open fitted by \
+                 least squares. Its SAH grows steadily as p falls, ours stays flat to 10% and then jumps: that \
+                 curve no variant tried reproduces. Build times are its machine's and its builder's.\n"
             )?;
         } else {
             writeln!(

@@ -191,7 +191,7 @@ pub enum Preset {
     //
     // Not what its text says (leaf at 1..32, depth 50), but the variant of `thesis` whose trees match
     // its Figures 5-8 on the BMW (nodes within 15% at 100, 50, 10 and 1%, floor(log2 nodes) + 1 equal to
-    // its levels at 10 of 11 percents; docs/THESIS.md); costs fitted there.
+    // its levels at 9 of 11 percents; docs/THESIS.md); costs fitted there.
     #[cfg_attr(feature = "clap", value(name = "thesis-fit"))]
     #[serde(rename = "thesis-fit")]
     ThesisFit,
