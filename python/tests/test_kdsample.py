@@ -47,7 +47,7 @@ def test_hits_equal_brute_force_on_shared_meshes(name):
     v, f = kdsample.load(shared(name))
     rays = random_rays(v, 1500 if len(f) < 20000 else 400, seed=len(f))
     want_t, want_id = kdsample.brute_force_cast(v, f, rays)
-    for preset in ["pbrt", "fast", "thesis"]:
+    for preset in ["pbrt", "fast", "thesis", "thesis-pbrt", "thesis-fit"]:
         got = kdsample.KdTree(v, f, preset=preset).cast_rays(rays)
         np.testing.assert_array_equal(got["t_hit"], want_t, err_msg=preset)
         np.testing.assert_array_equal(got["primitive_ids"], want_id, err_msg=preset)

@@ -77,7 +77,9 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
             for m in MODES {
                 for p in PERCENTS {
                     for seed in 1..=SEEDS {
-                        expect.push((s.clone(), k.to_string(), m.to_string(), "exact".to_string(), p, seed));
+                        // Points take the thesis's own (sorted) builder, triangles pbrt's exact sweep.
+                        let own = if k == "points" { BuildParams::thesis() } else { BuildParams::pbrt() };
+                        expect.push((s.clone(), k.to_string(), m.to_string(), own.builder.name(), p, seed));
                     }
                 }
             }
@@ -91,8 +93,9 @@ fn experiment_writes_every_output_with_one_row_per_combination() {
         .map(|r| (r.scene.clone(), r.kind.clone(), r.mode.clone(), r.builder.clone(), r.percent, r.seed))
         .collect();
     assert_eq!(got, expect);
-    // The pruned builder builds the exact builder's tree: the full builds agree on everything but time.
-    for full in rows.iter().filter(|r| r.mode == "full") {
+    // The pruned builder builds the exact builder's tree: the full builds agree on everything but time
+    // (triangles: their preset, pbrt, uses the exact builder).
+    for full in rows.iter().filter(|r| r.mode == "full" && r.kind == "triangles") {
         let exact = rows
             .iter()
             .find(|r| {
@@ -279,7 +282,8 @@ fn check_ray_columns(r: &Row) {
 /// Every 100% row has the statistics `kdsample build --json` prints for the same scene and kind.
 fn hundred_percent_rows_equal_build(rows: &[Row]) {
     for r in rows.iter().filter(|r| r.percent == 100.0 && r.seed == 1) {
-        let o = kdsample(&["build", &r.scene, "--kind", &r.kind, "--preset", &r.preset, "--json"]);
+        let o =
+            kdsample(&["build", &r.scene, "--kind", &r.kind, "--preset", &r.preset, "--builder", &r.builder, "--json"]);
         check_success(&o);
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["primitives"], r.primitives);

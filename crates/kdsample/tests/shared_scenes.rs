@@ -12,7 +12,7 @@ use kdsample::verify::{make_rays, verify};
 fn check_spec(spec: &str, rays: usize) {
     let scene = Scene::load(spec).unwrap_or_else(|e| panic!("{e}"));
     let tris = scene.triangle_soup();
-    for params in [BuildParams::pbrt(), BuildParams::thesis(), BuildParams::preset(Preset::Fast)] {
+    for params in Preset::ALL.map(BuildParams::preset) {
         let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &params), &tris);
         let rs = make_rays(&tris, &scene.bounds, rays, 7);
         let bad = verify(&accel, &tris, &rs);
