@@ -764,9 +764,9 @@ fn verdict_says_whether_the_sah_at_50_percent_agrees_with_the_thesis() {
     let verdict = &md[md.find("## Verdict").unwrap()..md.find("Method:").unwrap()];
     assert!(verdict.contains("x1.035-x1.214"), "{verdict}");
     let want = match within {
-        0 => "None of the 2 lies within the thesis's range: at 50% we do not reproduce its figure".to_string(),
-        2 => "All 2 lie within the thesis's range: at 50% we agree with it.".to_string(),
-        k => format!("{k} of 2 lie within the thesis's range"),
+        0 => "None of the 2 stays at or below the thesis's x1.214: at 50% we do not reproduce its figure".to_string(),
+        2 => "All 2 rose no more than the thesis's x1.214: at 50% sampling costs no more here than there".to_string(),
+        k => format!("{k} of 2 stay at or below the thesis's x1.214"),
     };
     assert!(verdict.contains(&want), "{ratios:?}: {verdict}");
 }

@@ -454,21 +454,25 @@ pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
         .filter(|r| r.percent == 50.0 && r.mode == "refill")
         .filter_map(|r| Some(format!("{} {} x{:.2}", r.scene, r.kind, r.sah_ratio?)))
         .collect();
-    // How many of ours fall within the thesis's range (up to its x1.21), the plain answer to "do we agree".
+    // How many of ours rose no more than the thesis's (up to its x1.21), the plain answer to "do we agree":
+    // a ratio below its x1.035 means sampling cost even less here, which agrees with its choice.
     let ratios: Vec<f64> =
         summary.iter().filter(|r| r.percent == 50.0 && r.mode == "refill").filter_map(|r| r.sah_ratio).collect();
     let (lo, hi) = thesis_sah_at_50();
     let within = ratios.iter().filter(|&&x| x <= hi + 5e-4).count();
     let agree = match (ratios.len(), within) {
         (0, _) => String::new(),
-        (n, k) if k == n => format!(" All {n} lie within the thesis's range: at 50% we agree with it."),
+        (n, k) if k == n => format!(
+            " All {n} rose no more than the thesis's x{hi:.3}: at 50% sampling costs no more here than there, and \
+             we agree with its choice."
+        ),
         (n, 0) => format!(
-            " None of the {n} lies within the thesis's range: at 50% we do not reproduce its figure (section \
-             \"Thesis comparison\" says why)."
+            " None of the {n} stays at or below the thesis's x{hi:.3}: at 50% we do not reproduce its figure \
+             (section \"Thesis comparison\" says why)."
         ),
         (n, k) => format!(
-            " {k} of {n} lie within the thesis's range and {} rose more: at 50% we reproduce its figure only in \
-             part (section \"Thesis comparison\" says why).",
+            " {k} of {n} stay at or below the thesis's x{hi:.3} and {} rose more: at 50% we reproduce its figure \
+             only in part (section \"Thesis comparison\" says why).",
             n - k
         ),
     };

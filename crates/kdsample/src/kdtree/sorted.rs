@@ -309,9 +309,9 @@ mod tests {
         let pts = cloud(200, 1);
         let base = params(SortedAxes::All, SortedStop::Cheaper);
         // The cell is 4 x 1 x 2: halving x gives each child 4/7 of its area, so the best split of 200
-        // spread points costs about 100 + (1 - eb) * 4/7 * 200, against a leaf's 200.
+        // spread points costs about 100 + (1 - eb) * 4/7 * 200 at isect 1, against a leaf's 200.
         let split = |eb: f32| {
-            let p = BuildParams { trav_cost: 100.0, empty_bonus: eb, ..base };
+            let p = BuildParams { trav_cost: 100.0, isect_cost: 1.0, empty_bonus: eb, ..base };
             !build(&pts, &p, 50, bounds(&pts)).nodes[0].is_leaf()
         };
         assert!(split(0.5), "100 + 0.5 * ~114 < 200: split");
