@@ -6,7 +6,7 @@ mod common;
 
 use std::process::Command;
 
-use kdsample::kdtree::{BuildParams, KdTree, Points, TreeStats, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, Points, Preset, TreeStats, TriangleAccel, Triangles};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec, sampled_points, sampled_triangles};
 use kdsample::scene::{PrimKind, Scene};
 use kdsample::verify::{make_rays, verify};
@@ -97,15 +97,21 @@ fn refined_trees_verify_and_cost_about_the_full_build() {
         let scene = Scene::load(&name).unwrap();
         let tris = scene.triangle_soup();
         let rays = make_rays(&tris, &scene.bounds, 400, 12);
-        for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+        for params in [BuildParams::pbrt(), BuildParams::preset(Preset::ThesisPbrt), BuildParams::thesis()] {
             let full = KdTree::build(&Triangles(&tris), &params).stats(tris.len(), 0).sah_cost;
             for percent in [30.0, 1.0] {
                 let refill = sampled_triangles(&tris, &params, &spec(percent, 2)).unwrap();
                 let b = sampled_triangles(&tris, &params, &spec(percent, 2).refined()).unwrap();
                 assert!(b.info.refine && b.info.refined_leaves > 0, "{name} at {percent}%: nothing refined");
                 // Refining brings the SAH back near the full build's (a seed-dependent top; generous bound).
+                // Not for the thesis's sorted builder: its index splits do not minimise the SAH, so its
+                // full build may cost more than a refilled sample's tree; it must only be exact.
                 let (s, r) = (b.stats.sah_cost, refill.stats.sah_cost);
-                assert!(s <= 1.5 * full && s <= r, "{name} at {percent}%: SAH {s} vs full {full}, refill {r}");
+                let sah_builder = !matches!(params.builder, BuilderKind::Sorted { .. });
+                assert!(
+                    !sah_builder || (s <= 1.5 * full && s <= r),
+                    "{name} at {percent}%: SAH {s} vs full {full}, refill {r}"
+                );
                 let accel = TriangleAccel::new(b.tree, &tris);
                 let bad = verify(&accel, &tris, &rays);
                 assert!(
@@ -249,7 +255,9 @@ fn partitioned_refill_equals_refill_by_descent_exactly() {
 fn cutting_a_full_build_refilling_and_refining_reproduces_it() {
     for name in scenes() {
         let tris = Scene::load(&name).unwrap().triangle_soup();
-        for params in [BuildParams::pbrt(), BuildParams::thesis()] {
+        // The SAH sweep's builders only: the thesis's sorted builder shapes a node from its own box
+        // centres, and a refilled leaf holds the straddlers its index partition never saw there.
+        for params in [BuildParams::pbrt(), BuildParams::preset(Preset::ThesisPbrt)] {
             let full = KdTree::build(&Triangles(&tris), &params);
             let mut differ = Vec::new();
             for levels in [0, 1, 3, 6, 10, 14, 20] {
