@@ -6,7 +6,7 @@ mod common;
 
 use std::process::Command;
 
-use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, Points, Preset, TreeStats, TriangleAccel, Triangles};
+use kdsample::kdtree::{BuildParams, KdTree, Points, Preset, TreeStats, TriangleAccel, Triangles};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec, sampled_points, sampled_triangles};
 use kdsample::scene::{PrimKind, Scene};
 use kdsample::verify::{make_rays, verify};
@@ -107,7 +107,7 @@ fn refined_trees_verify_and_cost_about_the_full_build() {
                 // Not for the thesis's sorted builder: its index splits do not minimise the SAH, so its
                 // full build may cost more than a refilled sample's tree; it must only be exact.
                 let (s, r) = (b.stats.sah_cost, refill.stats.sah_cost);
-                let sah_builder = !matches!(params.builder, BuilderKind::Sorted { .. });
+                let sah_builder = !params.builder.is_sorted();
                 assert!(
                     !sah_builder || (s <= 1.5 * full && s <= r),
                     "{name} at {percent}%: SAH {s} vs full {full}, refill {r}"

@@ -11,7 +11,7 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Aabb;
-use crate::kdtree::{BuildParams, BuilderKind, KdTree, Points, Primitives, TreeStats, Triangles};
+use crate::kdtree::{BuildParams, KdTree, Points, Primitives, TreeStats, Triangles};
 use crate::scene::{PrimKind, Scene};
 
 /// Which primitive count the count-dependent depth rule (pbrt's 8 + 1.3 log2 N) is evaluated for.
@@ -276,7 +276,7 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     } else {
         let (top, max_depth) = spec.top_params(params, idx.len(), n);
         // The thesis's builder splits the whole scene's box, whatever the sample's own box is.
-        let root = matches!(params.builder, BuilderKind::Sorted { .. }).then(|| {
+        let root = params.builder.is_sorted().then(|| {
             let all = wrap(items);
             (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(all.bounds(i)))
         });

@@ -86,6 +86,11 @@ impl BuilderKind {
     /// The thesis's builder as the `thesis` preset reads it (see [`Preset::Thesis`]).
     pub const SORTED: BuilderKind = BuilderKind::Sorted { axes: SortedAxes::Longest, stop: SortedStop::Inside };
 
+    /// Whether this is the thesis's sorted builder (no bad refines, no SAH-sweep split check).
+    pub fn is_sorted(&self) -> bool {
+        matches!(self, BuilderKind::Sorted { .. })
+    }
+
     /// `exact`, `binned:BINS:THRESHOLD`, `pruned:BINS` or `sorted:AXES:STOP` (the syntax [`Self::parse`]
     /// reads).
     pub fn name(&self) -> String {

@@ -43,8 +43,7 @@ impl KdTree {
     /// The thesis's sorted builder has no such check (its splits are not pbrt's SAH sweep's): nothing is
     /// cut.
     pub fn refill_for_refine<P: Primitives>(&mut self, prims: &P, max_depth: u32) -> Refilled {
-        let sorted = matches!(self.params.builder, super::BuilderKind::Sorted { .. });
-        let check = (!sorted).then_some(Check { params: self.params, max_depth });
+        let check = (!self.params.builder.is_sorted()).then_some(Check { params: self.params, max_depth });
         self.refill_with(prims, true, true, check)
     }
 

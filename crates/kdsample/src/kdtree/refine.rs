@@ -40,6 +40,8 @@ impl KdTree {
     /// and refining it still gives the full build.
     pub fn refine_places(&self, params: &BuildParams, counts: &[u32], max_depth: u32) -> Vec<RefinePlace> {
         let mut out = Vec::new();
+        // The sorted builder (the thesis's) counts no bad refines: it stops by leaf size and depth.
+        let sorted = params.builder.is_sorted();
         let mut stack = vec![(0usize, self.bounds, 0u32, 0u32)];
         while let Some((i, cell, depth, bad)) = stack.pop() {
             let n = self.nodes[i];
@@ -54,8 +56,6 @@ impl KdTree {
             let (below, above) = cell.split(n.axis(), n.split());
             let (bi, ai) = (i + 1, n.above_child() as usize);
             let cost = split_cost(params, &cell, n.axis(), n.split(), counts[bi] as usize, counts[ai] as usize);
-            // The sorted builder (the thesis's) counts no bad refines: it stops by leaf size and depth.
-            let sorted = matches!(params.builder, super::BuilderKind::Sorted { .. });
             let after = bad + (!sorted && is_bad_refine(params, cost, count)) as u32;
             if after >= params.max_bad_refines && Self::would_split(params, count, depth, max_depth, bad) {
                 out.push(RefinePlace { place, whole: true });

@@ -175,9 +175,7 @@ impl Sorted<'_> {
     }
 
     /// The children's lists: the split axis's list cut at the index, the others filtered stably.
-    fn partition(&self, lists: [Vec<u64>; 3], s: IndexSplit) -> ([Vec<u64>; 3], [Vec<u64>; 3]) {
-        let [a, b, c] = lists;
-        let mut lists = [a, b, c];
+    fn partition(&self, mut lists: [Vec<u64>; 3], s: IndexSplit) -> ([Vec<u64>; 3], [Vec<u64>; 3]) {
         let mut right_k = lists[s.axis].split_off(s.index);
         let left_k = std::mem::take(&mut lists[s.axis]);
         for &k in &left_k {
