@@ -211,9 +211,9 @@ pub struct RayHit {
 /// ```
 #[derive(Clone, Debug)]
 pub struct Accel {
-    accel: TriangleAccel,
-    face_ids: Vec<u32>,
-    tris: Vec<[Vec3; 3]>,
+    pub(crate) accel: TriangleAccel,
+    pub(crate) face_ids: Vec<u32>,
+    pub(crate) tris: Vec<[Vec3; 3]>,
     stats: TreeStats,
     sample: Option<SampleInfo>,
     /// Whether the batch queries from the root trace packets (see [`Self::set_packets`]).
@@ -397,7 +397,7 @@ impl Accel {
         self.accel.memory_bytes() + self.face_ids.len() * 4 + std::mem::size_of_val(self.tris.as_slice())
     }
 
-    fn ray_hit(&self, h: Hit) -> RayHit {
+    pub(crate) fn ray_hit(&self, h: Hit) -> RayHit {
         let [p0, p1, p2] = self.tris[h.prim as usize];
         RayHit {
             t: h.t,

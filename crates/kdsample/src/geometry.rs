@@ -5,7 +5,10 @@
 
 use glam::{Vec3, Vec4};
 
+pub mod closest;
 pub mod wide;
+
+pub use closest::closest_point_on_triangle;
 
 /// Axis-aligned bounding box, closed on both ends. `EMPTY` has `lo > hi`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -246,6 +249,46 @@ impl WatertightRay {
         }
         // (u, v, w) weight (p0, p1, p2); report the weights of p1 and p2.
         Some((t, v * inv_det, w * inv_det))
+    }
+}
+
+impl WatertightRay {
+    /// [`Self::intersect`] with a tie rule, for counting crossings: a ray through an edge or vertex
+    /// shared by several triangles hits exactly those that hold the ray moved by an infinitesimal
+    /// `(e, e^2)` in the sheared plane (simulation of simplicity). Two triangles on either side of a
+    /// shared edge (in the ray's view) then give one crossing, not two or none, and a fan around a
+    /// vertex gives one, so the parity of the crossings of a closed mesh is exact; at a silhouette edge
+    /// both or neither count, which keeps the parity too. Off edges it is [`Self::intersect`].
+    pub fn intersect_once(&self, p0: Vec3, p1: Vec3, p2: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+        let hit = self.intersect(p0, p1, p2, t_min, t_max)?;
+        // Recompute the sheared corners and edge functions exactly as the test did (a hit is rare
+        // next to the tests that miss, so the hot test stays as it is).
+        let (kx, ky, kz) = ((self.kz + 1) % 3, (self.kz + 2) % 3, self.kz);
+        let shear = |p: Vec3| {
+            let q = p - self.origin;
+            [q[kx] - self.sx * q[kz], q[ky] - self.sy * q[kz]]
+        };
+        let (a, b, c) = (shear(p0), shear(p1), shear(p2));
+        let (mut u, mut v, mut w) = (c[0] * b[1] - c[1] * b[0], a[0] * c[1] - a[1] * c[0], b[0] * a[1] - b[1] * a[0]);
+        if u == 0.0 || v == 0.0 || w == 0.0 {
+            (u, v, w) = edge_uvw(a[0], a[1], b[0], b[1], c[0], c[1]);
+        } else {
+            return Some(hit);
+        }
+        // The edge of each zero edge function, directed so that the triangle lies on its left
+        // (det > 0: the corners run clockwise in the sheared plane). The moved point is inside that
+        // edge iff the direction points down, or right when horizontal; a direction of length 0 (an
+        // edge along the ray) never owns the point. Negating a difference is exact, so two triangles
+        // that share an edge see exactly opposite directions and exactly one of them owns it.
+        let cw = u + v + w > 0.0;
+        let owns = |from: [f32; 2], to: [f32; 2]| {
+            let (dx, dy) = if cw { (from[0] - to[0], from[1] - to[1]) } else { (to[0] - from[0], to[1] - from[1]) };
+            dy < 0.0 || (dy == 0.0 && dx > 0.0)
+        };
+        // `owns(from, to)` takes each edge in the order B->C, C->A, A->B, which runs counter-clockwise
+        // when det < 0.
+        let ok = (u != 0.0 || owns(b, c)) && (v != 0.0 || owns(c, a)) && (w != 0.0 || owns(a, b));
+        ok.then_some(hit)
     }
 }
 

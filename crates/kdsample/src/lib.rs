@@ -46,6 +46,7 @@ pub mod geometry;
 pub mod kdtree;
 pub mod sample;
 pub mod scene;
+pub mod surface;
 pub mod verify;
 
 pub use accel::{Accel, Accelerator, RayHit};
@@ -54,3 +55,4 @@ pub use geometry::{Aabb, Hit, Ray};
 pub use kdtree::{BuildParams, KdTree, Preset, StartLeaf, Traversal, TreeStats, TriangleAccel};
 pub use sample::{Mode, SampleSpec};
 pub use scene::{PrimKind, Scene, SceneError};
+pub use surface::{ClosestPoint, Intersections};

@@ -14,7 +14,7 @@ use kdsample::kdtree::{
 use kdsample::sample::{SampleSpec, TopRule, sampled_points, sampled_triangles};
 use kdsample::verify::hits_agree;
 use proptest::prelude::*;
-use soups::{soup, vec3};
+use soups::{ray_for, soup, vec3};
 
 mod soups;
 use proptest::test_runner::TestCaseError;
@@ -69,28 +69,6 @@ fn same_tree(a: &KdTree, b: &KdTree) -> Result<(), TestCaseError> {
     }
     prop_assert_eq!(a.prim_indices(), b.prim_indices());
     Ok(())
-}
-
-/// A ray of one of the awkward kinds, built from the soup's own vertices where it helps.
-fn ray_for(tris: &[[Vec3; 3]], kind: u8, i: usize, j: usize, o: Vec3, d: Vec3, t_max: f32) -> Ray {
-    let t = tris[i % tris.len()];
-    let v = t[j % 3];
-    let w = t[(j + 1) % 3];
-    let axis_dir = |k: usize, s: f32| {
-        let mut a = Vec3::ZERO;
-        a[k] = s;
-        a
-    };
-    let d = if d.length_squared() < 1e-6 { Vec3::X } else { d };
-    let ray = match kind % 6 {
-        0 => Ray::new(o, v - o),                 // at a vertex
-        1 => Ray::new(v - (w - v) * 1.5, w - v), // along an edge
-        2 => Ray::new(Vec3::new(v.x, v.y, o.z), axis_dir(2, if o.z < 0.0 { 1.0 } else { -1.0 })), // axis-parallel through a vertex
-        3 => Ray::new(o * 0.25, d),                                                               // from inside
-        4 => Ray::new(o, axis_dir(j % 3, if d.x < 0.0 { -1.0 } else { 1.0 })), // axis-parallel from anywhere
-        _ => Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o),                      // at a centroid
-    };
-    Ray { t_max, ..ray }
 }
 
 proptest! {

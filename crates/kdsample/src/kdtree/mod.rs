@@ -2,7 +2,9 @@
 
 pub mod binned;
 pub mod build;
+pub mod crossings;
 mod items;
+pub mod nearest;
 pub mod node;
 pub mod packet;
 pub mod params;
