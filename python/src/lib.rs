@@ -4,15 +4,18 @@
 //! Arrays are read in place when they are C-contiguous float32 (vertices may also be float64, faces any
 //! integer type); the casts release the GIL and run on the tree's threads.
 
+mod arrays;
+mod camera;
+
 use std::path::Path;
 
-use glam::Vec3;
+use arrays::{RayArgs, RayView, describe, read_query_points, read_starts, shaped};
 use kd::kdtree::packet::LANES as PACKET;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
 use kd::sample::{PrimSet, SampleInfo, SampleSpec};
 use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
 use kd::{Accel, Ray, RayHit, Scene, StartLeaf, TreeStats};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods, ToPyArray};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -145,12 +148,6 @@ fn read_faces(a: &Bound<'_, PyAny>) -> PyResult<Faces> {
     Err(PyTypeError::new_err(format!("faces: expected an integer numpy array of shape (F, 3), got {}", describe(a))))
 }
 
-fn describe(a: &Bound<'_, PyAny>) -> String {
-    let dtype = a.getattr("dtype").map(|d| d.to_string()).unwrap_or_else(|_| a.get_type().to_string());
-    let shape = a.getattr("shape").map(|s| s.to_string()).unwrap_or_default();
-    if shape.is_empty() { dtype } else { format!("{dtype} of shape {shape}") }
-}
-
 fn check_cols(shape: &[usize], k: usize, what: &str) -> PyResult<()> {
     if shape[1] != k {
         return Err(PyValueError::new_err(format!(
@@ -163,7 +160,7 @@ fn check_cols(shape: &[usize], k: usize, what: &str) -> PyResult<()> {
 
 /// An exact SAH k-d tree over a mesh's triangles (or a point cloud's points).
 ///
-/// `KdTree(vertices, faces=None, *, preset="pbrt", sample=None, refine=False, seed=0, threads=None,
+/// `KdTree(vertices, faces=None, *, preset="fast", sample=None, refine=False, seed=0, threads=None,
 /// isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None)`
 #[pyclass(module = "kdsample", frozen)]
 struct KdTree {
@@ -176,7 +173,7 @@ struct KdTree {
 #[pymethods]
 impl KdTree {
     #[new]
-    #[pyo3(signature = (vertices, faces=None, *, preset="pbrt", sample=None, refine=false, seed=0, threads=None,
+    #[pyo3(signature = (vertices, faces=None, *, preset="fast", sample=None, refine=false, seed=0, threads=None,
         isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -276,14 +273,15 @@ impl KdTree {
         py.import("json")?.call_method1("loads", (text,))
     }
 
-    /// Closest hits of `rays` ((N, 6) float32: origin, direction) within [tnear, tfar] (scalars or (N,)
-    /// float32 arrays; default 0 and inf). Returns a dict like Open3D's `cast_rays`: `t_hit` (inf where
-    /// missed), `geometry_ids` and `primitive_ids` (uint32, 2^32 - 1 where missed; primitive ids index
-    /// the faces given), `primitive_uvs` (N, 2) and `primitive_normals` (N, 3, unit, zero where missed),
-    /// and `start_leaves` (uint32: the tree leaf holding each hit's point, 2^32 - 1 where missed or when
-    /// `start_leaves` was given). Pass them as `start_leaves` with rays that leave those hits (shadow
-    /// rays to `test_occlusion`, bounce rays here): each then starts in that leaf instead of at the
-    /// root. Starts never change an answer, only the speed.
+    /// Closest hits of `rays` (..., 6): origin, direction; float32 is read in place, float64 and
+    /// lists are converted) within [tnear, tfar] (floats, or one value per ray; default 0 and inf).
+    /// Returns a dict like Open3D's `cast_rays`, shaped like the rays' leading axes: `t_hit` (inf
+    /// where missed), `geometry_ids` and `primitive_ids` (uint32, 2^32 - 1 where missed; primitive ids
+    /// index the faces given), `primitive_uvs` (..., 2) and `primitive_normals` (..., 3, unit, zero where
+    /// missed), and `start_leaves` (uint32: the tree leaf holding each hit's point, 2^32 - 1 where missed
+    /// or when `start_leaves` was given). Pass them as `start_leaves` with rays that leave those hits
+    /// (shadow rays to `test_occlusion`, bounce rays here): each then starts in that leaf instead of at
+    /// the root. Starts never change an answer, only the speed.
     #[pyo3(signature = (rays, tnear=None, tfar=None, start_leaves=None))]
     fn cast_rays<'py>(
         &self,
@@ -331,9 +329,7 @@ impl KdTree {
                             // From the root: packets of 8 neighbouring rays (the same answers, faster on coherent rays).
                             None if accel.packets() => (0..len).step_by(PACKET).for_each(|k| {
                                 let m = PACKET.min(len - k);
-                                let buf: [Ray; PACKET] =
-                                    std::array::from_fn(|j| rays.ray(c * CHUNK + k + j.min(m - 1)));
-                                let hits = accel.closest_hits_leaf_packet(&buf[..m]);
+                                let hits = accel.closest_hits_leaf_packet(&packet(&rays, c * CHUNK + k, m)[..m]);
                                 hits.into_iter().take(m).enumerate().for_each(|(j, h)| put(k + j, h));
                             }),
                             None => (0..len).for_each(|k| put(k, accel.closest_hit_leaf(&rays.ray(c * CHUNK + k)))),
@@ -342,18 +338,20 @@ impl KdTree {
             })
         });
         let geometry: Vec<u32> = ids.iter().map(|&i| if i == INVALID_ID { INVALID_ID } else { 0 }).collect();
+        let lead = args.lead();
         let d = PyDict::new(py);
-        d.set_item("t_hit", PyArray1::from_vec(py, t_hit))?;
-        d.set_item("geometry_ids", PyArray1::from_vec(py, geometry))?;
-        d.set_item("primitive_ids", PyArray1::from_vec(py, ids))?;
-        d.set_item("primitive_uvs", PyArray1::from_vec(py, uvs).reshape([n, 2])?)?;
-        d.set_item("primitive_normals", PyArray1::from_vec(py, normals).reshape([n, 3])?)?;
-        d.set_item("start_leaves", PyArray1::from_vec(py, leaves))?;
+        d.set_item("t_hit", shaped(py, t_hit, lead, &[])?)?;
+        d.set_item("geometry_ids", shaped(py, geometry, lead, &[])?)?;
+        d.set_item("primitive_ids", shaped(py, ids, lead, &[])?)?;
+        d.set_item("primitive_uvs", shaped(py, uvs, lead, &[2])?)?;
+        d.set_item("primitive_normals", shaped(py, normals, lead, &[3])?)?;
+        d.set_item("start_leaves", shaped(py, leaves, lead, &[])?)?;
         Ok(d)
     }
 
-    /// Whether each of `rays` ((N, 6) float32) is blocked within [tnear, tfar]: a bool (N,) array.
-    /// `start_leaves` ((N,) uint32, from `cast_rays`) starts each ray in the leaf of the hit it leaves.
+    /// Whether each of `rays` (..., 6) is blocked within [tnear, tfar]: a bool array shaped like the
+    /// rays' leading axes. `start_leaves` (from `cast_rays`) starts each ray in the leaf of the hit it
+    /// leaves.
     #[pyo3(signature = (rays, tnear=None, tfar=None, start_leaves=None))]
     fn test_occlusion<'py>(
         &self,
@@ -362,7 +360,7 @@ impl KdTree {
         tnear: Option<&Bound<'py, PyAny>>,
         tfar: Option<&Bound<'py, PyAny>>,
         start_leaves: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    ) -> PyResult<Bound<'py, PyAny>> {
         let accel = self.surface()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let rays = args.view();
@@ -377,15 +375,148 @@ impl KdTree {
                     }),
                     None if accel.packets() => o.chunks_mut(PACKET).enumerate().for_each(|(p, x)| {
                         let (k, m) = (p * PACKET, x.len());
-                        let buf: [Ray; PACKET] = std::array::from_fn(|j| rays.ray(c * CHUNK + k + j.min(m - 1)));
-                        let hits = accel.occluded_packet(&buf[..m]);
+                        let hits = accel.occluded_packet(&packet(&rays, c * CHUNK + k, m)[..m]);
                         x.iter_mut().enumerate().for_each(|(j, x)| *x = hits >> j & 1 != 0);
                     }),
                     None => o.iter_mut().enumerate().for_each(|(k, x)| *x = accel.any_hit(&rays.ray(c * CHUNK + k))),
                 })
             })
         });
-        Ok(out.to_pyarray(py))
+        shaped(py, out, args.lead(), &[])
+    }
+
+    /// How many times each of `rays` (..., 6) crosses the surface within [tnear, tfar]: int32, shaped
+    /// like the rays' leading axes (Open3D's `count_intersections`). Each triangle counts once; a ray
+    /// through an edge or vertex that triangles share counts the crossing there once (the triangles
+    /// that hold the ray moved infinitesimally off it count), so counts on closed meshes are exact.
+    #[pyo3(signature = (rays, tnear=None, tfar=None, nthreads=0))]
+    fn count_intersections<'py>(
+        &self,
+        py: Python<'py>,
+        rays: &Bound<'py, PyAny>,
+        tnear: Option<&Bound<'py, PyAny>>,
+        tfar: Option<&Bound<'py, PyAny>>,
+        nthreads: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let accel = self.surface()?;
+        let args = RayArgs::read(rays, tnear, tfar)?;
+        let view = args.view();
+        let counts = self.run(py, nthreads, || accel.count_intersections(&view.rays()))?;
+        shaped(py, counts.into_iter().map(|c| c as i32).collect(), args.lead(), &[])
+    }
+
+    /// Every hit of each ray within [tnear, tfar], sorted by `t` per ray (Open3D's
+    /// `list_intersections`): a dict of `ray_splits` (uint32, rays + 1: ray i's hits are
+    /// `ray_splits[i]:ray_splits[i + 1]`), `ray_ids`, `t_hit`, `geometry_ids`, `primitive_ids`,
+    /// `primitive_uvs` (hits, 2), `primitive_normals` (hits, 3). Rays of shape (..., 6) are numbered
+    /// in C order. Crossings count as in `count_intersections`.
+    #[pyo3(signature = (rays, tnear=None, tfar=None, nthreads=0))]
+    fn list_intersections<'py>(
+        &self,
+        py: Python<'py>,
+        rays: &Bound<'py, PyAny>,
+        tnear: Option<&Bound<'py, PyAny>>,
+        tfar: Option<&Bound<'py, PyAny>>,
+        nthreads: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let accel = self.surface()?;
+        let args = RayArgs::read(rays, tnear, tfar)?;
+        let view = args.view();
+        let list = self.run(py, nthreads, || accel.list_intersections(&view.rays()))?;
+        let m = list.hits.len();
+        let d = PyDict::new(py);
+        d.set_item("ray_splits", PyArray1::from_vec(py, list.ray_splits))?;
+        d.set_item("ray_ids", PyArray1::from_vec(py, list.ray_ids))?;
+        d.set_item("t_hit", PyArray1::from_vec(py, list.hits.iter().map(|h| h.t).collect()))?;
+        d.set_item("geometry_ids", PyArray1::from_vec(py, vec![0u32; m]))?;
+        d.set_item("primitive_ids", PyArray1::from_vec(py, list.hits.iter().map(|h| h.face).collect()))?;
+        let uvs: Vec<f32> = list.hits.iter().flat_map(|h| [h.u, h.v]).collect();
+        d.set_item("primitive_uvs", shaped(py, uvs, &[m], &[2])?)?;
+        let normals: Vec<f32> = list.hits.iter().flat_map(|h| h.normal.to_array()).collect();
+        d.set_item("primitive_normals", shaped(py, normals, &[m], &[3])?)?;
+        Ok(d)
+    }
+
+    /// The surface point nearest each of `query_points` (..., 3) (Open3D's `compute_closest_points`):
+    /// a dict of `points` (..., 3), `geometry_ids`, `primitive_ids`, `primitive_uvs` (..., 2) and
+    /// `primitive_normals` (..., 3). Exact (a k-d tree search with a shrinking ball gives what testing
+    /// every triangle gives); ties go to the lower face.
+    #[pyo3(signature = (query_points, nthreads=0))]
+    fn compute_closest_points<'py>(
+        &self,
+        py: Python<'py>,
+        query_points: &Bound<'py, PyAny>,
+        nthreads: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let accel = self.surface()?;
+        let (pts, lead) = read_query_points(query_points, "query_points")?;
+        let cps = self.run(py, nthreads, || accel.closest_points(&pts))?;
+        let n = cps.len();
+        let (mut points, mut ids, mut uvs, mut normals) =
+            (Vec::with_capacity(3 * n), Vec::with_capacity(n), Vec::with_capacity(2 * n), Vec::with_capacity(3 * n));
+        for c in cps {
+            let c = c.expect("finite query points on a tree with triangles have a nearest point");
+            points.extend(c.point.to_array());
+            ids.push(c.face);
+            uvs.extend([c.u, c.v]);
+            normals.extend(c.normal.to_array());
+        }
+        let d = PyDict::new(py);
+        d.set_item("points", shaped(py, points, &lead, &[3])?)?;
+        d.set_item("geometry_ids", shaped(py, vec![0u32; n], &lead, &[])?)?;
+        d.set_item("primitive_ids", shaped(py, ids, &lead, &[])?)?;
+        d.set_item("primitive_uvs", shaped(py, uvs, &lead, &[2])?)?;
+        d.set_item("primitive_normals", shaped(py, normals, &lead, &[3])?)?;
+        Ok(d)
+    }
+
+    /// The distance from each of `query_points` (..., 3) to the surface: float32 (...).
+    #[pyo3(signature = (query_points, nthreads=0))]
+    fn compute_distance<'py>(
+        &self,
+        py: Python<'py>,
+        query_points: &Bound<'py, PyAny>,
+        nthreads: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let accel = self.surface()?;
+        let (pts, lead) = read_query_points(query_points, "query_points")?;
+        let d = self.run(py, nthreads, || accel.distances(&pts))?;
+        shaped(py, d, &lead, &[])
+    }
+
+    /// The distance to the surface, negative inside (see `compute_occupancy`): float32 (...).
+    #[pyo3(signature = (query_points, nthreads=0, nsamples=1))]
+    fn compute_signed_distance<'py>(
+        &self,
+        py: Python<'py>,
+        query_points: &Bound<'py, PyAny>,
+        nthreads: usize,
+        nsamples: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let accel = self.surface()?;
+        check_nsamples(nsamples)?;
+        let (pts, lead) = read_query_points(query_points, "query_points")?;
+        let d = self.run(py, nthreads, || accel.signed_distances(&pts, nsamples))?;
+        shaped(py, d, &lead, &[])
+    }
+
+    /// 1.0 where a query point (..., 3) is inside the surface, else 0.0 (float32, as Open3D's
+    /// `compute_occupancy`): the ray from the point crosses the surface an odd number of times, along
+    /// each of `nsamples` fixed directions, by majority. Exact on closed meshes with one ray (crossings
+    /// at edges and vertices count once); more rays vote for open meshes.
+    #[pyo3(signature = (query_points, nthreads=0, nsamples=1))]
+    fn compute_occupancy<'py>(
+        &self,
+        py: Python<'py>,
+        query_points: &Bound<'py, PyAny>,
+        nthreads: usize,
+        nsamples: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let accel = self.surface()?;
+        check_nsamples(nsamples)?;
+        let (pts, lead) = read_query_points(query_points, "query_points")?;
+        let occ = self.run(py, nthreads, || accel.occupancy(&pts, nsamples))?;
+        shaped(py, occ.into_iter().map(|o| o as u8 as f32).collect(), &lead, &[])
     }
 
     /// Number of primitives (triangles, or points for a point tree).
@@ -403,6 +534,18 @@ impl KdTree {
 }
 
 impl KdTree {
+    /// Runs `f` without the GIL on the tree's threads, or on `nthreads` threads when that is not 0.
+    fn run<R: Send>(&self, py: Python<'_>, nthreads: usize, f: impl FnOnce() -> R + Send) -> PyResult<R> {
+        if nthreads == 0 {
+            return Ok(py.detach(|| self.pool.install(f)));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(nthreads)
+            .build()
+            .map_err(|e| PyRuntimeError::new_err(format!("nthreads: {e}")))?;
+        Ok(py.detach(|| pool.install(f)))
+    }
+
     fn surface(&self) -> PyResult<&Accel> {
         self.accel
             .as_ref()
@@ -410,145 +553,17 @@ impl KdTree {
     }
 }
 
-/// Ray arrays borrowed from numpy (read in place): rows of 6 floats, and per-ray or constant ends.
-struct RayArgs<'py> {
-    rays: PyReadonlyArray2<'py, f32>,
-    tnear: End<'py>,
-    tfar: End<'py>,
+/// Up to 8 rays from `first` on, the last repeated to fill the packet.
+#[inline]
+fn packet(rays: &RayView<'_>, first: usize, m: usize) -> [Ray; PACKET] {
+    std::array::from_fn(|j| rays.ray(first + j.min(m - 1)))
 }
 
-enum End<'py> {
-    Const(f32),
-    PerRay(PyReadonlyArray1<'py, f32>),
-}
-
-/// `start_leaves`: None, or one uint32 per ray (as `cast_rays` returns them; any value is safe).
-fn read_starts(a: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<u32>>> {
-    let Some(a) = a.filter(|a| !a.is_none()) else { return Ok(None) };
-    let arr = a.extract::<PyReadonlyArray1<u32>>().map_err(|_| {
-        PyTypeError::new_err(format!(
-            "start_leaves: expected a uint32 numpy array of shape (N,) (cast_rays' start_leaves), got {}",
-            describe(a)
-        ))
-    })?;
-    one_per_ray("start_leaves", n, arr.len())?;
-    Ok(Some(arr.as_array().to_vec()))
-}
-
-/// Checks that a per-ray argument `what` holds one value for each of `n` rays.
-fn one_per_ray(what: &str, n: usize, len: usize) -> PyResult<()> {
-    if len != n {
-        return Err(PyValueError::new_err(format!("{what}: expected {n} values (one per ray), got {len}")));
+fn check_nsamples(n: usize) -> PyResult<()> {
+    if n.is_multiple_of(2) {
+        return Err(PyValueError::new_err(format!("nsamples: must be an odd number >= 1, got {n}")));
     }
     Ok(())
-}
-
-/// Slices of [`RayArgs`], free of the GIL's lifetime, for the parallel casts.
-#[derive(Clone, Copy)]
-struct RayView<'a> {
-    data: &'a [f32],
-    tnear: Interval<'a>,
-    tfar: Interval<'a>,
-}
-
-#[derive(Clone, Copy)]
-enum Interval<'a> {
-    Const(f32),
-    PerRay(&'a [f32]),
-}
-
-impl Interval<'_> {
-    #[inline]
-    fn at(&self, i: usize) -> f32 {
-        match self {
-            Interval::Const(v) => *v,
-            Interval::PerRay(a) => a[i],
-        }
-    }
-}
-
-impl<'py> RayArgs<'py> {
-    fn read(
-        rays: &Bound<'py, PyAny>,
-        tnear: Option<&Bound<'py, PyAny>>,
-        tfar: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Self> {
-        let arr = rays.extract::<PyReadonlyArray2<'py, f32>>().map_err(|_| {
-            PyTypeError::new_err(format!(
-                "rays: expected a float32 numpy array of shape (N, 6) (origin, direction), got {}",
-                describe(rays)
-            ))
-        })?;
-        check_cols(arr.shape(), 6, "rays")?;
-        if !arr.is_c_contiguous() {
-            // A strided view (e.g. `rays[::2]`): one contiguous copy, then read in place as usual.
-            let copy = rays.py().import("numpy")?.call_method1("ascontiguousarray", (rays,))?;
-            return Self::read(&copy, tnear, tfar);
-        }
-        let n = arr.shape()[0];
-        {
-            let data = arr.as_slice().map_err(|_| {
-                PyValueError::new_err("rays: the array is not C-contiguous; pass np.ascontiguousarray(rays)")
-            })?;
-            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-                return Err(PyValueError::new_err(format!("rays: row {} has a non-finite value", i / 6)));
-            }
-            if let Some(i) = (0..n).find(|&i| data[6 * i + 3..6 * i + 6].iter().all(|&d| d == 0.0)) {
-                return Err(PyValueError::new_err(format!("rays: row {i} has a zero direction")));
-            }
-        }
-        let end = |a: Option<&Bound<'py, PyAny>>, what: &str, default: f32| -> PyResult<End<'py>> {
-            let Some(a) = a.filter(|a| !a.is_none()) else { return Ok(End::Const(default)) };
-            if let Ok(v) = a.extract::<f32>() {
-                if v.is_nan() {
-                    return Err(PyValueError::new_err(format!("{what}: NaN")));
-                }
-                return Ok(End::Const(v));
-            }
-            let arr = a.extract::<PyReadonlyArray1<'py, f32>>().map_err(|_| {
-                PyTypeError::new_err(format!(
-                    "{what}: expected a float or a float32 array of shape (N,), got {}",
-                    describe(a)
-                ))
-            })?;
-            one_per_ray(what, n, arr.len())?;
-            let s =
-                arr.as_slice().map_err(|_| PyValueError::new_err(format!("{what}: the array is not contiguous")))?;
-            if let Some(i) = s.iter().position(|v| v.is_nan()) {
-                return Err(PyValueError::new_err(format!("{what}: value {i} is NaN")));
-            }
-            Ok(End::PerRay(arr))
-        };
-        let tnear = end(tnear, "tnear", 0.0)?;
-        let tfar = end(tfar, "tfar", f32::INFINITY)?;
-        Ok(RayArgs { rays: arr, tnear, tfar })
-    }
-
-    fn view(&self) -> RayView<'_> {
-        fn interval<'a>(e: &'a End<'_>) -> Interval<'a> {
-            match e {
-                End::Const(v) => Interval::Const(*v),
-                End::PerRay(a) => Interval::PerRay(a.as_slice().expect("checked contiguous in read")),
-            }
-        }
-        RayView {
-            data: self.rays.as_slice().expect("checked contiguous in read"),
-            tnear: interval(&self.tnear),
-            tfar: interval(&self.tfar),
-        }
-    }
-}
-
-impl RayView<'_> {
-    fn len(&self) -> usize {
-        self.data.len() / 6
-    }
-
-    #[inline]
-    fn ray(&self, i: usize) -> Ray {
-        let r = &self.data[6 * i..6 * i + 6];
-        Ray::segment(Vec3::new(r[0], r[1], r[2]), Vec3::new(r[3], r[4], r[5]), self.tnear.at(i), self.tfar.at(i))
-    }
 }
 
 /// `brute_force_cast(vertices, faces, rays) -> (t_hit, primitive_ids)`: every ray against every
@@ -578,11 +593,76 @@ fn brute_force_cast<'py>(
     PyTuple::new(py, [PyArray1::from_vec(py, t).into_any(), PyArray1::from_vec(py, ids).into_any()])
 }
 
+/// `brute_force_list_intersections(vertices, faces, rays) -> (counts int32 (N,), t_hit, primitive_ids)`:
+/// every hit of every ray by testing every triangle with the tie rule of `list_intersections`
+/// (hits of ray i are the `counts[i]` after those of the rays before it, sorted by t), for checking.
+#[pyfunction]
+fn brute_force_list_intersections<'py>(
+    py: Python<'py>,
+    vertices: &Bound<'py, PyAny>,
+    faces: &Bound<'py, PyAny>,
+    rays: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let positions = read_points(vertices, "vertices")?;
+    let scene = read_faces(faces)?.scene(&positions).map_err(core_err)?;
+    let args = RayArgs::read(rays, None, None)?;
+    let rays = args.view().rays();
+    let tris = scene.triangle_soup();
+    let per_ray: Vec<Vec<kd::Hit>> = py.detach(|| {
+        rays.par_iter()
+            .map(|r| {
+                let mut hits = Vec::new();
+                kd::kdtree::crossings::brute_all_hits(&tris, r, &mut hits);
+                hits
+            })
+            .collect()
+    });
+    let counts: Vec<i32> = per_ray.iter().map(|h| h.len() as i32).collect();
+    let t: Vec<f32> = per_ray.iter().flatten().map(|h| h.t).collect();
+    let ids: Vec<u32> = per_ray.iter().flatten().map(|h| scene.face_ids[h.prim as usize]).collect();
+    PyTuple::new(
+        py,
+        [
+            PyArray1::from_vec(py, counts).into_any(),
+            PyArray1::from_vec(py, t).into_any(),
+            PyArray1::from_vec(py, ids).into_any(),
+        ],
+    )
+}
+
+/// `brute_force_closest_points(vertices, faces, points) -> (points (N, 3), primitive_ids)`: the nearest
+/// surface point of each query point by testing every triangle, for checking.
+#[pyfunction]
+fn brute_force_closest_points<'py>(
+    py: Python<'py>,
+    vertices: &Bound<'py, PyAny>,
+    faces: &Bound<'py, PyAny>,
+    points: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let positions = read_points(vertices, "vertices")?;
+    let scene = read_faces(faces)?.scene(&positions).map_err(core_err)?;
+    let (pts, _) = read_query_points(points, "points")?;
+    let tris = scene.triangle_soup();
+    let near: Vec<Option<kd::kdtree::nearest::Nearest>> =
+        py.detach(|| pts.par_iter().map(|&p| kd::kdtree::nearest::brute_nearest_triangle(&tris, p)).collect());
+    let mut out = Vec::with_capacity(3 * pts.len());
+    let mut ids = Vec::with_capacity(pts.len());
+    for n in near {
+        let n = n.ok_or_else(|| PyValueError::new_err("faces: no triangle to be near"))?;
+        out.extend(n.point.to_array());
+        ids.push(scene.face_ids[n.prim as usize]);
+    }
+    PyTuple::new(py, [shaped(py, out, &[pts.len()], &[3])?, PyArray1::from_vec(py, ids).into_any()])
+}
+
 #[pymodule]
 #[pyo3(name = "kdsample")]
 fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load, m)?)?;
     m.add_function(wrap_pyfunction!(brute_force_cast, m)?)?;
+    m.add_function(wrap_pyfunction!(brute_force_list_intersections, m)?)?;
+    m.add_function(wrap_pyfunction!(brute_force_closest_points, m)?)?;
+    m.add_function(wrap_pyfunction!(camera::create_rays_pinhole, m)?)?;
     m.add_class::<KdTree>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("INVALID_ID", INVALID_ID)?;

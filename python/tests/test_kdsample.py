@@ -169,7 +169,7 @@ def test_bad_arrays_raise_saying_which_argument_and_why():
     tree = kdsample.KdTree(v, f)
     ok = np.array([[0.2, 0.2, 1, 0, 0, -1]], np.float32)
     cases = [
-        (TypeError, "rays", lambda: tree.cast_rays(ok.astype(np.float64))),
+        (TypeError, "rays", lambda: tree.cast_rays(ok.astype(bool))),
         (ValueError, "rays", lambda: tree.cast_rays(ok[:, :5].copy())),
         (ValueError, "non-finite", lambda: tree.cast_rays(np.array([[0, 0, np.nan, 0, 0, 1]], np.float32))),
         (ValueError, "zero direction", lambda: tree.test_occlusion(np.array([[0, 0, 1, 0, 0, 0]], np.float32))),
