@@ -261,6 +261,13 @@ impl WatertightRay {
     /// both or neither count, which keeps the parity too. Off edges it is [`Self::intersect`].
     pub fn intersect_once(&self, p0: Vec3, p1: Vec3, p2: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
         let hit = self.intersect(p0, p1, p2, t_min, t_max)?;
+        self.owns_hit(p0, p1, p2).then_some(hit)
+    }
+
+    /// For a triangle that [`Self::intersect`] (or a lane of the wide tests, which agree bit for bit)
+    /// hits: whether the tie rule of [`Self::intersect_once`] keeps the hit. True unless the ray
+    /// passes exactly through an edge or a corner.
+    pub fn owns_hit(&self, p0: Vec3, p1: Vec3, p2: Vec3) -> bool {
         // Recompute the sheared corners and edge functions exactly as the test did (a hit is rare
         // next to the tests that miss, so the hot test stays as it is).
         let (kx, ky, kz) = ((self.kz + 1) % 3, (self.kz + 2) % 3, self.kz);
@@ -270,11 +277,10 @@ impl WatertightRay {
         };
         let (a, b, c) = (shear(p0), shear(p1), shear(p2));
         let (mut u, mut v, mut w) = (c[0] * b[1] - c[1] * b[0], a[0] * c[1] - a[1] * c[0], b[0] * a[1] - b[1] * a[0]);
-        if u == 0.0 || v == 0.0 || w == 0.0 {
-            (u, v, w) = edge_uvw(a[0], a[1], b[0], b[1], c[0], c[1]);
-        } else {
-            return Some(hit);
+        if u != 0.0 && v != 0.0 && w != 0.0 {
+            return true;
         }
+        (u, v, w) = edge_uvw(a[0], a[1], b[0], b[1], c[0], c[1]);
         // The edge of each zero edge function, directed so that the triangle lies on its left
         // (det > 0: the corners run clockwise in the sheared plane). The moved point is inside that
         // edge iff the direction points down, or right when horizontal; a direction of length 0 (an
@@ -287,8 +293,7 @@ impl WatertightRay {
         };
         // `owns(from, to)` takes each edge in the order B->C, C->A, A->B, which runs counter-clockwise
         // when det < 0.
-        let ok = (u != 0.0 || owns(b, c)) && (v != 0.0 || owns(c, a)) && (w != 0.0 || owns(a, b));
-        ok.then_some(hit)
+        (u != 0.0 || owns(b, c)) && (v != 0.0 || owns(c, a)) && (w != 0.0 || owns(a, b))
     }
 }
 

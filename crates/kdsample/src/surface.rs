@@ -7,8 +7,7 @@ use rayon::prelude::*;
 
 use crate::accel::{Accel, RayHit};
 use crate::geometry::{Hit, Ray};
-use crate::kdtree::crossings::all_hits;
-use crate::kdtree::nearest::nearest_triangle;
+use crate::kdtree::traverse::NoCounters;
 
 /// Rays or points per parallel task.
 const CHUNK: usize = 1024;
@@ -54,6 +53,23 @@ pub fn vote_directions(n: usize) -> Vec<Vec3> {
         .collect()
 }
 
+/// The axis direction from `p` toward the nearest side of box `b` (for a point outside the box, the
+/// side it is beyond: the ray then leaves at once).
+fn nearest_side(b: &crate::geometry::Aabb, p: Vec3) -> Vec3 {
+    let (lo, hi) = (p - b.lo, b.hi - p);
+    let mut best = (f32::INFINITY, Vec3::X);
+    for axis in 0..3 {
+        for (gap, sign) in [(lo[axis], -1.0), (hi[axis], 1.0)] {
+            if gap < best.0 {
+                let mut d = Vec3::ZERO;
+                d[axis] = sign;
+                best = (gap, d);
+            }
+        }
+    }
+    best.1
+}
+
 impl Accel {
     /// Every hit of `ray` within `[ray.t_min, ray.t_max]`, sorted by `t` (then triangle index), each
     /// triangle once. A ray through an edge or vertex shared by several triangles hits those that hold
@@ -61,7 +77,7 @@ impl Accel {
     /// crosses a closed mesh there exactly once (or, at a silhouette, twice or not at all).
     pub fn all_hits(&self, ray: &Ray) -> Vec<RayHit> {
         let mut hits = Vec::new();
-        all_hits(self.tree(), &self.tris, ray, &mut hits);
+        self.accel.all_hits(ray, &self.tris, &mut hits, &mut NoCounters);
         hits.into_iter().map(|h| self.ray_hit(h)).collect()
     }
 
@@ -72,7 +88,7 @@ impl Accel {
                 let mut buf: Vec<Hit> = Vec::new();
                 c.iter()
                     .map(|r| {
-                        all_hits(self.tree(), &self.tris, r, &mut buf);
+                        self.accel.all_hits(r, &self.tris, &mut buf, &mut NoCounters);
                         buf.len() as u32
                     })
                     .collect::<Vec<_>>()
@@ -90,7 +106,7 @@ impl Accel {
             .map(|c| {
                 let (mut counts, mut hits, mut buf) = (Vec::with_capacity(c.len()), Vec::new(), Vec::new());
                 for r in c {
-                    all_hits(self.tree(), &self.tris, r, &mut buf);
+                    self.accel.all_hits(r, &self.tris, &mut buf, &mut NoCounters);
                     counts.push(buf.len() as u32);
                     hits.extend(buf.iter().map(|&h| self.ray_hit(h)));
                 }
@@ -120,7 +136,7 @@ impl Accel {
 
     /// The surface point nearest `p` (ties go to the lower triangle index); None for a non-finite `p`.
     pub fn closest_point(&self, p: Vec3) -> Option<ClosestPoint> {
-        let n = nearest_triangle(self.tree(), &self.tris, p)?;
+        let n = self.accel.nearest(p, &mut NoCounters)?;
         let [p0, p1, p2] = self.tris[n.prim as usize];
         Some(ClosestPoint {
             point: n.point,
@@ -143,21 +159,23 @@ impl Accel {
         points.par_iter().with_min_len(CHUNK).map(|&p| self.closest_point(p).map_or(f32::NAN, |c| c.distance)).collect()
     }
 
-    /// Whether `p` is inside the surface: along each of `nsamples` fixed directions
-    /// ([`vote_directions`]) the ray from `p` crosses the surface an odd number of times, in a majority
-    /// of them. On a closed mesh one direction is exact (crossings at edges and vertices count once);
-    /// more directions vote for open meshes, as Open3D's `nsamples`. A point on the surface counts its
-    /// own crossing, so it may come out either way (its distance is 0).
+    /// Whether `p` is inside the surface: the ray from `p` crosses it an odd number of times. With
+    /// `nsamples` = 1 that ray runs along the axis toward the nearest side of the scene's box (the
+    /// shortest walk; on a closed mesh any ray is exact, as crossings at edges and vertices count
+    /// once); with more, `nsamples` fixed directions ([`vote_directions`]) vote by majority, for open
+    /// meshes, as Open3D's `nsamples`. A point on the surface counts its own crossing, so it may come
+    /// out either way (its distance is 0).
     pub fn is_inside(&self, p: Vec3, nsamples: usize) -> bool {
         let mut buf = Vec::new();
-        let odd = vote_directions(nsamples.max(1))
-            .into_iter()
-            .filter(|&d| {
-                all_hits(self.tree(), &self.tris, &Ray::new(p, d), &mut buf);
-                buf.len() % 2 == 1
-            })
-            .count();
-        2 * odd > nsamples.max(1)
+        let mut odd = |d: Vec3| {
+            self.accel.all_hits(&Ray::new(p, d), &self.tris, &mut buf, &mut NoCounters);
+            buf.len() % 2 == 1
+        };
+        if nsamples <= 1 {
+            return odd(nearest_side(&self.tree().bounds(), p));
+        }
+        let votes = vote_directions(nsamples).into_iter().filter(|&d| odd(d)).count();
+        2 * votes > nsamples
     }
 
     /// [`Self::is_inside`] of every point, in parallel, in order.

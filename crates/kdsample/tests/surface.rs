@@ -6,7 +6,11 @@ use glam::Vec3;
 use kdsample::geometry::Ray;
 use kdsample::kdtree::crossings::{all_hits, brute_all_hits};
 use kdsample::kdtree::nearest::{brute_nearest_triangle, nearest_triangle};
-use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, MaxDepth, Preset, SortedAxes, SortedStop, Triangles};
+use kdsample::kdtree::query::Kernel;
+use kdsample::kdtree::traverse::NoCounters;
+use kdsample::kdtree::{
+    BuildParams, BuilderKind, KdTree, MaxDepth, Preset, SortedAxes, SortedStop, Traversal, TriangleAccel, Triangles,
+};
 use kdsample::{Accel, SampleSpec, Scene};
 use proptest::prelude::*;
 use soups::{ray_for, soup, vec3};
@@ -126,6 +130,29 @@ proptest! {
     }
 
     #[test]
+    fn every_kernel_and_node_layout_lists_brute_forces_hits(
+        tris in soup(60),
+        p in params(),
+        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3(),
+            prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..30),
+    ) {
+        let mut accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &p), &tris);
+        let rays: Vec<Ray> =
+            rays.into_iter().map(|(kind, i, j, o, d, t_max)| ray_for(&tris, kind, i, j, o * 2.0, d, t_max)).collect();
+        let mut got = Vec::new();
+        for kernel in Kernel::available() {
+            for traversal in Traversal::ALL {
+                accel.set_kernel(kernel);
+                accel.set_traversal(traversal);
+                for ray in &rays {
+                    accel.all_hits(ray, &tris, &mut got, &mut NoCounters);
+                    prop_assert_eq!(&got, &brute_hits(&tris, ray), "{} {:?}: ray {:?}", kernel.name(), traversal, ray);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_ray_crosses_a_closed_box_once_from_inside_and_zero_or_two_times_from_outside(
         n in 1u32..4,
         v in (0u32..5, 0u32..5, 0u32..5),
@@ -136,6 +163,7 @@ proptest! {
     ) {
         let tris = grid_cube(n);
         let tree = KdTree::build(&Triangles(&tris), &p);
+        let accel = TriangleAccel::new(tree.clone(), &tris);
         // A grid point, on the surface or not, and a ray through it from a point `back` steps before it.
         let v = Vec3::new(v.0.min(n) as f32, v.1.min(n) as f32, v.2.min(n) as f32);
         let origin = if inside { Vec3::splat(n as f32 * 0.5) } else { v - d * (back as f32 + n as f32 * 2.0) };
@@ -144,6 +172,9 @@ proptest! {
         let ray = Ray::new(origin, dir);
         let hits = tree_hits(&tree, &tris, &ray);
         prop_assert_eq!(&hits, &brute_hits(&tris, &ray));
+        let mut wide = Vec::new();
+        accel.all_hits(&ray, &tris, &mut wide, &mut NoCounters);
+        prop_assert_eq!(&wide, &hits);
         if inside {
             prop_assert_eq!(hits.len(), 1, "from the centre towards {}: {:?}", v, hits);
         } else {
@@ -180,12 +211,14 @@ proptest! {
         points in prop::collection::vec((vec3(), 0u8..4, 0usize..1000), 1..30),
     ) {
         let tree = KdTree::build(&Triangles(&tris), &p);
+        let accel = TriangleAccel::new(tree.clone(), &tris);
         for (q, kind, i) in points {
             let t = tris[i % tris.len()];
             // Anywhere, far away, on a vertex, on an edge's midpoint.
             let q = match kind { 0 => q, 1 => q * 40.0, 2 => t[i % 3], _ => (t[0] + t[1]) * 0.5 };
-            let got = nearest_triangle(&tree, &tris, q);
-            prop_assert_eq!(got, brute_nearest_triangle(&tris, q), "point {}", q);
+            let want = brute_nearest_triangle(&tris, q);
+            prop_assert_eq!(nearest_triangle(&tree, &tris, q), want, "point {}", q);
+            prop_assert_eq!(accel.nearest(q, &mut NoCounters), want, "leaf-ordered: point {}", q);
         }
     }
 }

@@ -9,7 +9,9 @@ use super::traverse::NoCounters;
 use crate::geometry::{Hit, Ray, WatertightRay};
 
 /// Every triangle of `tris` (indexed as the tree's primitives) that `ray` hits within `[ray.t_min,
-/// ray.t_max]` under the tie rule, into `hits` (cleared first), sorted by `t`, then by index.
+/// ray.t_max]` under the tie rule, into `hits` (cleared first), sorted by `t`, then by index: the
+/// plain walk over a [`KdTree`], one scalar test per triangle. [`crate::TriangleAccel::all_hits`] is the
+/// same walk with the kernels' wide tests, which [`crate::Accel`]'s queries use.
 ///
 /// The walk visits every leaf the ray passes (nothing is pruned: there is no closest hit to stop at)
 /// and a triangle in several of them is kept once.
@@ -44,7 +46,7 @@ pub fn brute_all_hits(tris: &[[Vec3; 3]], ray: &Ray, hits: &mut Vec<Hit>) {
 
 /// Sorts by (t, index) and drops repeats of a triangle (met in several leaves, always with the same
 /// bits, so its copies are neighbours after the sort).
-fn sort_unique(hits: &mut Vec<Hit>) {
+pub(crate) fn sort_unique(hits: &mut Vec<Hit>) {
     hits.sort_unstable_by(|a, b| a.t.total_cmp(&b.t).then(a.prim.cmp(&b.prim)));
     hits.dedup_by_key(|h| h.prim);
 }

@@ -2,9 +2,13 @@
 //! farther than the best distance found so far (a shrinking ball). Exact: the answer is the one
 //! testing every triangle gives, bit for bit.
 
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
 use glam::Vec3;
 
-use super::KdTree;
+use super::traverse::{Counters, NoCounters};
+use super::{KdNode, KdTree, TriangleAccel};
 use crate::geometry::{Aabb, closest_point_on_triangle};
 
 /// A triangle's point nearest a query point.
@@ -32,6 +36,7 @@ impl Nearest {
     }
 }
 
+/// The point of triangle `prim` nearest `p` (the brute-force reference's test).
 #[inline]
 fn nearest_of(tris: &[[Vec3; 3]], prim: u32, p: Vec3) -> Nearest {
     let [a, b, c] = tris[prim as usize];
@@ -52,30 +57,76 @@ fn box_dist2(b: &Aabb, p: Vec3) -> f32 {
 /// scaled to the coordinates' magnitude: the nearest point of the winning triangle lies in some leaf's
 /// cell, so that leaf is never skipped, whatever the rounding of the two distances.
 pub fn nearest_triangle(tree: &KdTree, tris: &[[Vec3; 3]], p: Vec3) -> Option<Nearest> {
-    let nodes = tree.nodes();
     let prims = tree.prim_indices();
-    let root = tree.bounds();
+    walk(tree.nodes(), &tree.bounds(), p, &mut NoCounters, |off, count, best, reach| {
+        for &prim in &prims[off..off + count] {
+            let [a, b, c] = tris[prim as usize];
+            consider(p, a, b, c, prim, best, reach);
+        }
+    })
+}
+
+impl TriangleAccel {
+    /// [`nearest_triangle`] over the accelerator's leaf-ordered triangles (a leaf's corners are
+    /// neighbours in memory, where the tree's primitive indices scatter them), counting the nodes
+    /// visited and triangles tested in `counters`. The same answer, bit for bit.
+    pub fn nearest<C: Counters>(&self, p: Vec3, counters: &mut C) -> Option<Nearest> {
+        walk(self.lane_nodes(), &self.tree().bounds(), p, counters, |first, count, best, reach| {
+            let (block, stride, prims) = self.leaf_block(first, count);
+            let at = |lane: usize, corner: usize| {
+                let k = 3 * corner * stride + lane;
+                Vec3::new(block[k], block[k + stride], block[k + 2 * stride])
+            };
+            for (lane, &prim) in prims.iter().enumerate().take(count) {
+                consider(p, at(lane, 0), at(lane, 1), at(lane, 2), prim, best, reach);
+            }
+        })
+    }
+}
+
+/// Tests triangle `prim` against the best so far; `reach` is (best distance + slack)^2.
+#[inline(always)]
+fn consider(p: Vec3, a: Vec3, b: Vec3, c: Vec3, prim: u32, best: &mut Option<Nearest>, reach: &mut (f32, f32)) {
+    // The triangle's box is nearer than the triangle: skip it when that is out of reach.
+    if box_dist2(&Aabb::new(a.min(b).min(c), a.max(b).max(c)), p) > reach.0 {
+        return;
+    }
+    let (point, u, v) = closest_point_on_triangle(p, a, b, c);
+    let cand = Nearest { point, prim, u, v, dist2: (point - p).length_squared() };
+    if cand.beats(best) {
+        let d = cand.dist2.sqrt() + reach.1;
+        reach.0 = d * d;
+        *best = Some(cand);
+    }
+}
+
+/// The nearest-first walk over `nodes` (root cell `root`): `leaf(data, count, best, reach)` tests a
+/// leaf's triangles, with `reach` = ((best distance + slack)^2, slack).
+#[inline(always)]
+fn walk<C: Counters>(
+    nodes: &[KdNode],
+    root: &Aabb,
+    p: Vec3,
+    counters: &mut C,
+    mut leaf: impl FnMut(usize, usize, &mut Option<Nearest>, &mut (f32, f32)),
+) -> Option<Nearest> {
     if nodes.is_empty() || root.is_empty() || !p.is_finite() {
         return None;
     }
     let scale = p.abs().max_element().max(root.lo.abs().max(root.hi.abs()).max_element());
-    let slack = 1e-5 * scale;
+    let mut reach = (f32::INFINITY, 1e-5 * scale);
     let mut best: Option<Nearest> = None;
-    let mut best_reach = f32::INFINITY; // (best distance + slack)^2
-    let mut stack: Vec<(usize, Aabb, f32)> = Vec::with_capacity(64);
-    let (mut node, mut cell) = (0usize, root);
+    // Cells to visit, nearest first: the first leaves tested are near `p`, so the ball shrinks early
+    // and few cells are left within it. Keys are squared distances' bits (non-negative floats order
+    // as their bits do).
+    let mut heap: BinaryHeap<Reverse<(u32, u32, [u32; 6])>> = BinaryHeap::with_capacity(64);
+    let (mut node, mut cell) = (0usize, *root);
     loop {
         let n = &nodes[node];
+        counters.node();
         if n.is_leaf() {
-            let off = n.prim_offset() as usize;
-            for &prim in &prims[off..off + n.prim_count() as usize] {
-                let cand = nearest_of(tris, prim, p);
-                if cand.beats(&best) {
-                    let d = cand.dist2.sqrt() + slack;
-                    best_reach = d * d;
-                    best = Some(cand);
-                }
-            }
+            counters.tests(n.prim_count() as usize);
+            leaf(n.prim_offset() as usize, n.prim_count() as usize, &mut best, &mut reach);
         } else {
             let (axis, split) = (n.axis(), n.split());
             let (below, above) = cell.split(axis, split);
@@ -87,8 +138,8 @@ pub fn nearest_triangle(tree: &KdTree, tris: &[[Vec3; 3]], p: Vec3) -> Option<Ne
             };
             if !far.2 {
                 let d = box_dist2(&far.1, p);
-                if d <= best_reach {
-                    stack.push((far.0, far.1, d));
+                if d <= reach.0 {
+                    heap.push(Reverse((d.to_bits(), far.0 as u32, pack(&far.1))));
                 }
             }
             if !near.2 {
@@ -96,15 +147,24 @@ pub fn nearest_triangle(tree: &KdTree, tris: &[[Vec3; 3]], p: Vec3) -> Option<Ne
                 continue;
             }
         }
-        // Next cell still within reach of the best so far.
-        loop {
-            let Some((n, c, d)) = stack.pop() else { return best };
-            if d <= best_reach {
-                (node, cell) = (n, c);
-                break;
-            }
+        // The nearest cell left, if it is within reach of the best so far.
+        let Some(Reverse((d, n, c))) = heap.pop() else { return best };
+        if f32::from_bits(d) > reach.0 {
+            return best;
         }
+        (node, cell) = (n as usize, unpack(&c));
     }
+}
+
+/// A box as bits, so that heap entries are totally ordered (only the distance key is compared first;
+/// ties fall through to these, any order is fine).
+fn pack(b: &Aabb) -> [u32; 6] {
+    [b.lo.x, b.lo.y, b.lo.z, b.hi.x, b.hi.y, b.hi.z].map(f32::to_bits)
+}
+
+fn unpack(c: &[u32; 6]) -> Aabb {
+    let f = c.map(f32::from_bits);
+    Aabb::new(Vec3::new(f[0], f[1], f[2]), Vec3::new(f[3], f[4], f[5]))
 }
 
 /// [`nearest_triangle`] by testing every triangle.

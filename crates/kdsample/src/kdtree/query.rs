@@ -240,9 +240,14 @@ impl TriangleAccel {
         self.ropes.get_or_init(|| Ropes::new(&self.nodes, &self.tree.bounds))
     }
 
+    /// The nodes the walks use: the tree's, with each leaf's offset pointing at its first lane.
+    pub(crate) fn lane_nodes(&self) -> &[KdNode] {
+        &self.nodes
+    }
+
     /// A leaf's lane block, its stride and its lanes' primitives.
     #[inline(always)]
-    fn leaf_block(&self, first: usize, count: usize) -> (&[f32], usize, &[u32]) {
+    pub(crate) fn leaf_block(&self, first: usize, count: usize) -> (&[f32], usize, &[u32]) {
         let stride = count.div_ceil(4) * 4;
         (&self.lanes[9 * first..9 * (first + stride)], stride, &self.lane_prims[first..first + stride])
     }
@@ -383,6 +388,70 @@ impl TriangleAccel {
             AnyLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, t_max: ray.t_max, hit: false, width: PhantomData };
         self.traverse::<false, W, C, _>(ray, walk, &mut t_best, counters, &mut leaf);
         leaf.hit
+    }
+}
+
+/// Every hit along a ray (see [`super::crossings`]): the walk never stops and no cell is pruned, each
+/// leaf's lanes are tested with the kernel's width, and the tie rule is applied to the hits only.
+impl TriangleAccel {
+    /// Every triangle `ray` hits within `[ray.t_min, ray.t_max]` under the tie rule of
+    /// [`WatertightRay::intersect_once`], into `hits` (cleared first), sorted by `t`, then by index;
+    /// `tris` are the triangles the accelerator was made from ([`Self::new`]).
+    pub fn all_hits<C: Counters>(&self, ray: &Ray, tris: &[[Vec3; 3]], hits: &mut Vec<Hit>, counters: &mut C) {
+        hits.clear();
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
+            Kernel::Avx2 => unsafe { self.all_hits_avx2(ray, tris, hits, counters) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above (AVX-512F and AVX2 detected).
+            Kernel::Avx512 => unsafe { self.all_hits_avx512(ray, tris, hits, counters) },
+            _ => self.all_hits_w::<Sse4, C>(ray, tris, hits, counters),
+        }
+        super::crossings::sort_unique(hits);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn all_hits_avx2<C: Counters>(&self, ray: &Ray, tris: &[[Vec3; 3]], hits: &mut Vec<Hit>, counters: &mut C) {
+        self.all_hits_w::<Avx2, C>(ray, tris, hits, counters)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    fn all_hits_avx512<C: Counters>(&self, ray: &Ray, tris: &[[Vec3; 3]], hits: &mut Vec<Hit>, counters: &mut C) {
+        self.all_hits_w::<Avx512, C>(ray, tris, hits, counters)
+    }
+
+    #[inline(always)]
+    fn all_hits_w<W: LeafTest, C: Counters>(
+        &self,
+        ray: &Ray,
+        tris: &[[Vec3; 3]],
+        hits: &mut Vec<Hit>,
+        counters: &mut C,
+    ) {
+        let wt = WatertightRay::new(ray);
+        match wt.dominant_axis() {
+            0 => self.all_hits_axis::<0, W, C>(ray, &wt, tris, hits, counters),
+            1 => self.all_hits_axis::<1, W, C>(ray, &wt, tris, hits, counters),
+            _ => self.all_hits_axis::<2, W, C>(ray, &wt, tris, hits, counters),
+        }
+    }
+
+    #[inline(always)]
+    fn all_hits_axis<const KZ: usize, W: LeafTest, C: Counters>(
+        &self,
+        ray: &Ray,
+        wt: &WatertightRay,
+        tris: &[[Vec3; 3]],
+        hits: &mut Vec<Hit>,
+        counters: &mut C,
+    ) {
+        let mut t_end = ray.t_max;
+        let mut leaf =
+            AllLeaf::<KZ, W> { accel: self, wt, tris, t_min: ray.t_min, t_max: ray.t_max, hits, width: PhantomData };
+        self.traverse::<false, W, C, _>(ray, Walk::Root, &mut t_end, counters, &mut leaf);
     }
 }
 
@@ -709,6 +778,39 @@ impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut AnyLeaf<
     }
 }
 
+/// The all-hits leaf test: keeps every hit the tie rule owns; never ends the walk.
+struct AllLeaf<'a, const KZ: usize, W> {
+    accel: &'a TriangleAccel,
+    wt: &'a WatertightRay,
+    tris: &'a [[Vec3; 3]],
+    t_min: f32,
+    t_max: f32,
+    hits: &'a mut Vec<Hit>,
+    width: PhantomData<W>,
+}
+
+impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut AllLeaf<'_, KZ, W> {
+    #[inline(always)]
+    fn leaf(&mut self, first: usize, count: usize, _: &mut f32, c: &mut C) -> bool {
+        c.tests(count);
+        let (block, stride, prims) = self.accel.leaf_block(first, count);
+        let (wt, tris, hits) = (self.wt, self.tris, &mut *self.hits);
+        W::each::<KZ>(wt, block, stride, self.t_min, self.t_max, &mut |lane, t, u, v| {
+            let prim = prims[lane];
+            // Only a hit on an edge or corner needs the tie rule (and the triangle's corners, a cache
+            // miss): an edge function of 0 makes u or v exactly 0, or u + v 1 within rounding.
+            let on_edge = u == 0.0 || v == 0.0 || u + v > 0.9999;
+            if !on_edge || {
+                let [a, b, c] = tris[prim as usize];
+                wt.owns_hit(a, b, c)
+            } {
+                hits.push(Hit { t, prim, u, v });
+            }
+        });
+        false
+    }
+}
+
 /// Folds the hits of lanes `j..` of a leaf into the closest hit so far.
 #[inline(always)]
 fn take_hits<const W: usize>(h: &WideHits<W>, prims: &[u32], j: usize, t_best: &mut f32, best: &mut Option<Hit>) {
@@ -755,6 +857,26 @@ trait LeafTest {
     );
     /// The number of lanes tested up to and including the first hit, if any hits.
     fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize>;
+    /// Calls `f(lane, t, u, v)` for every lane of the leaf hit within `[t_min, t_max]`.
+    fn each<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        t_min: f32,
+        t_max: f32,
+        f: &mut impl FnMut(usize, f32, f32, f32),
+    );
+}
+
+/// Calls `f` for the hit lanes of lanes `j..` of a leaf.
+#[inline(always)]
+fn each_hit<const W: usize>(h: &WideHits<W>, j: usize, f: &mut impl FnMut(usize, f32, f32, f32)) {
+    let mut mask = h.mask;
+    while mask != 0 {
+        let lane = mask.trailing_zeros() as usize;
+        mask &= mask - 1;
+        f(j + lane, h.t[lane], h.u[lane], h.v[lane]);
+    }
 }
 
 /// Four lanes at a time through glam.
@@ -792,6 +914,22 @@ impl LeafTest for Sse4 {
             j += 4;
         }
         None
+    }
+
+    #[inline(always)]
+    fn each<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        t_min: f32,
+        t_max: f32,
+        f: &mut impl FnMut(usize, f32, f32, f32),
+    ) {
+        let mut j = 0;
+        while j < stride {
+            each_hit(&wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max), j, f);
+            j += 4;
+        }
     }
 }
 
@@ -839,6 +977,26 @@ impl LeafTest for Avx2 {
         }
         (j < stride && wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0).then_some(stride)
     }
+
+    #[inline(always)]
+    fn each<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        t_min: f32,
+        t_max: f32,
+        f: &mut impl FnMut(usize, f32, f32, f32),
+    ) {
+        let mut j = 0;
+        while j + 8 <= stride {
+            // SAFETY: as in `closest`: AVX2 was detected before any caller could get here.
+            each_hit(&unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, t_max) }, j, f);
+            j += 8;
+        }
+        if j < stride {
+            each_hit(&wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max), j, f);
+        }
+    }
 }
 
 /// Sixteen lanes at a time with AVX-512F for leaves of more than eight triangles, else as [`Avx2`].
@@ -884,6 +1042,26 @@ impl LeafTest for Avx512 {
             j += 16;
         }
         None
+    }
+
+    #[inline(always)]
+    fn each<const KZ: usize>(
+        wt: &WatertightRay,
+        block: &[f32],
+        stride: usize,
+        t_min: f32,
+        t_max: f32,
+        f: &mut impl FnMut(usize, f32, f32, f32),
+    ) {
+        if stride <= 8 {
+            return Avx2::each::<KZ>(wt, block, stride, t_min, t_max, f);
+        }
+        let mut j = 0;
+        while j < stride {
+            // SAFETY: only reached from `*_avx512`, called once AVX-512F was detected.
+            each_hit(&unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, t_max) }, j, f);
+            j += 16;
+        }
     }
 }
 
