@@ -7,6 +7,7 @@ use rayon::prelude::*;
 
 use crate::accel::{Accel, RayHit};
 use crate::geometry::{Hit, Ray};
+use crate::kdtree::packet::LANES;
 use crate::kdtree::traverse::NoCounters;
 
 /// Rays or points per parallel task.
@@ -85,13 +86,9 @@ impl Accel {
     pub fn count_intersections(&self, rays: &[Ray]) -> Vec<u32> {
         rays.par_chunks(CHUNK)
             .flat_map_iter(|c| {
-                let mut buf: Vec<Hit> = Vec::new();
-                c.iter()
-                    .map(|r| {
-                        self.accel.all_hits(r, &self.tris, &mut buf, &mut NoCounters);
-                        buf.len() as u32
-                    })
-                    .collect::<Vec<_>>()
+                let mut counts = Vec::with_capacity(c.len());
+                self.hits_in_chunk(c, |_, hits| counts.push(hits.len() as u32));
+                counts
             })
             .collect()
     }
@@ -104,13 +101,12 @@ impl Accel {
         let parts: Vec<(Vec<u32>, Vec<RayHit>)> = rays
             .par_chunks(CHUNK)
             .map(|c| {
-                let (mut counts, mut hits, mut buf) = (Vec::with_capacity(c.len()), Vec::new(), Vec::new());
-                for r in c {
-                    self.accel.all_hits(r, &self.tris, &mut buf, &mut NoCounters);
-                    counts.push(buf.len() as u32);
-                    hits.extend(buf.iter().map(|&h| self.ray_hit(h)));
-                }
-                (counts, hits)
+                let (mut counts, mut out) = (Vec::with_capacity(c.len()), Vec::new());
+                self.hits_in_chunk(c, |_, hits| {
+                    counts.push(hits.len() as u32);
+                    out.extend(hits.iter().map(|&h| self.ray_hit(h)));
+                });
+                (counts, out)
             })
             .collect();
         let total: usize = parts.iter().map(|p| p.1.len()).sum();
@@ -132,6 +128,26 @@ impl Accel {
             out.hits.extend(hits);
         }
         out
+    }
+
+    /// Calls `f(i, hits)` with every hit of each of `rays`, in order: as packets of 8 neighbours
+    /// unless [`Self::set_packets`] turned them off (the same hits either way).
+    fn hits_in_chunk(&self, rays: &[Ray], mut f: impl FnMut(usize, &[Hit])) {
+        if !self.packets() {
+            let mut buf = Vec::new();
+            for (i, r) in rays.iter().enumerate() {
+                self.accel.all_hits(r, &self.tris, &mut buf, &mut NoCounters);
+                f(i, &buf);
+            }
+            return;
+        }
+        let mut bufs: [Vec<Hit>; LANES] = std::array::from_fn(|_| Vec::new());
+        for (k, group) in rays.chunks(LANES).enumerate() {
+            self.accel.all_hits_packet(group, &self.tris, &mut bufs, &mut NoCounters);
+            for (j, hits) in bufs.iter().take(group.len()).enumerate() {
+                f(k * LANES + j, hits);
+            }
+        }
     }
 
     /// The surface point nearest `p` (ties go to the lower triangle index); None for a non-finite `p`.

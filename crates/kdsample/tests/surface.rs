@@ -148,6 +148,17 @@ proptest! {
                     accel.all_hits(ray, &tris, &mut got, &mut NoCounters);
                     prop_assert_eq!(&got, &brute_hits(&tris, ray), "{} {:?}: ray {:?}", kernel.name(), traversal, ray);
                 }
+                // Packets of up to 8 of them (mixed signs, and a coherent bundle around the first).
+                let bundle: Vec<Ray> = (0..8)
+                    .map(|k| Ray { dir: rays[0].dir + Vec3::new(0.01 * k as f32, -0.005 * k as f32, 0.0), ..rays[0] })
+                    .collect();
+                let mut bufs: [Vec<kdsample::Hit>; 8] = Default::default();
+                for group in rays.chunks(8).chain([bundle.as_slice()]) {
+                    accel.all_hits_packet(group, &tris, &mut bufs, &mut NoCounters);
+                    for (ray, hits) in group.iter().zip(&bufs) {
+                        prop_assert_eq!(hits, &brute_hits(&tris, ray), "{} packet: ray {:?}", kernel.name(), ray);
+                    }
+                }
             }
         }
     }

@@ -453,6 +453,71 @@ impl TriangleAccel {
             AllLeaf::<KZ, W> { accel: self, wt, tris, t_min: ray.t_min, t_max: ray.t_max, hits, width: PhantomData };
         self.traverse::<false, W, C, _>(ray, Walk::Root, &mut t_end, counters, &mut leaf);
     }
+
+    /// [`Self::all_hits`] of up to [`LANES`] rays, `hits[i]` for `rays[i]`, traced as packets of rays
+    /// with equal direction signs (the same answers; faster on coherent rays).
+    pub fn all_hits_packet<C: Counters>(
+        &self,
+        rays: &[Ray],
+        tris: &[[Vec3; 3]],
+        hits: &mut [Vec<Hit>; LANES],
+        counters: &mut C,
+    ) {
+        assert!(rays.len() <= LANES, "at most {LANES} rays per packet");
+        hits.iter_mut().for_each(Vec::clear);
+        let lane_rays = LaneRays::new(rays);
+        for_sign_groups(rays, |lanes| {
+            if lanes.count_ones() == 1 {
+                let i = lanes.trailing_zeros() as usize;
+                self.all_hits(&rays[i], tris, &mut hits[i], counters);
+            } else {
+                match self.kernel {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: as in `closest_packet`.
+                    Kernel::Avx2 | Kernel::Avx512 => unsafe {
+                        self.all_packet_avx2(rays, &lane_rays, lanes, tris, hits, counters)
+                    },
+                    _ => self.all_packet_w::<Sse4, Scalar8, C>(rays, &lane_rays, lanes, tris, hits, counters),
+                }
+                let mut m = lanes;
+                while m != 0 {
+                    super::crossings::sort_unique(&mut hits[m.trailing_zeros() as usize]);
+                    m &= m - 1;
+                }
+            }
+        });
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn all_packet_avx2<C: Counters>(
+        &self,
+        rays: &[Ray],
+        lr: &LaneRays,
+        lanes: u32,
+        tris: &[[Vec3; 3]],
+        hits: &mut [Vec<Hit>; LANES],
+        counters: &mut C,
+    ) {
+        self.all_packet_w::<Avx2, Avx8, C>(rays, lr, lanes, tris, hits, counters)
+    }
+
+    #[inline(always)]
+    fn all_packet_w<W: LeafTest, L: Lanes, C: Counters>(
+        &self,
+        rays: &[Ray],
+        lr: &LaneRays,
+        lanes: u32,
+        tris: &[[Vec3; 3]],
+        hits: &mut [Vec<Hit>; LANES],
+        counters: &mut C,
+    ) {
+        let p = Packet::new(&self.tree.bounds, rays, lanes);
+        let mut t_end = lr.t_max;
+        let mut leaf = AllPacket::<W> { accel: self, rays: lr, tris, hits, width: PhantomData };
+        let mut unused = [NO_LEAF; LANES];
+        traverse_packet::<false, L, C, _>(&self.nodes, &p, &mut t_end, counters, &mut leaf, &mut unused);
+    }
 }
 
 /// Packets (see [`super::packet`]): rays grouped by direction signs, each group of two or more walking
@@ -731,6 +796,58 @@ impl StartLeaf {
     pub const NONE: StartLeaf = StartLeaf(NO_LEAF);
 }
 
+/// The all-hits packet leaf test: every lane's hits that the tie rule owns; no lane is ever done.
+struct AllPacket<'a, W> {
+    accel: &'a TriangleAccel,
+    rays: &'a LaneRays,
+    tris: &'a [[Vec3; 3]],
+    hits: &'a mut [Vec<Hit>; LANES],
+    width: PhantomData<W>,
+}
+
+impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut AllPacket<'_, W> {
+    #[inline(always)]
+    fn leaf(&mut self, first: usize, count: usize, mask: u32, _: &mut [f32; LANES], c: &mut C) -> u32 {
+        let (block, stride, prims) = self.accel.leaf_block(first, count);
+        let mut m = mask;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            c.tests(count);
+            let (wt, t_min, t_max) = (&self.rays.wts[i], self.rays.t_min[i], self.rays.t_max[i]);
+            let mut keep = owned_hits(wt, prims, self.tris, &mut self.hits[i]);
+            match wt.dominant_axis() {
+                0 => W::each::<0>(wt, block, stride, t_min, t_max, &mut keep),
+                1 => W::each::<1>(wt, block, stride, t_min, t_max, &mut keep),
+                _ => W::each::<2>(wt, block, stride, t_min, t_max, &mut keep),
+            }
+        }
+        0
+    }
+}
+
+/// The callback of [`LeafTest::each`] that keeps a leaf's hits the tie rule owns. Only a hit on an
+/// edge or corner needs the rule (and the triangle's corners, a cache miss): an edge function of 0
+/// makes the reported u or v exactly 0, or u + v 1 within rounding.
+#[inline(always)]
+fn owned_hits<'a>(
+    wt: &'a WatertightRay,
+    prims: &'a [u32],
+    tris: &'a [[Vec3; 3]],
+    hits: &'a mut Vec<Hit>,
+) -> impl FnMut(usize, f32, f32, f32) + 'a {
+    move |lane, t, u, v| {
+        let prim = prims[lane];
+        let on_edge = u == 0.0 || v == 0.0 || u + v > 0.9999;
+        if !on_edge || {
+            let [a, b, c] = tris[prim as usize];
+            wt.owns_hit(a, b, c)
+        } {
+            hits.push(Hit { t, prim, u, v });
+        }
+    }
+}
+
 /// The closest-hit leaf test: folds each leaf's hits into `best`.
 struct ClosestLeaf<'a, const KZ: usize, W> {
     accel: &'a TriangleAccel,
@@ -794,19 +911,8 @@ impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut AllLeaf<
     fn leaf(&mut self, first: usize, count: usize, _: &mut f32, c: &mut C) -> bool {
         c.tests(count);
         let (block, stride, prims) = self.accel.leaf_block(first, count);
-        let (wt, tris, hits) = (self.wt, self.tris, &mut *self.hits);
-        W::each::<KZ>(wt, block, stride, self.t_min, self.t_max, &mut |lane, t, u, v| {
-            let prim = prims[lane];
-            // Only a hit on an edge or corner needs the tie rule (and the triangle's corners, a cache
-            // miss): an edge function of 0 makes u or v exactly 0, or u + v 1 within rounding.
-            let on_edge = u == 0.0 || v == 0.0 || u + v > 0.9999;
-            if !on_edge || {
-                let [a, b, c] = tris[prim as usize];
-                wt.owns_hit(a, b, c)
-            } {
-                hits.push(Hit { t, prim, u, v });
-            }
-        });
+        let mut keep = owned_hits(self.wt, prims, self.tris, self.hits);
+        W::each::<KZ>(self.wt, block, stride, self.t_min, self.t_max, &mut keep);
         false
     }
 }
