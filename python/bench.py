@@ -6,6 +6,11 @@ fractions agree. Build time counts everything before the first ray can be answer
 build their Embree BVH lazily: their "build" is the first cast minus a warm cast).
 
     python3 python/bench.py [SCENE] [--repeat 5] [--size 1024] [--json]
+    python3 python/bench.py [SCENE] --methods [--points 1000000]
+
+`--methods` times every RaycastingScene method kdsample has (count and list intersections on the
+primary rays, closest points, distances, signed distances and occupancy on points uniform in the box)
+against Open3D's on the same arrays, and checks the answers agree where both are exact.
 
 Needs `pip install ./python` and, for the peers, `pip install open3d-cpu trimesh embreex` (each peer is
 skipped, with a note, when missing).
@@ -130,15 +135,70 @@ def bench_trimesh(v, f, rays, repeat):
     return build, cast, None, (ids >= 0).mean(), None
 
 
+def bench_methods(v, f, rays, n_points, repeat):
+    """Rows (method, ours s, Open3D s, agreement) for the RaycastingScene methods beyond cast_rays."""
+    import open3d as o3d
+
+    rng = np.random.default_rng(1)
+    lo, hi = v.min(0), v.max(0)
+    pts = (lo + rng.random((n_points, 3)) * (hi - lo)).astype(np.float32)
+    tree = kdsample.KdTree(v, f)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+    t_rays, t_pts = o3d.core.Tensor(rays), o3d.core.Tensor(pts)
+    scene.cast_rays(t_rays)  # Open3D builds its BVH on the first call
+
+    def same(a, b):
+        return float((a == b).mean())
+
+    def close(a, b):
+        return float((np.abs(a - b) <= 1e-5 * (1 + np.abs(b))).mean())
+
+    cases = [
+        ("count_intersections", lambda: tree.count_intersections(rays), lambda: scene.count_intersections(t_rays), same),
+        (
+            "list_intersections",
+            lambda: tree.list_intersections(rays)["ray_splits"],
+            lambda: scene.list_intersections(t_rays)["ray_splits"],
+            same,
+        ),
+        (
+            "compute_closest_points",
+            lambda: tree.compute_closest_points(pts)["points"],
+            lambda: scene.compute_closest_points(t_pts)["points"],
+            close,
+        ),
+        ("compute_distance", lambda: tree.compute_distance(pts), lambda: scene.compute_distance(t_pts), close),
+        ("compute_signed_distance", lambda: tree.compute_signed_distance(pts), lambda: scene.compute_signed_distance(t_pts), close),
+        ("compute_occupancy", lambda: tree.compute_occupancy(pts), lambda: scene.compute_occupancy(t_pts), same),
+    ]
+    rows = []
+    for name, ours, theirs, agree in cases:
+        a, b = ours(), theirs()
+        b = b.numpy() if hasattr(b, "numpy") else b
+        rows.append((name, median_time(ours, repeat), median_time(theirs, repeat), agree(np.asarray(a), np.asarray(b))))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("scene", nargs="?", default="../shared/scenes/dragon_vrip.ply.gz")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--methods", action="store_true", help="time the other RaycastingScene methods against Open3D's")
+    ap.add_argument("--points", type=int, default=1_000_000, help="query points for --methods")
     a = ap.parse_args()
     v, f = kdsample.load(a.scene)
     rays, light, diag = standard_view(v, f, a.size)
+    if a.methods:
+        rows = bench_methods(v, f, rays, a.points, a.repeat)
+        print(f"{a.scene}: {len(f)} triangles, {len(rays)} rays, {a.points} points, both cores, medians of {a.repeat}")
+        print("| method | kdsample s | Open3D s | kdsample / Open3D speed | answers agree |")
+        print("|---|---|---|---|---|")
+        for name, ours, theirs, agree in rows:
+            print(f"| {name} | {ours:.3f} | {theirs:.3f} | {theirs / ours:.2f}x | {agree:.6f} |")
+        return
     ref = kdsample.KdTree(v, f).cast_rays(rays)
     srays, sfar = shadow_rays(rays, ref["t_hit"], ref["primitive_normals"], light, diag)
     rows = []

@@ -666,5 +666,18 @@ fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<KdTree>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("INVALID_ID", INVALID_ID)?;
+    // The wheel wraps this module in a package (for its type stubs) whose `__init__` re-exports
+    // `__all__`: list everything, `__version__` included.
+    let names = [
+        "load",
+        "KdTree",
+        "create_rays_pinhole",
+        "brute_force_cast",
+        "brute_force_list_intersections",
+        "brute_force_closest_points",
+        "INVALID_ID",
+        "__version__",
+    ];
+    m.add("__all__", names.to_vec())?;
     Ok(())
 }

@@ -251,3 +251,18 @@ def test_bad_queries_raise_naming_the_argument():
     for exc, words, call in cases:
         with pytest.raises(exc, match=words):
             call()
+
+
+def test_type_stubs_name_every_public_function_and_method():
+    import ast
+
+    stub = ast.parse((Path(__file__).resolve().parents[1] / "kdsample.pyi").read_text())
+    top = {n.name for n in stub.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    top |= {t.id for n in stub.body if isinstance(n, ast.AnnAssign) for t in [n.target]}
+    public = {n for n in kdsample.__all__}
+    assert public - top == set(), "functions without stubs"
+    assert kdsample.__version__ and kdsample.INVALID_ID == 2**32 - 1
+    (cls,) = [n for n in stub.body if isinstance(n, ast.ClassDef) and n.name == "KdTree"]
+    methods = {n.name for n in cls.body if isinstance(n, ast.FunctionDef)}
+    have = {m for m in dir(kdsample.KdTree) if not m.startswith("_")} | {"__init__", "__len__"}
+    assert have - methods == set(), "methods without stubs"
