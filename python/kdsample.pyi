@@ -5,7 +5,7 @@ float64 and nested lists are converted once. Results have the input's leading sh
 """
 
 from os import PathLike
-from typing import Any, Optional, Union, overload
+from typing import Any, Optional, Sequence, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -62,6 +62,23 @@ class KdTree:
         max_depth: Optional[int] = None,
         bad_refines: Optional[int] = None,
     ) -> None: ...
+    @staticmethod
+    def from_meshes(
+        meshes: Sequence[tuple[ArrayLike, ArrayLike]],
+        *,
+        preset: str = "fast",
+        sample: Optional[float] = None,
+        refine: bool = False,
+        seed: int = 0,
+        threads: Optional[int] = None,
+        isect_cost: Optional[float] = None,
+        trav_cost: Optional[float] = None,
+        empty_bonus: Optional[float] = None,
+        leaf_size: Optional[int] = None,
+        max_depth: Optional[int] = None,
+        bad_refines: Optional[int] = None,
+    ) -> "KdTree":
+        """One tree over several meshes; hits report the mesh as geometry_ids and its face as primitive_ids."""
     def stats(self) -> dict[str, Any]:
         """The tree's statistics under the names of `kdsample build --json`."""
     def cast_rays(

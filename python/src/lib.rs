@@ -14,7 +14,7 @@ use kd::kdtree::packet::LANES as PACKET;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
 use kd::sample::{PrimSet, SampleInfo, SampleSpec};
 use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
-use kd::{Accel, Ray, RayHit, Scene, StartLeaf, TreeStats};
+use kd::{Accel, Geometries, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -168,26 +168,30 @@ struct KdTree {
     stats: TreeStats,
     sample: Option<SampleInfo>,
     pool: rayon::ThreadPool,
+    /// For a tree of several meshes ([`KdTree::from_meshes`]): where each mesh's faces start.
+    geometries: Option<Geometries>,
 }
 
-#[pymethods]
-impl KdTree {
-    #[new]
-    #[pyo3(signature = (vertices, faces=None, *, preset="fast", sample=None, refine=false, seed=0, threads=None,
-        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
+/// One mesh of `KdTree.from_meshes`: positions and faces, and borrowed.
+type MeshArrays = (Vec<[f32; 3]>, Vec<Vec<u32>>);
+type MeshRef<'a> = (&'a [[f32; 3]], &'a [Vec<u32>]);
+
+/// The build parameters, sampling and thread pool of `KdTree(...)` and `KdTree.from_meshes(...)`.
+struct BuildOptions {
+    params: BuildParams,
+    spec: Option<SampleSpec>,
+    pool: rayon::ThreadPool,
+}
+
+impl BuildOptions {
     #[allow(clippy::too_many_arguments)]
     fn new(
-        py: Python<'_>,
-        vertices: &Bound<'_, PyAny>,
-        faces: Option<&Bound<'_, PyAny>>,
         preset: &str,
         sample: Option<f64>,
         refine: bool,
         seed: u64,
         threads: Option<usize>,
-        isect_cost: Option<f32>,
-        trav_cost: Option<f32>,
-        empty_bonus: Option<f32>,
+        [isect_cost, trav_cost, empty_bonus]: [Option<f32>; 3],
         leaf_size: Option<u32>,
         max_depth: Option<u32>,
         bad_refines: Option<u32>,
@@ -233,21 +237,66 @@ impl KdTree {
             .num_threads(threads.unwrap_or(0))
             .build()
             .map_err(|e| PyRuntimeError::new_err(format!("threads: {e}")))?;
+        Ok(BuildOptions { params, spec, pool })
+    }
+
+    /// A triangle tree over the scene `scene()` makes, built without the GIL on the pool.
+    fn surface(self, py: Python<'_>, scene: impl FnOnce() -> kd::Result<Scene> + Send) -> PyResult<KdTree> {
+        let BuildOptions { params, spec, pool } = self;
+        let accel = py.detach(|| pool.install(|| Accel::build_with(&scene()?, &params, spec.as_ref())));
+        let accel = accel.map_err(core_err)?;
+        let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None })
+    }
+}
+
+/// `e` with its message prefixed by `prefix` (same exception type).
+fn prefixed(py: Python<'_>, e: PyErr, prefix: &str) -> PyErr {
+    let msg = format!("{prefix}{}", e.value(py));
+    if e.is_instance_of::<PyTypeError>(py) { PyTypeError::new_err(msg) } else { PyValueError::new_err(msg) }
+}
+
+#[pymethods]
+impl KdTree {
+    #[new]
+    #[pyo3(signature = (vertices, faces=None, *, preset="fast", sample=None, refine=false, seed=0, threads=None,
+        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        vertices: &Bound<'_, PyAny>,
+        faces: Option<&Bound<'_, PyAny>>,
+        preset: &str,
+        sample: Option<f64>,
+        refine: bool,
+        seed: u64,
+        threads: Option<usize>,
+        isect_cost: Option<f32>,
+        trav_cost: Option<f32>,
+        empty_bonus: Option<f32>,
+        leaf_size: Option<u32>,
+        max_depth: Option<u32>,
+        bad_refines: Option<u32>,
+    ) -> PyResult<Self> {
+        let opts = BuildOptions::new(
+            preset,
+            sample,
+            refine,
+            seed,
+            threads,
+            [isect_cost, trav_cost, empty_bonus],
+            leaf_size,
+            max_depth,
+            bad_refines,
+        )?;
         let positions = read_points(vertices, "vertices")?;
         match faces {
             Some(f) if !f.is_none() => {
                 let faces = read_faces(f)?;
-                let accel = py.detach(|| {
-                    pool.install(|| {
-                        let scene = faces.scene(&positions)?;
-                        Accel::build_with(&scene, &params, spec.as_ref())
-                    })
-                });
-                let accel = accel.map_err(core_err)?;
-                let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-                Ok(KdTree { accel: Some(accel), stats, sample, pool })
+                opts.surface(py, move || faces.scene(&positions))
             }
             _ => {
+                let BuildOptions { params, spec, pool } = opts;
                 let built = py.detach(|| {
                     pool.install(|| {
                         let scene = Scene::from_points(&positions)?;
@@ -255,9 +304,67 @@ impl KdTree {
                     })
                 });
                 let (_, stats, sample) = built.map_err(core_err)?;
-                Ok(KdTree { accel: None, stats, sample, pool })
+                Ok(KdTree { accel: None, stats, sample, pool, geometries: None })
             }
         }
+    }
+
+    /// `KdTree.from_meshes([(vertices, faces), ...], **options)`: one tree over several meshes (the
+    /// options of `KdTree`). Hits report the mesh as `geometry_ids` (its index in the list, as
+    /// Open3D's `add_triangles` numbers them) and the face within it as `primitive_ids`.
+    #[staticmethod]
+    #[pyo3(signature = (meshes, *, preset="fast", sample=None, refine=false, seed=0, threads=None,
+        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_meshes(
+        py: Python<'_>,
+        meshes: &Bound<'_, PyAny>,
+        preset: &str,
+        sample: Option<f64>,
+        refine: bool,
+        seed: u64,
+        threads: Option<usize>,
+        isect_cost: Option<f32>,
+        trav_cost: Option<f32>,
+        empty_bonus: Option<f32>,
+        leaf_size: Option<u32>,
+        max_depth: Option<u32>,
+        bad_refines: Option<u32>,
+    ) -> PyResult<Self> {
+        let opts = BuildOptions::new(
+            preset,
+            sample,
+            refine,
+            seed,
+            threads,
+            [isect_cost, trav_cost, empty_bonus],
+            leaf_size,
+            max_depth,
+            bad_refines,
+        )?;
+        let bad = || PyTypeError::new_err("meshes: expected a list of (vertices, faces) pairs");
+        let mut parts: Vec<MeshArrays> = Vec::new();
+        for (g, item) in meshes.try_iter().map_err(|_| bad())?.enumerate() {
+            let item = item?;
+            let (v, f): (Bound<'_, PyAny>, Bound<'_, PyAny>) = item.extract().map_err(|_| bad())?;
+            let positions = read_points(&v, &format!("meshes[{g}] vertices"))?;
+            let faces = match read_faces(&f).map_err(|e| prefixed(py, e, &format!("meshes[{g}] ")))? {
+                Faces::Triangles(t) => t.into_iter().map(|t| t.to_vec()).collect(),
+                Faces::Polygons(p) => p,
+            };
+            parts.push((positions, faces));
+        }
+        if parts.is_empty() {
+            return Err(PyValueError::new_err("meshes: the list is empty"));
+        }
+        let geometries = std::sync::Mutex::new(None);
+        let tree = opts.surface(py, || {
+            let refs: Vec<MeshRef<'_>> = parts.iter().map(|(v, f)| (&v[..], &f[..])).collect();
+            let (scene, g) = Scene::from_meshes(&refs)?;
+            *geometries.lock().expect("not poisoned") = Some(g);
+            Ok(scene)
+        })?;
+        Ok(KdTree { geometries: geometries.into_inner().expect("not poisoned"), ..tree })
     }
 
     /// The tree's statistics under the names of `kdsample build --json` (plus the sampled pipeline's
@@ -337,7 +444,7 @@ impl KdTree {
                     })
             })
         });
-        let geometry: Vec<u32> = ids.iter().map(|&i| if i == INVALID_ID { INVALID_ID } else { 0 }).collect();
+        let (geometry, ids): (Vec<u32>, Vec<u32>) = ids.into_iter().map(|i| self.ids(i)).unzip();
         let lead = args.lead();
         let d = PyDict::new(py);
         d.set_item("t_hit", shaped(py, t_hit, lead, &[])?)?;
@@ -428,8 +535,9 @@ impl KdTree {
         d.set_item("ray_splits", PyArray1::from_vec(py, list.ray_splits))?;
         d.set_item("ray_ids", PyArray1::from_vec(py, list.ray_ids))?;
         d.set_item("t_hit", PyArray1::from_vec(py, list.hits.iter().map(|h| h.t).collect()))?;
-        d.set_item("geometry_ids", PyArray1::from_vec(py, vec![0u32; m]))?;
-        d.set_item("primitive_ids", PyArray1::from_vec(py, list.hits.iter().map(|h| h.face).collect()))?;
+        let (geometry, ids): (Vec<u32>, Vec<u32>) = list.hits.iter().map(|h| self.ids(h.face)).unzip();
+        d.set_item("geometry_ids", PyArray1::from_vec(py, geometry))?;
+        d.set_item("primitive_ids", PyArray1::from_vec(py, ids))?;
         let uvs: Vec<f32> = list.hits.iter().flat_map(|h| [h.u, h.v]).collect();
         d.set_item("primitive_uvs", shaped(py, uvs, &[m], &[2])?)?;
         let normals: Vec<f32> = list.hits.iter().flat_map(|h| h.normal.to_array()).collect();
@@ -463,7 +571,8 @@ impl KdTree {
         }
         let d = PyDict::new(py);
         d.set_item("points", shaped(py, points, &lead, &[3])?)?;
-        d.set_item("geometry_ids", shaped(py, vec![0u32; n], &lead, &[])?)?;
+        let (geometry, ids): (Vec<u32>, Vec<u32>) = ids.into_iter().map(|i| self.ids(i)).unzip();
+        d.set_item("geometry_ids", shaped(py, geometry, &lead, &[])?)?;
         d.set_item("primitive_ids", shaped(py, ids, &lead, &[])?)?;
         d.set_item("primitive_uvs", shaped(py, uvs, &lead, &[2])?)?;
         d.set_item("primitive_normals", shaped(py, normals, &lead, &[3])?)?;
@@ -544,6 +653,17 @@ impl KdTree {
             .build()
             .map_err(|e| PyRuntimeError::new_err(format!("nthreads: {e}")))?;
         Ok(py.detach(|| pool.install(f)))
+    }
+
+    /// (geometry id, primitive id) of a scene face: the mesh and its face for a tree of several
+    /// meshes, else (0, face); `INVALID_ID` twice for a miss.
+    #[inline]
+    fn ids(&self, face: u32) -> (u32, u32) {
+        match &self.geometries {
+            _ if face == INVALID_ID => (INVALID_ID, INVALID_ID),
+            Some(g) => g.locate(face),
+            None => (0, face),
+        }
     }
 
     fn surface(&self) -> PyResult<&Accel> {

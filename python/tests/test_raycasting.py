@@ -266,3 +266,41 @@ def test_type_stubs_name_every_public_function_and_method():
     methods = {n.name for n in cls.body if isinstance(n, ast.FunctionDef)}
     have = {m for m in dir(kdsample.KdTree) if not m.startswith("_")} | {"__init__", "__len__"}
     assert have - methods == set(), "methods without stubs"
+
+
+def test_several_meshes_in_one_tree_report_their_geometry_and_face():
+    a, fa = grid_cube(1)
+    b, fb = kdsample.load("builtin:sphereflake:0")
+    b = (b - b.min(0)) / (b.max(0) - b.min(0)).max() + [3.0, 0.0, 0.0]  # beside the box
+    quad = np.array([[0, 0, -2], [1, 0, -2], [1, 1, -2], [0, 1, -2]], np.float32)
+    meshes = [(a, fa), (b.astype(np.float32), fb), (quad, np.array([[0, 1, 2, 3]]))]
+    tree = kdsample.KdTree.from_meshes(meshes)
+    whole_v = np.concatenate([m[0] for m in meshes[:2]])
+    whole_f = np.concatenate([fa, fb + len(a)])
+    rays = awkward_rays(whole_v, 3000, seed=2)
+    hit = tree.cast_rays(rays)
+    # Against one tree per mesh: the nearest of their hits, with its mesh's index.
+    per = [kdsample.KdTree(v, f).cast_rays(rays) for v, f in meshes]
+    t = np.stack([p["t_hit"] for p in per])
+    best = np.argmin(t, axis=0)
+    missed = np.isinf(t.min(0))
+    np.testing.assert_array_equal(hit["t_hit"], t.min(0))
+    np.testing.assert_array_equal(hit["geometry_ids"][~missed], best[~missed])
+    want_prim = np.choose(best, [p["primitive_ids"] for p in per])
+    # The same t everywhere (above); a tie at a shared edge (two triangles, one t) may name either
+    # triangle, as verify's hits_agree allows, so a handful of these rays aimed at edges may differ.
+    assert (hit["primitive_ids"] != want_prim)[~missed].mean() < 0.005
+    assert np.all(hit["geometry_ids"][missed] == kdsample.INVALID_ID)
+    assert set(np.unique(hit["geometry_ids"][~missed])) >= {0, 1}
+    # A ray down through the quad and the box: the box's top and bottom, then the quad (its face 0).
+    down = np.array([[0.25, 0.75, 5, 0, 0, -1]], np.float32)
+    every = tree.list_intersections(down)
+    np.testing.assert_array_equal(every["geometry_ids"], [0, 0, 2])
+    assert every["primitive_ids"][-1] == 0
+    near = tree.compute_closest_points(np.array([[3.5, 0.5, 0.5], [0.5, 0.5, -3]], np.float32))
+    np.testing.assert_array_equal(near["geometry_ids"], [1, 2])
+    del whole_f
+    with pytest.raises(ValueError, match="mesh 1: face 0: vertex index"):
+        kdsample.KdTree.from_meshes([(a, fa), (a, fa + 100)])
+    with pytest.raises(TypeError, match="meshes"):
+        kdsample.KdTree.from_meshes([a])

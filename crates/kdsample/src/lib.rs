@@ -54,5 +54,5 @@ pub use error::{Error, Result};
 pub use geometry::{Aabb, Hit, Ray};
 pub use kdtree::{BuildParams, KdTree, Preset, StartLeaf, Traversal, TreeStats, TriangleAccel};
 pub use sample::{Mode, SampleSpec};
-pub use scene::{PrimKind, Scene, SceneError};
+pub use scene::{Geometries, PrimKind, Scene, SceneError};
 pub use surface::{ClosestPoint, Intersections};

@@ -48,6 +48,30 @@ pub struct Scene {
     pub notes: Vec<String>,
 }
 
+/// Where each mesh's faces start in a scene of several ([`Scene::from_meshes`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Geometries {
+    starts: Vec<u32>,
+}
+
+impl Geometries {
+    /// The number of meshes.
+    pub fn len(&self) -> usize {
+        self.starts.len()
+    }
+
+    /// Whether there are no meshes.
+    pub fn is_empty(&self) -> bool {
+        self.starts.is_empty()
+    }
+
+    /// The (mesh, face within that mesh) of a scene face id ([`Scene::face_ids`], [`crate::RayHit::face`]).
+    pub fn locate(&self, face: u32) -> (u32, u32) {
+        let g = self.starts.partition_point(|&s| s <= face).saturating_sub(1);
+        (g as u32, face - self.starts.get(g).copied().unwrap_or(0))
+    }
+}
+
 /// Which primitives a tree is built over.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -488,6 +512,38 @@ impl Scene {
             *id = polygon[*id as usize];
         }
         Ok(scene)
+    }
+
+    /// One scene of several meshes (each its positions and faces, as [`Scene::from_indexed`] takes
+    /// them), so that many objects share one tree. The scene's face ids number all meshes' faces in
+    /// order; [`Geometries::locate`] turns one back into (mesh, face within it). Errors name the mesh.
+    ///
+    /// ```
+    /// use kdsample::Scene;
+    /// let tri = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    /// let (scene, geometries) = Scene::from_meshes(&[(&tri[..], &[[0u32, 1, 2]][..]), (&tri[..], &[[0, 2, 1]][..])]).unwrap();
+    /// assert_eq!(scene.face_ids, [0, 1]);
+    /// assert_eq!(geometries.locate(1), (1, 0));
+    /// ```
+    pub fn from_meshes<F: AsRef<[u32]>>(meshes: &[(&[[f32; 3]], &[F])]) -> crate::Result<(Scene, Geometries)> {
+        let (mut positions, mut faces, mut starts) = (Vec::new(), Vec::<Vec<u32>>::new(), Vec::new());
+        for (g, (pos, fs)) in meshes.iter().enumerate() {
+            let base =
+                u32::try_from(positions.len()).map_err(|_| crate::Error::Input("more than 2^32 vertices".into()))?;
+            for (f, face) in fs.iter().enumerate() {
+                if let Some(&bad) = face.as_ref().iter().find(|&&i| i as usize >= pos.len()) {
+                    return Err(crate::Error::Input(format!(
+                        "mesh {g}: face {f}: vertex index {bad} out of range ({} vertices)",
+                        pos.len()
+                    )));
+                }
+            }
+            starts.push(u32::try_from(faces.len()).map_err(|_| crate::Error::Input("more than 2^32 faces".into()))?);
+            positions.extend_from_slice(pos);
+            faces.extend(fs.iter().map(|face| face.as_ref().iter().map(|&i| i + base).collect::<Vec<u32>>()));
+        }
+        let scene = Scene::from_indexed(&positions, &faces)?;
+        Ok((Scene { name: format!("{} meshes", meshes.len()), ..scene }, Geometries { starts }))
     }
 
     /// A point cloud from caller positions (every coordinate finite, at least one point), for trees
