@@ -79,6 +79,16 @@ class KdTree:
         bad_refines: Optional[int] = None,
     ) -> "KdTree":
         """One tree over several meshes; hits report the mesh as geometry_ids and its face as primitive_ids."""
+    def save(self, path: Union[str, PathLike[str]]) -> None:
+        """Writes the tree to `path` (temporary file, then rename); KdTree.load reads it back."""
+    @staticmethod
+    def load(path: Union[str, PathLike[str]], *, threads: Optional[int] = None) -> "KdTree":
+        """A tree save wrote: the same answers and statistics, without building."""
+    def to_bytes(self) -> bytes:
+        """The tree as bytes (what save writes; pickling uses them)."""
+    @staticmethod
+    def from_bytes(data: bytes, *, threads: Optional[int] = None) -> "KdTree":
+        """A tree from to_bytes' bytes."""
     def stats(self) -> dict[str, Any]:
         """The tree's statistics under the names of `kdsample build --json`."""
     def cast_rays(

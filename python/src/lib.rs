@@ -18,7 +18,7 @@ use kd::{Accel, Geometries, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 use rayon::prelude::*;
 
 /// Rays per parallel task.
@@ -628,6 +628,42 @@ impl KdTree {
         shaped(py, occ.into_iter().map(|o| o as u8 as f32).collect(), &lead, &[])
     }
 
+    /// Saves the tree to `path` (written to a temporary file and renamed): `KdTree.load(path)` reads
+    /// it back without building, with the same answers and statistics. Point trees cannot be saved.
+    fn save(&self, py: Python<'_>, path: std::path::PathBuf) -> PyResult<()> {
+        let accel = self.savable()?;
+        let extra = self.extra();
+        py.detach(|| accel.save(&path, extra)).map_err(core_err)
+    }
+
+    /// A tree `save` wrote (threads: all cores, or `threads=`).
+    #[staticmethod]
+    #[pyo3(signature = (path, *, threads=None))]
+    fn load(py: Python<'_>, path: std::path::PathBuf, threads: Option<usize>) -> PyResult<Self> {
+        let (accel, extra) = py.detach(|| Accel::load(&path)).map_err(core_err)?;
+        Self::from_saved(accel, extra, threads)
+    }
+
+    /// The tree as bytes (what `save` writes); `KdTree.from_bytes` reads them. Pickling uses these.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let accel = self.savable()?;
+        let bytes = py.detach(|| accel.to_bytes_with(self.extra()));
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// A tree from `to_bytes`' bytes.
+    #[staticmethod]
+    #[pyo3(signature = (data, *, threads=None))]
+    fn from_bytes(py: Python<'_>, data: &[u8], threads: Option<usize>) -> PyResult<Self> {
+        let (accel, extra) = py.detach(|| Accel::from_bytes(data)).map_err(core_err)?;
+        Self::from_saved(accel, extra, threads)
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let from_bytes = py.get_type::<KdTree>().getattr("from_bytes")?;
+        Ok((from_bytes, (self.to_bytes(py)?,)))
+    }
+
     /// Number of primitives (triangles, or points for a point tree).
     fn __len__(&self) -> usize {
         self.stats.primitives
@@ -664,6 +700,44 @@ impl KdTree {
             Some(g) => g.locate(face),
             None => (0, face),
         }
+    }
+
+    fn savable(&self) -> PyResult<&Accel> {
+        self.accel
+            .as_ref()
+            .ok_or_else(|| PyValueError::new_err("this KdTree is over points: only triangle trees can be saved"))
+    }
+
+    /// What the Python tree keeps beside the core's: the meshes' face starts.
+    fn extra(&self) -> serde_json::Value {
+        match &self.geometries {
+            Some(g) => serde_json::json!({ "geometry_starts": g.starts() }),
+            None => serde_json::Value::Null,
+        }
+    }
+
+    fn from_saved(accel: Accel, extra: serde_json::Value, threads: Option<usize>) -> PyResult<Self> {
+        if threads == Some(0) {
+            return Err(PyValueError::new_err("threads: must be >= 1 (or None for all cores)"));
+        }
+        let geometries = match extra.get("geometry_starts") {
+            None => None,
+            Some(v) => {
+                let starts: Vec<u32> = serde_json::from_value(v.clone())
+                    .map_err(|e| PyValueError::new_err(format!("not a saved kdsample tree: geometry starts: {e}")))?;
+                Some(
+                    Geometries::from_starts(starts).ok_or_else(|| {
+                        PyValueError::new_err("not a saved kdsample tree: geometry starts out of order")
+                    })?,
+                )
+            }
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.unwrap_or(0))
+            .build()
+            .map_err(|e| PyRuntimeError::new_err(format!("threads: {e}")))?;
+        let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries })
     }
 
     fn surface(&self) -> PyResult<&Accel> {

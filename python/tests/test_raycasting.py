@@ -304,3 +304,28 @@ def test_several_meshes_in_one_tree_report_their_geometry_and_face():
         kdsample.KdTree.from_meshes([(a, fa), (a, fa + 100)])
     with pytest.raises(TypeError, match="meshes"):
         kdsample.KdTree.from_meshes([a])
+
+
+def test_saved_and_pickled_trees_answer_as_the_tree_saved(tmp_path):
+    import pickle
+
+    v, f = kdsample.load("builtin:sphereflake:1")
+    rays = awkward_rays(v, 3000, seed=4)
+    a, fa = grid_cube(1)
+    for tree in [kdsample.KdTree(v, f, sample=10, refine=True), kdsample.KdTree.from_meshes([(v, f), (a + 5, fa)])]:
+        want = tree.cast_rays(rays)
+        path = tmp_path / "tree.kdt"
+        tree.save(path)
+        for back in [kdsample.KdTree.load(str(path), threads=1), pickle.loads(pickle.dumps(tree))]:
+            got = back.cast_rays(rays)
+            for key in want:
+                np.testing.assert_array_equal(got[key], want[key])
+            assert back.stats() == tree.stats()
+        assert not list(tmp_path.glob("*.tmp-*")), "no temporary file left"
+    with pytest.raises(FileNotFoundError, match="missing.kdt"):
+        kdsample.KdTree.load(tmp_path / "missing.kdt")
+    (tmp_path / "bad.kdt").write_bytes(b"KDSAMPLE-ACCEL\x00\x01" + b"\x00" * 20)
+    with pytest.raises(ValueError, match=r"bad\.kdt: not a saved kdsample tree"):
+        kdsample.KdTree.load(tmp_path / "bad.kdt")
+    with pytest.raises(ValueError, match="points"):
+        kdsample.KdTree(v).save(tmp_path / "points.kdt")

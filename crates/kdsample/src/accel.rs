@@ -247,6 +247,18 @@ impl Accel {
         Ok(Accel { accel, face_ids: scene.face_ids.clone(), tris, stats, sample, packets })
     }
 
+    /// An accelerator from saved parts ([`crate::persist`]).
+    pub(crate) fn from_saved(
+        accel: TriangleAccel,
+        face_ids: Vec<u32>,
+        tris: Vec<[Vec3; 3]>,
+        stats: TreeStats,
+        sample: Option<SampleInfo>,
+    ) -> Accel {
+        let packets = std::env::var("KDSAMPLE_PACKETS").map_or(true, |v| v != "0");
+        Accel { accel, face_ids, tris, stats, sample, packets }
+    }
+
     /// The closest hit of `ray` within `[ray.t_min, ray.t_max]`.
     #[inline]
     pub fn closest_hit(&self, ray: &Ray) -> Option<RayHit> {

@@ -44,6 +44,7 @@ pub mod accel;
 pub mod error;
 pub mod geometry;
 pub mod kdtree;
+pub mod persist;
 pub mod sample;
 pub mod scene;
 pub mod surface;

@@ -25,6 +25,16 @@ const ABOVE_EMPTY: u32 = 1 << 4;
 pub const MAX_LEAF_PRIMS: usize = (1 << 30) - 1;
 
 impl KdNode {
+    /// The node's two words (data, flags), for saving ([`crate::persist`]).
+    pub fn to_bits(self) -> (u32, u32) {
+        (self.data, self.flags)
+    }
+
+    /// A node from [`Self::to_bits`]'s words (checked as a tree by [`super::KdTree::from_parts`]).
+    pub fn from_bits(data: u32, flags: u32) -> Self {
+        KdNode { data, flags }
+    }
+
     pub fn inner(axis: usize, split: f32, above: u32, planar_below: bool) -> Self {
         debug_assert!(axis < 3 && (above as usize) <= MAX_NODES);
         KdNode { data: split.to_bits(), flags: axis as u32 | ((planar_below as u32) << 2) | (above << ABOVE_SHIFT) }

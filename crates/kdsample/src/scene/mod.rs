@@ -55,6 +55,16 @@ pub struct Geometries {
 }
 
 impl Geometries {
+    /// Geometries whose faces start at `starts` (non-decreasing, the first 0), e.g. saved ones.
+    pub fn from_starts(starts: Vec<u32>) -> Option<Geometries> {
+        (starts.first() == Some(&0) && starts.windows(2).all(|w| w[0] <= w[1])).then_some(Geometries { starts })
+    }
+
+    /// Where each mesh's faces start.
+    pub fn starts(&self) -> &[u32] {
+        &self.starts
+    }
+
     /// The number of meshes.
     pub fn len(&self) -> usize {
         self.starts.len()
