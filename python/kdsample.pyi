@@ -131,4 +131,8 @@ class KdTree:
         """Distance to the surface, negative inside."""
     def compute_occupancy(self, query_points: ArrayLike, nthreads: int = 0, nsamples: int = 1) -> Floats:
         """1.0 inside the surface, 0.0 outside (parity of crossings; nsamples rays vote)."""
+    def query(self, x: ArrayLike, k: int = 1) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+        """The k nearest points (a point tree), as cKDTree.query: distances and indices."""
+    def query_ball_point(self, x: ArrayLike, r: float) -> list[Any]:
+        """Indices of the points within r of each query point (a point tree), sorted."""
     def __len__(self) -> int: ...

@@ -10,10 +10,12 @@ mod camera;
 use std::path::Path;
 
 use arrays::{RayArgs, RayView, describe, read_query_points, read_starts, shaped};
+use glam::Vec3;
 use kd::kdtree::packet::LANES as PACKET;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
-use kd::sample::{PrimSet, SampleInfo, SampleSpec};
-use kd::scene::{PrimKind, SceneError, builtin, load_mesh};
+use kd::neighbours::PointTree;
+use kd::sample::{SampleInfo, SampleSpec};
+use kd::scene::{SceneError, builtin, load_mesh};
 use kd::{Accel, Geometries, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
@@ -170,6 +172,8 @@ struct KdTree {
     pool: rayon::ThreadPool,
     /// For a tree of several meshes ([`KdTree::from_meshes`]): where each mesh's faces start.
     geometries: Option<Geometries>,
+    /// For a tree over points: the points, for point queries.
+    points: Option<PointTree>,
 }
 
 /// One mesh of `KdTree.from_meshes`: positions and faces, and borrowed.
@@ -246,7 +250,7 @@ impl BuildOptions {
         let accel = py.detach(|| pool.install(|| Accel::build_with(&scene()?, &params, spec.as_ref())));
         let accel = accel.map_err(core_err)?;
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None })
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None, points: None })
     }
 }
 
@@ -297,14 +301,11 @@ impl KdTree {
             }
             _ => {
                 let BuildOptions { params, spec, pool } = opts;
-                let built = py.detach(|| {
-                    pool.install(|| {
-                        let scene = Scene::from_points(&positions)?;
-                        PrimSet::from_scene(&scene, PrimKind::Points).tree(&params, spec.as_ref(), 0)
-                    })
-                });
-                let (_, stats, sample) = built.map_err(core_err)?;
-                Ok(KdTree { accel: None, stats, sample, pool, geometries: None })
+                let pts: Vec<Vec3> = positions.iter().map(|p| Vec3::from_array(*p)).collect();
+                let built = py.detach(|| pool.install(|| PointTree::build(&pts, &params, spec.as_ref())));
+                let tree = built.map_err(core_err)?;
+                let (stats, sample) = (tree.stats().clone(), tree.sample_info().cloned());
+                Ok(KdTree { accel: None, stats, sample, pool, geometries: None, points: Some(tree) })
             }
         }
     }
@@ -664,6 +665,40 @@ impl KdTree {
         Ok((from_bytes, (self.to_bytes(py)?,)))
     }
 
+    /// The `k` nearest points of each query point (..., 3), as scipy's `cKDTree.query`: `(d, i)`,
+    /// float64 distances and int64 indices into the points given, shaped (...) for k = 1 and (..., k)
+    /// otherwise; `inf` and `len(tree)` where the tree has fewer than `k` points. Exact; ties go to
+    /// the lower index. For a tree over points.
+    #[pyo3(signature = (x, k=1))]
+    fn query<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, k: usize) -> PyResult<Bound<'py, PyTuple>> {
+        let tree = self.point_tree()?;
+        if k == 0 {
+            return Err(PyValueError::new_err("k: must be >= 1"));
+        }
+        let (qs, lead) = read_query_points(x, "x")?;
+        let (d, i) = self.run(py, 0, || tree.query(&qs, k))?;
+        let d: Vec<f64> = d.into_iter().map(f64::from).collect();
+        let i: Vec<i64> = i.into_iter().map(i64::from).collect();
+        let tail: &[usize] = if k == 1 { &[] } else { &[k] };
+        PyTuple::new(py, [shaped(py, d, &lead, tail)?, shaped(py, i, &lead, tail)?])
+    }
+
+    /// The indices of the points within distance `r` of each query point, as scipy's
+    /// `cKDTree.query_ball_point` (sorted): a list for one point (3,), a list of lists for (N, 3).
+    fn query_ball_point<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, r: f64) -> PyResult<Bound<'py, PyAny>> {
+        let tree = self.point_tree()?;
+        if r.is_nan() || r < 0.0 || r.is_infinite() {
+            return Err(PyValueError::new_err(format!("r: must be a finite radius >= 0, got {r}")));
+        }
+        let (qs, lead) = read_query_points(x, "x")?;
+        let (splits, idx) = self.run(py, 0, || tree.query_ball_point(&qs, r as f32))?;
+        let lists: Vec<Vec<u32>> = splits.windows(2).map(|w| idx[w[0]..w[1]].to_vec()).collect();
+        if lead.is_empty() {
+            return Ok(pyo3::types::PyList::new(py, &lists[0])?.into_any());
+        }
+        Ok(pyo3::types::PyList::new(py, lists)?.into_any())
+    }
+
     /// Number of primitives (triangles, or points for a point tree).
     fn __len__(&self) -> usize {
         self.stats.primitives
@@ -702,6 +737,12 @@ impl KdTree {
         }
     }
 
+    fn point_tree(&self) -> PyResult<&PointTree> {
+        self.points
+            .as_ref()
+            .ok_or_else(|| PyValueError::new_err("this KdTree is over triangles: point queries need KdTree(points)"))
+    }
+
     fn savable(&self) -> PyResult<&Accel> {
         self.accel
             .as_ref()
@@ -737,7 +778,7 @@ impl KdTree {
             .build()
             .map_err(|e| PyRuntimeError::new_err(format!("threads: {e}")))?;
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries })
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries, points: None })
     }
 
     fn surface(&self) -> PyResult<&Accel> {

@@ -329,3 +329,27 @@ def test_saved_and_pickled_trees_answer_as_the_tree_saved(tmp_path):
         kdsample.KdTree.load(tmp_path / "bad.kdt")
     with pytest.raises(ValueError, match="points"):
         kdsample.KdTree(v).save(tmp_path / "points.kdt")
+
+
+def test_point_trees_answer_k_nearest_and_ball_queries_as_brute_force():
+    rng = np.random.default_rng(9)
+    pts = np.round(rng.random((3000, 3)) * 8) / 4  # a coarse grid: duplicates and tied distances
+    pts = pts.astype(np.float32)
+    tree = kdsample.KdTree(pts)
+    q = np.concatenate([rng.random((300, 3)) * 2, pts[:100]]).astype(np.float32)
+    d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(-1, dtype=np.float32)
+    order = np.lexsort((np.broadcast_to(np.arange(len(pts)), d2.shape), d2), axis=1)
+    for k in (1, 8):
+        d, i = tree.query(q, k=k)
+        assert d.dtype == np.float64 and i.dtype == np.int64
+        want = order[:, :k] if k > 1 else order[:, 0]
+        np.testing.assert_array_equal(i, want)
+        np.testing.assert_allclose(d, np.sqrt(np.take_along_axis(d2, want.reshape(len(q), -1), 1)).reshape(d.shape), rtol=1e-6)
+    lists = tree.query_ball_point(q, 0.5)
+    for row, dd in zip(lists, d2):
+        assert row == list(np.nonzero(dd <= np.float32(0.25))[0])
+    assert tree.query_ball_point(q[0], 0.5) == lists[0]
+    d, i = kdsample.KdTree(pts[:3]).query(q[:2], k=5)
+    assert np.all(np.isinf(d[:, 3:])) and np.all(i[:, 3:] == 3)
+    with pytest.raises(ValueError, match="over triangles"):
+        kdsample.KdTree(*kdsample.load("builtin:tetra:1")).query(q)

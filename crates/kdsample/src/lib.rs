@@ -44,6 +44,7 @@ pub mod accel;
 pub mod error;
 pub mod geometry;
 pub mod kdtree;
+pub mod neighbours;
 pub mod persist;
 pub mod sample;
 pub mod scene;

@@ -58,12 +58,20 @@ fn box_dist2(b: &Aabb, p: Vec3) -> f32 {
 /// cell, so that leaf is never skipped, whatever the rounding of the two distances.
 pub fn nearest_triangle(tree: &KdTree, tris: &[[Vec3; 3]], p: Vec3) -> Option<Nearest> {
     let prims = tree.prim_indices();
-    walk(tree.nodes(), &tree.bounds(), p, &mut NoCounters, |off, count, best, reach| {
+    let (mut best, mut reach) = (None, (f32::INFINITY, slack(&tree.bounds(), p)));
+    walk(tree.nodes(), &tree.bounds(), p, &mut NoCounters, |off, count| {
         for &prim in &prims[off..off + count] {
             let [a, b, c] = tris[prim as usize];
-            consider(p, a, b, c, prim, best, reach);
+            consider(p, a, b, c, prim, &mut best, &mut reach);
         }
-    })
+        reach.0
+    });
+    best
+}
+
+/// The rounding slack on distances near `p` in a tree of root cell `root`.
+fn slack(root: &Aabb, p: Vec3) -> f32 {
+    1e-5 * p.abs().max_element().max(root.lo.abs().max(root.hi.abs()).max_element())
 }
 
 impl TriangleAccel {
@@ -71,16 +79,20 @@ impl TriangleAccel {
     /// neighbours in memory, where the tree's primitive indices scatter them), counting the nodes
     /// visited and triangles tested in `counters`. The same answer, bit for bit.
     pub fn nearest<C: Counters>(&self, p: Vec3, counters: &mut C) -> Option<Nearest> {
-        walk(self.lane_nodes(), &self.tree().bounds(), p, counters, |first, count, best, reach| {
+        let root = self.tree().bounds();
+        let (mut best, mut reach) = (None, (f32::INFINITY, slack(&root, p)));
+        walk(self.lane_nodes(), &root, p, counters, |first, count| {
             let (block, stride, prims) = self.leaf_block(first, count);
             let at = |lane: usize, corner: usize| {
                 let k = 3 * corner * stride + lane;
                 Vec3::new(block[k], block[k + stride], block[k + 2 * stride])
             };
             for (lane, &prim) in prims.iter().enumerate().take(count) {
-                consider(p, at(lane, 0), at(lane, 1), at(lane, 2), prim, best, reach);
+                consider(p, at(lane, 0), at(lane, 1), at(lane, 2), prim, &mut best, &mut reach);
             }
-        })
+            reach.0
+        });
+        best
     }
 }
 
@@ -100,22 +112,22 @@ fn consider(p: Vec3, a: Vec3, b: Vec3, c: Vec3, prim: u32, best: &mut Option<Nea
     }
 }
 
-/// The nearest-first walk over `nodes` (root cell `root`): `leaf(data, count, best, reach)` tests a
-/// leaf's triangles, with `reach` = ((best distance + slack)^2, slack).
+/// The nearest-first walk over `nodes` (root cell `root`) from `p`: `leaf(data, count)` tests a
+/// leaf's primitives and returns the squared reach (the squared distance, slack included, beyond
+/// which nothing can improve the answer; infinite until one is known). Cells farther than the reach
+/// are never visited.
 #[inline(always)]
-fn walk<C: Counters>(
+pub(crate) fn walk<C: Counters>(
     nodes: &[KdNode],
     root: &Aabb,
     p: Vec3,
     counters: &mut C,
-    mut leaf: impl FnMut(usize, usize, &mut Option<Nearest>, &mut (f32, f32)),
-) -> Option<Nearest> {
+    mut leaf: impl FnMut(usize, usize) -> f32,
+) {
     if nodes.is_empty() || root.is_empty() || !p.is_finite() {
-        return None;
+        return;
     }
-    let scale = p.abs().max_element().max(root.lo.abs().max(root.hi.abs()).max_element());
-    let mut reach = (f32::INFINITY, 1e-5 * scale);
-    let mut best: Option<Nearest> = None;
+    let mut reach = f32::INFINITY;
     // Cells to visit, nearest first: the first leaves tested are near `p`, so the ball shrinks early
     // and few cells are left within it. Keys are squared distances' bits (non-negative floats order
     // as their bits do).
@@ -126,7 +138,7 @@ fn walk<C: Counters>(
         counters.node();
         if n.is_leaf() {
             counters.tests(n.prim_count() as usize);
-            leaf(n.prim_offset() as usize, n.prim_count() as usize, &mut best, &mut reach);
+            reach = leaf(n.prim_offset() as usize, n.prim_count() as usize);
         } else {
             let (axis, split) = (n.axis(), n.split());
             let (below, above) = cell.split(axis, split);
@@ -138,7 +150,7 @@ fn walk<C: Counters>(
             };
             if !far.2 {
                 let d = box_dist2(&far.1, p);
-                if d <= reach.0 {
+                if d <= reach {
                     heap.push(Reverse((d.to_bits(), far.0 as u32, pack(&far.1))));
                 }
             }
@@ -148,9 +160,9 @@ fn walk<C: Counters>(
             }
         }
         // The nearest cell left, if it is within reach of the best so far.
-        let Some(Reverse((d, n, c))) = heap.pop() else { return best };
-        if f32::from_bits(d) > reach.0 {
-            return best;
+        let Some(Reverse((d, n, c))) = heap.pop() else { return };
+        if f32::from_bits(d) > reach {
+            return;
         }
         (node, cell) = (n as usize, unpack(&c));
     }

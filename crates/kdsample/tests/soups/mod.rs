@@ -16,6 +16,7 @@ pub fn vec3() -> impl Strategy<Value = Vec3> {
 }
 
 /// Up to `max - 1` non-degenerate triangles (at least one).
+#[allow(dead_code)] // the point tests use only the coordinates
 pub fn soup(max: usize) -> impl Strategy<Value = Vec<[Vec3; 3]>> {
     prop::collection::vec((vec3(), vec3(), vec3()).prop_map(|(a, b, c)| [a, b, c]), 1..max)
         .prop_map(|v| v.into_iter().filter(|t| !is_degenerate(t[0], t[1], t[2])).collect::<Vec<_>>())

@@ -1,0 +1,168 @@
+//! Point trees that answer point queries, as scipy's `cKDTree` does: the k nearest points of a query
+//! point and every point within a radius. Exact: the answers testing every point gives, ties in
+//! distance broken by the lower index.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::kdtree::nearest::walk;
+use crate::kdtree::traverse::NoCounters;
+use crate::kdtree::{BuildParams, KdTree, TreeStats};
+use crate::sample::{PrimSet, SampleInfo, SampleSpec};
+use crate::{Error, Result};
+
+/// A k-d tree over points as given (duplicates kept, so indices are the caller's).
+#[derive(Clone, Debug)]
+pub struct PointTree {
+    tree: KdTree,
+    points: Vec<Vec3>,
+    stats: TreeStats,
+    sample: Option<SampleInfo>,
+}
+
+impl PointTree {
+    /// The tree over `points` (every coordinate finite), full or sampled as `spec` says.
+    pub fn build(points: &[Vec3], params: &BuildParams, spec: Option<&SampleSpec>) -> Result<PointTree> {
+        if points.is_empty() {
+            return Err(Error::Input("no points".into()));
+        }
+        if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+            return Err(Error::Input(format!("point {i} has a non-finite coordinate")));
+        }
+        params.validate().map_err(Error::Params)?;
+        let set = PrimSet::Points(points.to_vec());
+        let (tree, stats, sample) = set.tree(params, spec, 0)?;
+        Ok(PointTree { tree, points: points.to_vec(), stats, sample })
+    }
+
+    pub fn stats(&self) -> &TreeStats {
+        &self.stats
+    }
+
+    pub fn sample_info(&self) -> Option<&SampleInfo> {
+        self.sample.as_ref()
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The `k` points nearest `q` as (squared distance, index), nearest first (ties: lower index),
+    /// into `out` (cleared first); fewer when the tree has fewer points.
+    pub fn nearest_k(&self, q: Vec3, k: usize, out: &mut Vec<(f32, u32)>) {
+        out.clear();
+        if k == 0 {
+            return;
+        }
+        let prims = self.tree.prim_indices();
+        // `out` as a sorted list of the best k so far (k is small: insertion beats a heap).
+        walk(self.tree.nodes(), &self.tree.bounds(), q, &mut NoCounters, |off, count| {
+            for &i in &prims[off..off + count] {
+                let d = (self.points[i as usize] - q).length_squared();
+                let full = out.len() == k;
+                if full && (d, i) >= out[k - 1] {
+                    continue;
+                }
+                let at = out.partition_point(|&e| e < (d, i));
+                if out.get(at) == Some(&(d, i)) {
+                    continue; // a point in two leaves (on a split plane)
+                }
+                if full {
+                    out.pop();
+                }
+                out.insert(at, (d, i));
+            }
+            if out.len() == k { out[k - 1].0 } else { f32::INFINITY }
+        });
+    }
+
+    /// Every point within distance `r` of `q` (squared distance <= r^2), by index, into `out`.
+    pub fn within(&self, q: Vec3, r: f32, out: &mut Vec<u32>) {
+        out.clear();
+        let r2 = r * r;
+        let prims = self.tree.prim_indices();
+        walk(self.tree.nodes(), &self.tree.bounds(), q, &mut NoCounters, |off, count| {
+            for &i in &prims[off..off + count] {
+                if (self.points[i as usize] - q).length_squared() <= r2 {
+                    out.push(i);
+                }
+            }
+            r2
+        });
+        out.sort_unstable();
+        out.dedup();
+    }
+
+    /// [`Self::nearest_k`] of every query, in parallel: `k` (distance, index) per query, flat;
+    /// `(inf, len)` where there are fewer than `k` points (as `cKDTree`).
+    pub fn query(&self, queries: &[Vec3], k: usize) -> (Vec<f32>, Vec<u32>) {
+        let missing = self.points.len() as u32;
+        let rows: Vec<(Vec<f32>, Vec<u32>)> = queries
+            .par_chunks(1024)
+            .map(|c| {
+                let (mut d, mut ix, mut buf) =
+                    (Vec::with_capacity(c.len() * k), Vec::with_capacity(c.len() * k), Vec::new());
+                for &q in c {
+                    self.nearest_k(q, k, &mut buf);
+                    for j in 0..k {
+                        let (dd, ii) = buf.get(j).map_or((f32::INFINITY, missing), |&(d2, i)| (d2.sqrt(), i));
+                        d.push(dd);
+                        ix.push(ii);
+                    }
+                }
+                (d, ix)
+            })
+            .collect();
+        let (mut d, mut ix) = (Vec::with_capacity(queries.len() * k), Vec::with_capacity(queries.len() * k));
+        for (a, b) in rows {
+            d.extend(a);
+            ix.extend(b);
+        }
+        (d, ix)
+    }
+
+    /// [`Self::within`] of every query, in parallel: query `i`'s points are
+    /// `indices[splits[i]..splits[i + 1]]`.
+    pub fn query_ball_point(&self, queries: &[Vec3], r: f32) -> (Vec<usize>, Vec<u32>) {
+        let parts: Vec<(Vec<usize>, Vec<u32>)> = queries
+            .par_chunks(1024)
+            .map(|c| {
+                let (mut counts, mut all, mut buf) = (Vec::with_capacity(c.len()), Vec::new(), Vec::new());
+                for &q in c {
+                    self.within(q, r, &mut buf);
+                    counts.push(buf.len());
+                    all.extend_from_slice(&buf);
+                }
+                (counts, all)
+            })
+            .collect();
+        let mut splits = vec![0usize];
+        let mut indices = Vec::new();
+        for (counts, all) in parts {
+            for n in counts {
+                splits.push(splits.last().expect("starts with 0") + n);
+            }
+            indices.extend(all);
+        }
+        (splits, indices)
+    }
+}
+
+/// [`PointTree::nearest_k`] by testing every point.
+pub fn brute_nearest_k(points: &[Vec3], q: Vec3, k: usize) -> Vec<(f32, u32)> {
+    let mut all: Vec<(f32, u32)> =
+        points.iter().enumerate().map(|(i, p)| ((*p - q).length_squared(), i as u32)).collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    all.truncate(k);
+    all
+}
+
+/// [`PointTree::within`] by testing every point.
+pub fn brute_within(points: &[Vec3], q: Vec3, r: f32) -> Vec<u32> {
+    let r2 = r * r;
+    (0..points.len() as u32).filter(|&i| (points[i as usize] - q).length_squared() <= r2).collect()
+}
