@@ -50,7 +50,7 @@ class KdTree:
         vertices: ArrayLike,
         faces: Optional[ArrayLike] = None,
         *,
-        preset: str = "fast",
+        preset: Optional[str] = None,
         sample: Optional[float] = None,
         refine: bool = False,
         seed: int = 0,

@@ -162,7 +162,7 @@ fn check_cols(shape: &[usize], k: usize, what: &str) -> PyResult<()> {
 
 /// An exact SAH k-d tree over a mesh's triangles (or a point cloud's points).
 ///
-/// `KdTree(vertices, faces=None, *, preset="fast", sample=None, refine=False, seed=0, threads=None,
+/// `KdTree(vertices, faces=None, *, preset=None, sample=None, refine=False, seed=0, threads=None,
 /// isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None)`
 #[pyclass(module = "kdsample", frozen)]
 struct KdTree {
@@ -263,14 +263,14 @@ fn prefixed(py: Python<'_>, e: PyErr, prefix: &str) -> PyErr {
 #[pymethods]
 impl KdTree {
     #[new]
-    #[pyo3(signature = (vertices, faces=None, *, preset="fast", sample=None, refine=false, seed=0, threads=None,
+    #[pyo3(signature = (vertices, faces=None, *, preset=None, sample=None, refine=false, seed=0, threads=None,
         isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         vertices: &Bound<'_, PyAny>,
         faces: Option<&Bound<'_, PyAny>>,
-        preset: &str,
+        preset: Option<&str>,
         sample: Option<f64>,
         refine: bool,
         seed: u64,
@@ -282,8 +282,16 @@ impl KdTree {
         max_depth: Option<u32>,
         bad_refines: Option<u32>,
     ) -> PyResult<Self> {
+        let has_faces = faces.is_some_and(|f| !f.is_none());
+        // Without a preset: `fast`; for points, `fast` without its empty-space bonus, which builds a
+        // tree for point queries (1M uniform points: leaves of ~11 points at depth 18, where the bonus
+        // spends pbrt's depth limit on empty cells and leaves ~900 points per leaf).
+        let empty_bonus = match (preset, has_faces) {
+            (None, false) => empty_bonus.or(Some(0.0)),
+            _ => empty_bonus,
+        };
         let opts = BuildOptions::new(
-            preset,
+            preset.unwrap_or("fast"),
             sample,
             refine,
             seed,
