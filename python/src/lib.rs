@@ -234,14 +234,7 @@ impl BuildOptions {
             None if refine => return Err(PyValueError::new_err("refine=True needs sample=P (a percent)")),
             None => None,
         };
-        if threads == Some(0) {
-            return Err(PyValueError::new_err("threads: must be >= 1 (or None for all cores)"));
-        }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.unwrap_or(0))
-            .build()
-            .map_err(|e| PyRuntimeError::new_err(format!("threads: {e}")))?;
-        Ok(BuildOptions { params, spec, pool })
+        Ok(BuildOptions { params, spec, pool: tree_pool(threads)? })
     }
 
     /// A triangle tree over the scene `scene()` makes, built without the GIL on the pool.
@@ -252,6 +245,19 @@ impl BuildOptions {
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
         Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None, points: None })
     }
+}
+
+/// A tree's thread pool: `threads` threads, or all cores for None.
+fn tree_pool(threads: Option<usize>) -> PyResult<rayon::ThreadPool> {
+    if threads == Some(0) {
+        return Err(PyValueError::new_err("threads: must be >= 1 (or None for all cores)"));
+    }
+    thread_pool(threads.unwrap_or(0), "threads")
+}
+
+/// A pool of `n` threads (0: all cores); `what` names the argument in errors.
+fn thread_pool(n: usize, what: &str) -> PyResult<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| PyRuntimeError::new_err(format!("{what}: {e}")))
 }
 
 /// `e` with its message prefixed by `prefix` (same exception type).
@@ -727,10 +733,7 @@ impl KdTree {
         if nthreads == 0 {
             return Ok(py.detach(|| self.pool.install(f)));
         }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(nthreads)
-            .build()
-            .map_err(|e| PyRuntimeError::new_err(format!("nthreads: {e}")))?;
+        let pool = thread_pool(nthreads, "nthreads")?;
         Ok(py.detach(|| pool.install(f)))
     }
 
@@ -766,9 +769,7 @@ impl KdTree {
     }
 
     fn from_saved(accel: Accel, extra: serde_json::Value, threads: Option<usize>) -> PyResult<Self> {
-        if threads == Some(0) {
-            return Err(PyValueError::new_err("threads: must be >= 1 (or None for all cores)"));
-        }
+        let pool = tree_pool(threads)?;
         let geometries = match extra.get("geometry_starts") {
             None => None,
             Some(v) => {
@@ -781,10 +782,6 @@ impl KdTree {
                 )
             }
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.unwrap_or(0))
-            .build()
-            .map_err(|e| PyRuntimeError::new_err(format!("threads: {e}")))?;
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
         Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries, points: None })
     }

@@ -172,6 +172,11 @@ impl Accelerator for Accel {
     }
 }
 
+/// Whether a new accelerator traces batches in packets: yes, unless `KDSAMPLE_PACKETS=0`.
+fn packets_by_default() -> bool {
+    std::env::var("KDSAMPLE_PACKETS").map_or(true, |v| v != "0")
+}
+
 /// A ray's closest hit as a caller sees it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RayHit {
@@ -243,7 +248,7 @@ impl Accel {
         let (tree, stats, sample) = set.tree(params, spec, scene.degenerate_skipped)?;
         let PrimSet::Triangles(tris) = set else { unreachable!("built over triangles") };
         let accel = TriangleAccel::new(tree, &tris);
-        let packets = std::env::var("KDSAMPLE_PACKETS").map_or(true, |v| v != "0");
+        let packets = packets_by_default();
         Ok(Accel { accel, face_ids: scene.face_ids.clone(), tris, stats, sample, packets })
     }
 
@@ -255,7 +260,7 @@ impl Accel {
         stats: TreeStats,
         sample: Option<SampleInfo>,
     ) -> Accel {
-        let packets = std::env::var("KDSAMPLE_PACKETS").map_or(true, |v| v != "0");
+        let packets = packets_by_default();
         Accel { accel, face_ids, tris, stats, sample, packets }
     }
 

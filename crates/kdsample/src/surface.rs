@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::accel::{Accel, RayHit};
-use crate::geometry::{Hit, Ray};
+use crate::geometry::{Hit, Ray, triangle_normal};
 use crate::kdtree::packet::LANES;
 use crate::kdtree::traverse::NoCounters;
 
@@ -160,7 +160,7 @@ impl Accel {
             prim: n.prim,
             u: n.u,
             v: n.v,
-            normal: (p1 - p0).cross(p2 - p0).normalize_or_zero(),
+            normal: triangle_normal(p0, p1, p2),
             distance: n.dist2.sqrt(),
         })
     }
@@ -182,31 +182,39 @@ impl Accel {
     /// meshes, as Open3D's `nsamples`. A point on the surface counts its own crossing, so it may come
     /// out either way (its distance is 0).
     pub fn is_inside(&self, p: Vec3, nsamples: usize) -> bool {
+        self.inside_by(p, &vote_directions(nsamples.max(1)))
+    }
+
+    /// [`Self::is_inside`] with its vote's directions made once for a batch (one direction: the
+    /// axis to the box's nearest side instead).
+    fn inside_by(&self, p: Vec3, dirs: &[Vec3]) -> bool {
         let mut buf = Vec::new();
         let mut odd = |d: Vec3| {
             self.accel.all_hits(&Ray::new(p, d), &self.tris, &mut buf, &mut NoCounters);
             buf.len() % 2 == 1
         };
-        if nsamples <= 1 {
+        if dirs.len() <= 1 {
             return odd(nearest_side(&self.tree().bounds(), p));
         }
-        let votes = vote_directions(nsamples).into_iter().filter(|&d| odd(d)).count();
-        2 * votes > nsamples
+        let votes = dirs.iter().filter(|&&d| odd(d)).count();
+        2 * votes > dirs.len()
     }
 
     /// [`Self::is_inside`] of every point, in parallel, in order.
     pub fn occupancy(&self, points: &[Vec3], nsamples: usize) -> Vec<bool> {
-        points.par_iter().with_min_len(CHUNK / 4).map(|&p| self.is_inside(p, nsamples)).collect()
+        let dirs = vote_directions(nsamples.max(1));
+        points.par_iter().with_min_len(CHUNK / 4).map(|&p| self.inside_by(p, &dirs)).collect()
     }
 
     /// The distance to the surface, negative inside ([`Self::is_inside`]), for every point.
     pub fn signed_distances(&self, points: &[Vec3], nsamples: usize) -> Vec<f32> {
+        let dirs = vote_directions(nsamples.max(1));
         points
             .par_iter()
             .with_min_len(CHUNK / 4)
             .map(|&p| {
                 let d = self.closest_point(p).map_or(f32::NAN, |c| c.distance);
-                if self.is_inside(p, nsamples) { -d } else { d }
+                if self.inside_by(p, &dirs) { -d } else { d }
             })
             .collect()
     }
