@@ -42,14 +42,21 @@ def brute_force_closest_points(
 ) -> tuple[Floats, npt.NDArray[np.uint32]]:
     """(points (N, 3), primitive_ids) of the nearest surface points by testing every triangle."""
 
+def brute_force_spheres(
+    points: ArrayLike, radius: Union[float, ArrayLike], rays: ArrayLike
+) -> tuple[Floats, npt.NDArray[np.uint32], npt.NDArray[np.int32]]:
+    """(t_hit, primitive_ids, counts) of rays against every point's sphere (for checking sphere trees)."""
+
 class KdTree:
-    """An exact SAH k-d tree over a mesh's triangles (or a point cloud's points, without faces)."""
+    """An exact SAH k-d tree over a mesh's triangles, or a point cloud's points (without faces; rays
+    hit them as spheres when `radius` is given)."""
 
     def __init__(
         self,
         vertices: ArrayLike,
         faces: Optional[ArrayLike] = None,
         *,
+        radius: Optional[Union[float, ArrayLike]] = None,
         preset: Optional[str] = None,
         sample: Optional[float] = None,
         refine: bool = False,

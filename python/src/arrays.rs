@@ -81,6 +81,21 @@ pub fn read_query_points(a: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<Vec3
     Ok((pts, rows.lead))
 }
 
+/// `radius`: one float for every point, or an array of one per point (`n`).
+pub fn read_radius(a: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f32>> {
+    if let Ok(r) = a.extract::<f64>() {
+        return Ok(vec![r as f32]);
+    }
+    let arr = as_f32(a, "radius", "(N,) or a float")?;
+    if arr.shape().len() != 1 {
+        return Err(PyValueError::new_err(format!("radius: expected a float or shape ({n},), got {}", describe(a))));
+    }
+    if arr.len() != n {
+        return Err(PyValueError::new_err(format!("radius: expected {n} values (one per point), got {}", arr.len())));
+    }
+    Ok(arr.as_slice().expect("as_f32 returns C-contiguous arrays").to_vec())
+}
+
 /// `v` as a numpy array of shape `lead + tail`.
 pub fn shaped<'py, T: numpy::Element>(
     py: Python<'py>,

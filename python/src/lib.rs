@@ -9,13 +9,14 @@ mod camera;
 
 use std::path::Path;
 
-use arrays::{RayArgs, RayView, describe, read_query_points, read_starts, shaped};
+use arrays::{RayArgs, RayView, describe, read_query_points, read_radius, read_starts, shaped};
 use glam::Vec3;
 use kd::kdtree::packet::LANES as PACKET;
 use kd::kdtree::{BuildParams, MaxDepth, Preset};
 use kd::neighbours::PointTree;
 use kd::sample::{SampleInfo, SampleSpec};
 use kd::scene::{SceneError, builtin, load_mesh};
+use kd::spheres::SphereTree;
 use kd::{Accel, Geometries, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
@@ -162,8 +163,10 @@ fn check_cols(shape: &[usize], k: usize, what: &str) -> PyResult<()> {
 
 /// An exact SAH k-d tree over a mesh's triangles (or a point cloud's points).
 ///
-/// `KdTree(vertices, faces=None, *, preset=None, sample=None, refine=False, seed=0, threads=None,
-/// isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None)`
+/// `KdTree(vertices, faces=None, *, radius=None, preset=None, sample=None, refine=False, seed=0,
+/// threads=None, isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None,
+/// bad_refines=None)`. Without faces, a tree over the points: with `radius` (a float, or one per
+/// point) rays hit each point as a sphere of that radius.
 #[pyclass(module = "kdsample", frozen)]
 struct KdTree {
     accel: Option<Accel>,
@@ -174,6 +177,15 @@ struct KdTree {
     geometries: Option<Geometries>,
     /// For a tree over points: the points, for point queries.
     points: Option<PointTree>,
+    /// For a tree over points with a radius: the spheres rays hit (and its point tree).
+    spheres: Option<SphereTree>,
+}
+
+/// What a tree's rays hit: its triangles, or its points as spheres.
+#[derive(Clone, Copy)]
+enum Target<'a> {
+    Surface(&'a Accel),
+    Spheres(&'a SphereTree),
 }
 
 /// One mesh of `KdTree.from_meshes`: positions and faces, and borrowed.
@@ -243,7 +255,7 @@ impl BuildOptions {
         let accel = py.detach(|| pool.install(|| Accel::build_with(&scene()?, &params, spec.as_ref())));
         let accel = accel.map_err(core_err)?;
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None, points: None })
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None, points: None, spheres: None })
     }
 }
 
@@ -269,13 +281,15 @@ fn prefixed(py: Python<'_>, e: PyErr, prefix: &str) -> PyErr {
 #[pymethods]
 impl KdTree {
     #[new]
-    #[pyo3(signature = (vertices, faces=None, *, preset=None, sample=None, refine=false, seed=0, threads=None,
-        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
+    #[pyo3(signature = (vertices, faces=None, *, radius=None, preset=None, sample=None, refine=false, seed=0,
+        threads=None, isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None,
+        bad_refines=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         vertices: &Bound<'_, PyAny>,
         faces: Option<&Bound<'_, PyAny>>,
+        radius: Option<&Bound<'_, PyAny>>,
         preset: Option<&str>,
         sample: Option<f64>,
         refine: bool,
@@ -289,10 +303,17 @@ impl KdTree {
         bad_refines: Option<u32>,
     ) -> PyResult<Self> {
         let has_faces = faces.is_some_and(|f| !f.is_none());
+        let radius = radius.filter(|r| !r.is_none());
+        if has_faces && radius.is_some() {
+            return Err(PyValueError::new_err(
+                "radius: only for a point cloud (faces=None); a mesh's rays hit its faces",
+            ));
+        }
         // Without a preset: `fast`; for points, `fast` without its empty-space bonus, which builds a
         // tree for point queries (1M uniform points: leaves of ~11 points at depth 18, where the bonus
-        // spends pbrt's depth limit on empty cells and leaves ~900 points per leaf).
-        let empty_bonus = match (preset, has_faces) {
+        // spends pbrt's depth limit on empty cells and leaves ~900 points per leaf). Spheres are for
+        // rays, which gain from the bonus: `fast` as it is.
+        let empty_bonus = match (preset, has_faces || radius.is_some()) {
             (None, false) => empty_bonus.or(Some(0.0)),
             _ => empty_bonus,
         };
@@ -316,10 +337,25 @@ impl KdTree {
             _ => {
                 let BuildOptions { params, spec, pool } = opts;
                 let pts: Vec<Vec3> = positions.iter().map(|p| Vec3::from_array(*p)).collect();
+                if let Some(r) = radius {
+                    let radii = read_radius(r, pts.len())?;
+                    let built = py.detach(|| pool.install(|| SphereTree::build(&pts, &radii, &params, spec.as_ref())));
+                    let tree = built.map_err(core_err)?;
+                    let (stats, sample) = (tree.points().stats().clone(), tree.points().sample_info().cloned());
+                    return Ok(KdTree {
+                        accel: None,
+                        stats,
+                        sample,
+                        pool,
+                        geometries: None,
+                        points: None,
+                        spheres: Some(tree),
+                    });
+                }
                 let built = py.detach(|| pool.install(|| PointTree::build(&pts, &params, spec.as_ref())));
                 let tree = built.map_err(core_err)?;
                 let (stats, sample) = (tree.stats().clone(), tree.sample_info().cloned());
-                Ok(KdTree { accel: None, stats, sample, pool, geometries: None, points: Some(tree) })
+                Ok(KdTree { accel: None, stats, sample, pool, geometries: None, points: Some(tree), spheres: None })
             }
         }
     }
@@ -413,7 +449,7 @@ impl KdTree {
         tfar: Option<&Bound<'py, PyAny>>,
         start_leaves: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let accel = self.surface()?;
+        let target = self.target()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let rays = args.view();
         let n = rays.len();
@@ -441,6 +477,13 @@ impl KdTree {
                                 uv[2 * k..2 * k + 2].copy_from_slice(&[h.u, h.v]);
                                 nr[3 * k..3 * k + 3].copy_from_slice(&h.normal.to_array());
                                 lf[k] = leaf.0;
+                            }
+                        };
+                        let accel = match target {
+                            Target::Surface(a) => a,
+                            Target::Spheres(s) => {
+                                let hit = |k: usize| s.closest_hit(&rays.ray(c * CHUNK + k));
+                                return (0..len).for_each(|k| put(k, (hit(k), StartLeaf::NONE)));
                             }
                         };
                         match &starts {
@@ -483,11 +526,18 @@ impl KdTree {
         tfar: Option<&Bound<'py, PyAny>>,
         start_leaves: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let accel = self.surface()?;
+        let target = self.target()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let rays = args.view();
         let starts = read_starts(start_leaves, rays.len())?;
         let mut out = vec![false; rays.len()];
+        let accel = match target {
+            Target::Surface(a) => a,
+            Target::Spheres(s) => {
+                let blocked = self.run(py, 0, || s.occluded(&rays.rays()))?;
+                return shaped(py, blocked, args.lead(), &[]);
+            }
+        };
         py.detach(|| {
             self.pool.install(|| {
                 out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| match &starts {
@@ -520,10 +570,13 @@ impl KdTree {
         tfar: Option<&Bound<'py, PyAny>>,
         nthreads: usize,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let accel = self.surface()?;
+        let target = self.target()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let view = args.view();
-        let counts = self.run(py, nthreads, || accel.count_intersections(&view.rays()))?;
+        let counts = self.run(py, nthreads, || match target {
+            Target::Surface(a) => a.count_intersections(&view.rays()),
+            Target::Spheres(s) => s.count_intersections(&view.rays()),
+        })?;
         shaped(py, counts.into_iter().map(|c| c as i32).collect(), args.lead(), &[])
     }
 
@@ -541,10 +594,13 @@ impl KdTree {
         tfar: Option<&Bound<'py, PyAny>>,
         nthreads: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let accel = self.surface()?;
+        let target = self.target()?;
         let args = RayArgs::read(rays, tnear, tfar)?;
         let view = args.view();
-        let list = self.run(py, nthreads, || accel.list_intersections(&view.rays()))?;
+        let list = self.run(py, nthreads, || match target {
+            Target::Surface(a) => a.list_intersections(&view.rays()),
+            Target::Spheres(s) => s.list_intersections(&view.rays()),
+        })?;
         let m = list.hits.len();
         let d = PyDict::new(py);
         d.set_item("ray_splits", PyArray1::from_vec(py, list.ray_splits))?;
@@ -719,7 +775,11 @@ impl KdTree {
     }
 
     fn __repr__(&self) -> String {
-        let kind = if self.accel.is_some() { "triangles" } else { "points" };
+        let kind = match (&self.accel, &self.spheres) {
+            (Some(_), _) => "triangles",
+            (None, Some(_)) => "spheres",
+            (None, None) => "points",
+        };
         format!(
             "KdTree({} {kind}, {} nodes, depth {}, SAH {:.3})",
             self.stats.primitives, self.stats.nodes, self.stats.max_depth, self.stats.sah_cost
@@ -751,6 +811,7 @@ impl KdTree {
     fn point_tree(&self) -> PyResult<&PointTree> {
         self.points
             .as_ref()
+            .or(self.spheres.as_ref().map(SphereTree::points))
             .ok_or_else(|| PyValueError::new_err("this KdTree is over triangles: point queries need KdTree(points)"))
     }
 
@@ -783,13 +844,25 @@ impl KdTree {
             }
         };
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries, points: None })
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries, points: None, spheres: None })
     }
 
     fn surface(&self) -> PyResult<&Accel> {
-        self.accel
-            .as_ref()
-            .ok_or_else(|| PyValueError::new_err("this KdTree is over points (no faces): rays need triangles"))
+        self.accel.as_ref().ok_or_else(|| {
+            PyValueError::new_err("this KdTree is over points (no faces): surface queries need triangles")
+        })
+    }
+
+    /// What rays hit: the triangles, or the points as spheres (`KdTree(points, radius=r)`).
+    fn target(&self) -> PyResult<Target<'_>> {
+        match (&self.accel, &self.spheres) {
+            (Some(a), _) => Ok(Target::Surface(a)),
+            (None, Some(s)) => Ok(Target::Spheres(s)),
+            (None, None) => Err(PyValueError::new_err(
+                "this KdTree is over points (no faces): rays need triangles, or points with a radius \
+                 (KdTree(points, radius=r))",
+            )),
+        }
     }
 }
 
@@ -895,6 +968,45 @@ fn brute_force_closest_points<'py>(
     PyTuple::new(py, [shaped(py, out, &[pts.len()], &[3])?, PyArray1::from_vec(py, ids).into_any()])
 }
 
+/// `brute_force_spheres(points, radius, rays) -> (t_hit, primitive_ids, counts int32)`: each ray's
+/// first hit and its number of crossings with every point's sphere (`KdTree(points, radius=r)`'s
+/// answers), by testing every sphere, for checking.
+#[pyfunction]
+fn brute_force_spheres<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    radius: &Bound<'py, PyAny>,
+    rays: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let centers: Vec<Vec3> = read_points(points, "points")?.into_iter().map(Vec3::from_array).collect();
+    let radii = read_radius(radius, centers.len())?;
+    if let Some(i) = radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
+        return Err(PyValueError::new_err(format!("radius {i}: must be finite and > 0, got {}", radii[i])));
+    }
+    let spheres: Vec<kd::geometry::Sphere> =
+        centers.iter().enumerate().map(|(i, &c)| kd::geometry::Sphere::new(c, radii[i.min(radii.len() - 1)])).collect();
+    let args = RayArgs::read(rays, None, None)?;
+    let rays = args.view().rays();
+    let (first, counts): (Vec<Option<RayHit>>, Vec<i32>) = py.detach(|| {
+        rays.par_iter()
+            .map(|r| {
+                let all = kd::spheres::brute_all_spheres(&spheres, r);
+                (kd::spheres::brute_closest_sphere(&spheres, r), all.len() as i32)
+            })
+            .unzip()
+    });
+    let (t, ids): (Vec<f32>, Vec<u32>) =
+        first.iter().map(|h| h.map_or((f32::INFINITY, INVALID_ID), |h| (h.t, h.prim))).unzip();
+    PyTuple::new(
+        py,
+        [
+            PyArray1::from_vec(py, t).into_any(),
+            PyArray1::from_vec(py, ids).into_any(),
+            PyArray1::from_vec(py, counts).into_any(),
+        ],
+    )
+}
+
 #[pymodule]
 #[pyo3(name = "kdsample")]
 fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -902,6 +1014,7 @@ fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(brute_force_cast, m)?)?;
     m.add_function(wrap_pyfunction!(brute_force_list_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(brute_force_closest_points, m)?)?;
+    m.add_function(wrap_pyfunction!(brute_force_spheres, m)?)?;
     m.add_function(wrap_pyfunction!(camera::create_rays_pinhole, m)?)?;
     m.add_class::<KdTree>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -915,6 +1028,7 @@ fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "brute_force_cast",
         "brute_force_list_intersections",
         "brute_force_closest_points",
+        "brute_force_spheres",
         "INVALID_ID",
         "__version__",
     ];

@@ -6,9 +6,11 @@
 use glam::{Vec3, Vec4};
 
 pub mod closest;
+pub mod sphere;
 pub mod wide;
 
 pub use closest::closest_point_on_triangle;
+pub use sphere::Sphere;
 
 /// Axis-aligned bounding box, closed on both ends. `EMPTY` has `lo > hi`.
 #[derive(Clone, Copy, Debug, PartialEq)]

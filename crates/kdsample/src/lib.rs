@@ -48,6 +48,7 @@ pub mod neighbours;
 pub mod persist;
 pub mod sample;
 pub mod scene;
+pub mod spheres;
 pub mod surface;
 pub mod verify;
 

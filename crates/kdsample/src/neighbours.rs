@@ -35,6 +35,19 @@ impl PointTree {
         Ok(PointTree { tree, points: points.to_vec(), stats, sample })
     }
 
+    /// A point tree from a tree whose leaves hold every point in its cell (e.g. a sphere tree's).
+    pub(crate) fn from_tree(tree: KdTree, points: Vec<Vec3>, stats: TreeStats, sample: Option<SampleInfo>) -> Self {
+        PointTree { tree, points, stats, sample }
+    }
+
+    pub fn tree(&self) -> &KdTree {
+        &self.tree
+    }
+
+    pub fn points(&self) -> &[Vec3] {
+        &self.points
+    }
+
     pub fn stats(&self) -> &TreeStats {
         &self.stats
     }

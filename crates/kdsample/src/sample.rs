@@ -10,8 +10,8 @@ use rand::seq::SliceRandom;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::Aabb;
-use crate::kdtree::{BuildParams, KdTree, Points, Primitives, TreeStats, Triangles};
+use crate::geometry::{Aabb, Sphere};
+use crate::kdtree::{BuildParams, KdTree, Points, Primitives, Spheres, TreeStats, Triangles};
 use crate::scene::{PrimKind, Scene};
 
 /// Which primitive count the count-dependent depth rule (pbrt's 8 + 1.3 log2 N) is evaluated for.
@@ -234,7 +234,7 @@ pub fn sample_indices(n: usize, percent: f64, seed: u64) -> Vec<u32> {
     out
 }
 
-/// An item type the builder takes slices of: triangle corners or points.
+/// An item type the builder takes slices of: triangle corners, points or spheres.
 trait Item: Copy + Sync + Sized {
     type Prims<'a>: Primitives
     where
@@ -256,7 +256,14 @@ impl Item for Vec3 {
     }
 }
 
-/// Runs the pipeline over `items` (triangles or points).
+impl Item for Sphere {
+    type Prims<'a> = Spheres<'a>;
+    fn wrap(items: &[Self]) -> Spheres<'_> {
+        Spheres(items)
+    }
+}
+
+/// Runs the pipeline over `items` (triangles, points or spheres).
 fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Result<SampledBuild> {
     let wrap = T::wrap;
     spec.validate()?;
@@ -333,6 +340,11 @@ pub fn sampled_triangles(tris: &[[Vec3; 3]], params: &BuildParams, spec: &Sample
 /// Sampled build over points (the thesis's kind; pass deduplicated vertices).
 pub fn sampled_points(pts: &[Vec3], params: &BuildParams, spec: &SampleSpec) -> Result<SampledBuild> {
     pipeline(pts, params, spec)
+}
+
+/// Sampled build over spheres (a point cloud as ray targets).
+pub fn sampled_spheres(spheres: &[Sphere], params: &BuildParams, spec: &SampleSpec) -> Result<SampledBuild> {
+    pipeline(spheres, params, spec)
 }
 
 /// The primitives of one kind of a scene, prepared once and sampled many times.

@@ -24,6 +24,34 @@ pub struct Intersections {
     pub hits: Vec<RayHit>,
 }
 
+impl Intersections {
+    /// The flat layout of per-chunk parts, in ray order: each part's hit count per ray and its hits.
+    ///
+    /// # Panics
+    /// If there are 2^32 hits or more (offsets are `u32`, as Open3D's).
+    pub(crate) fn from_parts(rays: usize, parts: Vec<(Vec<u32>, Vec<RayHit>)>) -> Intersections {
+        let total: usize = parts.iter().map(|p| p.1.len()).sum();
+        assert!(total < u32::MAX as usize, "list_intersections: {total} hits do not fit u32 offsets");
+        let mut out = Intersections {
+            ray_splits: Vec::with_capacity(rays + 1),
+            ray_ids: Vec::with_capacity(total),
+            hits: Vec::with_capacity(total),
+        };
+        out.ray_splits.push(0);
+        let mut ray = 0u32;
+        for (counts, hits) in parts {
+            for n in counts {
+                let last = *out.ray_splits.last().expect("starts with 0");
+                out.ray_splits.push(last + n);
+                out.ray_ids.extend(std::iter::repeat_n(ray, n as usize));
+                ray += 1;
+            }
+            out.hits.extend(hits);
+        }
+        out
+    }
+}
+
 /// The surface point nearest a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClosestPoint {
@@ -109,25 +137,7 @@ impl Accel {
                 (counts, out)
             })
             .collect();
-        let total: usize = parts.iter().map(|p| p.1.len()).sum();
-        assert!(total < u32::MAX as usize, "list_intersections: {total} hits do not fit u32 offsets");
-        let mut out = Intersections {
-            ray_splits: Vec::with_capacity(rays.len() + 1),
-            ray_ids: Vec::with_capacity(total),
-            hits: Vec::with_capacity(total),
-        };
-        out.ray_splits.push(0);
-        let mut ray = 0u32;
-        for (counts, hits) in parts {
-            for n in counts {
-                let last = *out.ray_splits.last().expect("starts with 0");
-                out.ray_splits.push(last + n);
-                out.ray_ids.extend(std::iter::repeat_n(ray, n as usize));
-                ray += 1;
-            }
-            out.hits.extend(hits);
-        }
-        out
+        Intersections::from_parts(rays.len(), parts)
     }
 
     /// Calls `f(i, hits)` with every hit of each of `rays`, in order: as packets of 8 neighbours

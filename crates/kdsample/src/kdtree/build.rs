@@ -12,7 +12,7 @@ use glam::Vec3;
 use super::binned::Mode;
 use super::node::{KdNode, MAX_LEAF_PRIMS, MAX_NODES, mark_empty_children};
 use super::params::{BuildParams, BuilderKind};
-use crate::geometry::{Aabb, clip_triangle_bounds};
+use crate::geometry::{Aabb, Sphere, clip_triangle_bounds};
 
 /// What the builder needs of its primitives.
 pub trait Primitives: Sync {
@@ -55,6 +55,21 @@ impl Primitives for Points<'_> {
     fn clip(&self, i: u32, cell: &Aabb) -> Option<Aabb> {
         let p = self.0[i as usize];
         cell.contains(p).then_some(Aabb::new(p, p))
+    }
+}
+
+/// Spheres (point clouds as ray targets), filed under their padded boxes.
+pub struct Spheres<'a>(pub &'a [Sphere]);
+
+impl Primitives for Spheres<'_> {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn bounds(&self, i: u32) -> Aabb {
+        self.0[i as usize].bounds()
+    }
+    fn clip(&self, i: u32, cell: &Aabb) -> Option<Aabb> {
+        self.0[i as usize].clip(cell)
     }
 }
 

@@ -20,7 +20,7 @@ pub mod wide;
 
 use std::time::Instant;
 
-pub use build::{BuildStages, NodePlace, Points, Primitives, Subtree, Triangles, build_in_cell};
+pub use build::{BuildStages, NodePlace, Points, Primitives, Spheres, Subtree, Triangles, build_in_cell};
 pub use node::KdNode;
 pub use params::{BuildParams, BuilderKind, MaxDepth, Preset, SortedAxes, SortedStop};
 pub use query::{StartLeaf, TriangleAccel};
