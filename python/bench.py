@@ -7,10 +7,16 @@ build their Embree BVH lazily: their "build" is the first cast minus a warm cast
 
     python3 python/bench.py [SCENE] [--repeat 5] [--size 1024] [--json]
     python3 python/bench.py [SCENE] --methods [--points 1000000]
+    python3 python/bench.py [SCENE] --neighbours [--points 1000000]
 
 `--methods` times every RaycastingScene method kdsample has (count and list intersections on the
 primary rays, closest points, distances, signed distances and occupancy on points uniform in the box)
 against Open3D's on the same arrays, and checks the answers agree where both are exact.
+
+`--neighbours` times a point tree's build plus `query` (k = 1 and 8) and `query_ball_point` against
+scipy's `cKDTree` (all cores, `workers=-1`), on points uniform in the unit cube and on the scene's
+vertices, with as many uniform query points; each round runs both in turn, and the speed ratio is the
+median of the rounds' ratios.
 
 Needs `pip install ./python` and, for the peers, `pip install open3d-cpu trimesh embreex` (each peer is
 skipped, with a note, when missing).
@@ -180,6 +186,53 @@ def bench_methods(v, f, rays, n_points, repeat):
     return rows
 
 
+def bench_neighbours(v, n_points, repeat):
+    """Rows (cloud, query, kdsample s, cKDTree s, median speed ratio, agreement) of build + queries: the
+    fraction of queries with the same k distances (to 1e-6) or the same points within the radius."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(2)
+    clouds = [
+        (f"{n_points} uniform", rng.random((n_points, 3)).astype(np.float32)),
+        (f"{len(v)} scene vertices", np.ascontiguousarray(v, np.float32)),
+    ]
+    rows = []
+    for label, pts in clouds:
+        lo, hi = pts.min(0), pts.max(0)
+        qs = (lo + rng.random((n_points, 3)) * (hi - lo)).astype(np.float32)
+        # A radius that holds about 8 points on average.
+        r = float(np.cbrt(8 * np.prod(hi - lo) / len(pts) * 3 / (4 * np.pi)))
+        nb = min(len(qs), 200_000)
+        cases = [
+            ("query k=1", lambda t: t.query(qs, k=1)[0], lambda t: t.query(qs, k=1, workers=-1)[0]),
+            ("query k=8", lambda t: t.query(qs, k=8)[0], lambda t: t.query(qs, k=8, workers=-1)[0]),
+            (
+                f"query_ball_point r={r:.3g} ({nb} queries)",
+                lambda t: t.query_ball_point(qs[:nb], r),
+                lambda t: t.query_ball_point(qs[:nb], r, workers=-1),
+            ),
+        ]
+        for name, ours, theirs in cases:
+            times, ratios = ([], []), []
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                a = ours(kdsample.KdTree(pts))
+                t1 = time.perf_counter()
+                b = theirs(cKDTree(pts))
+                t2 = time.perf_counter()
+                times[0].append(t1 - t0)
+                times[1].append(t2 - t1)
+                ratios.append((t2 - t1) / (t1 - t0))
+            if name.startswith("query_ball"):
+                agree = float(np.mean([sorted(x) == sorted(y) for x, y in zip(a, b)]))
+            else:
+                # Distances (float32 here, float64 there; duplicate points tie, and the indices may differ).
+                close = np.isclose(a, b, rtol=1e-6, atol=0)
+                agree = float((close.all(axis=-1) if close.ndim > 1 else close).mean())
+            rows.append((label, name, statistics.median(times[0]), statistics.median(times[1]), statistics.median(ratios), agree))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("scene", nargs="?", default="../shared/scenes/dragon_vrip.ply.gz")
@@ -187,9 +240,18 @@ def main():
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--methods", action="store_true", help="time the other RaycastingScene methods against Open3D's")
-    ap.add_argument("--points", type=int, default=1_000_000, help="query points for --methods")
+    ap.add_argument("--neighbours", action="store_true", help="time point queries against scipy's cKDTree")
+    ap.add_argument("--points", type=int, default=1_000_000, help="query points for --methods and --neighbours")
     a = ap.parse_args()
     v, f = kdsample.load(a.scene)
+    if a.neighbours:
+        rows = bench_neighbours(v, a.points, a.repeat)
+        print(f"{a.scene}: build + {a.points} queries per round, both cores, medians of {a.repeat} rounds")
+        print("| points | query | kdsample s | cKDTree s | kdsample / cKDTree speed | same distances / points |")
+        print("|---|---|---|---|---|---|")
+        for label, name, ours, theirs, ratio, agree in rows:
+            print(f"| {label} | {name} | {ours:.3f} | {theirs:.3f} | {ratio:.2f}x | {agree:.6f} |")
+        return
     rays, light, diag = standard_view(v, f, a.size)
     if a.methods:
         rows = bench_methods(v, f, rays, a.points, a.repeat)

@@ -5,8 +5,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::kdtree::nearest::walk;
-use crate::kdtree::traverse::NoCounters;
+use crate::kdtree::nearest::{Pending, walk_depth_first};
 use crate::kdtree::{BuildParams, KdTree, TreeStats};
 use crate::sample::{PrimSet, SampleInfo, SampleSpec};
 use crate::{Error, Result};
@@ -16,8 +15,18 @@ use crate::{Error, Result};
 pub struct PointTree {
     tree: KdTree,
     points: Vec<Vec3>,
+    /// The points in the leaves' order (`points[prim_indices[j]]` at `j`): a leaf's points are
+    /// neighbours in memory, where the indices scatter them.
+    leaf_points: Vec<Vec3>,
     stats: TreeStats,
     sample: Option<SampleInfo>,
+}
+
+/// A query's scratch space: the walk's stack and the best points so far.
+#[derive(Default)]
+pub struct Scratch {
+    stack: Vec<Pending>,
+    found: Vec<(f32, u32)>,
 }
 
 impl PointTree {
@@ -32,12 +41,13 @@ impl PointTree {
         params.validate().map_err(Error::Params)?;
         let set = PrimSet::Points(points.to_vec());
         let (tree, stats, sample) = set.tree(params, spec, 0)?;
-        Ok(PointTree { tree, points: points.to_vec(), stats, sample })
+        Ok(Self::from_tree(tree, points.to_vec(), stats, sample))
     }
 
     /// A point tree from a tree whose leaves hold every point in its cell (e.g. a sphere tree's).
     pub(crate) fn from_tree(tree: KdTree, points: Vec<Vec3>, stats: TreeStats, sample: Option<SampleInfo>) -> Self {
-        PointTree { tree, points, stats, sample }
+        let leaf_points = tree.prim_indices().par_iter().map(|&i| points[i as usize]).collect();
+        PointTree { tree, points, leaf_points, stats, sample }
     }
 
     pub fn tree(&self) -> &KdTree {
@@ -67,40 +77,72 @@ impl PointTree {
     /// The `k` points nearest `q` as (squared distance, index), nearest first (ties: lower index),
     /// into `out` (cleared first); fewer when the tree has fewer points.
     pub fn nearest_k(&self, q: Vec3, k: usize, out: &mut Vec<(f32, u32)>) {
+        let mut scratch = Scratch::default();
+        self.nearest_k_in(q, k, &mut scratch);
         out.clear();
+        out.extend_from_slice(&scratch.found);
+    }
+
+    /// [`Self::nearest_k`] into `scratch.found`, reusing its buffers.
+    fn nearest_k_in(&self, q: Vec3, k: usize, scratch: &mut Scratch) {
+        let Scratch { stack, found } = scratch;
+        found.clear();
         if k == 0 {
             return;
         }
-        let prims = self.tree.prim_indices();
-        // `out` as a sorted list of the best k so far (k is small: insertion beats a heap).
-        walk(self.tree.nodes(), &self.tree.bounds(), q, &mut NoCounters, |off, count| {
-            for &i in &prims[off..off + count] {
-                let d = (self.points[i as usize] - q).length_squared();
-                let full = out.len() == k;
-                if full && (d, i) >= out[k - 1] {
+        if k == 1 {
+            let mut best = (f32::INFINITY, u32::MAX);
+            walk_depth_first(self.tree.nodes(), &self.tree.bounds(), q, stack, |off, count| {
+                for (p, &i) in self.leaf(off, count) {
+                    let d = (*p - q).length_squared();
+                    if d <= best.0 && (d, i) < best {
+                        best = (d, i);
+                    }
+                }
+                best.0
+            });
+            found.extend((best.1 != u32::MAX).then_some(best));
+            return;
+        }
+        // `found` as a sorted list of the best k so far (k is small: insertion beats a heap).
+        walk_depth_first(self.tree.nodes(), &self.tree.bounds(), q, stack, |off, count| {
+            for (p, &i) in self.leaf(off, count) {
+                let d = (*p - q).length_squared();
+                let full = found.len() == k;
+                if full && (d, i) >= found[k - 1] {
                     continue;
                 }
-                let at = out.partition_point(|&e| e < (d, i));
-                if out.get(at) == Some(&(d, i)) {
+                let at = found.partition_point(|&e| e < (d, i));
+                if found.get(at) == Some(&(d, i)) {
                     continue; // a point in two leaves (on a split plane)
                 }
                 if full {
-                    out.pop();
+                    found.pop();
                 }
-                out.insert(at, (d, i));
+                found.insert(at, (d, i));
             }
-            if out.len() == k { out[k - 1].0 } else { f32::INFINITY }
+            if found.len() == k { found[k - 1].0 } else { f32::INFINITY }
         });
+    }
+
+    /// A leaf's points and their indices.
+    #[inline(always)]
+    fn leaf(&self, off: usize, count: usize) -> impl Iterator<Item = (&Vec3, &u32)> {
+        self.leaf_points[off..off + count].iter().zip(&self.tree.prim_indices()[off..off + count])
     }
 
     /// Every point within distance `r` of `q` (squared distance <= r^2), by index, into `out`.
     pub fn within(&self, q: Vec3, r: f32, out: &mut Vec<u32>) {
+        self.within_in(q, r, &mut Vec::new(), out);
+    }
+
+    /// [`Self::within`] with the walk's stack given.
+    fn within_in(&self, q: Vec3, r: f32, stack: &mut Vec<Pending>, out: &mut Vec<u32>) {
         out.clear();
         let r2 = r * r;
-        let prims = self.tree.prim_indices();
-        walk(self.tree.nodes(), &self.tree.bounds(), q, &mut NoCounters, |off, count| {
-            for &i in &prims[off..off + count] {
-                if (self.points[i as usize] - q).length_squared() <= r2 {
+        walk_depth_first(self.tree.nodes(), &self.tree.bounds(), q, stack, |off, count| {
+            for (p, &i) in self.leaf(off, count) {
+                if (*p - q).length_squared() <= r2 {
                     out.push(i);
                 }
             }
@@ -117,12 +159,12 @@ impl PointTree {
         let rows: Vec<(Vec<f32>, Vec<u32>)> = queries
             .par_chunks(1024)
             .map(|c| {
-                let (mut d, mut ix, mut buf) =
-                    (Vec::with_capacity(c.len() * k), Vec::with_capacity(c.len() * k), Vec::new());
+                let (mut d, mut ix, mut scratch) =
+                    (Vec::with_capacity(c.len() * k), Vec::with_capacity(c.len() * k), Scratch::default());
                 for &q in c {
-                    self.nearest_k(q, k, &mut buf);
+                    self.nearest_k_in(q, k, &mut scratch);
                     for j in 0..k {
-                        let (dd, ii) = buf.get(j).map_or((f32::INFINITY, missing), |&(d2, i)| (d2.sqrt(), i));
+                        let (dd, ii) = scratch.found.get(j).map_or((f32::INFINITY, missing), |&(d2, i)| (d2.sqrt(), i));
                         d.push(dd);
                         ix.push(ii);
                     }
@@ -144,9 +186,10 @@ impl PointTree {
         let parts: Vec<(Vec<usize>, Vec<u32>)> = queries
             .par_chunks(1024)
             .map(|c| {
-                let (mut counts, mut all, mut buf) = (Vec::with_capacity(c.len()), Vec::new(), Vec::new());
+                let (mut counts, mut all, mut buf, mut stack) =
+                    (Vec::with_capacity(c.len()), Vec::new(), Vec::new(), Vec::new());
                 for &q in c {
-                    self.within(q, r, &mut buf);
+                    self.within_in(q, r, &mut stack, &mut buf);
                     counts.push(buf.len());
                     all.extend_from_slice(&buf);
                 }

@@ -168,6 +168,63 @@ pub(crate) fn walk<C: Counters>(
     }
 }
 
+/// A cell still to visit in [`walk_depth_first`]: node, squared distance from the query point, cell.
+pub(crate) type Pending = (u32, f32, Aabb);
+
+/// [`walk`] depth first, near child first, with a stack of the far cells (`stack`, the caller's,
+/// reused between queries) in place of the heap: for point queries, whose leaves are cheap to test,
+/// the heap's ordering costs more than the few extra cells it saves. The same contract and answers:
+/// a cell farther than the reach is skipped, and distances round monotonically (a point in a cell is
+/// never computed nearer than the cell), so nothing within the reach is missed.
+#[inline(always)]
+pub(crate) fn walk_depth_first(
+    nodes: &[KdNode],
+    root: &Aabb,
+    p: Vec3,
+    stack: &mut Vec<Pending>,
+    mut leaf: impl FnMut(usize, usize) -> f32,
+) {
+    stack.clear();
+    if nodes.is_empty() || root.is_empty() || !p.is_finite() {
+        return;
+    }
+    let mut reach = f32::INFINITY;
+    let (mut node, mut cell) = (0usize, *root);
+    loop {
+        let n = &nodes[node];
+        if n.is_leaf() {
+            reach = leaf(n.prim_offset() as usize, n.prim_count() as usize);
+        } else {
+            let (axis, split) = (n.axis(), n.split());
+            let (below, above) = cell.split(axis, split);
+            let (b_node, a_node) = (node + 1, n.above_child() as usize);
+            let (near, far) = if p[axis] <= split {
+                ((b_node, below, n.below_empty()), (a_node, above, n.above_empty()))
+            } else {
+                ((a_node, above, n.above_empty()), (b_node, below, n.below_empty()))
+            };
+            if !far.2 {
+                let d = box_dist2(&far.1, p);
+                if d <= reach {
+                    stack.push((far.0 as u32, d, far.1));
+                }
+            }
+            if !near.2 {
+                (node, cell) = (near.0, near.1);
+                continue;
+            }
+        }
+        // The last far cell pushed that is still within reach (the ball may have shrunk since).
+        loop {
+            let Some((n, d, c)) = stack.pop() else { return };
+            if d <= reach {
+                (node, cell) = (n as usize, c);
+                break;
+            }
+        }
+    }
+}
+
 /// A box as bits, so that heap entries are totally ordered (only the distance key is compared first;
 /// ties fall through to these, any order is fine).
 fn pack(b: &Aabb) -> [u32; 6] {
