@@ -337,6 +337,9 @@ impl KdTree {
             _ => {
                 let BuildOptions { params, spec, pool } = opts;
                 let pts: Vec<Vec3> = positions.iter().map(|p| Vec3::from_array(*p)).collect();
+                if let Some(i) = pts.iter().position(|p| !p.is_finite()) {
+                    return Err(PyValueError::new_err(format!("vertices: point {i} has a non-finite coordinate")));
+                }
                 if let Some(r) = radius {
                     let radii = read_radius(r, pts.len())?;
                     let built = py.detach(|| pool.install(|| SphereTree::build(&pts, &radii, &params, spec.as_ref())));

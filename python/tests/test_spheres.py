@@ -87,6 +87,12 @@ def test_radius_errors_name_the_argument():
         kdsample.KdTree(pts, radius=np.ones(10, bool))
     with pytest.raises(ValueError, match="radius: only for a point cloud"):
         kdsample.KdTree(pts[:3], np.array([[0, 1, 2]]), radius=1.0)
+    bad = pts.copy()
+    bad[4, 1] = np.nan
+    with pytest.raises(ValueError, match="vertices: point 4 has a non-finite coordinate"):
+        kdsample.KdTree(bad, radius=0.5)
+    with pytest.raises(ValueError, match="radius 0: must be finite and > 0, got inf"):
+        kdsample.KdTree(pts, radius=float("inf"))
     with pytest.raises(ValueError, match="radius=r"):
         kdsample.KdTree(pts).cast_rays(np.zeros((1, 6), np.float32))
     with pytest.raises(ValueError, match="surface queries need triangles"):
