@@ -52,6 +52,12 @@ pub mod spheres;
 pub mod surface;
 pub mod verify;
 
+/// README's and the guide's Rust examples, run as doctests so that they stay true.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+#[doc = include_str!("../../../docs/GUIDE.md")]
+pub struct DocExamples;
+
 pub use accel::{Accel, Accelerator, RayHit};
 pub use error::{Error, Result};
 pub use geometry::{Aabb, Hit, Ray};

@@ -23,7 +23,7 @@ impl Sphere {
         Sphere { center, radius }
     }
 
-    /// The box the tree files the sphere under: its bounding box, padded by [`PAD`] of its size and
+    /// The box the tree files the sphere under: its bounding box, padded by `PAD` (1e-6) of its size and
     /// position (so that a point computed on the sphere is never outside it).
     #[inline]
     pub fn bounds(&self) -> Aabb {
