@@ -15,6 +15,31 @@ use kdsample_cli::render::shade::{ImageFormat, Legend, RenderOptions, Shade, ren
 use kdsample_cli::{bench, experiment};
 use serde::Serialize;
 
+/// `println!` for results on stdout, through [`write_out`]: a closed pipe ends the program quietly.
+macro_rules! outln {
+    () => { write_out(format_args!("\n")) };
+    ($($arg:tt)*) => { write_out(format_args!("{}\n", format_args!($($arg)*))) };
+}
+
+/// `print!` for results on stdout, through [`write_out`].
+macro_rules! out {
+    ($($arg:tt)*) => { write_out(format_args!($($arg)*)) };
+}
+
+/// Writes to stdout. When the reader has gone (`kdsample scenes | head -1`), the program ends at once
+/// with status 0, as a C tool killed by SIGPIPE would end its pipeline quietly, where `println!` panics;
+/// any other write error ends it with status 2 and one line saying so.
+fn write_out(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    if let Err(e) = std::io::stdout().lock().write_fmt(args) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("kdsample: error: writing the output: {e}");
+        std::process::exit(2);
+    }
+}
+
 #[derive(Parser)]
 #[command(name = "kdsample", version, about = "Exact SAH k-d trees for ray tracing, with sampled construction")]
 struct Cli {
@@ -395,19 +420,19 @@ struct StageSeconds {
 }
 
 fn cmd_formats() {
-    println!("{:<10} {:<22} notes", "format", "files");
+    outln!("{:<10} {:<22} notes", "format", "files");
     for (name, files, notes) in kdsample::scene::FORMATS {
-        println!("{name:<10} {files:<22} {notes}");
+        outln!("{name:<10} {files:<22} {notes}");
     }
-    println!("\nthe format is taken from the extension, or from the content where the extension is missing or wrong;");
-    println!("files without faces are point clouds: build and verify them with --kind points");
+    outln!("\nthe format is taken from the extension, or from the content where the extension is missing or wrong;");
+    outln!("files without faces are point clouds: build and verify them with --kind points");
 }
 
 fn cmd_scenes() {
-    println!("{:<12} {:>6} {:>12}  {:<10}  description", "name", "size", "triangles", "sizes");
+    outln!("{:<12} {:>6} {:>12}  {:<10}  description", "name", "size", "triangles", "sizes");
     for b in builtin::list() {
         let tris = builtin::triangle_count(b.name, b.default_size).unwrap_or(0);
-        println!(
+        outln!(
             "{:<12} {:>6} {:>12}  {:<10}  {}",
             b.name,
             b.default_size,
@@ -416,7 +441,7 @@ fn cmd_scenes() {
             b.description
         );
     }
-    println!("\nuse as builtin:NAME or builtin:NAME:SIZE; triangles per size:");
+    outln!("\nuse as builtin:NAME or builtin:NAME:SIZE; triangles per size:");
     for b in builtin::list() {
         // Every size for short ranges; for long ones, the ends, the default and powers of two.
         let sizes: Vec<u32> = (b.min_size..=b.max_size)
@@ -430,7 +455,7 @@ fn cmd_scenes() {
             .collect();
         let counts: Vec<String> =
             sizes.iter().map(|&s| format!("{s}: {}", builtin::triangle_count(b.name, s).unwrap_or(0))).collect();
-        println!("  {:<12} {}", b.name, counts.join(", "));
+        outln!("  {:<12} {}", b.name, counts.join(", "));
     }
 }
 
@@ -512,26 +537,30 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             stage_seconds,
             busy_threads,
         };
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene_name, args.single_preset()?.name());
-        println!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
-        println!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
-        println!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
-        println!("  max depth        {:>12}   (limit {})", stats.max_depth, tree.max_depth_limit());
-        println!(
+        outln!("{} ({kind}, preset {}), loaded in {load_seconds:.2} s", scene_name, args.single_preset()?.name());
+        outln!("  primitives       {:>12}   degenerate skipped {}", stats.primitives, stats.degenerate_skipped);
+        outln!("  nodes            {:>12}   inner {}, leaves {}", stats.nodes, stats.inner_nodes, stats.leaves);
+        outln!("  leaves 1 prim    {:>12}   empty leaves {}", stats.leaves_one_prim, stats.empty_leaves);
+        outln!("  max depth        {:>12}   (limit {})", stats.max_depth, tree.max_depth_limit());
+        outln!(
             "  primitive refs   {:>12}   ({:.2} per primitive)",
             stats.prim_refs,
             stats.prim_refs as f64 / stats.primitives as f64
         );
-        println!("  SAH cost         {:>12.3}", stats.sah_cost);
+        outln!("  SAH cost         {:>12.3}", stats.sah_cost);
         let c = &stats.sah_costs;
-        println!(
+        outln!(
             "  SAH under models {:>12}   pbrt-v3 {:.1}, pbrt-v4 {:.1}, Mitsuba {:.1}, calibrated {:.1} ns",
-            "", c.pbrt_v3, c.pbrt_v4, c.mitsuba, c.calibrated
+            "",
+            c.pbrt_v3,
+            c.pbrt_v4,
+            c.mitsuba,
+            c.calibrated
         );
-        println!("  memory           {:>12}   bytes", stats.memory_bytes);
-        println!(
+        outln!("  memory           {:>12}   bytes", stats.memory_bytes);
+        outln!(
             "  build            {:>12.3}   s, {} threads ({:.2} busy), builder {} (top {:.3} s, bottom {:.3} s)",
             stats.build_seconds,
             rayon::current_num_threads(),
@@ -541,7 +570,7 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             stage_seconds.bottom
         );
         if let Some(s) = &sample {
-            println!("{}", kdsample::sample::describe(s));
+            outln!("{}", kdsample::sample::describe(s));
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -562,9 +591,9 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>, 
             // Points have no surface to hit: check point location instead.
             let bad = verify::verify_points(&tree, pts);
             for &i in bad.iter().take(10) {
-                println!("mismatch: point {i} at {:?} is not in exactly one leaf that contains it", pts[i].to_array());
+                outln!("mismatch: point {i} at {:?} is not in exactly one leaf that contains it", pts[i].to_array());
             }
-            println!("verified {} points, {} mismatches", pts.len(), bad.len());
+            outln!("verified {} points, {} mismatches", pts.len(), bad.len());
             return Ok(if bad.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) });
         }
         PrimSet::Triangles(tris) => tris,
@@ -575,9 +604,9 @@ fn cmd_verify(args: &TreeArgs, n: usize, seed: u64, sample: Option<SampleSpec>, 
     let mismatches = verify::verify_with(&accel, tris, &rays, &progress.tick());
     progress.finish();
     for m in mismatches.iter().take(10) {
-        println!("mismatch: {}", serde_json::to_string(m)?);
+        outln!("mismatch: {}", serde_json::to_string(m)?);
     }
-    println!("verified {} rays, {} mismatches", rays.len(), mismatches.len());
+    outln!("verified {} rays, {} mismatches", rays.len(), mismatches.len());
     Ok(if mismatches.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
@@ -667,29 +696,36 @@ fn cmd_bench(
                 presets: reports.clone(),
             })?,
         };
-        println!("{text}");
+        outln!("{text}");
         return Ok(ExitCode::SUCCESS);
     }
     for r in &reports {
         let which = r.preset.as_ref().map_or(String::new(), |p| format!(", preset {p}"));
-        println!("{}: {} triangles, {} threads, median of {}{which}", r.scene, r.triangles, r.threads, r.repeat);
-        println!("  build            {:>8.3} s   ({} nodes, SAH {:.2})", r.build_seconds, r.nodes, r.sah_cost);
+        outln!("{}: {} triangles, {} threads, median of {}{which}", r.scene, r.triangles, r.threads, r.repeat);
+        outln!("  build            {:>8.3} s   ({} nodes, SAH {:.2})", r.build_seconds, r.nodes, r.sah_cost);
         if let Some(s) = &r.sample {
-            println!("{}", kdsample::sample::describe(s));
+            outln!("{}", kdsample::sample::describe(s));
         }
-        println!(
+        outln!(
             "  primary rays     {:>8.2} Mrays/s 1 thread, {:.2} all threads (hit fraction {:.3})",
-            r.primary_mrays_1t, r.primary_mrays, r.hit_fraction
+            r.primary_mrays_1t,
+            r.primary_mrays,
+            r.hit_fraction
         );
-        println!(
+        outln!(
             "  shadow rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays)",
-            r.shadow_mrays_1t, r.shadow_mrays, r.shadow_rays
+            r.shadow_mrays_1t,
+            r.shadow_mrays,
+            r.shadow_rays
         );
-        println!(
+        outln!(
             "  bounce rays      {:>8.2} Mrays/s 1 thread, {:.2} all threads ({} rays, hit fraction {:.3})",
-            r.bounce_mrays_1t, r.bounce_mrays, r.bounce_rays, r.bounce_hit_fraction
+            r.bounce_mrays_1t,
+            r.bounce_mrays,
+            r.bounce_rays,
+            r.bounce_hit_fraction
         );
-        println!(
+        outln!(
             "  per ray          {:>8.1} nodes, {:.1} triangle tests (primary {:.1} / {:.1}, shadow {:.1} / {:.1})",
             r.nodes_per_ray,
             r.tests_per_ray,
@@ -698,16 +734,17 @@ fn cmd_bench(
             r.shadow_nodes_per_ray,
             r.shadow_tests_per_ray
         );
-        println!(
+        outln!(
             "  per bounce ray   {:>8.1} nodes, {:.1} triangle tests",
-            r.bounce_nodes_per_ray, r.bounce_tests_per_ray
+            r.bounce_nodes_per_ray,
+            r.bounce_tests_per_ray
         );
     }
     if multi && tables.is_none() {
-        print!("{}", bench::render_presets(&reports));
+        out!("{}", bench::render_presets(&reports));
     }
     if let Some(t) = &tables {
-        print!("{}", bench::render_tables(t));
+        out!("{}", bench::render_tables(t));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -739,9 +776,9 @@ fn cmd_calibrate(
     let scenes = if scenes.is_empty() { default_calibration_scenes() } else { scenes.to_vec() };
     let c = kdsample_cli::calibrate::run(&scenes, opts)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&c)?);
+        outln!("{}", serde_json::to_string_pretty(&c)?);
     } else {
-        print!("{}", c.render());
+        out!("{}", c.render());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -832,7 +869,7 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         } else {
             String::new()
         };
-        println!("wrote {} ({}x{}{extra})", r.out.display(), img.width, img.height);
+        outln!("wrote {} ({}x{}{extra})", r.out.display(), img.width, img.height);
     }
     Ok(ExitCode::SUCCESS)
 }

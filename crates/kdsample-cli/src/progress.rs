@@ -1,6 +1,7 @@
 //! Progress of long commands: an indicatif bar on a terminal; plain lines on stderr otherwise (piped,
-//! CI), one when the work starts and then one every [`LINE_EVERY`] while it runs, so a log never goes
-//! silent for long and never gets more than one line a second. `quiet` silences both.
+//! CI), one every [`LINE_EVERY`] while the work runs and one when it ends, so a log never goes silent
+//! for long and never gets more than one line a second. Work that ends within [`show_after`] (a
+//! second) shows nothing at all. `quiet` silences both.
 
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -8,10 +9,17 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// How often a plain progress line is printed when stderr is not a terminal.
 pub const LINE_EVERY: Duration = Duration::from_secs(10);
+
+/// How long work runs before its progress appears: 1 s, or `$KDSAMPLE_PROGRESS_AFTER` seconds (0 shows
+/// it at once). Sub-second work, and work that fails at once, print no progress.
+pub fn show_after() -> Duration {
+    let secs = std::env::var("KDSAMPLE_PROGRESS_AFTER").ok().and_then(|s| s.parse::<f64>().ok());
+    Duration::from_secs_f64(secs.filter(|s| s.is_finite() && *s >= 0.0).unwrap_or(1.0))
+}
 
 /// Counts work done out of a total and reports it; finish it with [`Progress::finish`] (dropping it
 /// finishes it too).
@@ -35,6 +43,8 @@ struct State {
     cost: Option<(f64, Mutex<f64>)>,
     /// Units done before this invocation (a resumed run): counted as done, not in the rate.
     done_before: u64,
+    /// Whether the progress has appeared (the work outlasted [`show_after`]).
+    shown: std::sync::atomic::AtomicBool,
 }
 
 impl State {
@@ -117,11 +127,12 @@ impl Progress {
             wake: Condvar::new(),
             cost: cost.map(|c| (c, Mutex::new(0.0))),
             done_before,
+            shown: std::sync::atomic::AtomicBool::new(false),
         });
-        let (bar, ticker) = match mode {
-            Mode::Quiet => (None, None),
+        let bar = match mode {
             Mode::Bar => {
-                let bar = ProgressBar::new(total);
+                // Drawn only once the work has outlasted `show_after` (the ticker shows it).
+                let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
                 bar.set_position(done_before);
                 // A weighted estimate is shown as the prefix (indicatif's own {eta} counts units).
                 let eta = if cost.is_some() { "{prefix}" } else { "<{eta}" };
@@ -129,23 +140,38 @@ impl Progress {
                 if let Ok(style) = ProgressStyle::with_template(&template) {
                     bar.set_style(style.progress_chars("=> "));
                 }
-                (Some(bar), None)
+                Some(bar)
             }
-            Mode::Lines(every) => {
-                eprintln!("{what}: started, {total} {unit}");
-                let s = Arc::clone(&state);
-                let ticker = std::thread::spawn(move || {
+            _ => None,
+        };
+        let ticker = match mode {
+            Mode::Quiet => None,
+            Mode::Bar | Mode::Lines(_) => {
+                let (s, shown_bar, after) = (Arc::clone(&state), bar.clone(), show_after());
+                Some(std::thread::spawn(move || {
                     let mut stopped = s.stopped.lock().unwrap_or_else(|e| e.into_inner());
+                    let mut wait = after;
                     // Checked before every wait: a stop that came before the first wait is not lost.
                     while !*stopped {
-                        let (guard, timeout) = s.wake.wait_timeout(stopped, every).unwrap_or_else(|e| e.into_inner());
+                        let (guard, timeout) = s.wake.wait_timeout(stopped, wait).unwrap_or_else(|e| e.into_inner());
                         stopped = guard;
-                        if !*stopped && timeout.timed_out() {
-                            eprintln!("{}", s.line());
+                        if *stopped || !timeout.timed_out() {
+                            continue;
+                        }
+                        s.shown.store(true, Ordering::Relaxed);
+                        match (&shown_bar, mode) {
+                            (Some(bar), _) => {
+                                bar.set_draw_target(ProgressDrawTarget::stderr());
+                                return;
+                            }
+                            (None, Mode::Lines(every)) => {
+                                eprintln!("{}", s.line());
+                                wait = every;
+                            }
+                            _ => return,
                         }
                     }
-                });
-                (None, Some(ticker))
+                }))
             }
         };
         Progress { state, bar, ticker }
@@ -184,9 +210,9 @@ impl Progress {
     /// Prints a line to stderr without garbling the bar (nothing when quiet).
     pub fn println(&self, line: impl AsRef<str>) {
         match (&self.bar, &self.ticker) {
-            (Some(bar), _) => bar.println(line.as_ref()),
-            (None, Some(_)) => eprintln!("{}", line.as_ref()),
-            (None, None) => {}
+            (Some(bar), _) if self.state.shown.load(Ordering::Relaxed) => bar.println(line.as_ref()),
+            (_, Some(_)) => eprintln!("{}", line.as_ref()),
+            (_, None) => {}
         }
     }
 
@@ -206,6 +232,7 @@ impl Progress {
     }
 
     fn stop(&mut self) {
+        let had_bar = self.bar.is_some();
         if let Some(bar) = self.bar.take() {
             bar.finish_and_clear();
         }
@@ -213,7 +240,10 @@ impl Progress {
             *self.state.stopped.lock().unwrap_or_else(|e| e.into_inner()) = true;
             self.state.wake.notify_all();
             let _ = t.join();
-            eprintln!("{}", self.state.line());
+            // The final line, for lines that have appeared (a bar was cleared above).
+            if !had_bar && self.state.shown.load(Ordering::Relaxed) {
+                eprintln!("{}", self.state.line());
+            }
         }
     }
 }
@@ -230,7 +260,7 @@ pub enum Mode {
     Quiet,
     /// An indicatif bar (stderr is a terminal).
     Bar,
-    /// Plain lines on stderr, one at the start and one per interval.
+    /// Plain lines on stderr, one per interval and one at the end (after [`show_after`]).
     Lines(Duration),
 }
 

@@ -29,10 +29,18 @@ fn every_flag_of_every_command_has_a_description() {
 
 #[test]
 fn verify_prints_progress_lines_to_a_pipe_and_none_with_quiet() {
+    // Sub-second work shows no progress at all.
     let o = kdsample(&["verify", "builtin:tetra:3", "--rays", "200"]);
     assert!(o.status.success());
+    assert!(o.stderr.is_empty(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Shown at once (KDSAMPLE_PROGRESS_AFTER=0): plain lines to a pipe, the last one at the end.
+    let o = Command::new(env!("CARGO_BIN_EXE_kdsample"))
+        .args(["verify", "builtin:tetra:3", "--rays", "200"])
+        .env("KDSAMPLE_PROGRESS_AFTER", "0")
+        .output()
+        .expect("run kdsample");
+    assert!(o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("verify: rays: started, 200 rays"), "{err}");
     assert!(err.contains("verify: rays: 200 / 200 rays (100%)"), "{err}");
     let o = kdsample(&["verify", "builtin:tetra:3", "--rays", "200", "--quiet"]);
     assert!(o.status.success());
@@ -83,4 +91,37 @@ fn heatmap_keeps_the_requested_size_unless_the_legend_goes_below() {
         assert_eq!((info.info().width, info.info().height), (64, height), "--legend {legend}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_closed_stdout_ends_every_command_quietly() {
+    use std::process::Stdio;
+    let dir = std::env::temp_dir().join(format!("kdsample-pipe-{}", std::process::id()));
+    let png = dir.join("v.png");
+    let out = dir.join("exp");
+    let runs: [&[&str]; 7] = [
+        &["scenes"],
+        &["scenes", "--formats"],
+        &["build", "builtin:tetra:3", "--quiet"],
+        &["build", "builtin:tetra:3", "--json"],
+        &["verify", "builtin:tetra:3", "--rays", "100", "--quiet"],
+        &["bench", "builtin:tetra:2", "--repeat", "1", "--quiet"],
+        &["render", "builtin:tetra:2", "-o", png.to_str().unwrap(), "--size", "16x16", "--quiet"],
+    ];
+    std::fs::create_dir_all(&dir).unwrap();
+    let exp = ["experiment", "builtin:tetra:2", "--quick", "--quiet", "--out", out.to_str().unwrap()];
+    for args in runs.iter().copied().chain([&exp[..]]) {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_kdsample"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("run kdsample");
+        drop(child.stdout.take()); // the reader goes away before the first line
+        let o = child.wait_with_output().expect("wait");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("panicked"), "kdsample {args:?}: {err}");
+        assert!(o.status.success(), "kdsample {args:?}: {:?} {err}", o.status);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
