@@ -816,7 +816,15 @@ fn gltf_errors_are_clear() {
         (g.json(Some("data:application/octet-stream;base64,AAAA")), "(buffer 0): has 3 bytes, fewer than the 48"),
         (g.embedded().replace(r#""type":"VEC3""#, r#""type":"VEC2""#), "POSITION must be float VEC3"),
         (g.embedded().replace("5125", "5126"), "indices must be unsigned integers"),
-        (g.embedded().replace(r#""bufferView":1,"#, r#""bufferView":9,"#), "invalid glTF"),
+        (
+            g.embedded().replace(r#""bufferView":1,"#, r#""bufferView":9,"#),
+            "invalid glTF: accessors[1].bufferView refers to an index that does not exist",
+        ),
+        // Messages stay whole (no path cut after 40 characters) and in our words.
+        (
+            g.embedded().replace(r#"{"POSITION":0}"#, "{}"),
+            r#"invalid glTF: meshes[0].primitives[0].attributes["POSITION"] is missing"#,
+        ),
         (g.embedded().replace(r#""count":3"#, r#""count":300"#), "reaches past the end of its buffer"),
         (g.embedded().replace(r#""count":3"#, r#""count":4611686018427387904"#), "mesh 0 primitive"),
         (g.embedded().replace(r#""asset""#, r#""asst""#), "glTF JSON"),

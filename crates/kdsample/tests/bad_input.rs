@@ -301,7 +301,6 @@ fn obj_malformed_lines_name_their_line() {
         ("f 1/2/3/4 2 3\n", "malformed face vertex '1/2/3/4'"),
         ("f /1 2 3\n", "malformed face vertex '/1'"),
         ("f 1 2 99999999999999999999\n", "malformed face index"),
-        ("usemtl\n", "usemtl without a material name"),
     ];
     for (line, what) in cases {
         let msg = dir.load_err("bad.obj", format!("{base}{line}f 1 2 3\n"));
@@ -340,23 +339,40 @@ fn obj_non_finite_coordinate_names_line() {
 }
 
 #[test]
-fn obj_without_faces_is_no_faces() {
+fn obj_without_faces_is_no_faces_or_a_point_cloud() {
     let dir = TempDir::new();
-    let cases = [
-        "",
-        "\n\n",
-        "# only a comment\n",
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\n",
-        // Points and lines are not faces.
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1\nf 1 2\nl 1 2\np 1\n",
-    ];
     for name in ["empty.obj", "empty.obj.gz"] {
-        for text in cases {
+        for text in ["", "\n\n", "# only a comment\n"] {
             let err = dir.load(name, text).unwrap_err();
             assert!(matches!(err, SceneError::NoFaces { .. }), "{text:?}: {err:?}");
             assert_contains(&err.to_string(), &[name, "no faces"]);
         }
+        // Vertices without faces (points and lines are not faces): a point cloud, as a PLY's would be.
+        for text in ["v 0 0 0\nv 1 0 0\nv 0 1 0 2\n", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1\nf 1 2\nl 1 2\np 1\n"] {
+            let err = dir.load(name, text).unwrap_err();
+            assert!(matches!(err, SceneError::PointCloud { .. }), "{text:?}: {err:?}");
+            assert_contains(&err.to_string(), &[name, "has no faces: it is a point cloud; use --kind points"]);
+            let path =
+                if name.ends_with(".gz") { dir.write(name, gzip(text.as_bytes())) } else { dir.write(name, text) };
+            let cloud = Scene::load_as(&path, kdsample::PrimKind::Points).unwrap();
+            assert_eq!(cloud.unique_points().len(), 3, "{text:?}");
+        }
     }
+}
+
+#[test]
+fn obj_usemtl_without_a_name_is_a_warning() {
+    let dir = TempDir::new();
+    let path = dir.write("mtl.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl\nf 1 2 3\nusemtl \nf 1 2 3\n");
+    let scene = Scene::load(&path).unwrap();
+    assert_eq!(scene.triangles.len(), 2);
+    let warnings = kdsample::scene::take_warnings();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("mtl.obj") && w.contains("usemtl without a material name ignored (line 4, 6)")),
+        "{warnings:?}"
+    );
 }
 
 #[test]
@@ -554,7 +570,10 @@ fn ply_ascii_malformed_number_names_file_and_element() {
         assert_contains(&dir.load_err(name, &bad), &[&format!("{name} (face 1):"), "line 17"]);
 
         let bad = good.replacen("3 0 1 4 \n", "3 0 1 \n", 1);
-        assert_contains(&dir.load_err(name, &bad), &[&format!("{name} (face 1):"), "Expected 3 list elements"]);
+        assert_contains(
+            &dir.load_err(name, &bad),
+            &[&format!("{name} (face 1):"), "a list holds fewer values than its length says"],
+        );
     }
 }
 

@@ -10,7 +10,7 @@ use glam::{DMat4, DQuat, DVec3, Vec3};
 use gltf::mesh::Mode;
 use gltf::{Gltf, Semantic, accessor::DataType, accessor::Dimensions, buffer::Source};
 
-use super::{Location, Mesh, SceneError, quote, warn};
+use super::{Location, Mesh, SceneError, quote, quote_whole, warn};
 
 /// Reads a glTF 2.0 file: all triangles of the default scene (or, without scenes, of every root node).
 pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
@@ -353,10 +353,24 @@ fn describe(e: &gltf::Error) -> String {
             };
             let detail = e.to_string();
             let detail = detail.split(" at line ").next().unwrap_or("");
-            format!("glTF JSON {what} at line {} column {} ({})", e.line(), e.column(), quote(detail))
+            format!("glTF JSON {what} at line {} column {} ({})", e.line(), e.column(), quote_whole(detail))
         }
         gltf::Error::Validation(errors) => match errors.first() {
-            Some((p, v)) => format!("invalid glTF: {}: {v}", quote(&p.to_string())),
+            Some((p, v)) => {
+                use gltf::json::validation::Error as V;
+                let problem = match v {
+                    V::IndexOutOfBounds => "refers to an index that does not exist",
+                    V::Invalid => "has an invalid value",
+                    V::Missing => "is missing",
+                    V::Oversize => "is too large to read",
+                    V::Unsupported => "needs an extension kdsample does not read",
+                };
+                let more = match errors.len() {
+                    1 => String::new(),
+                    n => format!(" (and {} more problems)", n - 1),
+                };
+                format!("invalid glTF: {} {problem}{more}", quote_whole(&p.to_string()))
+            }
             None => "invalid glTF".into(),
         },
         gltf::Error::Io(e) => format!("cannot read: {e}"),

@@ -330,9 +330,19 @@ pub fn take_warnings() -> Vec<String> {
 /// A short, printable quote of user text for messages: at most 40 characters, no control characters
 /// or braces (so a message never looks like a library's `Debug` output).
 pub fn quote(text: &str) -> String {
+    quote_at(text, 40)
+}
+
+/// [`quote`] for our own or a parser's message about the file (a JSON path, a field name), which must
+/// stay whole: cut only past 200 characters.
+pub fn quote_whole(text: &str) -> String {
+    quote_at(text, 200)
+}
+
+fn quote_at(text: &str, max: usize) -> String {
     let mut out: String =
-        text.trim().chars().take(40).map(|c| if c.is_control() || c == '{' || c == '}' { '?' } else { c }).collect();
-    if text.trim().chars().count() > 40 {
+        text.trim().chars().take(max).map(|c| if c.is_control() || c == '{' || c == '}' { '?' } else { c }).collect();
+    if text.trim().chars().count() > max {
         out.push_str("...");
     }
     out

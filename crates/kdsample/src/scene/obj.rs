@@ -17,7 +17,15 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
         let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()].iter().filter(|&&b| b == b'\n').count();
         parse_error(path, line, "invalid UTF-8 (not a text OBJ file?)".into())
     })?;
-    let dangling = validate(path, &text)?;
+    let Checked { dangling, nameless } = validate(path, &text)?;
+    let text = if nameless.is_empty() {
+        text
+    } else {
+        let lines: Vec<String> = nameless.iter().take(3).map(|l| l.to_string()).collect();
+        let more = if nameless.len() > 3 { ", ..." } else { "" };
+        warn(path, &format!("usemtl without a material name ignored (line {}{more})", lines.join(", ")));
+        blank_lines(&text, &nameless)
+    };
     let text = if dangling > 0 {
         warn(
             path,
@@ -59,7 +67,11 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
         }
     }
     if mesh.triangles.is_empty() {
-        return Err(SceneError::NoFaces { path: path.into() });
+        // Vertices without faces: a point cloud (the caller decides whether that will do).
+        mesh.positions = vertex_positions(&text);
+        if mesh.positions.is_empty() {
+            return Err(SceneError::NoFaces { path: path.into() });
+        }
     }
     Ok(mesh)
 }
@@ -105,8 +117,9 @@ fn drop_dangling(text: &str) -> String {
 /// are reported with their line. A little stricter than tobj: indices must refer to earlier data, and
 /// vertex colours must be on all vertices or none. Returns the number of face corners whose texture
 /// coordinate or normal index refers to nothing (lenient: their positions are kept).
-fn validate(path: &Path, text: &str) -> Result<usize, SceneError> {
+fn validate(path: &Path, text: &str) -> Result<Checked, SceneError> {
     let mut dangling = 0usize;
+    let mut nameless = Vec::new();
     let (mut nv, mut nvt, mut nvn) = (0usize, 0usize, 0usize);
     let mut colours: Option<bool> = None;
     for (lineno, line) in text.lines().enumerate() {
@@ -199,13 +212,51 @@ fn validate(path: &Path, text: &str) -> Result<usize, SceneError> {
                     return Err(err("face with no vertices".into()));
                 }
             }
-            Some("usemtl") if line.split_once(' ').is_none_or(|(_, name)| name.trim().is_empty()) => {
-                return Err(err("usemtl without a material name".into()));
-            }
+            // Other tools load these (the material is irrelevant here); tobj refuses them.
+            Some("usemtl") if words.next().is_none() => nameless.push(lineno),
             _ => {}
         }
     }
-    Ok(dangling)
+    Ok(Checked { dangling, nameless })
+}
+
+/// What the validator found that the text is rewritten for before tobj reads it.
+struct Checked {
+    /// Face corners that refer to missing texture coordinates or normals.
+    dangling: usize,
+    /// Lines (1-based) of `usemtl` without a material name.
+    nameless: Vec<usize>,
+}
+
+/// The text with the given lines (1-based, ascending) blanked, so later line numbers stay right.
+fn blank_lines(text: &str, lines: &[usize]) -> String {
+    let mut next = lines.iter().peekable();
+    let mut out = String::with_capacity(text.len());
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        if next.peek() == Some(&&(i + 1)) {
+            next.next();
+            out.push('\n');
+        } else {
+            out.push_str(line);
+        }
+    }
+    out
+}
+
+/// The positions of the `v` records (checked by [`validate`]): a file of vertices without faces is a
+/// point cloud.
+fn vertex_positions(text: &str) -> Vec<Vec3> {
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        if words.next() != Some("v") {
+            continue;
+        }
+        let nums: Vec<f32> = words.take(4).map(|w| w.parse().unwrap_or(f32::NAN)).collect();
+        let w = if nums.len() == 4 { nums[3] } else { 1.0 };
+        out.push(Vec3::new(nums[0], nums[1], nums[2]) / w);
+    }
+    out
 }
 
 /// Whether a 1-based (or negative, relative) OBJ index refers to one of the `n` items defined so far.

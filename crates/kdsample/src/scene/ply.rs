@@ -202,6 +202,14 @@ fn tidy(msg: &str) -> String {
     let first = match first {
         "Couldn't parse element line." => "malformed element",
         "Parse error." => "malformed number",
+        // ply-rs's words for a value that is not there or not of the header's type (`List(UChar, UInt)`).
+        m if m.starts_with("Expected element of type") && m.ends_with("found nothing") => {
+            "too few values for the header's properties (the file may be cut short)"
+        }
+        m if m.starts_with("Expected element of type") => "a value does not have the header's type",
+        m if m.starts_with("Expected ") && m.contains(" list elements, but found only") => {
+            "a list holds fewer values than its length says"
+        }
         m if m.contains('{') || m.contains("Error") => "malformed element",
         m => m,
     };
