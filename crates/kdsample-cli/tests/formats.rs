@@ -996,6 +996,22 @@ mod las_files {
     }
 
     #[test]
+    fn the_default_binary_builds_a_las_point_cloud() {
+        let dir = TempDir::new();
+        for (name, compressed) in [("cloud.las", false), ("cloud.laz", true)] {
+            let path = dir.0.join(name);
+            std::fs::write(&path, las_bytes(&UTM, compressed)).unwrap();
+            let o = std::process::Command::new(env!("CARGO_BIN_EXE_kdsample"))
+                .args(["build", path.to_str().unwrap(), "--kind", "points", "--json", "--quiet"])
+                .output()
+                .expect("run kdsample");
+            assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+            let stats: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+            assert_eq!(stats["primitives"], 3, "{name}");
+        }
+    }
+
+    #[test]
     fn las_never_panics() {
         never_panics("t.las", &las_bytes(&UTM, false), &["LASF", "\0", "1", " "], 0x1a5);
         never_panics("t.laz", &las_bytes(&UTM, true), &["LASF", "\0", "1", " "], 0x1a2);
@@ -1007,5 +1023,5 @@ mod las_files {
 fn las_without_the_feature_says_how_to_get_it() {
     let dir = TempDir::new();
     let msg = dir.load_err("survey.las", b"LASF\0\0\0\0");
-    assert_contains(&msg, &["survey.las", "--features laz"]);
+    assert_contains(&msg, &["survey.las", "its `laz` feature"]);
 }

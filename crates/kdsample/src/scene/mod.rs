@@ -187,7 +187,11 @@ pub const FORMATS: [(&str, &str, &str); 10] = [
     ("OFF", ".off", "OFF, COFF, NOFF, CNOFF, STOFF (ASCII); comments allowed"),
     ("glTF 2.0", ".gltf .glb", "every mesh placed by its node's world transform; POINTS primitives are point clouds"),
     ("XYZ", ".xyz .pts .txt", "point cloud: x y z per line, extra columns ignored, # comments"),
-    ("LAS/LAZ", ".las .laz", "point cloud, scale and offset in f64, recentred for f32 (build with --features laz)"),
+    (
+        "LAS/LAZ",
+        ".las .laz",
+        "point cloud, scale and offset in f64, recentred for f32 (the core's feature `laz`: on in the `kdsample` binary and the Python module)",
+    ),
     (
         "pbrt",
         ".pbrt",
@@ -379,7 +383,7 @@ pub fn load_mesh_with_notes(path: &Path) -> Result<(Mesh, Vec<String>), SceneErr
         Format::Las => Err(SceneError::Parse {
             path: path.into(),
             loc: Location::None,
-            msg: "LAS/LAZ support is not built in: rebuild kdsample with --features laz".into(),
+            msg: "LAS/LAZ support is not built in: build the kdsample crate with its `laz` feature".into(),
         }),
         Format::Pbrt => unreachable!("handled above"),
     }?;
