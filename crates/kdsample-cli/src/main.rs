@@ -50,12 +50,15 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// List the built-in procedural scenes (or, with --formats, the file formats read).
+    #[command(after_help = "Example: kdsample scenes --formats")]
     Scenes {
         /// List the scene file formats instead.
         #[arg(long)]
         formats: bool,
     },
     /// Build a tree and print its statistics.
+    #[command(after_help = "Example: kdsample build mesh.ply --preset fast --sample 10 --refine --json\n\
+        Flags and presets explained: docs/GUIDE.md")]
     Build {
         #[command(flatten)]
         tree: TreeArgs,
@@ -72,6 +75,7 @@ enum Command {
         quiet: bool,
     },
     /// Trace random rays through the tree and by brute force; exit 1 on any mismatch.
+    #[command(after_help = "Example: kdsample verify mesh.ply --preset fast --sample 10 --refine --rays 20000")]
     Verify {
         #[command(flatten)]
         tree: TreeArgs,
@@ -91,9 +95,11 @@ enum Command {
         quiet: bool,
     },
     /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
+    #[command(after_help = "Example: kdsample experiment mesh.ply --quick --out results-mesh\n\
+        Reading the report: docs/EXPERIMENT.md; shards and merging: docs/SCALING.md")]
     Experiment(experiment::ExperimentArgs),
-    /// Render a view (the standard view by default) to a PNG: diffuse with shadows, normals, or a
-    /// heatmap of traversal cost.
+    /// Render a view to PNG or JPEG: diffuse with shadows, normals, or a traversal-cost heatmap.
+    #[command(after_help = "Example: kdsample render mesh.ply -o view.png --shade heatmap --heat-log")]
     Render {
         #[command(flatten)]
         tree: TreeArgs,
@@ -133,12 +139,11 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
-    /// Fit the kernel's seconds per node visit and per triangle test on this machine: trees of
-    /// several shapes per scene, standard-view primary and shadow rays on one thread.
+    /// Fit this machine's seconds per node visit and per triangle test (one thread, standard-view rays).
+    #[command(after_help = "Example: kdsample calibrate builtin:mountain:8 --view 256 --json")]
     Calibrate {
         #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
-        /// Mesh files or builtin:NAME[:SIZE] (default: builtin:mountain:8, builtin:gears:8 and the small
-        /// dragon from $KDSAMPLE_SCENES or ../shared/scenes if present).
+        /// Mesh files or builtin:NAME[:SIZE] (default: two built-ins and the small dragon if present).
         scenes: Vec<String>,
         /// Print one JSON object.
         #[arg(long)]
@@ -157,18 +162,19 @@ enum Command {
         quiet: bool,
     },
     /// Median build time and trace throughput on the standard view.
+    #[command(
+        after_help = "Example: kdsample bench mesh.ply --preset fast,pbrt --repeat 5 (add --peers embree with the embree feature)"
+    )]
     Bench {
         #[command(flatten)]
         tree: TreeArgs,
-        /// Interleaved rounds to take the medians of: each round builds and traces every row (presets,
-        /// builders, peers) once, in turn.
+        /// Rounds to take medians of; each round runs every row (presets, builders, peers) in turn.
         #[arg(long, default_value_t = 5)]
         repeat: usize,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
-        /// Also measure these structures on the same rays: embree (medium and high, needs
-        /// --features embree), embree-medium, embree-high, pbrt3-kd; prints a table (rows with --json).
+        /// Peers on the same rays: embree, embree-medium, embree-high (feature embree), pbrt3-kd, packets.
         #[arg(long, value_name = "LIST")]
         peers: Option<String>,
         #[command(flatten)]
@@ -186,8 +192,7 @@ enum Command {
 #[derive(Args, Clone)]
 struct TreeArgs {
     #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
-    /// A mesh or point cloud file (.obj, .ply, .stl, .off, .gltf, .glb, .xyz, .pts, .txt, .las, .laz),
-    /// a pbrt scene (.pbrt), each optionally .gz (see `kdsample scenes --formats`), or builtin:NAME[:SIZE].
+    /// A mesh, point cloud or pbrt file, optionally .gz (`kdsample scenes --formats`), or builtin:NAME[:SIZE].
     scene: String,
     /// Primitives to build over.
     #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
@@ -213,9 +218,7 @@ struct TreeArgs {
     /// Make a leaf after this many splits that cost more than a leaf.
     #[arg(long)]
     bad_refines: Option<u32>,
-    /// Split search (overrides the preset's: fast is pruned, pbrt and thesis exact): exact, pruned (the
-    /// exact tree, faster), pruned:BINS, binned (64 bins above 2048 primitives) or binned:BINS:THRESHOLD.
-    /// bench takes a list.
+    /// Split search: exact, pruned[:BINS], binned[:BINS:THRESHOLD] or sorted[:AXES:STOP] (bench takes a list).
     #[arg(long, value_name = "BUILDER", value_delimiter = ',')]
     builder: Vec<String>,
     /// Worker threads (default: all cores).
@@ -232,13 +235,10 @@ struct SampleArgs {
     /// Primitive count for count-dependent depth rules: the sample's or the full set's.
     #[arg(long, value_enum, default_value_t = DepthFrom::Sample)]
     depth_from: DepthFrom,
-    /// After the refill, build on every leaf that the full set's stopping rules would still split
-    /// (with --sample): the build time of a sample, the tree of a full build.
+    /// With --sample: build on every refilled leaf the full set's rules would still split.
     #[arg(long)]
     refine: bool,
-    /// How far the tree on the sample goes before refining takes over: sample (the preset's rules),
-    /// expected:LEAF_FULL:MIN_SAMPLE (splits for the expected full counts, leaf at LEAF_FULL expected
-    /// primitives but no fewer than MIN_SAMPLE sampled ones) or levels:K.
+    /// Where the sample's tree ends and refining starts: sample, expected:LEAF_FULL:MIN_SAMPLE or levels:K.
     #[arg(long, value_name = "RULE", default_value_t = TopRule::DEFAULT.name())]
     refine_top: String,
 }

@@ -125,3 +125,20 @@ fn a_closed_stdout_ends_every_command_quietly() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn help_is_one_short_line_per_flag_and_value_with_an_example() {
+    for cmd in COMMANDS {
+        let o = kdsample(&[cmd, "--help"]);
+        assert!(o.status.success());
+        let text = String::from_utf8_lossy(&o.stdout);
+        for line in text.lines() {
+            assert!(
+                line.chars().count() <= 120,
+                "`kdsample {cmd} --help`: a line of {} characters: {line}",
+                line.len()
+            );
+        }
+        assert!(text.lines().any(|l| l.starts_with("Example: kdsample ")), "`kdsample {cmd} --help` has no example");
+    }
+}

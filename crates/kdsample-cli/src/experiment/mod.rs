@@ -86,13 +86,10 @@ pub struct ExperimentArgs {
     /// Primitive kinds to run.
     #[arg(long, value_enum, default_value_t = KindSel::Both)]
     pub kind: KindSel,
-    /// What follows the refill: `refill` alone is the thesis's method, `refine` builds on every leaf the
-    /// full set's rules would still split; each row of the plan runs once per mode, in this order.
+    /// What follows the refill: refill (the thesis's method) or refine; each row runs once per mode.
     #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values = ["refill", "refine"])]
     pub modes: Vec<Mode>,
-    /// Full builds (100%, every seed) by these builders besides the preset's own, as alternatives in the
-    /// verdict (mode `full` in results.csv): exact, pruned, pruned:BINS, binned, binned:BINS:THRESHOLD, or
-    /// none. A builder that is the preset's own adds nothing.
+    /// Full builds by these builders too, as alternatives in the verdict (exact, pruned, binned, ... or none).
     #[arg(long, value_name = "B", value_delimiter = ',', num_args = 1.., default_values = ["pruned"])]
     pub full_builders: Vec<String>,
     /// Sample percentages, each in (0, 100] (default: the thesis's 11).
@@ -131,8 +128,7 @@ pub struct ExperimentArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Run only shard K of N (K from 1 to N) of the rows, balanced by expected cost; merge the shards'
-    /// output folders with `kdsample experiment merge OUT DIR...`.
+    /// Run only shard K of N of the rows (then `kdsample experiment merge OUT DIR...`).
     #[arg(long, value_name = "K/N")]
     pub shard: Option<Shard>,
 }

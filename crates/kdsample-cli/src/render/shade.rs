@@ -24,7 +24,7 @@ pub enum Shade {
     Diffuse,
     /// The geometric normal (turned toward the eye) as a colour.
     Normals,
-    /// Nodes visited plus triangles tested over all of the pixel's rays, through a colour map.
+    /// Nodes visited plus triangles tested by the pixel's rays, through a colour map.
     Heatmap,
 }
 

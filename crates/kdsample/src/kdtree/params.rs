@@ -176,8 +176,7 @@ pub struct BuildParams {
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
-    /// pbrt-v3's KdTreeAccel defaults: isect 80, trav 1, empty bonus 0.5, 1 primitive per leaf,
-    /// max depth 8 + 1.3 log2 N, 3 bad refines.
+    /// pbrt-v3's KdTreeAccel: isect 80, trav 1, empty bonus 0.5, leaf at 1, depth 8 + 1.3 log2 N.
     Pbrt,
     /// The thesis's own builder (section 4.3.1): sorted points, index splits, leaf at 1..32, depth 50.
     //
