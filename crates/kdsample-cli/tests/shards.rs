@@ -6,6 +6,8 @@
 #[path = "../../kdsample/tests/common/mod.rs"]
 mod common;
 use common::check_success;
+mod runs;
+use runs::rows_without_timings;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -43,19 +45,6 @@ fn spawn(out: &Path, extra: &[&str]) -> std::process::Child {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn kdsample")
-}
-
-/// A results.csv as header + records with the columns that measure time (or memory) emptied.
-pub fn rows_without_timings(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let head: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
-    let timing: Vec<bool> =
-        head.iter().map(|h| h.contains("seconds") || h.contains("mrays") || h == "peak_rss_bytes").collect();
-    let rows = rd
-        .records()
-        .map(|r| r.unwrap().iter().zip(&timing).map(|(v, t)| if *t { String::new() } else { v.to_string() }).collect())
-        .collect();
-    (head, rows)
 }
 
 #[test]
