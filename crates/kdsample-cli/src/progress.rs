@@ -148,9 +148,21 @@ impl Progress {
             Mode::Quiet => None,
             Mode::Bar | Mode::Lines(_) => {
                 let (s, shown_bar, after) = (Arc::clone(&state), bar.clone(), show_after());
+                // Shown at once: here, not in the ticker, which work that ends at once may never let run.
+                let mut wait = after;
+                if after.is_zero() {
+                    state.shown.store(true, Ordering::Relaxed);
+                    match (&bar, mode) {
+                        (Some(bar), _) => bar.set_draw_target(ProgressDrawTarget::stderr()),
+                        (None, Mode::Lines(every)) => {
+                            eprintln!("{}", state.line());
+                            wait = every;
+                        }
+                        _ => {}
+                    }
+                }
                 Some(std::thread::spawn(move || {
                     let mut stopped = s.stopped.lock().unwrap_or_else(|e| e.into_inner());
-                    let mut wait = after;
                     // Checked before every wait: a stop that came before the first wait is not lost.
                     while !*stopped {
                         let (guard, timeout) = s.wake.wait_timeout(stopped, wait).unwrap_or_else(|e| e.into_inner());
