@@ -533,7 +533,6 @@ impl KdTree {
         let args = RayArgs::read(rays, tnear, tfar)?;
         let rays = args.view();
         let starts = read_starts(start_leaves, rays.len())?;
-        let mut out = vec![false; rays.len()];
         let accel = match target {
             Target::Surface(a) => a,
             Target::Spheres(s) => {
@@ -541,6 +540,7 @@ impl KdTree {
                 return shaped(py, blocked, args.lead(), &[]);
             }
         };
+        let mut out = vec![false; rays.len()];
         py.detach(|| {
             self.pool.install(|| {
                 out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| match &starts {
@@ -983,11 +983,7 @@ fn brute_force_spheres<'py>(
 ) -> PyResult<Bound<'py, PyTuple>> {
     let centers: Vec<Vec3> = read_points(points, "points")?.into_iter().map(Vec3::from_array).collect();
     let radii = read_radius(radius, centers.len())?;
-    if let Some(i) = radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
-        return Err(PyValueError::new_err(format!("radius {i}: must be finite and > 0, got {}", radii[i])));
-    }
-    let spheres: Vec<kd::geometry::Sphere> =
-        centers.iter().enumerate().map(|(i, &c)| kd::geometry::Sphere::new(c, radii[i.min(radii.len() - 1)])).collect();
+    let spheres = kd::spheres::spheres_from(&centers, &radii).map_err(core_err)?;
     let args = RayArgs::read(rays, None, None)?;
     let rays = args.view().rays();
     let (first, counts): (Vec<Option<RayHit>>, Vec<i32>) = py.detach(|| {

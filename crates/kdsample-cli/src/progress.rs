@@ -149,41 +149,20 @@ impl Progress {
             Mode::Bar | Mode::Lines(_) => {
                 let (s, shown_bar, after) = (Arc::clone(&state), bar.clone(), show_after());
                 // Shown at once: here, not in the ticker, which work that ends at once may never let run.
-                let mut wait = after;
-                if after.is_zero() {
-                    state.shown.store(true, Ordering::Relaxed);
-                    match (&bar, mode) {
-                        (Some(bar), _) => bar.set_draw_target(ProgressDrawTarget::stderr()),
-                        (None, Mode::Lines(every)) => {
-                            eprintln!("{}", state.line());
-                            wait = every;
-                        }
-                        _ => {}
-                    }
-                }
-                Some(std::thread::spawn(move || {
-                    let mut stopped = s.stopped.lock().unwrap_or_else(|e| e.into_inner());
-                    // Checked before every wait: a stop that came before the first wait is not lost.
-                    while !*stopped {
-                        let (guard, timeout) = s.wake.wait_timeout(stopped, wait).unwrap_or_else(|e| e.into_inner());
-                        stopped = guard;
-                        if *stopped || !timeout.timed_out() {
-                            continue;
-                        }
-                        s.shown.store(true, Ordering::Relaxed);
-                        match (&shown_bar, mode) {
-                            (Some(bar), _) => {
-                                bar.set_draw_target(ProgressDrawTarget::stderr());
-                                return;
+                let mut wait = if after.is_zero() { show(&state, bar.as_ref(), mode) } else { Some(after) };
+                wait.map(|_| {
+                    std::thread::spawn(move || {
+                        let mut stopped = s.stopped.lock().unwrap_or_else(|e| e.into_inner());
+                        // Checked before every wait: a stop that came before the first wait is not lost.
+                        while let Some(w) = wait.filter(|_| !*stopped) {
+                            let (guard, timeout) = s.wake.wait_timeout(stopped, w).unwrap_or_else(|e| e.into_inner());
+                            stopped = guard;
+                            if !*stopped && timeout.timed_out() {
+                                wait = show(&s, shown_bar.as_ref(), mode);
                             }
-                            (None, Mode::Lines(every)) => {
-                                eprintln!("{}", s.line());
-                                wait = every;
-                            }
-                            _ => return,
                         }
-                    }
-                }))
+                    })
+                })
             }
         };
         Progress { state, bar, ticker }
@@ -263,6 +242,24 @@ impl Progress {
 impl Drop for Progress {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+/// Makes the progress appear (the work has outlasted [`show_after`], or that is 0): draws the bar, or
+/// prints a line. Returns how long until the next line, or `None` when nothing more is to be shown
+/// until the end (a bar draws itself).
+fn show(s: &State, bar: Option<&ProgressBar>, mode: Mode) -> Option<Duration> {
+    s.shown.store(true, Ordering::Relaxed);
+    match (bar, mode) {
+        (Some(bar), _) => {
+            bar.set_draw_target(ProgressDrawTarget::stderr());
+            None
+        }
+        (None, Mode::Lines(every)) => {
+            eprintln!("{}", s.line());
+            Some(every)
+        }
+        _ => None,
     }
 }
 

@@ -35,22 +35,8 @@ impl SphereTree {
         if centers.is_empty() {
             return Err(Error::Input("no points".into()));
         }
-        if radii.len() != 1 && radii.len() != centers.len() {
-            return Err(Error::Input(format!(
-                "radius: expected one radius or one per point ({}), got {}",
-                centers.len(),
-                radii.len()
-            )));
-        }
-        if let Some(i) = centers.iter().position(|p| !p.is_finite()) {
-            return Err(Error::Input(format!("point {i} has a non-finite coordinate")));
-        }
-        if let Some(i) = radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
-            return Err(Error::Input(format!("radius {i}: must be finite and > 0, got {}", radii[i])));
-        }
+        let spheres = spheres_from(centers, radii)?;
         params.validate().map_err(Error::Params)?;
-        let spheres: Vec<Sphere> =
-            centers.iter().enumerate().map(|(i, &c)| Sphere::new(c, radii[i.min(radii.len() - 1)])).collect();
         let (tree, stats, sample) = match spec {
             Some(spec) => {
                 let b = sampled_spheres(&spheres, params, spec)?;
@@ -200,6 +186,25 @@ impl SphereTree {
     fn hit(&self, ray: &Ray, t: f32, i: u32) -> RayHit {
         sphere_hit(&self.spheres, ray, t, i)
     }
+}
+
+/// The spheres of `centers` with `radii` (one for all, or one per centre), checked: finite centres,
+/// radii finite and > 0.
+pub fn spheres_from(centers: &[Vec3], radii: &[f32]) -> Result<Vec<Sphere>> {
+    if radii.len() != 1 && radii.len() != centers.len() {
+        return Err(Error::Input(format!(
+            "radius: expected one radius or one per point ({}), got {}",
+            centers.len(),
+            radii.len()
+        )));
+    }
+    if let Some(i) = centers.iter().position(|p| !p.is_finite()) {
+        return Err(Error::Input(format!("point {i} has a non-finite coordinate")));
+    }
+    if let Some(i) = radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
+        return Err(Error::Input(format!("radius {i}: must be finite and > 0, got {}", radii[i])));
+    }
+    Ok(centers.iter().enumerate().map(|(i, &c)| Sphere::new(c, radii[i.min(radii.len() - 1)])).collect())
 }
 
 fn sphere_hit(spheres: &[Sphere], ray: &Ray, t: f32, i: u32) -> RayHit {

@@ -85,12 +85,9 @@ impl Sphere {
     /// Both roots within the ray's range (one for a tangent ray, whose roots round to one `f32`).
     #[inline]
     pub fn crossings(&self, ray: &Ray) -> impl Iterator<Item = f32> {
-        let (t0, t1) = match self.roots(ray) {
-            Some((a, b)) => (f32_t(a), f32_t(b)),
-            None => (f32::NAN, f32::NAN),
-        };
+        let roots = self.roots(ray).map(|(a, b)| (f32_t(a), f32_t(b)));
         let in_range = move |t: &f32| *t >= ray.t_min && *t <= ray.t_max;
-        [Some(t0), (t1 != t0).then_some(t1)].into_iter().flatten().filter(in_range)
+        roots.into_iter().flat_map(|(t0, t1)| [Some(t0), (t1 != t0).then_some(t1)]).flatten().filter(in_range)
     }
 
     /// A bound on how far a reported `t` may lie from the exact root: the `f32` rounding of `t` and the

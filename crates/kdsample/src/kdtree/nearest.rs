@@ -140,14 +140,7 @@ pub(crate) fn walk<C: Counters>(
             counters.tests(n.prim_count() as usize);
             reach = leaf(n.prim_offset() as usize, n.prim_count() as usize);
         } else {
-            let (axis, split) = (n.axis(), n.split());
-            let (below, above) = cell.split(axis, split);
-            let (b_node, a_node) = (node + 1, n.above_child() as usize);
-            let (near, far) = if p[axis] <= split {
-                ((b_node, below, n.below_empty()), (a_node, above, n.above_empty()))
-            } else {
-                ((a_node, above, n.above_empty()), (b_node, below, n.below_empty()))
-            };
+            let (near, far) = children(n, node, &cell, p);
             if !far.2 {
                 let d = box_dist2(&far.1, p);
                 if d <= reach {
@@ -166,6 +159,16 @@ pub(crate) fn walk<C: Counters>(
         }
         (node, cell) = (n as usize, unpack(&c));
     }
+}
+
+/// An inner node's children as (node, cell, empty), the one on `p`'s side first.
+#[inline(always)]
+fn children(n: &KdNode, node: usize, cell: &Aabb, p: Vec3) -> ((usize, Aabb, bool), (usize, Aabb, bool)) {
+    let (axis, split) = (n.axis(), n.split());
+    let (below, above) = cell.split(axis, split);
+    let below = (node + 1, below, n.below_empty());
+    let above = (n.above_child() as usize, above, n.above_empty());
+    if p[axis] <= split { (below, above) } else { (above, below) }
 }
 
 /// A cell still to visit in [`walk_depth_first`]: node, squared distance from the query point, cell.
@@ -195,14 +198,7 @@ pub(crate) fn walk_depth_first(
         if n.is_leaf() {
             reach = leaf(n.prim_offset() as usize, n.prim_count() as usize);
         } else {
-            let (axis, split) = (n.axis(), n.split());
-            let (below, above) = cell.split(axis, split);
-            let (b_node, a_node) = (node + 1, n.above_child() as usize);
-            let (near, far) = if p[axis] <= split {
-                ((b_node, below, n.below_empty()), (a_node, above, n.above_empty()))
-            } else {
-                ((a_node, above, n.above_empty()), (b_node, below, n.below_empty()))
-            };
+            let (near, far) = children(n, node, &cell, p);
             if !far.2 {
                 let d = box_dist2(&far.1, p);
                 if d <= reach {
