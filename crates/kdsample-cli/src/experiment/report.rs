@@ -24,6 +24,11 @@ pub struct Outputs {
 
 /// Writes summary.csv, results.json, plots/ and report.md; returns the paths written and the verdict.
 pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_before: f64) -> Result<Outputs> {
+    write_outputs_in(plan, rows, context(plan, wall_seconds, wall_seconds_before))
+}
+
+/// [`write_outputs`] with the run's context given (the golden test fixes the machine and the date).
+fn write_outputs_in(plan: &Plan, rows: &[Row], ctx: serde_json::Value) -> Result<Outputs> {
     let out = &plan.out;
     let all = summarize(rows);
     // The full builds by other builders take part in the verdict and the CSV/JSON; the thesis's tables,
@@ -42,7 +47,6 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
     } else {
         Vec::new()
     };
-    let ctx = context(plan, wall_seconds, wall_seconds_before);
     let mut written = vec![out.join("results.csv").display().to_string()];
     let p = out.join("summary.csv");
     write_summary_csv(&p, &all)?;
@@ -83,6 +87,66 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
     write_atomic(&p, md.as_bytes())?;
     written.push(p.display().to_string());
     Ok(Outputs { written, verdict: verdict_lines(&recs) })
+}
+
+#[cfg(test)]
+mod golden_tests {
+    use super::*;
+    use std::path::{Path, PathBuf};
+
+    /// The fixture: results.csv of a quick run (two built-in scenes, both kinds and modes, two seeds,
+    /// traced), its heatmaps' JSON, and the machine and date it ran on.
+    fn fixture() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/report-golden")
+    }
+
+    /// report.md on a fixed results.csv is byte for byte the stored one: formatting changes show in review
+    /// as a diff of `report.md`. `KDSAMPLE_BLESS=1 cargo test -p kdsample-cli golden` rewrites it.
+    #[test]
+    fn report_md_of_a_fixed_results_csv_is_byte_for_byte_the_stored_one() {
+        let dir = fixture();
+        let fixed: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("context.json")).unwrap()).unwrap();
+        let run: super::super::shard::RunId = serde_json::from_value(fixed["run"].clone()).unwrap();
+        let tmp = std::env::temp_dir().join(format!("kdsample-golden-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(tmp.join("plots")).unwrap();
+        for e in std::fs::read_dir(dir.join("plots")).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), tmp.join("plots").join(e.file_name())).unwrap();
+            // The heatmaps count as drawn when their images exist: empty stand-ins do.
+            let h: Heatmaps = serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
+            for i in &h.images {
+                std::fs::write(tmp.join(&i.file), b"").unwrap();
+            }
+        }
+        let plan = run.plan(&tmp, true);
+        let rows = super::super::read_rows(&dir.join("results.csv")).unwrap();
+        let mut ctx = context(&plan, fixed["wall_seconds"].as_f64().unwrap(), 0.0);
+        for k in ["cpu_model", "date", "load_average", "threads"] {
+            ctx[k] = fixed[k].clone();
+        }
+        ctx["version"] = fixed["run"]["version"].clone();
+        write_outputs_in(&plan, &rows, ctx).unwrap();
+        let got = std::fs::read_to_string(tmp.join("report.md")).unwrap();
+        let _ = std::fs::remove_dir_all(&tmp);
+        let golden = dir.join("report.md");
+        if std::env::var_os("KDSAMPLE_BLESS").is_some() {
+            std::fs::write(&golden, &got).unwrap();
+        }
+        let want = std::fs::read_to_string(&golden).unwrap();
+        if got != want {
+            let (g, w): (Vec<&str>, Vec<&str>) = (got.lines().collect(), want.lines().collect());
+            let i = g.iter().zip(&w).position(|(a, b)| a != b).unwrap_or(g.len().min(w.len()));
+            panic!(
+                "report.md differs from {} first at line {}:\n got: {}\nwant: {}\n(KDSAMPLE_BLESS=1 rewrites it)",
+                golden.display(),
+                i + 1,
+                g.get(i).unwrap_or(&"<end>"),
+                w.get(i).unwrap_or(&"<end>")
+            );
+        }
+    }
 }
 
 #[cfg(test)]
