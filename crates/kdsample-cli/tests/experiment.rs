@@ -16,7 +16,7 @@ use kdsample::kdtree::{BuildParams, Preset, TriangleAccel};
 use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
 use kdsample_cli::experiment::markdown::APPENDIX_HEADING;
-use kdsample_cli::experiment::table::{CAPTION_START, MAX_BODY_COLUMNS};
+use kdsample_cli::experiment::markdown::table::{CAPTION_START, MAX_BODY_COLUMNS};
 use kdsample_cli::experiment::trace::{TraceRays, scene_view};
 use kdsample_cli::experiment::{Row, mode_named, read_rows, write_rows};
 

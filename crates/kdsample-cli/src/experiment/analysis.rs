@@ -3,79 +3,12 @@
 
 use serde::Serialize;
 
+use super::context::Thesis;
+use super::format::{range_text, ray_count};
 use super::summary::*;
 
 /// Seconds per SAH unit when no triangle ray measurement of the scene exists (a nominal 1 ns).
 pub const NOMINAL_SECONDS_PER_SAH: f64 = 1e-9;
-
-/// Where sampling at p beats the full build, for R rays: it does when
-/// `T(p) + R t(p) < T(100) + R t(100)`, T the median total build time and t the measured seconds per ray.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-#[serde(tag = "kind", content = "rays", rename_all = "lowercase")]
-pub enum BreakEven {
-    /// Faster build, slower rays: sampling wins below this many rays.
-    Below(f64),
-    /// Faster build and rays no slower: sampling wins at any ray count.
-    Always,
-    /// Build no faster, rays no faster: the full build always wins (or ties).
-    Never,
-    /// Slower build but faster rays: sampling wins only above this many rays.
-    Above(f64),
-}
-
-impl BreakEven {
-    /// From the build-time saving `T(100) - T(p)` and the per-ray slowdown `t(p) - t(100)`.
-    pub fn new(saving: f64, slowdown: f64) -> BreakEven {
-        match (saving > 0.0, slowdown > 0.0) {
-            (true, true) => BreakEven::Below(saving / slowdown),
-            (true, false) => BreakEven::Always,
-            (false, _) if slowdown >= 0.0 => BreakEven::Never,
-            (false, _) => BreakEven::Above(saving / slowdown),
-        }
-    }
-
-    /// The ray count, where there is one.
-    pub fn rays(self) -> Option<f64> {
-        match self {
-            BreakEven::Below(n) | BreakEven::Above(n) => Some(n),
-            _ => None,
-        }
-    }
-
-    /// A word for the CSV: below, above, always or never.
-    pub fn kind(self) -> &'static str {
-        match self {
-            BreakEven::Below(_) => "below",
-            BreakEven::Above(_) => "above",
-            BreakEven::Always => "always",
-            BreakEven::Never => "never",
-        }
-    }
-
-    /// The report's cell: the ray count, "always" or "never" ("above N" when only many rays pay).
-    pub fn text(self) -> String {
-        match self {
-            BreakEven::Below(n) => ray_count(n),
-            BreakEven::Above(n) => format!("above {}", ray_count(n)),
-            BreakEven::Always => "always".into(),
-            BreakEven::Never => "never".into(),
-        }
-    }
-}
-
-/// A ray count for people: 950, 12.3k, 4.56M, 1.23G.
-pub fn ray_count(n: f64) -> String {
-    let a = n.abs();
-    if a >= 1e9 {
-        format!("{:.2}G", n / 1e9)
-    } else if a >= 1e6 {
-        format!("{:.2}M", n / 1e6)
-    } else if a >= 1e4 {
-        format!("{:.1}k", n / 1e3)
-    } else {
-        format!("{n:.0}")
-    }
-}
 
 /// Pearson's correlation coefficient of paired samples (None for fewer than 3 pairs or no spread).
 pub fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
@@ -259,16 +192,6 @@ pub fn best_range(lines: &[(f64, f64)], c: usize) -> Option<(f64, Option<f64>)> 
         }
     }
     (lo <= hi).then_some((lo, hi.is_finite().then_some(hi)))
-}
-
-/// "0..1.2M rays", "from 3.4M rays up" or "any ray count".
-pub(super) fn range_text(from: f64, to: Option<f64>) -> String {
-    match (from > 0.0, to) {
-        (false, None) => "any ray count".into(),
-        (false, Some(t)) => format!("0..{} rays", ray_count(t)),
-        (true, None) => format!("{} rays and more", ray_count(from)),
-        (true, Some(t)) => format!("{}..{} rays", ray_count(from), ray_count(t)),
-    }
 }
 
 /// Both recommendations for every scene x kind in the summary; `alts` are the full builds by other
@@ -482,4 +405,27 @@ pub(super) fn thesis_agreement(summary: &[SummaryRow]) -> String {
          (its Figure 3); the refill mode's SAH at 50% here, as a ratio to 100%: {ours}.{agree} The tables \
          \"Ratios to 100%\" below set every percent beside the thesis's."
     )
+}
+
+/// The thesis's numbers against ours at 1%, one line per scene and kind: (min, max) of the thesis's SAH
+/// ratio and levels over its scenes.
+/// A (min, max) range.
+pub type Range = (f64, f64);
+
+pub fn thesis_ranges(t: &Thesis) -> Option<(Range, Range, Range)> {
+    let at = |p: f64| t.percents.iter().position(|&q| q == p);
+    let (i100, i1) = (at(100.0)?, at(1.0)?);
+    let range = |v: Vec<f64>| v.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    let sah = range(t.sah_cost.values().filter_map(|v| Some(v.get(i1)? / v.get(i100)?)).collect());
+    let levels = range(t.levels.values().flat_map(|v| v.iter().copied()).collect());
+    let sample = range(t.scenes.iter().map(|s| (s.primitives as f64 * 0.01).ceil()).collect());
+    Some((sah, levels, sample))
+}
+
+/// How many times more primitives a thesis leaf held at 1% than at 100%, over its scenes (leaves =
+/// (nodes + 1) / 2 of its binary trees; points lie in one leaf each), as (min, max).
+pub fn thesis_leaf_growth(t: &Thesis) -> Option<(f64, f64)> {
+    let (i100, i1) = (t.percents.iter().position(|&q| q == 100.0)?, t.percents.iter().position(|&q| q == 1.0)?);
+    let g: Vec<f64> = t.nodes.values().filter_map(|v| Some((v.get(i100)? + 1.0) / (v.get(i1)? + 1.0))).collect();
+    (!g.is_empty()).then(|| g.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x))))
 }

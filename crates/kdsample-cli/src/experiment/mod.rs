@@ -4,12 +4,12 @@
 
 pub mod analysis;
 pub mod context;
+pub mod format;
 pub mod markdown;
 pub mod plot;
 pub mod report;
+pub mod report_data;
 pub mod summary;
-pub mod table;
-pub mod thesis_table;
 pub mod trace;
 // Shards, merge and kill-safe runs (issue 14).
 pub mod lock;
@@ -760,7 +760,7 @@ fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: V
         accels.push((p, TriangleAccel::new(tree, tris)));
     }
     let trees: Vec<(f64, u64, &TriangleAccel)> = accels.iter().map(|(p, a)| (*p, 1, a)).collect();
-    let base = format!("{}_triangles", report::slug(&scene.name));
+    let base = format!("{}_triangles", context::slug(&scene.name));
     trace::write_heatmaps(&plan.out, &scene.name, &base, tris, plan.ray_view, &trees)?;
     Ok(())
 }
@@ -837,7 +837,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
                 mine.contains_key(&key) && !done.contains(&key)
             })
             .collect();
-        let base = format!("{}_triangles", report::slug(scene_spec));
+        let base = format!("{}_triangles", context::slug(scene_spec));
         // In a shard, the shard with the heatmap row draws the scene's heatmaps.
         let owns_heat = heatmap_key(plan, scene_spec).is_some_and(|k| mine.contains_key(&k));
         let need_heat = !heat.is_empty()
@@ -987,7 +987,7 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
     lock::catch_interrupts();
     let t0 = Instant::now();
     // A resumed run keeps the time its earlier invocations took.
-    let before = if plan.resume { report::previous_wall_seconds(&plan.out) } else { 0.0 };
+    let before = if plan.resume { context::previous_wall_seconds(&plan.out) } else { 0.0 };
     let (rows, end) = run_rows_until(&plan)?;
     if let RunEnd::Interrupted { done, total } = end {
         eprintln!(

@@ -8,9 +8,13 @@ use std::sync::OnceLock;
 
 use anyhow::{Context, Result, anyhow, bail};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::report::{Agg, SummaryRow, full_line, groups, modes, pearson, slug, thesis};
+use super::analysis::pearson;
+use super::context::{Thesis, slug};
+use super::format::short_number;
+use super::summary::{Agg, SummaryRow, full_line, groups, modes};
 use super::{tmp_path, write_atomic};
 
 /// Font files tried, in order, for the plots' text (plotters' pure-Rust ab_glyph backend needs one).
@@ -80,18 +84,16 @@ fn series_colour(name: &str, i: usize) -> RGBColor {
     }
 }
 
-/// Draws `c` on `root`; `k` scales every size in pixels (fonts, strokes, margins): 1 for the SVG, 2
-/// for the PNG, which is drawn at twice the SVG's size.
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart, k: i32) -> Result<()>
-where
-    DB::ErrorType: 'static,
-{
-    let kf = k as u32;
-    root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
-    // Room above the title, whose glyphs would otherwise touch the top edge.
-    // `full` keeps the backend's own coordinates for what is placed by `backend_coord` (ticks, caps).
-    let full = root.clone();
-    let root = root.margin(8 * k, 0, 0, 0);
+/// The chart's coordinate type: two f64 axes (log axes hold log10 of the values).
+type Coords = Cartesian2d<RangedCoordf64, RangedCoordf64>;
+
+/// Maps plotters' drawing errors (backend-typed) into ours.
+fn drawn<T, E: std::fmt::Debug>(r: std::result::Result<T, E>) -> Result<T> {
+    r.map_err(|e| anyhow!("{e:?}"))
+}
+
+/// The axes' ranges (log10 units on log axes), padded by 8% so that no point touches the frame.
+fn axis_ranges(c: &Chart) -> (f64, f64, f64, f64) {
     let all = || c.series.iter().flat_map(|s| &s.points);
     let (mut x0, mut x1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (mut y0, mut y1) = all().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
@@ -110,48 +112,161 @@ where
         let d = if b > a { (b - a) * 0.08 } else { a.abs().max(1.0) * 0.1 };
         (a - d, b + d)
     };
-    (x0, x1) = pad(x0, x1);
-    (y0, y1) = pad(y0, y1);
-    // Several series: a legend strip under the title, outside the plotting area, so it hides no point.
-    let legend = c.series.len() > 1;
-    let body = if legend {
-        let titled = root.titled(&c.title, ("sans-serif", 20 * k)).map_err(|e| anyhow!("{e:?}"))?;
-        // Entries in rows of at most three, so a thesis curve or two still fit across.
-        let rows = c.series.len().div_ceil(3) as i32;
-        let (strip, body) = titled.split_vertically(24 * k * rows + 6 * k);
-        let entry = k * c.series.iter().map(|s| 50 + 8 * s.label.chars().count() as i32).max().unwrap_or(130);
-        let per_row = c.series.len().min(3) as i32;
-        for (i, s) in c.series.iter().enumerate() {
-            let (row, col) = (i as i32 / 3, i as i32 % 3);
-            let x = (strip.dim_in_pixel().0 as i32 - entry * per_row) / 2 + col * entry;
-            let y = 12 * k + 24 * k * row;
-            let colour = series_colour(&s.name, i);
-            strip
-                .draw(&PathElement::new(vec![(x, y), (x + 28 * k, y)], colour.stroke_width(3 * kf)))
-                .map_err(|e| anyhow!("{e:?}"))?;
-            if !s.reference {
-                strip.draw(&Circle::new((x + 14 * k, y), 4 * kf, colour.filled())).map_err(|e| anyhow!("{e:?}"))?;
-            }
-            strip
-                .draw(&Text::new(s.label.clone(), (x + 36 * k, y - 9 * k), ("sans-serif", 16 * k).into_font()))
-                .map_err(|e| anyhow!("{e:?}"))?;
+    let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
+    (x0, x1, y0, y1)
+}
+
+/// The title and, for several series, a legend strip under it (outside the plotting area, so it hides
+/// no point); returns the area left for the chart.
+fn draw_title_and_legend<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    c: &Chart,
+    k: i32,
+) -> Result<DrawingArea<DB, Shift>>
+where
+    DB::ErrorType: 'static,
+{
+    let kf = k as u32;
+    let titled = drawn(root.titled(&c.title, ("sans-serif", 20 * k)))?;
+    // Entries in rows of at most three, so a thesis curve or two still fit across.
+    let rows = c.series.len().div_ceil(3) as i32;
+    let (strip, body) = titled.split_vertically(24 * k * rows + 6 * k);
+    let entry = k * c.series.iter().map(|s| 50 + 8 * s.label.chars().count() as i32).max().unwrap_or(130);
+    let per_row = c.series.len().min(3) as i32;
+    for (i, s) in c.series.iter().enumerate() {
+        let (row, col) = (i as i32 / 3, i as i32 % 3);
+        let x = (strip.dim_in_pixel().0 as i32 - entry * per_row) / 2 + col * entry;
+        let y = 12 * k + 24 * k * row;
+        let colour = series_colour(&s.name, i);
+        drawn(strip.draw(&PathElement::new(vec![(x, y), (x + 28 * k, y)], colour.stroke_width(3 * kf))))?;
+        if !s.reference {
+            drawn(strip.draw(&Circle::new((x + 14 * k, y), 4 * kf, colour.filled())))?;
         }
-        body
-    } else {
-        root.clone()
-    };
+        drawn(strip.draw(&Text::new(s.label.clone(), (x + 36 * k, y - 9 * k), ("sans-serif", 16 * k).into_font())))?;
+    }
+    Ok(body)
+}
+
+/// Grid lines and labels at 1, 2 and 5 times the powers of ten on the log axes (plotters would space
+/// them evenly in the exponent: 1.58, 2.51, ...); `full` is the backend's own area for the labels.
+fn draw_log_ticks<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Coords>,
+    full: &DrawingArea<DB, Shift>,
+    c: &Chart,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    k: i32,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let grid = RGBColor(225, 225, 225);
+    let font = ("sans-serif", 13 * k).into_font();
+    if c.log_x {
+        for v in log_ticks(x0, x1) {
+            let x = v.log10();
+            drawn(chart.draw_series(LineSeries::new([(x, y0), (x, y1)], grid)))?;
+            let (px, py) = chart.backend_coord(&(x, y0));
+            let label = short_number(v);
+            let at = (px - 3 * k * label.len() as i32, py + 6 * k);
+            drawn(full.draw(&Text::new(label, at, font.clone())))?;
+        }
+    }
+    if c.log_y {
+        for v in log_ticks(y0, y1) {
+            let y = v.log10();
+            drawn(chart.draw_series(LineSeries::new([(x0, y), (x1, y)], grid)))?;
+            let (px, py) = chart.backend_coord(&(x0, y));
+            let label = short_number(v);
+            let at = (px - 8 * k - 7 * k * label.len() as i32, py - 6 * k);
+            drawn(full.draw(&Text::new(label, at, font.clone())))?;
+        }
+    }
+    Ok(())
+}
+
+/// Series `i`: its line (dashed for a reference curve), the spread over seeds as capped bars, and its
+/// points with their labels.
+fn draw_one_series<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Coords>,
+    full: &DrawingArea<DB, Shift>,
+    c: &Chart,
+    i: usize,
+    k: i32,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (s, kf) = (&c.series[i], k as u32);
+    let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
+    let colour = series_colour(&s.name, i);
+    let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
+    if s.reference {
+        drawn(chart.draw_series(DashedLineSeries::new(pts, 6 * kf, 4 * kf, colour.stroke_width(2 * kf))))?;
+        return Ok(());
+    }
+    // Segment by segment: plotters joins a thick polyline with mitres, which spike out of the plot
+    // where short segments turn sharply (a cluster of refined trees at nearly one point).
+    for w in pts.windows(2) {
+        drawn(chart.draw_series(LineSeries::new(w.to_vec(), colour.stroke_width(2 * kf))))?;
+    }
+    // The spread over seeds: a vertical bar with caps from the smallest to the largest value.
+    for (&(x, _), sp) in pts.iter().zip(&s.spread) {
+        let Some((lo, hi)) = *sp else { continue };
+        if lo >= hi {
+            continue;
+        }
+        let (lo, hi) = (lg(lo, c.log_y), lg(hi, c.log_y));
+        drawn(chart.draw_series(LineSeries::new([(x, lo), (x, hi)], colour.stroke_width(kf))))?;
+        for y in [lo, hi] {
+            let (px, py) = chart.backend_coord(&(x, y));
+            drawn(full.draw(&PathElement::new(vec![(px - 4 * k, py), (px + 4 * k, py)], colour.stroke_width(kf))))?;
+        }
+    }
+    // Point labels: alternately above and below the line, and skipped where a label of this series
+    // was already drawn within a label's width (close percents such as 4% and 5% on a log axis).
+    let dy = if i % 2 == 0 { -16 * k } else { 4 * k };
+    let mut last: Option<(i32, i32)> = None;
+    let mut keep = Vec::with_capacity(pts.len());
+    for &(x, y) in &pts {
+        let (px, py) = chart.backend_coord(&(x, y));
+        let near = last.is_some_and(|(lx, ly)| (px - lx).abs() < 30 * k && (py - ly).abs() < 14 * k);
+        keep.push(!near);
+        if !near {
+            last = Some((px, py));
+        }
+    }
+    drawn(chart.draw_series(pts.iter().zip(&s.points).zip(keep).map(|((&(x, y), p), show)| {
+        let label = if show { p.2.clone() } else { String::new() };
+        EmptyElement::at((x, y))
+            + Circle::new((0, 0), 4 * kf, colour.filled())
+            + Text::new(label, (6 * k, dy), ("sans-serif", 13 * k).into_font().color(&colour))
+    })))?;
+    Ok(())
+}
+
+/// Draws `c` on `root`; `k` scales every size in pixels (fonts, strokes, margins): 1 for the SVG, 2
+/// for the PNG, which is drawn at twice the SVG's size.
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart, k: i32) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    drawn(root.fill(&WHITE))?;
+    // Room above the title, whose glyphs would otherwise touch the top edge.
+    // `full` keeps the backend's own coordinates for what is placed by `backend_coord` (ticks, caps).
+    let full = root.clone();
+    let root = root.margin(8 * k, 0, 0, 0);
+    let ranges = axis_ranges(c);
+    let (x0, x1, y0, y1) = ranges;
+    let legend = c.series.len() > 1;
+    let body = if legend { draw_title_and_legend(&root, c, k)? } else { root.clone() };
     let mut builder = ChartBuilder::on(&body);
     if !legend {
         builder.caption(&c.title, ("sans-serif", 20 * k));
     }
-    let mut chart = builder
-        .margin(12 * k)
-        .x_label_area_size(40 * k)
-        .y_label_area_size(70 * k)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow!("{e:?}"))?;
-    // Linear axes get plotters' ticks with short labels; log axes get ticks at 1, 2 and 5 times the
-    // powers of ten, drawn below (plotters would space them evenly in the exponent: 1.58, 2.51, ...).
+    let mut chart = drawn(
+        builder.margin(12 * k).x_label_area_size(40 * k).y_label_area_size(70 * k).build_cartesian_2d(x0..x1, y0..y1),
+    )?;
+    // Linear axes get plotters' ticks with short labels; log axes get their own (draw_log_ticks).
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(c.x_label).y_desc(c.y_label).x_label_formatter(&|v: &f64| short_number(*v));
     mesh.label_style(("sans-serif", 12 * k)).axis_desc_style(("sans-serif", 14 * k)).max_light_lines(4);
@@ -162,85 +277,12 @@ where
     if c.log_y {
         mesh.y_labels(0).disable_y_mesh();
     }
-    mesh.draw().map_err(|e| anyhow!("{e:?}"))?;
-    let grid = RGBColor(225, 225, 225);
-    let font = ("sans-serif", 13 * k).into_font();
-    if c.log_x {
-        for v in log_ticks(x0, x1) {
-            let x = v.log10();
-            chart.draw_series(LineSeries::new([(x, y0), (x, y1)], grid)).map_err(|e| anyhow!("{e:?}"))?;
-            let (px, py) = chart.backend_coord(&(x, y0));
-            let label = short_number(v);
-            let at = (px - 3 * k * label.len() as i32, py + 6 * k);
-            full.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
-        }
+    drawn(mesh.draw())?;
+    draw_log_ticks(&mut chart, &full, c, ranges, k)?;
+    for i in 0..c.series.len() {
+        draw_one_series(&mut chart, &full, c, i, k)?;
     }
-    if c.log_y {
-        for v in log_ticks(y0, y1) {
-            let y = v.log10();
-            chart.draw_series(LineSeries::new([(x0, y), (x1, y)], grid)).map_err(|e| anyhow!("{e:?}"))?;
-            let (px, py) = chart.backend_coord(&(x0, y));
-            let label = short_number(v);
-            let at = (px - 8 * k - 7 * k * label.len() as i32, py - 6 * k);
-            full.draw(&Text::new(label, at, font.clone())).map_err(|e| anyhow!("{e:?}"))?;
-        }
-    }
-    let lg = |v: f64, on: bool| if on { v.max(1e-9).log10() } else { v };
-    for (i, s) in c.series.iter().enumerate() {
-        let colour = series_colour(&s.name, i);
-        let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (lg(p.0, c.log_x), lg(p.1, c.log_y))).collect();
-        if s.reference {
-            chart
-                .draw_series(DashedLineSeries::new(pts.clone(), 6 * kf, 4 * kf, colour.stroke_width(2 * kf)))
-                .map_err(|e| anyhow!("{e:?}"))?;
-            continue;
-        }
-        // Segment by segment: plotters joins a thick polyline with mitres, which spike out of the plot
-        // where short segments turn sharply (a cluster of refined trees at nearly one point).
-        for w in pts.windows(2) {
-            chart
-                .draw_series(LineSeries::new(w.to_vec(), colour.stroke_width(2 * kf)))
-                .map_err(|e| anyhow!("{e:?}"))?;
-        }
-        // The spread over seeds: a vertical bar with caps from the smallest to the largest value.
-        for (&(x, _), sp) in pts.iter().zip(&s.spread) {
-            let Some((lo, hi)) = *sp else { continue };
-            if lo >= hi {
-                continue;
-            }
-            let (lo, hi) = (lg(lo, c.log_y), lg(hi, c.log_y));
-            chart
-                .draw_series(LineSeries::new([(x, lo), (x, hi)], colour.stroke_width(kf)))
-                .map_err(|e| anyhow!("{e:?}"))?;
-            for y in [lo, hi] {
-                let (px, py) = chart.backend_coord(&(x, y));
-                full.draw(&PathElement::new(vec![(px - 4 * k, py), (px + 4 * k, py)], colour.stroke_width(kf)))
-                    .map_err(|e| anyhow!("{e:?}"))?;
-            }
-        }
-        // Point labels: alternately above and below the line, and skipped where a label of this series
-        // was already drawn within a label's width (close percents such as 4% and 5% on a log axis).
-        let dy = if i % 2 == 0 { -16 * k } else { 4 * k };
-        let mut last: Option<(i32, i32)> = None;
-        let mut keep = Vec::with_capacity(pts.len());
-        for &(x, y) in &pts {
-            let (px, py) = chart.backend_coord(&(x, y));
-            let near = last.is_some_and(|(lx, ly)| (px - lx).abs() < 30 * k && (py - ly).abs() < 14 * k);
-            keep.push(!near);
-            if !near {
-                last = Some((px, py));
-            }
-        }
-        chart
-            .draw_series(pts.iter().zip(&s.points).zip(keep).map(|((&(x, y), p), show)| {
-                let label = if show { p.2.clone() } else { String::new() };
-                EmptyElement::at((x, y))
-                    + Circle::new((0, 0), 4 * kf, colour.filled())
-                    + Text::new(label, (6 * k, dy), ("sans-serif", 13 * k).into_font().color(&colour))
-            }))
-            .map_err(|e| anyhow!("{e:?}"))?;
-    }
-    root.present().map_err(|e| anyhow!("{e:?}"))?;
+    drawn(root.present())?;
     Ok(())
 }
 
@@ -256,29 +298,6 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
         }
     }
     v
-}
-
-/// A tick label without noise: `200k`, `1.5M`, `12`, `0.25`, `0.0025`.
-pub(super) fn short_number(v: f64) -> String {
-    let trim = |s: String| {
-        if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
-    };
-    let a = v.abs();
-    if a >= 1e6 {
-        trim(format!("{:.1}", v / 1e6)) + "M"
-    } else if a >= 1e4 {
-        trim(format!("{:.1}", v / 1e3)) + "k"
-    } else if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 1.0 {
-        trim(format!("{v:.2}"))
-    } else if a == 0.0 {
-        "0".into()
-    } else {
-        // Two significant digits, so that close ticks (0.0025, 0.003) stay distinct.
-        let decimals = (1 - a.log10().floor() as i32).max(0) as usize;
-        trim(format!("{v:.decimals$}"))
-    }
 }
 
 /// Writes `c` as `dir/name.svg` and `dir/name.png` (each via a temporary file); returns the relative names.
@@ -303,6 +322,7 @@ fn sah_ratio_chart(
     g: &[&SummaryRow],
     summary: &[SummaryRow],
     modes: &[String],
+    t: &Thesis,
 ) -> Option<Chart<'static>> {
     let full = full_line(summary, scene, kind)?.med("sah_cost")?;
     if full <= 0.0 {
@@ -322,18 +342,16 @@ fn sah_ratio_chart(
             })
         })
         .collect();
-    if let Ok(t) = thesis() {
-        for (name, sah) in &t.sah_cost {
-            let Some(&base) = sah.first().filter(|b| **b > 0.0) else { continue };
-            let points = t.percents.iter().zip(sah).map(|(p, v)| (*p, v / base, String::new())).collect::<Vec<_>>();
-            series.push(Series {
-                name: format!("thesis {name}"),
-                label: format!("thesis: {name}"),
-                spread: vec![None; points.len()],
-                points,
-                reference: true,
-            });
-        }
+    for (name, sah) in &t.sah_cost {
+        let Some(&base) = sah.first().filter(|b| **b > 0.0) else { continue };
+        let points = t.percents.iter().zip(sah).map(|(p, v)| (*p, v / base, String::new())).collect::<Vec<_>>();
+        series.push(Series {
+            name: format!("thesis {name}"),
+            label: format!("thesis: {name}"),
+            spread: vec![None; points.len()],
+            points,
+            reference: true,
+        });
     }
     Some(Chart {
         title: format!("{scene} ({kind}): SAH / full build's, ours and the thesis's"),
@@ -345,8 +363,133 @@ fn sah_ratio_chart(
     })
 }
 
-/// Draws every plot for the summary into `dir`; returns paths relative to the output directory.
-pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
+/// One series per mode of (x, y) pairs of the named medians (x `percent`: the sample percent), each
+/// point labelled by its percent, with y's spread over the seeds.
+fn mode_series(g: &[&SummaryRow], modes: &[String], x: &str, y: &str) -> Vec<Series> {
+    modes
+        .iter()
+        .map(|m| {
+            let pts: Vec<(f64, &SummaryRow, Agg)> = g
+                .iter()
+                .filter(|s| s.mode == *m)
+                .filter_map(|s| Some((if x == "percent" { s.percent } else { s.med(x)? }, *s, s.agg(y)?)))
+                .collect();
+            Series {
+                name: m.clone(),
+                label: m.clone(),
+                spread: pts.iter().map(|(_, _, a)| Some((a.min, a.max))).collect(),
+                points: pts.iter().map(|(xv, s, a)| (*xv, a.median, format!("{}%", s.percent))).collect(),
+                reference: false,
+            }
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect()
+}
+
+/// The x label of total-time axes: the stages that the total covers.
+fn time_label(log_cost: bool) -> &'static str {
+    if log_cost {
+        "total time: sample + build + refill + refine + cost (s)"
+    } else {
+        "total time: sample + build + refill + cost (s)"
+    }
+}
+
+/// The charts of every scene and kind: SAH cost against total time and against the percent, and total
+/// time against the percent.
+fn cost_and_time_charts(scene: &str, kind: &str, g: &[&SummaryRow], modes: &[String]) -> Result<Vec<(&'static str, Chart<'static>)>> {
+    let cost_vs_time = mode_series(g, modes, "total_seconds", "sah_cost");
+    if cost_vs_time.is_empty() {
+        bail!("no data to plot for {scene} {kind}");
+    }
+    // Refined SAH costs sit near the full build's, refilled ones grow as 1/p: on one chart only a log
+    // scale shows both.
+    let log_cost = cost_vs_time.len() > 1;
+    let cost_label = if log_cost { "SAH cost (log scale)" } else { "SAH cost" };
+    Ok(vec![
+        (
+            "cost_vs_time",
+            Chart {
+                title: format!("{scene} ({kind}): SAH cost vs total time"),
+                x_label: time_label(log_cost),
+                y_label: cost_label,
+                series: cost_vs_time,
+                log_x: false,
+                log_y: log_cost,
+            },
+        ),
+        (
+            "cost_vs_percent",
+            Chart {
+                title: format!("{scene} ({kind}): SAH cost vs sample percent"),
+                x_label: "sample percent (log scale)",
+                y_label: cost_label,
+                series: mode_series(g, modes, "percent", "sah_cost"),
+                log_x: true,
+                log_y: log_cost,
+            },
+        ),
+        (
+            "time_vs_percent",
+            Chart {
+                title: format!("{scene} ({kind}): total time vs sample percent"),
+                x_label: "sample percent (log scale)",
+                y_label: "total time (s)",
+                series: mode_series(g, modes, "percent", "total_seconds"),
+                log_x: true,
+                log_y: false,
+            },
+        ),
+    ])
+}
+
+/// The charts of a traced scene: measured cost against the SAH (with Pearson's r over every mode's
+/// points, and per mode when there are several), and trace time against build time; none untraced.
+fn ray_charts(scene: &str, g: &[&SummaryRow], modes: &[String]) -> Vec<(&'static str, Chart<'static>)> {
+    let mut measured = mode_series(g, modes, "sah_cost", "measured_cost");
+    if measured.is_empty() {
+        return Vec::new();
+    }
+    let r_of = |pts: &[(f64, f64, String)]| {
+        pearson(&pts.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>()).map_or("-".to_string(), |r| format!("{r:.3}"))
+    };
+    let every: Vec<(f64, f64, String)> = measured.iter().flat_map(|s| s.points.iter().cloned()).collect();
+    let r = r_of(&every);
+    if measured.len() > 1 {
+        for s in &mut measured {
+            s.label = format!("{} (r = {})", s.name, r_of(&s.points));
+        }
+    }
+    let log_cost = mode_series(g, modes, "total_seconds", "sah_cost").len() > 1;
+    vec![
+        (
+            "measured_vs_sah",
+            Chart {
+                title: format!("{scene}: measured vs SAH cost per ray (Pearson r = {r})"),
+                x_label: "SAH cost (log scale)",
+                y_label: "measured cost per ray: trav x nodes + isect x tests (log scale)",
+                series: measured,
+                log_x: true,
+                log_y: true,
+            },
+        ),
+        (
+            "trace_vs_build",
+            Chart {
+                title: format!("{scene}: trace time vs build time"),
+                x_label: time_label(log_cost),
+                y_label: "trace time, all rays, all threads (s)",
+                series: mode_series(g, modes, "total_seconds", "trace_seconds"),
+                log_x: false,
+                log_y: false,
+            },
+        ),
+    ]
+}
+
+/// Draws every plot for the summary into `dir`, the thesis's curves beside ours where they share a
+/// scale; returns paths relative to the output directory.
+pub fn write_plots(dir: &Path, summary: &[SummaryRow], thesis: &Thesis) -> Result<Vec<String>> {
     if summary.is_empty() {
         return Ok(Vec::new());
     }
@@ -356,123 +499,13 @@ pub fn write_plots(dir: &Path, summary: &[SummaryRow]) -> Result<Vec<String>> {
     let mode_names = modes(summary);
     for (scene, kind) in groups(summary) {
         let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
-        // One series per mode of (x, y) pairs of the named medians, each point labelled by its percent.
-        let pair = |x: &str, y: &str| -> Vec<Series> {
-            mode_names
-                .iter()
-                .map(|m| {
-                    let pts: Vec<(f64, &SummaryRow, Agg)> = g
-                        .iter()
-                        .filter(|s| s.mode == *m)
-                        .filter_map(|s| Some((if x == "percent" { s.percent } else { s.med(x)? }, *s, s.agg(y)?)))
-                        .collect();
-                    Series {
-                        name: m.clone(),
-                        label: m.clone(),
-                        spread: pts.iter().map(|(_, _, a)| Some((a.min, a.max))).collect(),
-                        points: pts.iter().map(|(xv, s, a)| (*xv, a.median, format!("{}%", s.percent))).collect(),
-                        reference: false,
-                    }
-                })
-                .filter(|s| !s.points.is_empty())
-                .collect()
-        };
-        let pick = |m: &str| pair("percent", m);
         let base = format!("{}_{kind}", slug(&scene));
-        let cost_vs_time = pair("total_seconds", "sah_cost");
-        if cost_vs_time.is_empty() {
-            bail!("no data to plot for {scene} {kind}");
+        let mut charts = cost_and_time_charts(&scene, &kind, &g, &mode_names)?;
+        if let Some(c) = sah_ratio_chart(&scene, &kind, &g, summary, &mode_names, thesis) {
+            charts.push(("sah_ratio_vs_percent", c));
         }
-        // Refined SAH costs sit near the full build's, refilled ones grow as 1/p: on one chart only a log
-        // scale shows both.
-        let log_cost = cost_vs_time.len() > 1;
-        let cost_label = if log_cost { "SAH cost (log scale)" } else { "SAH cost" };
-        let time_label = if log_cost {
-            "total time: sample + build + refill + refine + cost (s)"
-        } else {
-            "total time: sample + build + refill + cost (s)"
-        };
-        let charts = [
-            (
-                "cost_vs_time",
-                Chart {
-                    title: format!("{scene} ({kind}): SAH cost vs total time"),
-                    x_label: time_label,
-                    y_label: cost_label,
-                    series: cost_vs_time,
-                    log_x: false,
-                    log_y: log_cost,
-                },
-            ),
-            (
-                "cost_vs_percent",
-                Chart {
-                    title: format!("{scene} ({kind}): SAH cost vs sample percent"),
-                    x_label: "sample percent (log scale)",
-                    y_label: cost_label,
-                    series: pick("sah_cost"),
-                    log_x: true,
-                    log_y: log_cost,
-                },
-            ),
-            (
-                "time_vs_percent",
-                Chart {
-                    title: format!("{scene} ({kind}): total time vs sample percent"),
-                    x_label: "sample percent (log scale)",
-                    y_label: "total time (s)",
-                    series: pick("total_seconds"),
-                    log_x: true,
-                    log_y: false,
-                },
-            ),
-        ];
+        charts.extend(ray_charts(&scene, &g, &mode_names));
         for (suffix, c) in &charts {
-            files.extend(write_chart(dir, &format!("{base}_{suffix}"), c)?);
-        }
-        if let Some(c) = sah_ratio_chart(&scene, &kind, &g, summary, &mode_names) {
-            files.extend(write_chart(dir, &format!("{base}_sah_ratio_vs_percent"), &c)?);
-        }
-        let mut measured = pair("sah_cost", "measured_cost");
-        if measured.is_empty() {
-            continue;
-        }
-        // Pearson's r over every mode's points together, and per mode when there are several.
-        let r_of = |pts: &[(f64, f64, String)]| {
-            pearson(&pts.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>()).map_or("-".to_string(), |r| format!("{r:.3}"))
-        };
-        let every: Vec<(f64, f64, String)> = measured.iter().flat_map(|s| s.points.iter().cloned()).collect();
-        let r = r_of(&every);
-        if measured.len() > 1 {
-            for s in &mut measured {
-                s.label = format!("{} (r = {})", s.name, r_of(&s.points));
-            }
-        }
-        let ray_charts = [
-            (
-                "measured_vs_sah",
-                Chart {
-                    title: format!("{scene}: measured vs SAH cost per ray (Pearson r = {r})"),
-                    x_label: "SAH cost (log scale)",
-                    y_label: "measured cost per ray: trav x nodes + isect x tests (log scale)",
-                    series: measured,
-                    log_x: true,
-                    log_y: true,
-                },
-            ),
-            (
-                "trace_vs_build",
-                Chart {
-                    title: format!("{scene}: trace time vs build time"),
-                    x_label: time_label,
-                    y_label: "trace time, all rays, all threads (s)",
-                    series: pair("total_seconds", "trace_seconds"),
-                    log_x: false,
-                    log_y: false,
-                },
-            ),
-        ];
-        for (suffix, c) in &ray_charts {
             files.extend(write_chart(dir, &format!("{base}_{suffix}"), c)?);
         }
     }

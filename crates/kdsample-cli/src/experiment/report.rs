@@ -1,20 +1,17 @@
-//! The experiment's outputs besides results.csv: summary over seeds, recommendations, results.json, and
-//! report.md with the thesis's tables regenerated and set beside the thesis's own figures, and the two
-//! modes (refill, refine) side by side.
+//! The experiment's outputs besides results.csv: summary.csv, results.json, plots/ and report.md.
 //!
-//! Split by concern: [`summary`](super::summary) (summary.csv), [`analysis`](super::analysis) (break-even, correlations,
-//! recommendation), [`context`](super::context) (run context, thesis data), [`markdown`](super::markdown) (report.md); this file writes them.
+//! [`ReportData`](super::report_data::ReportData) computes everything first; this file writes it:
+//! the CSV and JSON here, the plots by [`plot`](super::plot), report.md by [`markdown`](super::markdown).
 
 use anyhow::Result;
 use serde_json::json;
 
-use super::trace::{Heatmaps, read_heatmaps};
+use super::analysis::verdict_lines;
+use super::context::context;
+use super::markdown::markdown;
+use super::report_data::ReportData;
+use super::summary::{summary_json, write_summary_csv};
 use super::{Plan, Row, write_atomic};
-
-pub use super::analysis::*;
-pub use super::context::*;
-use super::markdown::{Extras, markdown};
-pub use super::summary::*;
 
 /// What `write_outputs` wrote, and the verdict in a few lines for the terminal.
 pub struct Outputs {
@@ -30,63 +27,38 @@ pub fn write_outputs(plan: &Plan, rows: &[Row], wall_seconds: f64, wall_seconds_
 /// [`write_outputs`] with the run's context given (the golden test fixes the machine and the date).
 fn write_outputs_in(plan: &Plan, rows: &[Row], ctx: serde_json::Value) -> Result<Outputs> {
     let out = &plan.out;
-    let all = summarize(rows);
-    // The full builds by other builders take part in the verdict and the CSV/JSON; the thesis's tables,
-    // the mode curves and the correlations keep to the preset's builder.
-    let (alts, summary): (Vec<SummaryRow>, Vec<SummaryRow>) =
-        all.iter().cloned().partition(|s| s.mode == super::FULL_MODE);
-    let recs = recommend(&summary, &alts, plan.ray_budget);
-    let corr = correlations(&summary);
-    let fits = model_fits(rows);
-    let heat: Vec<Heatmaps> = if plan.trace() {
-        groups(&summary)
-            .iter()
-            .filter(|(_, k)| k == "triangles")
-            .filter_map(|(s, k)| read_heatmaps(out, &format!("{}_{k}", slug(s))))
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let mut d = ReportData::gather(plan, rows, ctx)?;
     let mut written = vec![out.join("results.csv").display().to_string()];
     let p = out.join("summary.csv");
-    write_summary_csv(&p, &all)?;
+    write_summary_csv(&p, &d.all)?;
     written.push(p.display().to_string());
     let doc = json!({
-        "context": ctx,
+        "context": d.ctx,
         "rows": rows,
-        "summary": all.iter().map(summary_json).collect::<Vec<_>>(),
-        "recommendations": recs,
-        "correlations": corr,
-        "heatmaps": heat,
-        "cost_models": fits,
+        "summary": d.all.iter().map(summary_json).collect::<Vec<_>>(),
+        "recommendations": d.recs,
+        "correlations": d.corr,
+        "heatmaps": d.heat,
+        "cost_models": d.fits,
     });
     let p = out.join("results.json");
     write_atomic(&p, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     written.push(p.display().to_string());
-    let plots = super::plot::write_plots(&out.join("plots"), &summary);
-    let (plot_files, plot_error) = match plots {
-        Ok(files) => (files, None),
-        Err(e) => (Vec::new(), Some(format!("{e:#}"))),
-    };
-    if let Some(e) = &plot_error
+    match super::plot::write_plots(&out.join("plots"), &d.lines, &d.thesis) {
+        Ok(files) => d.plots = files,
+        Err(e) => d.plot_error = Some(format!("{e:#}")),
+    }
+    if let Some(e) = &d.plot_error
         && !plan.quiet
     {
         eprintln!("kdsample: warning: plots not written: {e}");
     }
-    written.extend(plot_files.iter().map(|f| out.join(f).display().to_string()));
-    written.extend(heat.iter().flat_map(|h| h.images.iter().map(|i| out.join(&i.file).display().to_string())));
-    let md = markdown(
-        plan,
-        &ctx,
-        &summary,
-        &recs,
-        &Extras { corr: &corr, fits: &fits, heat: &heat, plots: &plot_files, alts: &alts },
-        plot_error.as_deref(),
-    )?;
+    written.extend(d.plots.iter().map(|f| out.join(f).display().to_string()));
+    written.extend(d.heat.iter().flat_map(|h| h.images.iter().map(|i| out.join(&i.file).display().to_string())));
     let p = out.join("report.md");
-    write_atomic(&p, md.as_bytes())?;
+    write_atomic(&p, markdown(&d)?.as_bytes())?;
     written.push(p.display().to_string());
-    Ok(Outputs { written, verdict: verdict_lines(&recs) })
+    Ok(Outputs { written, verdict: verdict_lines(&d.recs) })
 }
 
 #[cfg(test)]
@@ -115,7 +87,7 @@ mod golden_tests {
             let e = e.unwrap();
             std::fs::copy(e.path(), tmp.join("plots").join(e.file_name())).unwrap();
             // The heatmaps count as drawn when their images exist: empty stand-ins do.
-            let h: Heatmaps = serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
+            let h: super::super::trace::Heatmaps = serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
             for i in &h.images {
                 std::fs::write(tmp.join(&i.file), b"").unwrap();
             }
@@ -151,7 +123,9 @@ mod golden_tests {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::super::analysis::*;
+    use super::super::format::range_text;
+    use super::super::summary::BreakEven;
 
     #[test]
     fn break_even_cases() {
@@ -197,7 +171,8 @@ mod tests {
 
 #[cfg(test)]
 mod verdict_tests {
-    use super::*;
+    use super::super::analysis::*;
+    use super::super::summary::{Agg, SummaryRow};
 
     /// A summary line with the medians the verdict reads.
     fn line(builder: &str, mode: &str, percent: f64, total: f64, per_ray: f64) -> SummaryRow {

@@ -18,7 +18,7 @@ use kdsample::kdtree::{BuilderKind, Preset};
 use kdsample::sample::{DepthFrom, Mode};
 use kdsample::scene::{PrimKind, builtin};
 
-use super::{Plan, Row, RowKey, read_rows, report, trace, write_rows};
+use super::{Plan, Row, RowKey, context, read_rows, report, trace, write_rows};
 
 /// The share of a row's cost that does not scale with the percent, in percent points: the refill (or
 /// refine) over all primitives, the cost computation and the rays traced are paid at every percent.
@@ -380,7 +380,7 @@ pub fn merge_cli(out: &Path, dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> 
     let mut heat_missing = Vec::new();
     {
         for scene in super::heatmap_scenes(&plan) {
-            let base = format!("{}_triangles", report::slug(&scene));
+            let base = format!("{}_triangles", context::slug(&scene));
             match shards.iter().find_map(|s| trace::read_heatmaps(&s.dir, &base).map(|h| (s, h))) {
                 Some((s, h)) => {
                     std::fs::create_dir_all(out.join("plots"))?;

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::analysis::*;
+use super::format::ray_count;
 use super::{Row, write_atomic};
 
 /// The columns aggregated over seeds in summary.csv.
@@ -96,6 +96,61 @@ pub(super) fn metric(r: &Row, name: &str) -> Option<f64> {
         "seconds_per_ray" => r.seconds_per_ray?,
         _ => return None,
     })
+}
+
+/// Where sampling at p beats the full build, for R rays: it does when
+/// `T(p) + R t(p) < T(100) + R t(100)`, T the median total build time and t the measured seconds per ray.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", content = "rays", rename_all = "lowercase")]
+pub enum BreakEven {
+    /// Faster build, slower rays: sampling wins below this many rays.
+    Below(f64),
+    /// Faster build and rays no slower: sampling wins at any ray count.
+    Always,
+    /// Build no faster, rays no faster: the full build always wins (or ties).
+    Never,
+    /// Slower build but faster rays: sampling wins only above this many rays.
+    Above(f64),
+}
+
+impl BreakEven {
+    /// From the build-time saving `T(100) - T(p)` and the per-ray slowdown `t(p) - t(100)`.
+    pub fn new(saving: f64, slowdown: f64) -> BreakEven {
+        match (saving > 0.0, slowdown > 0.0) {
+            (true, true) => BreakEven::Below(saving / slowdown),
+            (true, false) => BreakEven::Always,
+            (false, _) if slowdown >= 0.0 => BreakEven::Never,
+            (false, _) => BreakEven::Above(saving / slowdown),
+        }
+    }
+
+    /// The ray count, where there is one.
+    pub fn rays(self) -> Option<f64> {
+        match self {
+            BreakEven::Below(n) | BreakEven::Above(n) => Some(n),
+            _ => None,
+        }
+    }
+
+    /// A word for the CSV: below, above, always or never.
+    pub fn kind(self) -> &'static str {
+        match self {
+            BreakEven::Below(_) => "below",
+            BreakEven::Above(_) => "above",
+            BreakEven::Always => "always",
+            BreakEven::Never => "never",
+        }
+    }
+
+    /// The report's cell: the ray count, "always" or "never" ("above N" when only many rays pay).
+    pub fn text(self) -> String {
+        match self {
+            BreakEven::Below(n) => ray_count(n),
+            BreakEven::Above(n) => format!("above {}", ray_count(n)),
+            BreakEven::Always => "always".into(),
+            BreakEven::Never => "never".into(),
+        }
+    }
 }
 
 /// Median, min and max over the seeds.

@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::summary::SummaryRow;
-use super::trace::RAY_TYPES;
+use super::super::summary::SummaryRow;
+use super::super::trace::RAY_TYPES;
 
 /// The widest table the report's body holds, in columns; a wider one is split there and kept whole in
 /// the appendix.

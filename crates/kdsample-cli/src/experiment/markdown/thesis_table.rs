@@ -5,7 +5,8 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::report::{SummaryRow, Thesis};
+use super::super::context::Thesis;
+use super::super::summary::SummaryRow;
 use super::table::{Table, caption, no_times_caption};
 
 /// One percent of one of the thesis's scenes: SAH cost, nodes, levels and build time (its machine).
