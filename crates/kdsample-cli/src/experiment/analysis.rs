@@ -194,51 +194,136 @@ pub fn best_range(lines: &[(f64, f64)], c: usize) -> Option<(f64, Option<f64>)> 
     (lo <= hi).then_some((lo, hi.is_finite().then_some(hi)))
 }
 
+/// (a) the knee: among p < 100, the line with the largest build-time saving per unit of relative SAH
+/// rise (infinite where the SAH did not rise while time fell; ties: the larger saving), as (score,
+/// saving, line).
+fn knee<'a>(g: &[&'a SummaryRow]) -> Option<(f64, f64, &'a SummaryRow)> {
+    let mut knee: Option<(f64, f64, &SummaryRow)> = None;
+    for s in g.iter().filter(|s| s.percent < 100.0) {
+        let (Some(cr), Some(tr)) = (s.sah_ratio, s.total_ratio) else { continue };
+        let saving = 1.0 - tr;
+        let rise = cr - 1.0;
+        let score = if rise > 1e-12 {
+            saving / rise
+        } else if saving > 0.0 {
+            f64::INFINITY
+        } else {
+            continue;
+        };
+        let better = match knee {
+            None => true,
+            Some((bs, bsave, _)) => score > bs || (score == bs && saving > bsave),
+        };
+        if better {
+            knee = Some((score, saving, s));
+        }
+    }
+    knee
+}
+
+/// What (b) prices a ray at for one scene and kind: measured seconds per ray where every line was traced,
+/// else its SAH cost times the scene's measured seconds per SAH unit on triangles ("scaled"), else times
+/// 1 ns ("nominal"). Returns the source's name and the price of a line.
+fn ray_price<'a>(
+    summary: &'a [SummaryRow],
+    g: &[&SummaryRow],
+    scene: &str,
+    kind: &str,
+) -> (&'static str, impl Fn(&SummaryRow) -> Option<f64> + 'a) {
+    let tri_unit =
+        full_line(summary, scene, "triangles").and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
+    let source = if kind == "triangles" && g.iter().all(|s| s.med("seconds_per_ray").is_some()) {
+        "measured"
+    } else if tri_unit.is_some() {
+        "scaled"
+    } else {
+        "nominal"
+    };
+    let per_ray = move |s: &SummaryRow| -> Option<f64> {
+        let c = s.med("sah_cost")?;
+        Some(match source {
+            "measured" => s.med("seconds_per_ray")?,
+            "scaled" => c * tri_unit.unwrap_or(NOMINAL_SECONDS_PER_SAH),
+            _ => c * NOMINAL_SECONDS_PER_SAH,
+        })
+    };
+    (source, per_ray)
+}
+
+/// (b)'s choice among the candidates (line, T, t_ray): the least `T + R t_ray`, the fastest full
+/// build's, and the ray counts over which the choice stays the best.
+struct BudgetChoice<'a> {
+    cands: Vec<(&'a SummaryRow, f64, f64)>,
+    best: Option<usize>,
+    full: Option<usize>,
+    range: Option<(f64, Option<f64>)>,
+}
+
+impl<'a> BudgetChoice<'a> {
+    fn new(cands: Vec<(&'a SummaryRow, f64, f64)>, ray_budget: f64) -> BudgetChoice<'a> {
+        let value = |i: usize| cands[i].1 + ray_budget * cands[i].2;
+        let least = |keep: &dyn Fn(&SummaryRow) -> bool| {
+            (0..cands.len())
+                .filter(|&i| keep(cands[i].0))
+                .fold(None, |b: Option<usize>, i| if b.is_none_or(|b| value(i) < value(b)) { Some(i) } else { b })
+        };
+        let best = least(&|_| true);
+        // The baseline: the fastest full build at this ray budget.
+        let full = least(&|s| s.percent >= 100.0);
+        let lines: Vec<(f64, f64)> = cands.iter().map(|c| (c.1, c.2)).collect();
+        let range = best.and_then(|b| best_range(&lines, b));
+        BudgetChoice { cands, best, full, range }
+    }
+
+    fn best(&self) -> Option<(&'a SummaryRow, f64, f64)> {
+        self.best.map(|i| self.cands[i])
+    }
+
+    fn full(&self) -> Option<(&'a SummaryRow, f64, f64)> {
+        self.full.map(|i| self.cands[i])
+    }
+}
+
+/// (b) in one plain sentence.
+fn budget_sentence(scene: &str, kind: &str, c: &BudgetChoice, source: &str, ray_budget: f64) -> String {
+    let Some((s, t, r)) = c.best() else {
+        return format!("{scene} ({kind}): no pair with both a build time and a ray cost.");
+    };
+    let full = c.full();
+    let what = if s.percent == 100.0 {
+        format!("the full build (100%, {} builder)", s.builder)
+    } else {
+        format!("{} at {}%", s.mode, s.percent)
+    };
+    let rays = if source == "measured" { "rays" } else { "rays (estimated from the SAH cost)" };
+    let ratios = match full {
+        Some((_, ft, fr)) if s.percent < 100.0 => {
+            format!(" — {:.2}x the full build's time, {rays} x{:.2}", t / ft, r / fr)
+        }
+        _ => String::new(),
+    };
+    let range = c.range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
+    let vs = match full {
+        Some((fs, ft, fr)) if s.percent < 100.0 => format!(
+            " (at {} rays: {:.3} s against the fastest full build's {:.3} s, {} builder)",
+            ray_count(ray_budget),
+            t + ray_budget * r,
+            ft + ray_budget * fr,
+            fs.builder
+        ),
+        _ => format!(" (at {} rays: {:.3} s; no sampled pair beats it)", ray_count(ray_budget), t + ray_budget * r),
+    };
+    format!("{scene} ({kind}): {what}{ratios}{range}{vs}.")
+}
+
 /// Both recommendations for every scene x kind in the summary; `alts` are the full builds by other
 /// builders (mode `full`), candidates of (b) beside the preset's full build.
 pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
     let mut out = Vec::new();
     for (scene, kind) in groups(summary) {
         let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
-        // (a) knee
-        let mut knee: Option<(f64, f64, &SummaryRow)> = None; // (score, saving, line)
-        for s in g.iter().filter(|s| s.percent < 100.0) {
-            let (Some(cr), Some(tr)) = (s.sah_ratio, s.total_ratio) else { continue };
-            let saving = 1.0 - tr;
-            let rise = cr - 1.0;
-            let score = if rise > 1e-12 {
-                saving / rise
-            } else if saving > 0.0 {
-                f64::INFINITY
-            } else {
-                continue;
-            };
-            let better = match knee {
-                None => true,
-                Some((bs, bsave, _)) => score > bs || (score == bs && saving > bsave),
-            };
-            if better {
-                knee = Some((score, saving, s));
-            }
-        }
-        // (b) build time + R x cost per ray
-        let tri_unit =
-            full_line(summary, &scene, "triangles").and_then(|s| Some(s.med("seconds_per_ray")? / s.med("sah_cost")?));
-        let source = if kind == "triangles" && g.iter().all(|s| s.med("seconds_per_ray").is_some()) {
-            "measured"
-        } else if tri_unit.is_some() {
-            "scaled"
-        } else {
-            "nominal"
-        };
-        let per_ray = |s: &SummaryRow| -> Option<f64> {
-            let c = s.med("sah_cost")?;
-            Some(match source {
-                "measured" => s.med("seconds_per_ray")?,
-                "scaled" => c * tri_unit.unwrap_or(NOMINAL_SECONDS_PER_SAH),
-                _ => c * NOMINAL_SECONDS_PER_SAH,
-            })
-        };
+        let knee = knee(&g);
+        let (source, per_ray) = ray_price(summary, &g, &scene, &kind);
         // (line, T, t_ray) of every pair with both numbers; the full build once, as its baseline line (the
         // other modes' 100% lines build the same tree and differ from it only by timing noise), and the
         // full builds by other builders.
@@ -251,55 +336,10 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
             .chain(my_alts)
             .filter_map(|s| Some((s, s.med("total_seconds")?, per_ray(s)?)))
             .collect();
-        let value = |i: usize| cands[i].1 + ray_budget * cands[i].2;
-        let least = |keep: &dyn Fn(&SummaryRow) -> bool| {
-            (0..cands.len())
-                .filter(|&i| keep(cands[i].0))
-                .fold(None, |b: Option<usize>, i| if b.is_none_or(|b| value(i) < value(b)) { Some(i) } else { b })
-        };
-        let best = least(&|_| true);
-        // The baseline: the fastest full build at this ray budget.
-        let full_i = least(&|s| s.percent >= 100.0);
-        let full = full_i.map(|i| (cands[i].1, cands[i].2));
-        let lines: Vec<(f64, f64)> = cands.iter().map(|c| (c.1, c.2)).collect();
-        let range = best.and_then(|b| best_range(&lines, b));
-        let b = best.map(|i| cands[i]);
-        let time_ratio = b.zip(full).map(|(b, f)| b.1 / f.0);
-        let ray_ratio = b.zip(full).map(|(b, f)| b.2 / f.1);
-        let sentence = match b {
-            None => format!("{scene} ({kind}): no pair with both a build time and a ray cost."),
-            Some((s, t, r)) => {
-                let what = if s.percent == 100.0 {
-                    format!("the full build (100%, {} builder)", s.builder)
-                } else {
-                    format!("{} at {}%", s.mode, s.percent)
-                };
-                let rays = if source == "measured" { "rays" } else { "rays (estimated from the SAH cost)" };
-                let ratios = match (time_ratio, ray_ratio) {
-                    (Some(tr), Some(rr)) if s.percent < 100.0 => {
-                        format!(" — {tr:.2}x the full build's time, {rays} x{rr:.2}")
-                    }
-                    _ => String::new(),
-                };
-                let range = range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
-                let vs = match full {
-                    Some((ft, fr)) if s.percent < 100.0 => format!(
-                        " (at {} rays: {:.3} s against the fastest full build's {:.3} s, {} builder)",
-                        ray_count(ray_budget),
-                        t + ray_budget * r,
-                        ft + ray_budget * fr,
-                        full_i.map_or("", |i| cands[i].0.builder.as_str())
-                    ),
-                    _ => format!(
-                        " (at {} rays: {:.3} s; no sampled pair beats it)",
-                        ray_count(ray_budget),
-                        t + ray_budget * r
-                    ),
-                };
-                format!("{scene} ({kind}): {what}{ratios}{range}{vs}.")
-            }
-        };
+        let c = BudgetChoice::new(cands, ray_budget);
+        let (b, full) = (c.best(), c.full());
         out.push(Recommendation {
+            sentence: budget_sentence(&scene, &kind, &c, source, ray_budget),
             scene,
             kind,
             knee_percent: knee.map(|k| k.2.percent),
@@ -309,15 +349,14 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
             budget_mode: b.map(|b| b.0.mode.clone()),
             budget_builder: b.map(|b| b.0.builder.clone()),
             budget_seconds: b.map(|b| b.1 + ray_budget * b.2),
-            full_budget_seconds: full.map(|f| f.0 + ray_budget * f.1),
-            full_builder: full_i.map(|i| cands[i].0.builder.clone()),
-            budget_time_ratio: time_ratio,
-            budget_ray_ratio: ray_ratio,
-            best_from_rays: range.map(|r| r.0),
-            best_to_rays: range.and_then(|r| r.1),
+            full_budget_seconds: full.map(|f| f.1 + ray_budget * f.2),
+            full_builder: full.map(|f| f.0.builder.clone()),
+            budget_time_ratio: b.zip(full).map(|(b, f)| b.1 / f.1),
+            budget_ray_ratio: b.zip(full).map(|(b, f)| b.2 / f.2),
+            best_from_rays: c.range.map(|r| r.0),
+            best_to_rays: c.range.and_then(|r| r.1),
             ray_budget,
             ray_cost_source: source.into(),
-            sentence,
         });
     }
     out

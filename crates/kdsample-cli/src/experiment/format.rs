@@ -69,15 +69,9 @@ pub fn preset_isect(preset: &str) -> String {
         .map_or("-".into(), |p| short_number(kdsample::kdtree::BuildParams::preset(p).isect_cost as f64))
 }
 
-
 /// A cost model's name with its costs, e.g. `calibrated (trav 10.66 : isect 2.33)`.
 pub fn model_label(name: &str) -> String {
     kdsample::kdtree::stats::COST_MODELS.iter().find(|m| m.name == name).map_or(name.to_string(), |m| {
-        format!(
-            "{} (trav {} : isect {})",
-            m.name,
-            short_number(m.trav),
-            short_number(m.isect)
-        )
+        format!("{} (trav {} : isect {})", m.name, short_number(m.trav), short_number(m.isect))
     })
 }

@@ -790,16 +790,12 @@ fn heatmap_key(plan: &Plan, scene: &str) -> Option<RowKey> {
     Some(plan.key(scene, &job))
 }
 
-/// As [`run_rows`], and says whether the run was stopped early by Ctrl-C ([`lock::catch_interrupts`]):
-/// the rows finished before it are written, and the rest are left for `--resume`.
-pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
-    std::fs::create_dir_all(&plan.out).with_context(|| format!("creating {}", plan.out.display()))?;
-    let csv_path = plan.out.join("results.csv");
-    let mine_costs = shard::my_rows(plan);
-    let mine: HashMap<RowKey, f64> = mine_costs.iter().cloned().collect();
+/// With `--resume`, the rows of OUT/results.csv that this plan (and shard) still wants, each once and
+/// complete; none otherwise.
+fn resumed_rows(plan: &Plan, csv_path: &Path, mine: &HashMap<RowKey, f64>) -> Result<Vec<Row>> {
     let mut rows: Vec<Row> = Vec::new();
     if plan.resume && csv_path.exists() {
-        let old = read_rows(&csv_path)?;
+        let old = read_rows(csv_path)?;
         let n = old.len();
         rows = old.into_iter().filter(|r| plan.order(r).is_some() && mine.contains_key(&r.key())).collect();
         let mut seen = HashSet::new();
@@ -816,6 +812,27 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
             );
         }
     }
+    Ok(rows)
+}
+
+/// Whether `job`'s tree is one the scene's heatmaps are drawn from: seed 1 of a heatmap percent, the
+/// thesis mode's triangles by the preset's builder.
+fn draws_heatmap(plan: &Plan, job: &Job, heat: &[f64]) -> bool {
+    job.builder.is_none()
+        && job.kind == PrimKind::Triangles
+        && job.mode == plan.thesis_mode()
+        && job.seed == 1
+        && heat.contains(&job.percent)
+}
+
+/// As [`run_rows`], and says whether the run was stopped early by Ctrl-C ([`lock::catch_interrupts`]):
+/// the rows finished before it are written, and the rest are left for `--resume`.
+pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
+    std::fs::create_dir_all(&plan.out).with_context(|| format!("creating {}", plan.out.display()))?;
+    let csv_path = plan.out.join("results.csv");
+    let mine_costs = shard::my_rows(plan);
+    let mine: HashMap<RowKey, f64> = mine_costs.iter().cloned().collect();
+    let mut rows = resumed_rows(plan, &csv_path, &mine)?;
     let done: HashSet<RowKey> = rows.iter().map(Row::key).collect();
     let heat = heatmap_percents(plan);
     let cost_todo: f64 = mine_costs.iter().filter(|(k, _)| !done.contains(k)).map(|(_, c)| c).sum();
@@ -877,13 +894,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
             };
             bar.set_message(format!("{scene_spec} {kind} {what} seed {seed}"));
             let (row, tree) = run_row(&scene, set, kind, plan, &job, &mut rays)?;
-            if need_heat
-                && job.builder.is_none()
-                && kind == PrimKind::Triangles
-                && mode == plan.thesis_mode()
-                && seed == 1
-                && heat.contains(&percent)
-            {
+            if need_heat && draws_heatmap(plan, &job, &heat) {
                 kept.push((percent, tree));
             }
             let cost = mine.get(&row.key()).copied().unwrap_or(0.0);

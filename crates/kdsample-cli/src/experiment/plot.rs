@@ -397,7 +397,12 @@ fn time_label(log_cost: bool) -> &'static str {
 
 /// The charts of every scene and kind: SAH cost against total time and against the percent, and total
 /// time against the percent.
-fn cost_and_time_charts(scene: &str, kind: &str, g: &[&SummaryRow], modes: &[String]) -> Result<Vec<(&'static str, Chart<'static>)>> {
+fn cost_and_time_charts(
+    scene: &str,
+    kind: &str,
+    g: &[&SummaryRow],
+    modes: &[String],
+) -> Result<Vec<(&'static str, Chart<'static>)>> {
     let cost_vs_time = mode_series(g, modes, "total_seconds", "sah_cost");
     if cost_vs_time.is_empty() {
         bail!("no data to plot for {scene} {kind}");

@@ -87,7 +87,8 @@ mod golden_tests {
             let e = e.unwrap();
             std::fs::copy(e.path(), tmp.join("plots").join(e.file_name())).unwrap();
             // The heatmaps count as drawn when their images exist: empty stand-ins do.
-            let h: super::super::trace::Heatmaps = serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
+            let h: super::super::trace::Heatmaps =
+                serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
             for i in &h.images {
                 std::fs::write(tmp.join(&i.file), b"").unwrap();
             }

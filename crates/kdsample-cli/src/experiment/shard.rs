@@ -288,6 +288,54 @@ pub fn merge_cli(out: &Path, dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> 
         bail!("merge: name at least one shard folder");
     }
     let shards: Vec<ShardDir> = dirs.iter().map(|d| read_shard_dir(d)).collect::<Result<_>>()?;
+    check_one_run(&shards, out)?;
+    let first = &shards[0];
+    let plan = first.run.plan(out, quiet);
+    let _lock = super::lock::OutputLock::acquire(out)?;
+    let note = |line: String| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    };
+    let notes_bad = note_shards(&shards, &note);
+    let m = merged_rows(&plan, &shards, &note)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_rows(&out.join("results.csv"), &m.rows)?;
+    let heat_missing = copy_heatmaps(&plan, &shards, out)?;
+    if !heat_missing.is_empty() {
+        note(format!("merge: no shard has the heatmaps of {}", heat_missing.join(", ")));
+    }
+    let wall = shards.iter().map(|s| s.wall_seconds_total).fold(0.0, f64::max);
+    let mut extra = serde_json::Map::new();
+    extra.insert("merged_from".into(), serde_json::Value::Array(m.merged_from));
+    extra.insert("merge_missing_rows".into(), m.missing.len().into());
+    extra.insert("merge_duplicated_rows".into(), m.dups.len().into());
+    let outs = report::write_outputs(&plan, &m.rows, wall, 0.0)?;
+    annotate_results_json(&plan, extra)?;
+    if !quiet {
+        eprintln!(
+            "merged {} folders: {} of {} rows ({} duplicated, {} missing)",
+            shards.len(),
+            m.rows.len(),
+            m.planned,
+            m.dups.len(),
+            m.missing.len()
+        );
+        super::print_written(&plan, &outs);
+    }
+    if !m.missing.is_empty() || notes_bad {
+        eprintln!(
+            "kdsample: error: the merge is incomplete ({} of {} rows missing); run the missing shards (with --resume) and merge again",
+            m.missing.len(),
+            m.planned
+        );
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Errors unless the folders are shards of one run (same parameters and shard count) and OUT is none of them.
+fn check_one_run(shards: &[ShardDir], out: &Path) -> Result<()> {
     let first = &shards[0];
     for s in &shards[1..] {
         if let Some(d) = first.run.difference(&s.run) {
@@ -306,44 +354,52 @@ pub fn merge_cli(out: &Path, dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> 
         }
     }
     let out_abs = std::fs::canonicalize(out).ok();
-    for s in &shards {
+    for s in shards {
         if out_abs.is_some() && std::fs::canonicalize(&s.dir).ok() == out_abs {
             bail!("merge: OUT {} is one of the shard folders; merge into a new folder", out.display());
         }
     }
-    let plan = first.run.plan(out, quiet);
-    let _lock = super::lock::OutputLock::acquire(out)?;
-    let note = |line: String| {
-        if !quiet {
-            eprintln!("{line}");
-        }
-    };
-    // Which shards are there, twice, or missing.
-    let mut notes_bad = false;
-    if let Some(count) = first.shard.map(|x| x.count) {
-        let mut by_index: HashMap<usize, Vec<&Path>> = HashMap::new();
-        for s in &shards {
-            by_index.entry(s.shard.map_or(0, |x| x.index)).or_default().push(&s.dir);
-        }
-        for (i, ds) in by_index.iter().filter(|(_, v)| v.len() > 1) {
-            let names: Vec<String> = ds.iter().map(|d| d.display().to_string()).collect();
-            note(format!("merge: shard {i}/{count} is given {} times: {}", ds.len(), names.join(", ")));
-        }
-        let missing: Vec<String> =
-            (1..=count).filter(|i| !by_index.contains_key(i)).map(|i| format!("{i}/{count}")).collect();
-        if !missing.is_empty() {
-            note(format!("merge: shards not given: {}", missing.join(", ")));
-            notes_bad = true;
-        }
+    Ok(())
+}
+
+/// Notes the shards given twice and those not given; true when some are missing.
+fn note_shards(shards: &[ShardDir], note: &dyn Fn(String)) -> bool {
+    let Some(count) = shards[0].shard.map(|x| x.count) else { return false };
+    let mut by_index: HashMap<usize, Vec<&Path>> = HashMap::new();
+    for s in shards {
+        by_index.entry(s.shard.map_or(0, |x| x.index)).or_default().push(&s.dir);
     }
-    // Rows: in the plan, each once.
-    let planned: Vec<RowKey> = planned_rows(&plan).into_iter().map(|(k, _)| k).collect();
+    for (i, ds) in by_index.iter().filter(|(_, v)| v.len() > 1) {
+        let names: Vec<String> = ds.iter().map(|d| d.display().to_string()).collect();
+        note(format!("merge: shard {i}/{count} is given {} times: {}", ds.len(), names.join(", ")));
+    }
+    let missing: Vec<String> =
+        (1..=count).filter(|i| !by_index.contains_key(i)).map(|i| format!("{i}/{count}")).collect();
+    if !missing.is_empty() {
+        note(format!("merge: shards not given: {}", missing.join(", ")));
+        return true;
+    }
+    false
+}
+
+/// The shards' rows combined: each planned row once (the first folder's), in the run's order.
+struct Merged {
+    rows: Vec<Row>,
+    dups: Vec<RowKey>,
+    missing: Vec<RowKey>,
+    planned: usize,
+    merged_from: Vec<serde_json::Value>,
+}
+
+/// Reads every shard's rows and keeps those in the plan, each once; notes the dropped and missing ones.
+fn merged_rows(plan: &Plan, shards: &[ShardDir], note: &dyn Fn(String)) -> Result<Merged> {
+    let planned: Vec<RowKey> = planned_rows(plan).into_iter().map(|(k, _)| k).collect();
     let in_plan: HashSet<&RowKey> = planned.iter().collect();
     let mut rows: Vec<Row> = Vec::new();
     let mut seen: HashSet<RowKey> = HashSet::new();
     let (mut dups, mut foreign) = (Vec::new(), 0usize);
     let mut merged_from = Vec::new();
-    for s in &shards {
+    for s in shards {
         let csv = s.dir.join("results.csv");
         let shard_rows = if csv.exists() { read_rows(&csv)? } else { Vec::new() };
         merged_from.push(serde_json::json!({
@@ -374,58 +430,29 @@ pub fn merge_cli(out: &Path, dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> 
         note(format!("merge: {} of {} rows missing: {}", missing.len(), planned.len(), some_keys(&missing, 5)));
     }
     rows.sort_by_key(|r| plan.order(r));
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_rows(&out.join("results.csv"), &rows)?;
-    // Heatmaps: copied from the shard that drew them.
+    Ok(Merged { rows, dups, missing, planned: planned.len(), merged_from })
+}
+
+/// Copies each scene's heatmaps from the shard that drew them; returns the scenes no shard has.
+fn copy_heatmaps(plan: &Plan, shards: &[ShardDir], out: &Path) -> Result<Vec<String>> {
     let mut heat_missing = Vec::new();
-    {
-        for scene in super::heatmap_scenes(&plan) {
-            let base = format!("{}_triangles", context::slug(&scene));
-            match shards.iter().find_map(|s| trace::read_heatmaps(&s.dir, &base).map(|h| (s, h))) {
-                Some((s, h)) => {
-                    std::fs::create_dir_all(out.join("plots"))?;
-                    for img in &h.images {
-                        let bytes = std::fs::read(s.dir.join(&img.file))
-                            .with_context(|| format!("reading {}", s.dir.join(&img.file).display()))?;
-                        super::write_atomic(&out.join(&img.file), &bytes)?;
-                    }
-                    let bytes = std::fs::read(trace::heatmaps_json(&s.dir, &base))?;
-                    super::write_atomic(&trace::heatmaps_json(out, &base), &bytes)?;
+    for scene in super::heatmap_scenes(plan) {
+        let base = format!("{}_triangles", context::slug(&scene));
+        match shards.iter().find_map(|s| trace::read_heatmaps(&s.dir, &base).map(|h| (s, h))) {
+            Some((s, h)) => {
+                std::fs::create_dir_all(out.join("plots"))?;
+                for img in &h.images {
+                    let bytes = std::fs::read(s.dir.join(&img.file))
+                        .with_context(|| format!("reading {}", s.dir.join(&img.file).display()))?;
+                    super::write_atomic(&out.join(&img.file), &bytes)?;
                 }
-                None => heat_missing.push(scene),
+                let bytes = std::fs::read(trace::heatmaps_json(&s.dir, &base))?;
+                super::write_atomic(&trace::heatmaps_json(out, &base), &bytes)?;
             }
+            None => heat_missing.push(scene),
         }
     }
-    if !heat_missing.is_empty() {
-        note(format!("merge: no shard has the heatmaps of {}", heat_missing.join(", ")));
-    }
-    let wall = shards.iter().map(|s| s.wall_seconds_total).fold(0.0, f64::max);
-    let mut extra = serde_json::Map::new();
-    extra.insert("merged_from".into(), serde_json::Value::Array(merged_from));
-    extra.insert("merge_missing_rows".into(), missing.len().into());
-    extra.insert("merge_duplicated_rows".into(), dups.len().into());
-    let outs = report::write_outputs(&plan, &rows, wall, 0.0)?;
-    annotate_results_json(&plan, extra)?;
-    if !quiet {
-        eprintln!(
-            "merged {} folders: {} of {} rows ({} duplicated, {} missing)",
-            shards.len(),
-            rows.len(),
-            planned.len(),
-            dups.len(),
-            missing.len()
-        );
-        super::print_written(&plan, &outs);
-    }
-    if !missing.is_empty() || notes_bad {
-        eprintln!(
-            "kdsample: error: the merge is incomplete ({} of {} rows missing); run the missing shards (with --resume) and merge again",
-            missing.len(),
-            planned.len()
-        );
-        return Ok(ExitCode::from(1));
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(heat_missing)
 }
 
 #[cfg(test)]

@@ -73,7 +73,9 @@ fn structure_tables(w: &mut String, k: &KindLines) -> Result<()> {
         let mut t = Table::new(std::iter::once("").chain(chunk.iter().copied()));
         let row = |name: &str, val: &dyn Fn(&SummaryRow) -> String| -> Vec<String> {
             std::iter::once(name.to_string())
-                .chain(chunk.iter().map(|s| k.get(s, 100.0).or_else(|| k.get(s, k.percents[0])).map_or("-".into(), val)))
+                .chain(
+                    chunk.iter().map(|s| k.get(s, 100.0).or_else(|| k.get(s, k.percents[0])).map_or("-".into(), val)),
+                )
                 .collect()
         };
         t.row(row("max tree levels allowed", &|s| s.max_depth_limit.to_string()));

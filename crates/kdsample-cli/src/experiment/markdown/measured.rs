@@ -273,7 +273,8 @@ fn best_model(w: &mut String, d: &ReportData, t: &Traced) -> Result<()> {
         )?;
         return Ok(());
     };
-    let all_r: Vec<String> = fit.correlations.iter().map(|c| format!("{} {}", model_label(&c.model), f(c.r, 3))).collect();
+    let all_r: Vec<String> =
+        fit.correlations.iter().map(|c| format!("{} {}", model_label(&c.model), f(c.r, 3))).collect();
     writeln!(
         w,
         "SAH under the cost model that best predicts measured time: Pearson r of each model's SAH with the \
@@ -417,11 +418,13 @@ fn heatmaps_and_plots(w: &mut String, d: &ReportData, t: &Traced) -> Result<()> 
             h.scale,
             names.join(" and ")
         )?;
-        let cells: Vec<String> = h.images.iter().map(|i| format!("![{}% tree heatmap]({})", i.percent, i.file)).collect();
+        let cells: Vec<String> =
+            h.images.iter().map(|i| format!("![{}% tree heatmap]({})", i.percent, i.file)).collect();
         writeln!(w, "{}\n", cells.join(" "))?;
     }
     let base = format!("plots/{}_triangles", super::super::context::slug(scene));
-    for (suffix, what) in [("measured_vs_sah", "measured cost vs SAH cost"), ("trace_vs_build", "trace time vs build time")]
+    for (suffix, what) in
+        [("measured_vs_sah", "measured cost vs SAH cost"), ("trace_vs_build", "trace time vs build time")]
     {
         let p = format!("{base}_{suffix}.svg");
         if d.plots.contains(&p) {
