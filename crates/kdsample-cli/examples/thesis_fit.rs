@@ -18,8 +18,7 @@ use kdsample::kdtree::{BuildParams, BuilderKind, MaxDepth};
 use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
 use kdsample_cli::experiment::THESIS_PERCENTS;
-use kdsample_cli::experiment::report::thesis;
-use kdsample_cli::experiment::thesis_table::scene_lines;
+use kdsample_cli::experiment::context::{scene_lines, thesis};
 
 fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
     s.split(',').map(|x| x.trim().parse().unwrap_or_else(|_| panic!("bad list element {x:?}"))).collect()

@@ -224,7 +224,7 @@ where
     }
     // Point labels: alternately above and below the line, and skipped where a label of this series
     // was already drawn within a label's width (close percents such as 4% and 5% on a log axis).
-    let dy = if i % 2 == 0 { -16 * k } else { 4 * k };
+    let dy = if i.is_multiple_of(2) { -16 * k } else { 4 * k };
     let mut last: Option<(i32, i32)> = None;
     let mut keep = Vec::with_capacity(pts.len());
     for &(x, y) in &pts {

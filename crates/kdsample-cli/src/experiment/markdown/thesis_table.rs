@@ -5,37 +5,9 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::super::context::Thesis;
+use super::super::context::{Thesis, ThesisLine, scene_lines};
 use super::super::summary::SummaryRow;
 use super::table::{Table, caption, no_times_caption};
-
-/// One percent of one of the thesis's scenes: SAH cost, nodes, levels and build time (its machine).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ThesisLine {
-    pub percent: f64,
-    pub sah_cost: f64,
-    pub nodes: f64,
-    pub levels: f64,
-    pub build_seconds: f64,
-}
-
-/// The thesis's lines for scene `name` ("bmw", "dragon", ...), one per percent it has every figure for.
-pub fn scene_lines(th: &Thesis, name: &str) -> Vec<ThesisLine> {
-    let col = |m: &std::collections::BTreeMap<String, Vec<f64>>, i: usize| m.get(name).and_then(|v| v.get(i)).copied();
-    th.percents
-        .iter()
-        .enumerate()
-        .filter_map(|(i, &percent)| {
-            Some(ThesisLine {
-                percent,
-                sah_cost: col(&th.sah_cost, i)?,
-                nodes: col(&th.nodes, i)?,
-                levels: col(&th.levels, i)?,
-                build_seconds: col(&th.build_seconds, i)?,
-            })
-        })
-        .collect()
-}
 
 /// Whether a scene spec is the thesis's BMW (a file named `bmw-m6*`, as in `../shared/scenes/bmw-m6/`).
 pub fn is_bmw(scene: &str) -> bool {
