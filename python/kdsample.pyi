@@ -68,6 +68,7 @@ class KdTree:
         leaf_size: Optional[int] = None,
         max_depth: Optional[int] = None,
         bad_refines: Optional[int] = None,
+        builder: Optional[str] = None,
     ) -> None: ...
     @staticmethod
     def from_meshes(
@@ -84,6 +85,7 @@ class KdTree:
         leaf_size: Optional[int] = None,
         max_depth: Optional[int] = None,
         bad_refines: Optional[int] = None,
+        builder: Optional[str] = None,
     ) -> "KdTree":
         """One tree over several meshes; hits report the mesh as geometry_ids and its face as primitive_ids."""
     def save(self, path: Union[str, PathLike[str]]) -> None:

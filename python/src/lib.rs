@@ -12,7 +12,7 @@ use std::path::Path;
 use arrays::{RayArgs, RayView, describe, read_query_points, read_radius, read_starts, shaped};
 use glam::Vec3;
 use kd::kdtree::packet::LANES as PACKET;
-use kd::kdtree::{BuildParams, MaxDepth, Preset};
+use kd::kdtree::{BuildParams, BuilderKind, MaxDepth, Preset};
 use kd::neighbours::PointTree;
 use kd::sample::{SampleInfo, SampleSpec};
 use kd::scene::{SceneError, builtin, load_mesh};
@@ -200,6 +200,15 @@ struct BuildOptions {
 }
 
 impl BuildOptions {
+    /// `builder=`: another builder than the preset's (`exact`, `pruned`, `binned`, `sorted`, ... as
+    /// `kdsample build --builder` takes them).
+    fn set_builder(&mut self, builder: Option<&str>) -> PyResult<()> {
+        if let Some(b) = builder {
+            self.params.builder = BuilderKind::parse(b).map_err(|e| PyValueError::new_err(format!("builder: {e}")))?;
+        }
+        Ok(())
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn new(
         preset: &str,
@@ -283,7 +292,7 @@ impl KdTree {
     #[new]
     #[pyo3(signature = (vertices, faces=None, *, radius=None, preset=None, sample=None, refine=false, seed=0,
         threads=None, isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None,
-        bad_refines=None))]
+        bad_refines=None, builder=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -301,6 +310,7 @@ impl KdTree {
         leaf_size: Option<u32>,
         max_depth: Option<u32>,
         bad_refines: Option<u32>,
+        builder: Option<&str>,
     ) -> PyResult<Self> {
         let has_faces = faces.is_some_and(|f| !f.is_none());
         let radius = radius.filter(|r| !r.is_none());
@@ -317,7 +327,7 @@ impl KdTree {
             (None, false) => empty_bonus.or(Some(0.0)),
             _ => empty_bonus,
         };
-        let opts = BuildOptions::new(
+        let mut opts = BuildOptions::new(
             preset.unwrap_or("fast"),
             sample,
             refine,
@@ -328,6 +338,7 @@ impl KdTree {
             max_depth,
             bad_refines,
         )?;
+        opts.set_builder(builder)?;
         let positions = read_points(vertices, "vertices")?;
         match faces {
             Some(f) if !f.is_none() => {
@@ -368,7 +379,8 @@ impl KdTree {
     /// Open3D's `add_triangles` numbers them) and the face within it as `primitive_ids`.
     #[staticmethod]
     #[pyo3(signature = (meshes, *, preset="fast", sample=None, refine=false, seed=0, threads=None,
-        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None))]
+        isect_cost=None, trav_cost=None, empty_bonus=None, leaf_size=None, max_depth=None, bad_refines=None,
+        builder=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_meshes(
         py: Python<'_>,
@@ -384,8 +396,9 @@ impl KdTree {
         leaf_size: Option<u32>,
         max_depth: Option<u32>,
         bad_refines: Option<u32>,
+        builder: Option<&str>,
     ) -> PyResult<Self> {
-        let opts = BuildOptions::new(
+        let mut opts = BuildOptions::new(
             preset,
             sample,
             refine,
@@ -396,6 +409,7 @@ impl KdTree {
             max_depth,
             bad_refines,
         )?;
+        opts.set_builder(builder)?;
         let bad = || PyTypeError::new_err("meshes: expected a list of (vertices, faces) pairs");
         let mut parts: Vec<MeshArrays> = Vec::new();
         for (g, item) in meshes.try_iter().map_err(|_| bad())?.enumerate() {

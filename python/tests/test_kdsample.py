@@ -229,3 +229,22 @@ def test_casts_release_the_gil():
     during = [t for t in ticks if t0 < t < t1]
     assert t1 - t0 > 0.05, "the cast should take a while"
     assert len(during) >= 5, f"{len(during)} ticks of the other thread during a {t1 - t0:.2f} s cast"
+
+
+def test_builder_kwarg_builds_with_another_builder_and_the_same_answers():
+    # What an experiment's verdict prints for a full build by another builder: `builder="pruned"` under
+    # the `pbrt` preset builds the exact builder's tree; a bad name is a ValueError naming `builder`.
+    v, f = kdsample.load("builtin:tetra:4")
+    exact = kdsample.KdTree(v, f, preset="pbrt")
+    pruned = kdsample.KdTree(v, f, preset="pbrt", builder="pruned:64")
+    binned = kdsample.KdTree(v, f, preset="pbrt", builder="binned", sample=20, refine=True)
+    assert pruned.stats()["nodes"] == exact.stats()["nodes"]
+    rng = np.random.default_rng(5)
+    origins = rng.uniform(-2, 2, (2000, 3)).astype(np.float32)
+    dirs = rng.normal(size=(2000, 3)).astype(np.float32)
+    rays = np.hstack([origins, dirs])
+    want = exact.cast_rays(rays)["t_hit"]
+    for t in (pruned, binned):
+        np.testing.assert_array_equal(t.cast_rays(rays)["t_hit"], want)
+    with pytest.raises(ValueError, match="builder"):
+        kdsample.KdTree(v, f, builder="fastest")

@@ -10,8 +10,8 @@ use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleInfo, SampleSpec, TopRule
 use kdsample::scene::{PrimKind, Scene, builtin};
 use kdsample::verify;
 use kdsample_cli::progress::Progress;
-use kdsample_cli::render::StandardView;
 use kdsample_cli::render::shade::{ImageFormat, Legend, RenderOptions, Shade, render_with, write_image};
+use kdsample_cli::render::view::{Up, ViewChoice, ViewSpec, scene_view};
 use kdsample_cli::{bench, experiment};
 use serde::Serialize;
 
@@ -114,9 +114,14 @@ enum Command {
         /// Seed of the sample's shuffle (with --sample) and of the bounce directions.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Camera as eye,target,up,fov: ten numbers, e.g. 0,1,5,0,0,0,0,1,0,40 (default: standard view).
-        #[arg(long)]
-        view: Option<String>,
+        /// The view: auto (the scene's camera if it has one, else the standard view with the up axis
+        /// guessed from the scene's box), standard (the standard view, +Y up), camera (the scene's own), or
+        /// eye,target,up,fov as ten numbers, e.g. 0,1,5,0,0,0,0,1,0,40.
+        #[arg(long, default_value = "auto", value_name = "VIEW")]
+        view: ViewChoice,
+        /// Up axis of the standard view (asks for the standard view even when the scene has a camera).
+        #[arg(long, value_enum)]
+        up: Option<Up>,
         /// What a pixel shows.
         #[arg(long, value_enum, default_value_t = Shade::Diffuse)]
         shade: Shade,
@@ -801,7 +806,7 @@ struct RenderArgs<'a> {
     size: &'a str,
     sample: Option<SampleSpec>,
     seed: u64,
-    view: Option<&'a str>,
+    view: ViewSpec,
     shade: Shade,
     light: Option<&'a str>,
     bounces: u32,
@@ -829,7 +834,6 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         spec.validate()?;
     }
     let light = r.light.map(|l| parse_numbers("--light", l, 3)).transpose()?;
-    let camera = r.view.map(|v| parse_numbers("--view", v, 10)).transpose()?;
     if args.kind().is_points() {
         bail!("render traces rays, which need --kind triangles");
     }
@@ -841,16 +845,14 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
     progress.finish();
     let PrimSet::Triangles(tris) = set else { unreachable!("a triangle set") };
     let accel = TriangleAccel::new(tree, &tris);
-    let mut view = StandardView::new(&scene.bounds);
-    if let Some(c) = camera {
-        let v3 = |i: usize| glam::Vec3::new(c[i], c[i + 1], c[i + 2]);
-        view = StandardView::look_at(v3(0), v3(3), v3(6), c[9], view.light, view.diag)
-            .context("--view: eye and target must differ, up must not be parallel to the view, 0 < fov < 180")?;
-    }
+    let (mut view, view_name) =
+        scene_view(scene.camera.as_ref(), &scene.bounds, &r.view).with_context(|| scene.name.clone())?;
     if let Some(l) = light {
         view = view.with_light(glam::Vec3::new(l[0], l[1], l[2]));
     }
-    let view = view.with_size(w, h);
+    // A scene camera's fov spans the image's shorter axis (pbrt's meaning); other views' the vertical.
+    let from_scene = scene.camera.as_ref().is_some_and(|c| c.source == view_name);
+    let view = if from_scene { view.with_size_shorter_axis(w, h) } else { view.with_size(w, h) };
     let opts = RenderOptions {
         shade: r.shade,
         bounces: r.bounces,
@@ -869,7 +871,7 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         } else {
             String::new()
         };
-        outln!("wrote {} ({}x{}{extra})", r.out.display(), img.width, img.height);
+        outln!("wrote {} ({}x{}{extra}; view: {view_name})", r.out.display(), img.width, img.height);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -906,6 +908,7 @@ fn run() -> Result<ExitCode> {
             sample,
             seed,
             view,
+            up,
             shade,
             light,
             bounces,
@@ -920,7 +923,7 @@ fn run() -> Result<ExitCode> {
                 size,
                 sample: sample.spec(*seed)?,
                 seed: *seed,
-                view: view.as_deref(),
+                view: ViewSpec { choice: view.clone(), up: *up },
                 shade: *shade,
                 light: light.as_deref(),
                 bounces: *bounces,

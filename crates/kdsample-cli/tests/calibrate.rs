@@ -127,7 +127,11 @@ fn bench_rays_are_the_experiments_rays() {
     let tris = soup("builtin:mountain:5");
     let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
     let ours = ViewRays::of_tree(&accel, &tris);
-    let theirs = TraceRays::new(&accel, &tris, &scene_view(&tris, 1024));
+    // The experiment's default view (auto) of a scene without a camera whose box is not flat.
+    let bounds = kdsample::geometry::Aabb::from_points(tris.iter().flatten());
+    let (view, name) = scene_view(None, &bounds, &Default::default(), 1024).unwrap();
+    assert_eq!(name, "standard view");
+    let theirs = TraceRays::new(&accel, &tris, &view);
     assert!(!ours.bounce.is_empty() && ours.bounce.len() <= ours.shadow.len());
     assert_eq!(ours.primary, theirs.primary);
     assert_eq!(ours.shadow, theirs.shadow);

@@ -52,10 +52,15 @@ fn with_extra<'a>(mut args: Vec<&'a str>, extra: &[&'a str]) -> Vec<&'a str> {
     args
 }
 
+/// The experiment on `scenes` (a built-in and, when present, a mesh file), both kinds unless `extra`
+/// names `--kind` (a file alone would default to triangles).
 fn run(out: &Path, scenes: &[String], extra: &[&str]) -> Output {
     let mut args = vec!["experiment", "--percents", "100,20,2", "--seeds", "2", "--ray-view", "24", "--quiet", "--out"];
     let o = out.to_str().unwrap();
     args.push(o);
+    if !extra.contains(&"--kind") {
+        args.extend(["--kind", "both"]);
+    }
     args.extend(scenes.iter().map(|s| s.as_str()));
     kdsample(&with_extra(args, extra))
 }
@@ -486,7 +491,7 @@ fn measured_counts_equal_a_plain_counted_traversal() {
     let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
     let PrimSet::Triangles(tris) = &set else { unreachable!() };
     let params = BuildParams::preset(Preset::Pbrt);
-    let view = scene_view(tris, 24);
+    let (view, _) = scene_view(scene.camera.as_ref(), &scene.bounds, &Default::default(), 24).unwrap();
     let mut first_rays: Option<TraceRays> = None;
     for r in &rows {
         let spec = SampleSpec { mode: mode_named(&r.mode).unwrap(), ..SampleSpec::new(r.percent, r.seed) };
@@ -769,4 +774,101 @@ fn verdict_says_whether_the_sah_at_50_percent_agrees_with_the_thesis() {
         k => format!("{k} of 2 stay at or below the thesis's x1.214"),
     };
     assert!(verdict.contains(&want), "{ratios:?}: {verdict}");
+}
+
+/// A mesh file runs triangles alone by default, its report names the file (not the path it was given
+/// by), and each verdict line ends with the command that applies it, which runs.
+#[test]
+fn a_mesh_file_runs_triangles_and_its_verdict_names_the_file_and_the_command_that_applies_it() {
+    let out = out_dir("apply");
+    std::fs::create_dir_all(&out).unwrap();
+    // A 12 x 12 grid of quads, as an OBJ file in a folder of its own.
+    let mut obj = String::new();
+    for j in 0..13 {
+        for i in 0..13 {
+            obj += &format!("v {} {} {}\n", i, j, ((i * 7 + j * 3) % 5) as f32 * 0.3);
+        }
+    }
+    for j in 0..12 {
+        for i in 0..12 {
+            let v = |di: usize, dj: usize| (j + dj) * 13 + i + di + 1;
+            obj += &format!("f {} {} {} {}\n", v(0, 0), v(1, 0), v(1, 1), v(0, 1));
+        }
+    }
+    let mesh = out.join("deep/folder/grid.obj");
+    std::fs::create_dir_all(mesh.parent().unwrap()).unwrap();
+    std::fs::write(&mesh, obj).unwrap();
+    let res = out.join("results");
+    let args = ["experiment", mesh.to_str().unwrap(), "--percents", "100,50", "--seeds", "1", "--ray-view", "16"];
+    let o = kdsample(&with_extra([&args[..], &["--quiet", "--out", res.to_str().unwrap()]].concat(), &[]));
+    check_success(&o);
+    let rows = read_rows(&res.join("results.csv")).unwrap();
+    assert!(!rows.is_empty() && rows.iter().all(|r| r.kind == "triangles"), "a mesh file runs triangles alone");
+    let md = std::fs::read_to_string(res.join("report.md")).unwrap();
+    let folder = mesh.parent().unwrap().to_str().unwrap();
+    for l in md.lines().filter(|l| l.starts_with('#')) {
+        assert!(!l.contains(folder), "a title names the file, not its path: {l}");
+    }
+    assert!(md.contains("### grid.obj"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("results.json")).unwrap()).unwrap();
+    let rec = &json["recommendations"][0];
+    let command = rec["command"].as_str().expect("a command");
+    let python = rec["python"].as_str().expect("a Python call");
+    assert!(command.starts_with(&format!("kdsample build {}", mesh.display())), "{command}");
+    assert!(python.contains("kdsample.load(") && python.contains("KdTree(v, f, preset="), "{python}");
+    let verdict = md.lines().find(|l| l.starts_with("- grid.obj (triangles): for ")).expect("the verdict line");
+    assert!(verdict.contains(&format!("`{command}`")) && verdict.contains(&format!("`{python}`")), "{verdict}");
+    // The command runs as printed (its words, no shell needed: the path has no spaces).
+    let words: Vec<&str> = command.split(' ').skip(1).collect();
+    let built = kdsample(&[&words[..], &["--quiet"]].concat());
+    check_success(&built);
+}
+
+/// The verdict is stable: three runs of one small experiment name the same choice, or choices whose
+/// uncertainty ranges overlap; and the two modes' 100% rows (the same tree) report the same ray time
+/// within their stated noise.
+#[test]
+fn three_runs_give_the_same_verdict_or_overlapping_ones() {
+    let mut recs = Vec::new();
+    for i in 0..3 {
+        let out = out_dir(&format!("stable{i}"));
+        let args = ["experiment", "builtin:tetra:5", "--kind", "triangles", "--percents", "100,20,5", "--seeds", "1"];
+        let o = kdsample(&with_extra(
+            [&args[..], &["--ray-view", "48", "--quiet", "--out", out.to_str().unwrap()]].concat(),
+            &[],
+        ));
+        check_success(&o);
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+        let r = json["recommendations"][0].clone();
+        assert!(r["budget_uncertainty"].as_f64().unwrap() > 0.0, "{r}");
+        // 100% refill and refine: one tree, one ray time within the timing noise (and 5% more for the
+        // machine between the two measurements; at least 25%: the other tests of this file run beside it).
+        let rows = read_rows(&out.join("results.csv")).unwrap();
+        let full: Vec<&Row> = rows.iter().filter(|r| r.percent == 100.0 && r.mode != "full").collect();
+        assert_eq!(full.len(), 2);
+        let (a, b) = (full[0].seconds_per_ray.unwrap(), full[1].seconds_per_ray.unwrap());
+        let noise = full[0].trace_spread.unwrap() + full[1].trace_spread.unwrap() + 0.05;
+        assert!((a / b - 1.0).abs() <= (3.0 * noise).max(0.25), "100% rows: {a} vs {b}, spreads {noise}");
+        assert!(full.iter().all(|r| r.trace_samples.unwrap() >= 3), "at least 3 timing samples");
+        recs.push(r);
+    }
+    let choice = |r: &serde_json::Value| {
+        if r["beyond_noise"] == false {
+            "full".to_string()
+        } else {
+            format!("{} {}", r["budget_mode"], r["budget_percent"])
+        }
+    };
+    let range = |r: &serde_json::Value| {
+        let (v, u) = (r["budget_seconds"].as_f64().unwrap(), r["budget_uncertainty"].as_f64().unwrap());
+        (v - u, v + u)
+    };
+    for r in &recs[1..] {
+        if choice(r) != choice(&recs[0]) {
+            let ((a0, a1), (b0, b1)) = (range(r), range(&recs[0]));
+            assert!(a0 <= b1 && b0 <= a1, "different verdicts whose ranges do not overlap: {r} / {}", recs[0]);
+        }
+    }
 }

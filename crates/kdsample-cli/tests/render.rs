@@ -86,3 +86,150 @@ fn a_triangle_facing_the_camera_covers_the_pixels_inside_it_and_no_others() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The scene's camera, --view and --up
+
+use kdsample_cli::render::view::{Up, ViewChoice, ViewSpec, scene_view};
+
+/// A Z-up pbrt scene: a ground quad 100 x 100 in the XY plane at z = 0 (triangles 0 and 1) and a box
+/// 2 x 2 x 2 standing on it at the origin (triangles 2..), seen by its own camera from close by.
+fn z_up_pbrt(camera: bool) -> String {
+    let cam = if camera { "LookAt 4 -4 5  0 0 0.5  0 0 1\nCamera \"perspective\" \"float fov\" 40\n" } else { "" };
+    let mut box_p = String::new();
+    for i in 0..8 {
+        let (x, y, z) =
+            (if i & 1 == 0 { -1 } else { 1 }, if i & 2 == 0 { -1 } else { 1 }, if i & 4 == 0 { 0 } else { 2 });
+        box_p.push_str(&format!("{x} {y} {z} "));
+    }
+    format!(
+        "{cam}WorldBegin\n\
+         Shape \"trianglemesh\" \"point3 P\" [-50 -50 0 50 -50 0 50 50 0 -50 50 0] \"integer indices\" [0 1 2 0 2 3]\n\
+         Shape \"trianglemesh\" \"point3 P\" [{box_p}] \"integer indices\" \
+         [0 2 1 1 2 3 4 5 6 5 7 6 0 1 4 1 5 4 2 6 3 3 6 7 0 4 2 2 4 6 1 3 5 3 7 5]\n"
+    )
+}
+
+fn scratch(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("kdsample-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The fractions of a 64 x 64 view's primary rays that hit anything and that hit the box.
+fn hit_fractions(scene: &Scene, view: &StandardView) -> (f64, f64) {
+    let tris = scene.triangle_soup();
+    let a = accel(&tris, 100.0);
+    let view = view.with_size(64, 64);
+    let (mut any, mut boxed) = (0, 0);
+    for r in view.primary_rays() {
+        if let Some(h) = a.closest_hit(&r, &mut kdsample::kdtree::traverse::NoCounters) {
+            any += 1;
+            boxed += usize::from(h.prim >= 2);
+        }
+    }
+    (any as f64 / 4096.0, boxed as f64 / 4096.0)
+}
+
+#[test]
+fn standard_view_with_up_y_is_the_standard_view_bit_for_bit() {
+    // `bench` and the Embree peer trace StandardView::new: the Y frame must not move it.
+    for spec in ["builtin:tetra:3", "builtin:mountain:4", "builtin:sphereflake:1"] {
+        let b = Scene::load(spec).unwrap().bounds;
+        let (n, y) = (StandardView::new(&b), StandardView::with_up(&b, Up::Y));
+        assert_eq!(n, y, "{spec}");
+        for (p, q) in [(n.eye, y.eye), (n.forward, y.forward), (n.right, y.right), (n.up, y.up), (n.light, y.light)] {
+            assert_eq!(p.to_array().map(f32::to_bits), q.to_array().map(f32::to_bits), "{spec}");
+        }
+        assert_eq!((n.tan_half.to_bits(), n.diag.to_bits()), (y.tan_half.to_bits(), y.diag.to_bits()));
+        let (v, name) = scene_view(None, &b, &ViewSpec { choice: ViewChoice::Standard, up: None }).unwrap();
+        assert_eq!((v, name.as_str()), (n, "standard view"));
+    }
+}
+
+#[test]
+fn up_is_guessed_from_a_flat_box_and_the_frames_look_down_their_axis() {
+    let bx = |x: f32, y: f32, z: f32| Aabb::from_points(&[Vec3::ZERO, Vec3::new(x, y, z)]);
+    assert_eq!(Up::guess(&bx(10.0, 10.0, 1.0)), Up::Z);
+    assert_eq!(Up::guess(&bx(1.0, 10.0, 10.0)), Up::X);
+    assert_eq!(Up::guess(&bx(10.0, 1.0, 10.0)), Up::Y);
+    assert_eq!(Up::guess(&bx(10.0, 10.0, 3.0)), Up::Y, "not flat enough");
+    assert_eq!(Up::guess(&bx(1.0, 1.0, 1.0)), Up::Y);
+    for up in [Up::X, Up::Y, Up::Z] {
+        let v = StandardView::with_up(&bx(4.0, 4.0, 4.0), up);
+        let axis = up.frame().1;
+        // Seen from above the up axis, the image's up leaning along it, right across it.
+        assert!(v.forward.dot(axis) < -0.3 && v.up.dot(axis) > 0.5 && v.right.dot(axis).abs() < 1e-6, "{up:?}");
+        assert!((v.light - Vec3::splat(2.0)).dot(axis) > 0.0);
+    }
+}
+
+#[test]
+fn a_z_up_pbrt_scene_renders_from_its_own_camera() {
+    let scene = Scene::load(scratch("zup.pbrt", &z_up_pbrt(true)).to_str().unwrap()).unwrap();
+    let cam = scene.camera.as_ref().expect("the file's camera");
+    let auto = ViewSpec::default();
+    let (v, name) = scene_view(Some(cam), &scene.bounds, &auto).unwrap();
+    assert_eq!(name, "pbrt Camera \"perspective\" (zup.pbrt line 2)");
+    assert_eq!((v.eye, v.forward, v.up, v.right), (cam.eye, cam.forward, cam.up, cam.right));
+    // The light is above the ground (Z up, the axis nearest the camera's up).
+    assert!(v.light.z > 0.5 * scene.bounds.extent().length());
+    let (all, boxed) = hit_fractions(&scene, &v);
+    let (std_view, std_name) =
+        scene_view(Some(cam), &scene.bounds, &ViewSpec { choice: ViewChoice::Standard, up: None }).unwrap();
+    assert_eq!(std_name, "standard view");
+    let (std_all, std_boxed) = hit_fractions(&scene, &std_view);
+    assert!(all > 0.9, "the camera sees the ground behind the box everywhere: {all}");
+    assert!(boxed > 0.1 && boxed > 20.0 * std_boxed, "box: camera {boxed}, standard view {std_boxed}");
+    assert!(std_all > 0.0);
+    // `--up z` asks for the standard view turned to Z; without a camera auto guesses it.
+    let z = ViewSpec { choice: ViewChoice::Auto, up: Some(Up::Z) };
+    let (vz, zname) = scene_view(Some(cam), &scene.bounds, &z).unwrap();
+    assert_eq!((vz, zname.as_str()), (StandardView::with_up(&scene.bounds, Up::Z), "standard view, up +Z"));
+    let (vg, gname) = scene_view(None, &scene.bounds, &auto).unwrap();
+    assert_eq!(vg, vz);
+    assert!(gname.starts_with("standard view, up +Z"), "{gname}");
+    let e = scene_view(None, &scene.bounds, &ViewSpec { choice: ViewChoice::SceneCamera, up: None });
+    assert!(e.unwrap_err().to_string().contains("no camera"));
+    let e = scene_view(Some(cam), &scene.bounds, &ViewSpec { choice: ViewChoice::SceneCamera, up: Some(Up::Z) });
+    assert!(e.unwrap_err().to_string().contains("--up z"));
+}
+
+#[test]
+fn view_choices_parse_and_print_back() {
+    for text in ["auto", "standard", "camera", "0,1,5,0,0,0,0,1,0,40"] {
+        assert_eq!(text.parse::<ViewChoice>().unwrap().to_string(), text);
+    }
+    assert!("0,1,5".parse::<ViewChoice>().is_err());
+    assert!("front".parse::<ViewChoice>().unwrap_err().contains("auto, standard, camera"));
+}
+
+fn kdsample(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_kdsample")).args(args).output().expect("run kdsample")
+}
+
+#[test]
+fn render_says_which_view_and_view_camera_needs_a_scene_camera() {
+    let scene = scratch("zup-cli.pbrt", &z_up_pbrt(true));
+    let out = scene.with_file_name("zup-cli.png");
+    let (s, o) = (scene.to_str().unwrap(), out.to_str().unwrap());
+    let run = |extra: &[&str]| {
+        let r = kdsample(&[&["render", s, "-o", o, "--size", "32x24"], extra].concat());
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        String::from_utf8(r.stdout).unwrap()
+    };
+    assert!(run(&[]).contains("view: pbrt Camera \"perspective\" (zup-cli.pbrt line 2)"));
+    assert!(run(&["--view", "camera"]).contains("view: pbrt Camera"));
+    assert!(run(&["--view", "standard"]).contains("view: standard view)"));
+    assert!(run(&["--up", "z"]).contains("view: standard view, up +Z)"));
+    assert!(run(&["--view", "0,0,20,0,0,0,0,1,0,40"]).contains("view: --view 0,0,20,0,0,0,0,1,0,40"));
+    // A mesh has no camera: --view camera names the file.
+    let mesh = scratch("nocam.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    let r = kdsample(&["render", mesh.to_str().unwrap(), "-o", o, "--view", "camera", "--size", "8x8"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("nocam.obj") && err.contains("no camera"), "{err}");
+    let r = kdsample(&["render", mesh.to_str().unwrap(), "-o", o, "--view", "sideways"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("auto, standard, camera"));
+}

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use super::context::Thesis;
-use super::format::{range_text, ray_count};
+use super::format::{range_text, ray_count, scene_title};
 use super::summary::*;
 
 /// Seconds per SAH unit when no triangle ray measurement of the scene exists (a nominal 1 ns).
@@ -151,6 +151,19 @@ pub struct Recommendation {
     pub budget_mode: Option<String>,
     /// The builder of that choice (`full` mode: a full build by one of `--full-builders`).
     pub budget_builder: Option<String>,
+    /// The preset of that choice.
+    pub budget_preset: Option<String>,
+    /// Half-widths of `budget_seconds` and `full_budget_seconds` from the measurement noise
+    /// ([`value_uncertainty`]), and whether the choice beats the fastest full build by more than both
+    /// (None when the choice is a full build).
+    pub budget_uncertainty: Option<f64>,
+    pub full_budget_uncertainty: Option<f64>,
+    pub beyond_noise: Option<bool>,
+    /// The fastest full build's preset (the command applies it when the choice is not beyond the noise).
+    pub full_preset: Option<String>,
+    /// The choice as a command and as a Python call ([`apply_commands`]).
+    pub command: Option<String>,
+    pub python: Option<String>,
     /// T + R * t_ray of that pair, in seconds.
     pub budget_seconds: Option<f64>,
     /// T + R * t_ray of the fastest full build (the preset's builder's or one of `--full-builders`'), in
@@ -284,6 +297,24 @@ impl<'a> BudgetChoice<'a> {
     }
 }
 
+/// The least relative uncertainty of a build time: these shared machines' run-to-run noise (a single
+/// seed shows no spread of its own).
+pub const BUILD_NOISE: f64 = 0.05;
+
+/// The half-width of a line's `T + R t_ray` from its noise: T's spread over the seeds (at least
+/// [`BUILD_NOISE`]), plus R times t_ray's, where t_ray was measured: the larger of the timing samples'
+/// spread (`trace_spread`, [`super::trace::MAX_SPREAD`] for rows without it) and the seeds' spread.
+pub fn value_uncertainty(s: &SummaryRow, ray_budget: f64, source: &str) -> f64 {
+    let half = |a: Agg| (a.max - a.min) / 2.0;
+    let t = s.agg("total_seconds").map_or(0.0, |a| half(a).max(BUILD_NOISE * a.median));
+    if source != "measured" {
+        return t;
+    }
+    let Some(r) = s.agg("seconds_per_ray") else { return t };
+    let spread = s.med("trace_spread").unwrap_or(super::trace::MAX_SPREAD);
+    t + ray_budget * half(r).max(spread * r.median)
+}
+
 /// (b) in one plain sentence.
 fn budget_sentence(scene: &str, kind: &str, c: &BudgetChoice, source: &str, ray_budget: f64) -> String {
     let Some((s, t, r)) = c.best() else {
@@ -338,6 +369,14 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
             .collect();
         let c = BudgetChoice::new(cands, ray_budget);
         let (b, full) = (c.best(), c.full());
+        let unc = |x: Option<(&SummaryRow, f64, f64)>| x.map(|x| value_uncertainty(x.0, ray_budget, source));
+        let (ub, uf) = (unc(b), unc(full));
+        let beyond_noise = match (b, full, ub, uf) {
+            (Some(b), Some(f), Some(ub), Some(uf)) if b.0.percent < 100.0 => {
+                Some((f.1 + ray_budget * f.2) - (b.1 + ray_budget * b.2) > ub + uf)
+            }
+            _ => None,
+        };
         out.push(Recommendation {
             sentence: budget_sentence(&scene, &kind, &c, source, ray_budget),
             scene,
@@ -348,6 +387,13 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
             budget_percent: b.map(|b| b.0.percent),
             budget_mode: b.map(|b| b.0.mode.clone()),
             budget_builder: b.map(|b| b.0.builder.clone()),
+            budget_preset: b.map(|b| b.0.preset.clone()),
+            budget_uncertainty: ub,
+            full_budget_uncertainty: uf,
+            beyond_noise,
+            full_preset: full.map(|f| f.0.preset.clone()),
+            command: None,
+            python: None,
             budget_seconds: b.map(|b| b.1 + ray_budget * b.2),
             full_budget_seconds: full.map(|f| f.1 + ray_budget * f.2),
             full_builder: full.map(|f| f.0.builder.clone()),
@@ -362,36 +408,108 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
     out
 }
 
-/// One line per scene and kind: the recommended mode and percent for the ray budget and what it saves.
-pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
-    recs.iter()
-        .map(|r| {
-            let head = format!("{} ({})", r.scene, r.kind);
-            match (r.budget_percent, r.budget_seconds, r.full_budget_seconds) {
-                (Some(p), Some(t), Some(full)) => {
-                    let mode = r.budget_mode.as_deref().unwrap_or("refill");
-                    let builder = r.budget_builder.as_deref().unwrap_or("");
-                    let what = if p >= 100.0 {
-                        format!("the full build ({builder} builder)")
-                    } else {
-                        format!("{mode} at {p}%")
-                    };
-                    let full_by = r.full_builder.as_deref().unwrap_or("");
-                    let saving = if full > 0.0 { 100.0 * (1.0 - t / full) } else { 0.0 };
-                    let source = match r.ray_cost_source.as_str() {
-                        "measured" => String::new(),
-                        s => format!("; ray time {s} from the SAH, not traced"),
-                    };
-                    format!(
-                        "{head}: for {:.0} rays use {what}: {t:.2} s build + trace against {full:.2} s at 100% \
-                         ({saving:.0}% less than the fastest full build, {full_by} builder{source})",
-                        r.ray_budget
-                    )
-                }
-                _ => format!("{head}: no recommendation (no full build in the plan)"),
+/// A scene spec as a shell word: quoted when it holds anything but plain path characters.
+fn shell_word(s: &str) -> String {
+    if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-:+=,@".contains(c)) {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// Fills each recommendation's `command` (`kdsample build SCENE --preset P --sample 10 --refine`) and
+/// `python` (`v, f = kdsample.load("SCENE"); tree = KdTree(v, f, preset="P", sample=10, refine=True)`): the
+/// choice, applied. `depth_from` is the run's `--depth-from`.
+pub fn apply_commands(recs: &mut [Recommendation], depth_from: &str) {
+    for r in recs {
+        // Within the noise the advice is the fastest full build.
+        let (preset, p, mode, chosen) = if r.beyond_noise == Some(false) {
+            (&r.full_preset, Some(100.0), &Some("refill".to_string()), &r.full_builder)
+        } else {
+            (&r.budget_preset, r.budget_percent, &r.budget_mode, &r.budget_builder)
+        };
+        let (Some(preset), Some(p), Some(mode)) = (preset, p, mode) else {
+            continue;
+        };
+        let own = kdsample::kdtree::Preset::from_name(preset)
+            .map(|p| kdsample::kdtree::BuildParams::preset(p).builder.name());
+        let builder = chosen.as_ref().filter(|b| own.as_ref() != Some(*b));
+        let mut cli = format!("kdsample build {}", shell_word(&r.scene));
+        if r.kind != "triangles" {
+            cli += &format!(" --kind {}", r.kind);
+        }
+        cli += &format!(" --preset {preset}");
+        // The file as the user named it, as a Python string literal (JSON's escapes are Python's).
+        let load = format!("v, f = kdsample.load({})", serde_json::Value::from(r.scene.as_str()));
+        let mut py = match r.kind.as_str() {
+            "triangles" => format!("KdTree(v, f, preset=\"{preset}\""),
+            "corners" => format!("KdTree(v[f].reshape(-1, 3), preset=\"{preset}\""),
+            _ => format!("KdTree(v, preset=\"{preset}\""),
+        };
+        if let Some(b) = builder {
+            cli += &format!(" --builder {b}");
+            py += &format!(", builder=\"{b}\"");
+        }
+        if p < 100.0 {
+            cli += &format!(" --sample {p}");
+            py += &format!(", sample={p}");
+            if mode == "refine" {
+                cli += " --refine";
+                py += ", refine=True";
             }
-        })
-        .collect()
+            if depth_from != "sample" {
+                cli += &format!(" --depth-from {depth_from}");
+            }
+        }
+        r.command = Some(cli);
+        r.python = Some(format!("{load}; tree = {py})"));
+    }
+}
+
+/// One line per scene and kind: the recommended mode and percent for the ray budget, what it saves and
+/// with what uncertainty, and the command that applies it; or that no sampling rate beats the full
+/// build beyond the measurement noise.
+pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
+    recs.iter().map(verdict_line).collect()
+}
+
+fn verdict_line(r: &Recommendation) -> String {
+    let head = format!("{} ({})", scene_title(&r.scene), r.kind);
+    let (Some(p), Some(t), Some(full)) = (r.budget_percent, r.budget_seconds, r.full_budget_seconds) else {
+        return format!("{head}: no recommendation (no full build in the plan)");
+    };
+    // Two decimals, more where the uncertainty needs them to show (a point cloud's 0.004 s).
+    let u_min = r.budget_uncertainty.into_iter().chain(r.full_budget_uncertainty).fold(f64::INFINITY, f64::min);
+    let d = if u_min.is_finite() && u_min > 0.0 { (1.0 - u_min.log10().floor()).clamp(2.0, 6.0) as usize } else { 2 };
+    let pm = |u: Option<f64>| u.map_or(String::new(), |u| format!(" ± {u:.d$}"));
+    let (ub, uf) = (pm(r.budget_uncertainty), pm(r.full_budget_uncertainty));
+    let (t_s, full_s) = (format!("{t:.d$}"), format!("{full:.d$}"));
+    let mode = r.budget_mode.as_deref().unwrap_or("refill");
+    let builder = r.budget_builder.as_deref().unwrap_or("");
+    let what = if p >= 100.0 { format!("the full build ({builder} builder)") } else { format!("{mode} at {p}%") };
+    let full_by = r.full_builder.as_deref().unwrap_or("");
+    let saving = if full > 0.0 { 100.0 * (1.0 - t / full) } else { 0.0 };
+    let source = match r.ray_cost_source.as_str() {
+        "measured" => String::new(),
+        s => format!("; ray time {s} from the SAH, not traced"),
+    };
+    let apply = match (&r.command, &r.python) {
+        (Some(c), Some(p)) => format!(": `{c}`, in Python `{p}`"),
+        _ => String::new(),
+    };
+    if r.beyond_noise == Some(false) {
+        return format!(
+            "{head}: for {:.0} rays no sampling rate beats the full build beyond the measurement noise (the best, \
+             {what}, {t_s}{ub} s build + trace against {full_s}{uf} s at 100%, {full_by} builder{source}); use \
+             the full build{apply}",
+            r.ray_budget
+        );
+    }
+    format!(
+        "{head}: for {:.0} rays use {what}: {t_s}{ub} s build + trace against {full_s}{uf} s at 100% \
+         ({saving:.0}% less than the fastest full build, {full_by} builder{source}){apply}",
+        r.ray_budget
+    )
 }
 
 /// The thesis's SAH ratio to 100% at 50% over its scenes (its Figure 3, `data/thesis.json`), as (min, max).

@@ -30,6 +30,7 @@ pub fn context(plan: &Plan, wall_seconds: f64, wall_seconds_before: f64) -> serd
             "depth_from": plan.depth_from.name(),
             "ray_budget": plan.ray_budget,
             "ray_view_size": plan.ray_view,
+            "view": plan.view.to_string(),
             "trace": plan.trace(),
             "bounce_seed": super::trace::BOUNCE_SEED,
             "timing_runs": super::trace::TIMING_RUNS,

@@ -75,3 +75,12 @@ pub fn model_label(name: &str) -> String {
         format!("{} (trav {} : isect {})", m.name, short_number(m.trav), short_number(m.isect))
     })
 }
+
+/// A scene as titles and tables name it: a file by its name (not the path it was given by), a
+/// built-in by its spec.
+pub fn scene_title(scene: &str) -> String {
+    if scene.starts_with("builtin:") {
+        return scene.to_string();
+    }
+    std::path::Path::new(scene).file_name().map_or(scene.to_string(), |n| n.to_string_lossy().into_owned())
+}

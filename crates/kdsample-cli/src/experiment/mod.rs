@@ -83,9 +83,9 @@ pub struct ExperimentArgs {
     #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
     /// Mesh files or builtin:NAME[:SIZE] (default: four built-in scenes of graded size).
     pub scenes: Vec<String>,
-    /// Primitive kinds to run.
-    #[arg(long, value_enum, default_value_t = KindSel::Both)]
-    pub kind: KindSel,
+    /// Primitive kinds to run (default: triangles for mesh files, both for the built-in scenes).
+    #[arg(long, value_enum)]
+    pub kind: Option<KindSel>,
     /// What follows the refill: refill (the thesis's method) or refine; each row runs once per mode.
     #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values = ["refill", "refine"])]
     pub modes: Vec<Mode>,
@@ -98,7 +98,7 @@ pub struct ExperimentArgs {
     /// Seeds per percentage (seeds 1..=K).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
-    /// Parameter preset for every kind (default: thesis for points and corners, pbrt for triangles).
+    /// Preset for every kind (default: thesis for points; for triangles pbrt on built-ins, fast on files).
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
     /// Primitive count for count-dependent depth rules.
@@ -122,9 +122,19 @@ pub struct ExperimentArgs {
     /// Side in pixels of the standard view traced through every triangle tree (0: no tracing).
     #[arg(long, default_value_t = RAY_VIEW_SIZE)]
     pub ray_view: u32,
+    /// The traced view: auto (the scene's camera, else the standard view with a guessed up axis),
+    /// standard (+Y up), camera (the scene's own), or ten numbers eye,target,up,fov.
+    #[arg(long, default_value = "auto", value_name = "VIEW")]
+    pub view: crate::render::view::ViewChoice,
+    /// Up axis of the standard view (asks for the standard view even when a scene has a camera).
+    #[arg(long, value_enum)]
+    pub up: Option<crate::render::view::Up>,
     /// Build-only sweep: trace no rays and draw no heatmaps (as --ray-view 0); SAH costs only.
     #[arg(long)]
     pub no_trace: bool,
+    /// Least tracing per tree, in seconds, repeated until the timing spread is under 5% (0: two passes).
+    #[arg(long, default_value_t = trace::TimingPolicy::DEFAULT.min_seconds)]
+    pub min_trace_seconds: f64,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -268,6 +278,12 @@ pub struct Row {
     /// row written before this column existed reads as its preset's builder.
     #[serde(default)]
     pub builder: String,
+    /// How the all-threads trace time was measured ([`trace::TimingPolicy`]): timing samples (each every
+    /// ray type once) and their relative spread, the noise of `seconds_per_ray`. Empty untraced.
+    #[serde(default)]
+    pub trace_samples: Option<usize>,
+    #[serde(default)]
+    pub trace_spread: Option<f64>,
 }
 
 /// The mode of a full build by one of `--full-builders` (an alternative to sampling in the verdict).
@@ -342,8 +358,10 @@ impl Row {
     }
 
     /// Fills the ray columns from a measurement with the tree's costs `trav` and `isect`.
-    fn set_trace(&mut self, m: &[trace::TypeMeasure; 3], trav: f64, isect: f64) {
+    fn set_trace(&mut self, (m, timing): &([trace::TypeMeasure; 3], trace::TraceTiming), trav: f64, isect: f64) {
         let [p, s, b] = m;
+        self.trace_samples = Some(timing.samples);
+        self.trace_spread = Some(timing.spread);
         self.primary_rays = Some(p.rays);
         self.primary_hit_fraction = Some(p.hit_fraction());
         self.primary_mrays_1t = Some(p.mrays(p.seconds_1t));
@@ -422,6 +440,8 @@ pub struct Plan {
     pub depth_from: DepthFrom,
     pub ray_budget: f64,
     pub ray_view: u32,
+    /// `--view` and `--up`: each scene's traced view.
+    pub view: crate::render::view::ViewSpec,
     pub no_trace: bool,
     pub out: PathBuf,
     pub resume: bool,
@@ -429,6 +449,15 @@ pub struct Plan {
     pub quick: bool,
     /// This invocation's shard of the rows (None: all of them).
     pub shard: Option<Shard>,
+    /// How long each tree's rays are timed.
+    pub timing: trace::TimingPolicy,
+}
+
+/// `--kind`'s default: the thesis's two kinds for the built-in scenes (its tables set points beside
+/// triangles), triangles alone once a mesh file is named (a user's rays hit its surface; nobody asked
+/// about its vertices).
+fn default_kinds(scenes: &[String]) -> KindSel {
+    if scenes.iter().all(|s| s.starts_with("builtin:")) { KindSel::Both } else { KindSel::Triangles }
 }
 
 impl Plan {
@@ -486,27 +515,39 @@ impl Plan {
         if a.ray_view > MAX_RAY_VIEW {
             bail!("--ray-view: {} is more than {MAX_RAY_VIEW} pixels a side", a.ray_view);
         }
+        if !(a.min_trace_seconds.is_finite() && (0.0..=60.0).contains(&a.min_trace_seconds)) {
+            bail!("--min-trace-seconds must be in 0..=60, got {}", a.min_trace_seconds);
+        }
         if !(a.ray_budget.is_finite() && a.ray_budget >= 0.0) {
             bail!("--ray-budget must be a finite number >= 0, got {}", a.ray_budget);
         }
+        let kinds = a.kind.unwrap_or(default_kinds(&scenes)).kinds();
+        let builtin_only = scenes.iter().all(|s| s.starts_with("builtin:"));
         Ok(Plan {
             scenes,
-            kinds: a.kind.kinds(),
+            kinds,
             modes,
             full_builders,
             percents,
             seeds: a.seeds,
             points_preset: a.preset.unwrap_or(Preset::Thesis),
-            triangles_preset: a.preset.unwrap_or(Preset::Pbrt),
+            // The thesis's tables keep pbrt's builder for the built-in set; a user's mesh is measured against
+            // the fastest full build we have.
+            triangles_preset: a.preset.unwrap_or(if builtin_only { Preset::Pbrt } else { Preset::Fast }),
             depth_from: a.depth_from,
             ray_budget: a.ray_budget,
             ray_view: a.ray_view,
+            view: crate::render::view::ViewSpec { choice: a.view.clone(), up: a.up },
             no_trace: a.no_trace,
             out: a.out.clone(),
             resume: a.resume,
             quiet: a.quiet,
             quick: a.quick,
             shard: a.shard,
+            timing: trace::TimingPolicy {
+                min_seconds: a.min_trace_seconds,
+                max_seconds: trace::TimingPolicy::DEFAULT.max_seconds.max(a.min_trace_seconds),
+            },
         })
     }
 
@@ -718,8 +759,13 @@ fn run_row(
         && plan.trace()
     {
         let accel = TriangleAccel::new(tree, tris);
-        let rays = rays.get_or_insert_with(|| TraceRays::new(&accel, tris, &trace::scene_view(tris, plan.ray_view)));
-        let m = trace::measure(&accel, rays);
+        if rays.is_none() {
+            let (view, _) = trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
+                .with_context(|| format!("scene {}", scene.name))?;
+            *rays = Some(TraceRays::new(&accel, tris, &view));
+        }
+        let rays = rays.as_ref().expect("made above");
+        let m = trace::measure(&accel, rays, &plan.timing);
         row.set_trace(&m, params.trav_cost as f64, params.isect_cost as f64);
         tree = accel.into_tree();
     }
@@ -761,7 +807,8 @@ fn scene_heatmaps(scene: &Scene, plan: &Plan, set: Option<&PrimSet>, mut kept: V
     }
     let trees: Vec<(f64, u64, &TriangleAccel)> = accels.iter().map(|(p, a)| (*p, 1, a)).collect();
     let base = format!("{}_triangles", context::slug(&scene.name));
-    trace::write_heatmaps(&plan.out, &scene.name, &base, tris, plan.ray_view, &trees)?;
+    let (view, _) = trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)?;
+    trace::write_heatmaps(&plan.out, &scene.name, &base, tris, &view, &trees)?;
     Ok(())
 }
 /// How a run ended: every row of the plan (or shard) done, or stopped by Ctrl-C after `done` of `total`.

@@ -13,7 +13,7 @@ use plotters::prelude::*;
 
 use super::analysis::pearson;
 use super::context::{Thesis, slug};
-use super::format::short_number;
+use super::format::{scene_title, short_number};
 use super::summary::{Agg, SummaryRow, full_line, groups, modes};
 use super::{tmp_path, write_atomic};
 
@@ -354,7 +354,7 @@ fn sah_ratio_chart(
         });
     }
     Some(Chart {
-        title: format!("{scene} ({kind}): SAH / full build's, ours and the thesis's"),
+        title: format!("{} ({kind}): SAH / full build's, ours and the thesis's", scene_title(scene)),
         x_label: "sample percent (log scale)",
         y_label: "SAH cost / full build's (log scale)",
         series,
@@ -415,7 +415,7 @@ fn cost_and_time_charts(
         (
             "cost_vs_time",
             Chart {
-                title: format!("{scene} ({kind}): SAH cost vs total time"),
+                title: format!("{} ({kind}): SAH cost vs total time", scene_title(scene)),
                 x_label: time_label(log_cost),
                 y_label: cost_label,
                 series: cost_vs_time,
@@ -426,7 +426,7 @@ fn cost_and_time_charts(
         (
             "cost_vs_percent",
             Chart {
-                title: format!("{scene} ({kind}): SAH cost vs sample percent"),
+                title: format!("{} ({kind}): SAH cost vs sample percent", scene_title(scene)),
                 x_label: "sample percent (log scale)",
                 y_label: cost_label,
                 series: mode_series(g, modes, "percent", "sah_cost"),
@@ -437,7 +437,7 @@ fn cost_and_time_charts(
         (
             "time_vs_percent",
             Chart {
-                title: format!("{scene} ({kind}): total time vs sample percent"),
+                title: format!("{} ({kind}): total time vs sample percent", scene_title(scene)),
                 x_label: "sample percent (log scale)",
                 y_label: "total time (s)",
                 series: mode_series(g, modes, "percent", "total_seconds"),
@@ -470,7 +470,7 @@ fn ray_charts(scene: &str, g: &[&SummaryRow], modes: &[String]) -> Vec<(&'static
         (
             "measured_vs_sah",
             Chart {
-                title: format!("{scene}: measured vs SAH cost per ray (Pearson r = {r})"),
+                title: format!("{}: measured vs SAH cost per ray (Pearson r = {r})", scene_title(scene)),
                 x_label: "SAH cost (log scale)",
                 y_label: "measured cost per ray: trav x nodes + isect x tests (log scale)",
                 series: measured,
@@ -481,7 +481,7 @@ fn ray_charts(scene: &str, g: &[&SummaryRow], modes: &[String]) -> Vec<(&'static
         (
             "trace_vs_build",
             Chart {
-                title: format!("{scene}: trace time vs build time"),
+                title: format!("{}: trace time vs build time", scene_title(scene)),
                 x_label: time_label(log_cost),
                 y_label: "trace time, all rays, all threads (s)",
                 series: mode_series(g, modes, "total_seconds", "trace_seconds"),

@@ -199,6 +199,7 @@ mod verdict_tests {
             break_even: None,
             refine_metrics: Vec::new(),
             model_metrics: Vec::new(),
+            noise_metrics: Vec::new(),
         }
     }
 
@@ -206,21 +207,49 @@ mod verdict_tests {
     /// against the fastest full build, not the preset's.
     #[test]
     fn verdict_picks_a_faster_builders_full_build_and_measures_savings_against_it() {
-        let summary = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 1.0, 1.2e-6)];
+        let summary = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 0.5, 1.7e-6)];
         let alts = vec![line("pruned:64", "full", 100.0, 1.1, 1e-6)];
         // 1M rays: exact 3.0 s, 10% 2.2 s, pruned 2.1 s.
         let r = &recommend(&summary, &alts, 1e6)[0];
         assert_eq!((r.budget_mode.as_deref(), r.budget_builder.as_deref()), (Some("full"), Some("pruned:64")));
         assert_eq!(r.full_builder.as_deref(), Some("pruned:64"));
         assert!(r.sentence.contains("pruned:64 builder"), "{}", r.sentence);
-        // 100K rays: 10% 1.12 s beats pruned 1.2 s; the saving is against pruned's, not exact's 2.1 s.
-        let r = &recommend(&summary, &alts, 1e5)[0];
+        // 100K rays: 10% 0.67 s beats pruned 1.2 s beyond the noise; the saving is against pruned's, not
+        // exact's 2.1 s.
+        let mut r = recommend(&summary, &alts, 1e5)[0].clone();
         assert_eq!((r.budget_mode.as_deref(), r.budget_percent), (Some("refill"), Some(10.0)));
         assert!((r.full_budget_seconds.unwrap() - 1.2).abs() < 1e-9, "{r:?}");
-        let v = &verdict_lines(std::slice::from_ref(r))[0];
-        assert!(v.contains("refill at 10%") && v.contains("7% less") && v.contains("pruned:64 builder"), "{v}");
+        assert_eq!(r.beyond_noise, Some(true));
+        apply_commands(std::slice::from_mut(&mut r), "sample");
+        let v = &verdict_lines(std::slice::from_ref(&r))[0];
+        assert!(v.contains("refill at 10%") && v.contains("44% less") && v.contains("pruned:64 builder"), "{v}");
+        assert!(v.ends_with("`kdsample build s --preset pbrt --sample 10`, in Python `v, f = kdsample.load(\"s\"); tree = KdTree(v, f, preset=\"pbrt\", sample=10)`"), "{v}");
         // Without alternatives the preset's full build is the baseline, as before.
         let r = &recommend(&summary, &[], 1e5)[0];
         assert_eq!(r.full_builder.as_deref(), Some("exact"));
+    }
+
+    /// A saving smaller than the two lines' noise is no saving: the verdict says so and applies the
+    /// fastest full build.
+    #[test]
+    fn a_saving_within_the_noise_makes_the_verdict_the_full_build() {
+        // 100K rays: 10% 1.12 s against pruned's 1.2 s, each +-5% of its build time and more of its rays.
+        let summary = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refine", 10.0, 1.0, 1.2e-6)];
+        let alts = vec![line("pruned:64", "full", 100.0, 1.1, 1e-6)];
+        let mut recs = recommend(&summary, &alts, 1e5);
+        assert_eq!(recs[0].budget_percent, Some(10.0), "the best pair is still named");
+        assert_eq!(recs[0].beyond_noise, Some(false));
+        apply_commands(&mut recs, "sample");
+        let v = &verdict_lines(&recs)[0];
+        assert!(v.contains("no sampling rate beats the full build beyond the measurement noise"), "{v}");
+        assert!(v.contains("`kdsample build s --preset pbrt --builder pruned:64`"), "{v}");
+        assert!(v.contains("builder=\"pruned:64\""), "{v}");
+        // Measured noise widens the range: a 30% timing spread adds 30% of the rays' time.
+        let mut noisy = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 0.5, 1.7e-6)];
+        for l in &mut noisy {
+            l.noise_metrics = vec![("trace_spread".into(), Some(Agg { median: 0.3, min: 0.3, max: 0.3 }))];
+        }
+        let r = &recommend(&noisy, &alts, 1e5)[0];
+        assert!(r.budget_uncertainty.unwrap() > 1e5 * 0.3 * 1.7e-6, "{r:?}");
     }
 }

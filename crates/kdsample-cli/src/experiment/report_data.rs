@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 
-use super::analysis::{Correlation, ModelFit, Recommendation, correlations, model_fits, recommend};
+use super::analysis::{Correlation, ModelFit, Recommendation, apply_commands, correlations, model_fits, recommend};
 use super::context::{Thesis, slug, thesis};
 use super::summary::{SummaryRow, groups, modes, summarize};
 use super::trace::{Heatmaps, read_heatmaps};
@@ -54,10 +54,12 @@ impl<'a> ReportData<'a> {
         } else {
             Vec::new()
         };
+        let mut recs = recommend(&lines, &alts, plan.ray_budget);
+        apply_commands(&mut recs, plan.depth_from.name());
         Ok(ReportData {
             plan,
             ctx,
-            recs: recommend(&lines, &alts, plan.ray_budget),
+            recs,
             corr: correlations(&lines),
             fits: model_fits(rows),
             modes: modes(&lines),

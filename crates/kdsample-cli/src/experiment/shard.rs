@@ -141,6 +141,9 @@ pub struct RunId {
     pub depth_from: DepthFrom,
     pub ray_budget: f64,
     pub ray_view: u32,
+    /// `--view` and `--up` (absent in shards written before they existed: auto).
+    #[serde(default)]
+    pub view: crate::render::view::ViewSpec,
     pub no_trace: bool,
     pub quick: bool,
 }
@@ -161,6 +164,7 @@ impl RunId {
             depth_from: plan.depth_from,
             ray_budget: plan.ray_budget,
             ray_view: plan.ray_view,
+            view: plan.view.clone(),
             no_trace: plan.no_trace,
             quick: plan.quick,
         }
@@ -180,12 +184,15 @@ impl RunId {
             depth_from: self.depth_from,
             ray_budget: self.ray_budget,
             ray_view: self.ray_view,
+            view: self.view.clone(),
             no_trace: self.no_trace,
             out: out.to_path_buf(),
             resume: false,
             quiet,
             quick: self.quick,
             shard: None,
+            // A merge traces nothing; a shard's own invocation sets its timing.
+            timing: super::trace::TimingPolicy::DEFAULT,
         }
     }
 

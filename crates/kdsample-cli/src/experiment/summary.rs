@@ -55,6 +55,10 @@ pub const REFINE_METRICS: [&str; 2] = ["refine_seconds", "refined_leaves"];
 /// summary.csv (after everything above): `sah_{model}`.
 pub const MODEL_METRICS: [&str; 4] = ["sah_pbrt_v3", "sah_pbrt_v4", "sah_mitsuba", "sah_calibrated"];
 
+/// How each tree's all-threads trace time was measured (`Row::trace_samples`, `Row::trace_spread`),
+/// aggregated over seeds in summary.csv (after everything above): the noise behind the verdict.
+pub const NOISE_METRICS: [&str; 2] = ["trace_samples", "trace_spread"];
+
 /// The summary and row column of the SAH under the cost model named `model` (`pbrt_v3`, ...).
 pub fn model_metric(model: &str) -> String {
     format!("sah_{model}")
@@ -94,6 +98,8 @@ pub(super) fn metric(r: &Row, name: &str) -> Option<f64> {
         "trace_seconds_1t" => r.trace_seconds_1t?,
         "trace_seconds" => r.trace_seconds?,
         "seconds_per_ray" => r.seconds_per_ray?,
+        "trace_samples" => r.trace_samples? as f64,
+        "trace_spread" => r.trace_spread?,
         _ => return None,
     })
 }
@@ -204,6 +210,8 @@ pub struct SummaryRow {
     pub refine_metrics: Vec<(String, Option<Agg>)>,
     /// The [`MODEL_METRICS`] over the seeds (None for rows written before they existed).
     pub model_metrics: Vec<(String, Option<Agg>)>,
+    /// The [`NOISE_METRICS`] over the seeds (None untraced and for rows written before they existed).
+    pub noise_metrics: Vec<(String, Option<Agg>)>,
 }
 
 impl SummaryRow {
@@ -218,6 +226,7 @@ impl SummaryRow {
             .chain(&self.trace_metrics)
             .chain(&self.refine_metrics)
             .chain(&self.model_metrics)
+            .chain(&self.noise_metrics)
             .find(|(n, _)| n == name)?
             .1
     }
@@ -280,6 +289,10 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             .iter()
             .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
             .collect();
+        let noise_metrics = NOISE_METRICS
+            .iter()
+            .map(|m| (m.to_string(), agg(&g.iter().filter_map(|r| metric(r, m)).collect::<Vec<_>>())))
+            .collect();
         out.push(SummaryRow {
             scene: r0.scene.clone(),
             kind: r0.kind.clone(),
@@ -301,6 +314,7 @@ pub fn summarize(rows: &[Row]) -> Vec<SummaryRow> {
             break_even: None,
             refine_metrics,
             model_metrics,
+            noise_metrics,
         });
         i = j;
     }
@@ -370,6 +384,12 @@ pub(super) fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<(
     }
     // Added with `--full-builders`.
     head.push("builder".into());
+    // Added with the timing noise.
+    for m in NOISE_METRICS {
+        for a in ["median", "min", "max"] {
+            head.push(format!("{m}_{a}"));
+        }
+    }
     w.write_record(&head)?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for s in summary {
@@ -407,6 +427,11 @@ pub(super) fn write_summary_csv(path: &Path, summary: &[SummaryRow]) -> Result<(
             rec.push(opt(a.map(|a| a.max)));
         }
         rec.push(s.builder.clone());
+        for (_, a) in &s.noise_metrics {
+            rec.push(opt(a.map(|a| a.median)));
+            rec.push(opt(a.map(|a| a.min)));
+            rec.push(opt(a.map(|a| a.max)));
+        }
         w.write_record(&rec)?;
     }
     write_atomic(path, &w.into_inner().context("flushing CSV")?)
@@ -436,7 +461,7 @@ pub(super) fn summary_json(s: &SummaryRow) -> serde_json::Value {
     m.insert("measured_ratio".into(), json!(s.measured_ratio));
     m.insert("seconds_per_ray_ratio".into(), json!(s.seconds_per_ray_ratio));
     m.insert("break_even".into(), json!(s.break_even));
-    for (name, a) in s.refine_metrics.iter().chain(&s.model_metrics) {
+    for (name, a) in s.refine_metrics.iter().chain(&s.model_metrics).chain(&s.noise_metrics) {
         m.insert(name.clone(), json!(a));
     }
     serde_json::Value::Object(m)

@@ -63,9 +63,17 @@ impl RayType {
     }
 }
 
-/// The standard view of a triangle set's box (the full set's, so every sampled tree sees the same view).
-pub fn scene_view(tris: &[[Vec3; 3]], size: u32) -> StandardView {
-    StandardView::new(&Aabb::from_points(tris.iter().flatten())).with_size(size, size)
+/// The view of a scene (`--view`, `--up`: [`crate::render::view::scene_view`]) at `size` x `size`, with
+/// the text saying which view it is. From the full scene's camera and box, so every sampled tree of the
+/// scene is traced with the same rays.
+pub fn scene_view(
+    camera: Option<&kdsample::scene::Camera>,
+    bounds: &Aabb,
+    spec: &crate::render::view::ViewSpec,
+    size: u32,
+) -> Result<(StandardView, String)> {
+    let (view, name) = crate::render::view::scene_view(camera, bounds, spec)?;
+    Ok((view.with_size(size, size), name))
 }
 
 /// One scene's rays: primary rays of a view, and per primary hit one shadow ray and one bounce ray.
@@ -225,20 +233,99 @@ fn fastest(runs: usize, mut f: impl FnMut() -> usize) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Measures every ray type through `accel`: a counted pass (which also warms the caches), then uncounted
-/// timing on one thread and on all threads. Shadow and bounce rays start in the leaf of their primary
-/// hit in this tree ([`TraceRays::starts`], untimed).
-pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays) -> [TypeMeasure; 3] {
+/// How long a tree's all-threads trace is timed: samples, each every ray type once, until at least
+/// `min_seconds` of tracing over at least [`MIN_SAMPLES`] samples whose [`relative_spread`] is at most
+/// [`MAX_SPREAD`], or `max_seconds` in all. `min_seconds` 0: [`TIMING_RUNS`] samples, nothing more.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimingPolicy {
+    pub min_seconds: f64,
+    pub max_seconds: f64,
+}
+
+/// Fewest timing samples that count as a measurement (with a non-zero `min_seconds`).
+pub const MIN_SAMPLES: usize = 3;
+/// The relative spread of the samples a measurement stops at.
+pub const MAX_SPREAD: f64 = 0.05;
+/// Most timing samples of one tree, whatever the time.
+const MAX_SAMPLES: usize = 400;
+
+impl TimingPolicy {
+    /// At least 0.2 s of tracing per tree and a spread under 5%, at most 3 s.
+    pub const DEFAULT: TimingPolicy = TimingPolicy { min_seconds: 0.2, max_seconds: 3.0 };
+
+    /// Whether `samples` (each sample's seconds) are enough.
+    fn done(&self, samples: &[f64]) -> bool {
+        let (n, total) = (samples.len(), samples.iter().sum::<f64>());
+        if self.min_seconds <= 0.0 {
+            return n >= TIMING_RUNS;
+        }
+        n >= MAX_SAMPLES
+            || (n >= 2 && total >= self.max_seconds)
+            || (n >= MIN_SAMPLES && total >= self.min_seconds && relative_spread(samples) <= MAX_SPREAD)
+    }
+}
+
+/// The spread of timing samples relative to their median: half their range over the median, the
+/// slowest one left out from 5 samples on (a sample the machine preempted should not decide).
+pub fn relative_spread(samples: &[f64]) -> f64 {
+    let mut v = samples.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.len() >= 5 {
+        v.pop();
+    }
+    match (v.first(), v.last()) {
+        (Some(&lo), Some(&hi)) if median(&v) > 0.0 => (hi - lo) / 2.0 / median(&v),
+        _ => 0.0,
+    }
+}
+
+/// The median of sorted or unsorted values (0 for none).
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    match s.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => s[n / 2],
+        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
+/// How a tree's all-threads trace time was measured: samples taken and their relative spread.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TraceTiming {
+    pub samples: usize,
+    pub spread: f64,
+}
+
+/// Measures every ray type through `accel`: a counted pass (which also warms the caches), uncounted
+/// timing on one thread (the faster of [`TIMING_RUNS`]), then on all threads by `policy`: each type's
+/// time is its median over the samples. Shadow and bounce rays start in the leaf of their primary hit
+/// in this tree ([`TraceRays::starts`], untimed).
+pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays, policy: &TimingPolicy) -> ([TypeMeasure; 3], TraceTiming) {
     let leaves = primary_leaves(accel, &rays.primary);
-    RAY_TYPES.map(|t| {
-        let rs = rays.of(t);
-        let starts = rays.starts_in(&leaves, t);
-        let (counters, hits) = count_from(accel, t, rs, &starts);
-        let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
-        let seconds_1t = fastest(TIMING_RUNS, || rs.iter().zip(&starts).map(q).sum());
-        let seconds = fastest(TIMING_RUNS, || rs.par_iter().zip(&starts).map(q).sum());
-        TypeMeasure { rays: rs.len(), hits, seconds_1t, seconds, counters }
-    })
+    let starts = RAY_TYPES.map(|t| rays.starts_in(&leaves, t));
+    let q = |t: RayType, (r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
+    let mut m = [0, 1, 2].map(|i| {
+        let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
+        let (counters, hits) = count_from(accel, t, rs, &starts[i]);
+        let seconds_1t = fastest(TIMING_RUNS, || rs.iter().zip(&starts[i]).map(|x| q(t, x)).sum());
+        TypeMeasure { rays: rs.len(), hits, seconds_1t, seconds: 0.0, counters }
+    });
+    let (mut per_type, mut totals): ([Vec<f64>; 3], Vec<f64>) = (Default::default(), Vec::new());
+    while !policy.done(&totals) {
+        let mut total = 0.0;
+        for (i, t) in RAY_TYPES.into_iter().enumerate() {
+            let rs = rays.of(t);
+            let secs = fastest(1, || rs.par_iter().zip(&starts[i]).map(|x| q(t, x)).sum());
+            per_type[i].push(secs);
+            total += secs;
+        }
+        totals.push(total);
+    }
+    for (mi, v) in m.iter_mut().zip(&per_type) {
+        mi.seconds = median(v);
+    }
+    (m, TraceTiming { samples: totals.len(), spread: relative_spread(&totals) })
 }
 
 /// A heatmap written for the report: which tree, where, and its own largest per-pixel count.
@@ -265,19 +352,21 @@ pub struct Heatmaps {
 pub const HEATMAP_MIN_SIZE: u32 = 512;
 
 /// Renders heatmaps (primary + shadow rays, nodes + tests per pixel) of `trees` = (percent, seed, accel)
-/// on one scale into `out/plots/`, named from `base`; writes `base_heatmaps.json` beside them.
+/// on one scale into `out/plots/`, named from `base`; writes `base_heatmaps.json` beside them. `view`
+/// is the scene's traced view ([`scene_view`]).
 pub fn write_heatmaps(
     out: &Path,
     scene: &str,
     base: &str,
     tris: &[[Vec3; 3]],
-    size: u32,
+    view: &StandardView,
     trees: &[(f64, u64, &TriangleAccel)],
 ) -> Result<Heatmaps> {
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     // At least 512 pixels a side whatever the traced view's size, so the report's pictures read.
-    let view = scene_view(tris, size.max(HEATMAP_MIN_SIZE));
+    let size = view.width.max(HEATMAP_MIN_SIZE);
+    let view = view.with_size(size, size);
     let mut opts = RenderOptions {
         shade: Shade::Heatmap,
         bounces: 0,

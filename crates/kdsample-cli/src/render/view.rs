@@ -1,12 +1,200 @@
 //! The standard view: the exact primary and shadow rays that `kdsample bench` and the Embree peer
-//! (`../shared/peers/embree_peer.c`) both trace, so their throughputs compare like for like.
+//! (`../shared/peers/embree_peer.c`) both trace, so their throughputs compare like for like; and the
+//! view a renderer of a scene uses ([`scene_view`]): the scene's own camera when it has one, else the
+//! standard view turned to the scene's up axis.
 
+use anyhow::{Result, bail};
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 
 use kdsample::geometry::{Aabb, Ray};
+use kdsample::scene::Camera;
+
+/// A world axis as "up" for the standard view (`--up`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Up {
+    X,
+    Y,
+    Z,
+}
+
+impl Up {
+    /// The up axis a scene's box suggests: its thinnest axis when that extent is below a quarter of
+    /// the second thinnest (a terrain, a floor plan: look from above), else +Y (the standard view's).
+    pub fn guess(b: &Aabb) -> Up {
+        let e = b.extent();
+        let mut axes = [(e.y, Up::Y), (e.x, Up::X), (e.z, Up::Z)];
+        // Stable: on a tie Y stays first.
+        axes.sort_by(|p, q| p.0.total_cmp(&q.0));
+        if axes[0].0 < 0.25 * axes[1].0 { axes[0].1 } else { Up::Y }
+    }
+
+    /// The axis closest to direction `v` (either sign), ties to Y.
+    pub fn nearest(v: Vec3) -> Up {
+        let a = v.abs();
+        if a.y >= a.x && a.y >= a.z {
+            Up::Y
+        } else if a.z >= a.x {
+            Up::Z
+        } else {
+            Up::X
+        }
+    }
+
+    /// The standard view's frame with this axis up: (across, up, toward the eye's side), a cyclic
+    /// permutation of (X, Y, Z), so every frame is right-handed like the Y-up one.
+    pub fn frame(self) -> (Vec3, Vec3, Vec3) {
+        match self {
+            Up::Y => (Vec3::X, Vec3::Y, Vec3::Z),
+            Up::Z => (Vec3::Y, Vec3::Z, Vec3::X),
+            Up::X => (Vec3::Z, Vec3::X, Vec3::Y),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Up::X => "x",
+            Up::Y => "y",
+            Up::Z => "z",
+        }
+    }
+}
+
+/// Which view to render (`--view`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum ViewChoice {
+    /// The scene's own camera if it has one, else the standard view with its up axis guessed from the
+    /// scene's box ([`Up::guess`]) or given by `--up`.
+    #[default]
+    Auto,
+    /// The standard view, +Y up (or `--up`), whatever the scene defines: what `bench` traces.
+    Standard,
+    /// The scene's own camera; an error for a scene without one.
+    SceneCamera,
+    /// A pinhole camera: eye, target, up (three numbers each) and the vertical field of view in degrees.
+    LookAt([f32; 10]),
+}
+
+impl std::str::FromStr for ViewChoice {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "auto" => return Ok(ViewChoice::Auto),
+            "standard" => return Ok(ViewChoice::Standard),
+            "camera" => return Ok(ViewChoice::SceneCamera),
+            _ => {}
+        }
+        let bad =
+            || format!("{text}: expected auto, standard, camera or ten comma-separated numbers eye,target,up,fov");
+        let v: Vec<f32> = text
+            .split(',')
+            .map(|t| t.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+            .collect::<Option<Vec<f32>>>()
+            .ok_or_else(bad)?;
+        Ok(ViewChoice::LookAt(v.try_into().map_err(|_| bad())?))
+    }
+}
+
+impl std::fmt::Display for ViewChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ViewChoice::Auto => f.write_str("auto"),
+            ViewChoice::Standard => f.write_str("standard"),
+            ViewChoice::SceneCamera => f.write_str("camera"),
+            ViewChoice::LookAt(v) => f.write_str(&v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")),
+        }
+    }
+}
+
+impl Serialize for ViewChoice {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.to_string())
+    }
+}
+
+impl<'de> Deserialize<'de> for ViewChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        String::deserialize(d)?.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// `--view` and `--up` together: what [`scene_view`] resolves for each scene.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ViewSpec {
+    pub choice: ViewChoice,
+    /// The standard view's up axis (`--up`); `None`: Y for `standard`, guessed for `auto`.
+    pub up: Option<Up>,
+}
+
+impl std::fmt::Display for ViewSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.choice)?;
+        match self.up {
+            Some(up) => write!(f, ", up {}", up.name()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The view every renderer of a scene uses (render, the experiment's rays and heatmaps), with a short
+/// text saying which it is. `camera` and `bounds` are the whole scene's (not a sampled tree's), so
+/// every tree of one scene is traced with the same rays.
+///
+/// `--up` picks the standard view's frame and so asks for the standard view: with `auto` it is used
+/// instead of the scene's camera; with `camera` or ten numbers it is an error. A custom view's light
+/// is the standard view's of the same up axis. The error of `camera` on a scene without one names no
+/// file: the caller adds it.
+pub fn scene_view(camera: Option<&Camera>, bounds: &Aabb, spec: &ViewSpec) -> Result<(StandardView, String)> {
+    let standard = |up: Up, why: &str| {
+        let label = match up {
+            Up::Y => format!("standard view{why}"),
+            _ => format!("standard view, up +{}{why}", up.name().to_uppercase()),
+        };
+        (StandardView::with_up(bounds, up), label)
+    };
+    if spec.up.is_some() && matches!(spec.choice, ViewChoice::SceneCamera | ViewChoice::LookAt(_)) {
+        bail!("--up {} applies to the standard view, not to --view {}", spec.up.map_or("", Up::name), spec.choice);
+    }
+    Ok(match &spec.choice {
+        ViewChoice::Standard => standard(spec.up.unwrap_or(Up::Y), ""),
+        ViewChoice::Auto => match (spec.up, camera) {
+            (Some(up), _) => standard(up, ""),
+            (None, Some(cam)) => match StandardView::from_camera(cam, bounds) {
+                Some(v) => (v, cam.source.clone()),
+                None => standard(Up::guess(bounds), &format!(" ({} is degenerate)", cam.source)),
+            },
+            (None, None) => {
+                let up = Up::guess(bounds);
+                standard(up, if up == Up::Y { "" } else { " (the scene's box is flat along it)" })
+            }
+        },
+        ViewChoice::SceneCamera => {
+            let Some(cam) = camera else {
+                bail!(
+                    "has no camera of its own (pbrt's Camera \"perspective\" or a glTF camera node) for --view camera"
+                )
+            };
+            let v = StandardView::from_camera(cam, bounds);
+            (v.ok_or_else(|| anyhow::anyhow!("{}: degenerate camera", cam.source))?, cam.source.clone())
+        }
+        ViewChoice::LookAt(c) => {
+            let v3 = |i: usize| Vec3::new(c[i], c[i + 1], c[i + 2]);
+            let base = StandardView::with_up(bounds, Up::guess(bounds));
+            let v = StandardView::look_at(v3(0), v3(3), v3(6), c[9], base.light, base.diag).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--view {}: eye and target must differ, up must not be parallel to the view, 0 < fov < 180",
+                    spec.choice
+                )
+            })?;
+            (v, format!("--view {}", spec.choice))
+        }
+    })
+}
 
 /// A pinhole camera and point light placed from the scene's box, as README's "Standard view" defines.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StandardView {
     pub eye: Vec3,
     pub forward: Vec3,
@@ -43,6 +231,56 @@ impl StandardView {
         }
     }
 
+    /// The standard view of box `b` in the frame whose up axis is `up` ([`Up::frame`]: across a, up u,
+    /// out f): eye c + d normalize(0.6 a + 0.5 u + 1.0 f), light c + d (0.3 a + 1.0 u + 0.2 f). `Up::Y`
+    /// is [`StandardView::new`] exactly.
+    pub fn with_up(b: &Aabb, up: Up) -> Self {
+        let (a, u, f) = up.frame();
+        let c = b.center();
+        let d = b.extent().length();
+        let eye = c + d * (0.6 * a + 0.5 * u + 1.0 * f).normalize();
+        let forward = (c - eye).normalize();
+        let right = forward.cross(u).normalize();
+        let up = right.cross(forward);
+        StandardView {
+            eye,
+            forward,
+            right,
+            up,
+            tan_half: (0.5f32 * 45.0 * std::f32::consts::PI / 180.0).tan(),
+            width: 1024,
+            height: 1024,
+            light: c + d * (0.3 * a + 1.0 * u + 0.2 * f),
+            diag: d,
+        }
+    }
+
+    /// A scene's own camera as a view of box `b`, 1024 x 1024: its eye, forward, right and up as the
+    /// file gives them (a mirrored pbrt camera stays mirrored), its field of view vertical on this square
+    /// image; light and diagonal as the standard view's of `b` whose up axis is nearest the camera's up.
+    /// `None` if the camera is degenerate.
+    pub fn from_camera(cam: &Camera, b: &Aabb) -> Option<Self> {
+        let ok = [cam.eye, cam.forward, cam.right, cam.up].iter().all(|v| v.is_finite())
+            && cam.forward != Vec3::ZERO
+            && cam.fov_deg > 0.0
+            && cam.fov_deg < 180.0;
+        if !ok {
+            return None;
+        }
+        let base = StandardView::with_up(b, Up::nearest(cam.up));
+        Some(StandardView {
+            eye: cam.eye,
+            forward: cam.forward,
+            right: cam.right,
+            up: cam.up,
+            tan_half: (0.5 * cam.fov_deg.to_radians()).tan(),
+            width: 1024,
+            height: 1024,
+            light: base.light,
+            diag: base.diag,
+        })
+    }
+
     /// A custom pinhole camera at `eye` looking at `target`, `up` roughly up, vertical field of view
     /// `fov_deg`; `light` and the offset scale `diag` as in the standard view. `None` if degenerate.
     pub fn look_at(eye: Vec3, target: Vec3, up: Vec3, fov_deg: f32, light: Vec3, diag: f32) -> Option<Self> {
@@ -64,6 +302,14 @@ impl StandardView {
     /// The same view at another resolution (square pixels; the vertical field of view is kept).
     pub fn with_size(self, width: u32, height: u32) -> Self {
         StandardView { width, height, ..self }
+    }
+
+    /// A square view at another resolution with its field of view across the shorter axis, as pbrt
+    /// reads a camera's `fov`: as [`Self::with_size`] when wider than tall, else the horizontal angle is
+    /// kept and the vertical one widens.
+    pub fn with_size_shorter_axis(self, width: u32, height: u32) -> Self {
+        let tan_half = if height > width { self.tan_half * height as f32 / width as f32 } else { self.tan_half };
+        StandardView { width, height, tan_half, ..self }
     }
 
     /// The primary ray through the centre of pixel (x, y), row 0 at the top.

@@ -2,7 +2,8 @@
 //! (parsed and validated JSON). Accessors are read here, bounds-checked, rather than by the crate's
 //! reader, which can overflow on hostile counts. Every triangle primitive of every mesh reached from the
 //! scene is placed by its node's world transform; POINTS primitives form a point cloud; lines are
-//! skipped with a count.
+//! skipped with a count. The first node with a perspective camera, in the default scene's traversal
+//! order, gives the scene's [`Camera`].
 use std::io::{BufRead, Read};
 use std::path::Path;
 
@@ -10,10 +11,17 @@ use glam::{DMat4, DQuat, DVec3, Vec3};
 use gltf::mesh::Mode;
 use gltf::{Gltf, Semantic, accessor::DataType, accessor::Dimensions, buffer::Source};
 
-use super::{Location, Mesh, SceneError, quote, quote_whole, warn};
+use super::{Camera, Location, Mesh, SceneError, quote, quote_whole, warn};
 
 /// Reads a glTF 2.0 file: all triangles of the default scene (or, without scenes, of every root node).
-pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
+pub fn load(path: &Path, reader: Box<dyn BufRead>) -> Result<Mesh, SceneError> {
+    load_with_camera(path, reader).map(|(mesh, _)| mesh)
+}
+
+/// As [`load`], with the camera of the first node (depth first, children in order, as the meshes are
+/// placed) that has a perspective camera: eye = world (0,0,0), forward = world (0,0,-1), up = world
+/// (0,1,0), right = world (1,0,0), and `yfov` (glTF's vertical angle) as the field of view.
+pub fn load_with_camera(path: &Path, mut reader: Box<dyn BufRead>) -> Result<(Mesh, Option<Camera>), SceneError> {
     let mut bytes = Vec::new();
     reader.read_to_end(&mut bytes).map_err(|err| SceneError::Io { path: path.into(), err })?;
     let err = |msg: String| SceneError::Parse { path: path.into(), loc: Location::None, msg };
@@ -57,6 +65,7 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
     };
     let nodes: Vec<gltf::Node> = doc.nodes().collect();
     let mut out = Out { mesh: Mesh::default(), points: Vec::new(), lines: 0 };
+    let mut camera: Option<Camera> = None;
     let mut visited = vec![false; n_nodes];
     let mut stack: Vec<(usize, DMat4)> = roots.iter().rev().map(|&r| (r, DMat4::IDENTITY)).collect();
     while let Some((i, parent_world)) = stack.pop() {
@@ -66,6 +75,9 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
         let node = &nodes[i];
         let world =
             parent_world * local_transform(node).ok_or_else(|| err(format!("node {i} has a non-finite transform")))?;
+        if camera.is_none() {
+            camera = node_camera(path, node, &world);
+        }
         if let Some(mesh) = node.mesh() {
             for prim in mesh.primitives() {
                 let ctx = Prim { path, mesh: mesh.index(), prim: prim.index(), buffers: &buffers };
@@ -81,14 +93,23 @@ pub fn load(path: &Path, mut reader: Box<dyn BufRead>) -> Result<Mesh, SceneErro
     }
     if out.mesh.triangles.is_empty() {
         if !out.points.is_empty() {
-            return Ok(Mesh { positions: out.points, triangles: Vec::new() });
+            return Ok((Mesh { positions: out.points, triangles: Vec::new() }, camera));
         }
         return Err(SceneError::NoFaces { path: path.into() });
     }
     if !out.points.is_empty() {
         warn(path, &format!("{} points of POINTS primitives ignored beside the triangles", out.points.len()));
     }
-    Ok(out.mesh)
+    Ok((out.mesh, camera))
+}
+
+/// The camera of `node` placed by its world transform, if it has a perspective one.
+fn node_camera(path: &Path, node: &gltf::Node, world: &DMat4) -> Option<Camera> {
+    let cam = node.camera()?;
+    let gltf::camera::Projection::Perspective(p) = cam.projection() else { return None };
+    let file = path.file_name().unwrap_or(path.as_os_str()).to_string_lossy();
+    let source = format!("glTF camera {} (node {} of {file})", cam.index(), node.index());
+    Camera::from_transform(world, -1.0, p.yfov().to_degrees(), source)
 }
 
 /// What the traversal collects.

@@ -6,6 +6,7 @@
 //! point cloud; [`Scene::from_mesh`] then drops zero-area triangles and counts them.
 
 pub mod builtin;
+pub mod camera;
 pub mod gltf;
 #[cfg(feature = "laz")]
 pub mod las;
@@ -21,6 +22,8 @@ use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
+
+pub use camera::Camera;
 
 use crate::geometry::{Aabb, is_degenerate};
 
@@ -46,6 +49,9 @@ pub struct Scene {
     pub bounds: Aabb,
     /// What the loader wants the user told (skipped shapes, flattened instances); empty for meshes.
     pub notes: Vec<String>,
+    /// The file's own camera (pbrt's `Camera "perspective"`, a glTF camera node); `None` for other
+    /// formats, built-in scenes and caller arrays.
+    pub camera: Option<Camera>,
 }
 
 /// Where each mesh's faces start in a scene of several ([`Scene::from_meshes`]).
@@ -360,6 +366,11 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, SceneError> {
 /// As [`load_mesh`], with what the loader wants the user told (a pbrt scene's skipped shapes and
 /// flattened instances).
 pub fn load_mesh_with_notes(path: &Path) -> Result<(Mesh, Vec<String>), SceneError> {
+    load_mesh_with_camera(path).map(|(mesh, notes, _)| (mesh, notes))
+}
+
+/// As [`load_mesh_with_notes`], with the file's own camera if it defines one (pbrt, glTF).
+pub fn load_mesh_with_camera(path: &Path) -> Result<(Mesh, Vec<String>, Option<Camera>), SceneError> {
     let (format, reader) = open_scene(path)?;
     if format == Format::Pbrt {
         // The pbrt parser opens the file itself, and every file it includes.
@@ -367,15 +378,17 @@ pub fn load_mesh_with_notes(path: &Path) -> Result<(Mesh, Vec<String>), SceneErr
         let gz = File::open(path).and_then(|mut f| f.read_exact(&mut magic)).is_ok() && is_gzip(&magic);
         drop(reader);
         let (mesh, summary) = pbrt::load(path, gz)?;
-        let notes = summary.skipped_warning().into_iter().chain(summary.instance_note()).collect();
-        return Ok((mesh, notes));
+        return Ok((mesh, summary.notes(), summary.camera));
+    }
+    if format == Format::Gltf {
+        let (mesh, camera) = gltf::load_with_camera(path, reader)?;
+        return Ok((mesh, Vec::new(), camera));
     }
     let mesh = match format {
         Format::Obj => obj::load(path, reader),
         Format::Ply => ply::load(path, reader),
         Format::Stl => stl::load(path, reader),
         Format::Off => off::load(path, reader),
-        Format::Gltf => gltf::load(path, reader),
         Format::Xyz => points::load(path, reader),
         #[cfg(feature = "laz")]
         Format::Las => las::load(path, reader),
@@ -385,9 +398,9 @@ pub fn load_mesh_with_notes(path: &Path) -> Result<(Mesh, Vec<String>), SceneErr
             loc: Location::None,
             msg: "LAS/LAZ support is not built in: build the kdsample crate with its `laz` feature".into(),
         }),
-        Format::Pbrt => unreachable!("handled above"),
+        Format::Pbrt | Format::Gltf => unreachable!("handled above"),
     }?;
-    Ok((mesh, Vec::new()))
+    Ok((mesh, Vec::new(), None))
 }
 
 /// Caller positions as vectors, every coordinate finite (the error names the first bad vertex).
@@ -416,9 +429,10 @@ impl Scene {
             return Scene::from_mesh(spec, mesh, Path::new(spec));
         }
         let path = Path::new(spec);
-        let (mesh, notes) = load_mesh_with_notes(path)?;
+        let (mesh, notes, camera) = load_mesh_with_camera(path)?;
         let mut scene = Scene::from_mesh_as(spec, mesh, path, kind)?;
         scene.notes = notes;
+        scene.camera = camera;
         Ok(scene)
     }
 
@@ -448,6 +462,7 @@ impl Scene {
             face_ids: Vec::new(),
             bounds,
             notes: Vec::new(),
+            camera: None,
         })
     }
 
@@ -492,6 +507,7 @@ impl Scene {
             face_ids,
             bounds,
             notes: Vec::new(),
+            camera: None,
         })
     }
 
@@ -586,6 +602,7 @@ impl Scene {
             face_ids: Vec::new(),
             bounds,
             notes: Vec::new(),
+            camera: None,
         })
     }
 

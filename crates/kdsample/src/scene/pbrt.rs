@@ -1,8 +1,9 @@
 //! pbrt-v3 and pbrt-v4 scene files (`.pbrt`, optionally gzipped): the geometry only, in world space.
 //!
 //! Reads `trianglemesh`, `plymesh` (`.ply` / `.ply.gz` via [`super::ply`]), `loopsubdiv` (its control
-//! mesh, not subdivided) and `bilinearmesh` (two triangles per quad); other shapes are skipped and counted.
-//! Cameras, films, lights, materials, textures and media are read past. Object instances are flattened
+//! mesh, not subdivided, with a warning) and `bilinearmesh` (two triangles per quad); other shapes are
+//! skipped and counted. A `Camera "perspective"` becomes the scene's [`Camera`] (other camera types are
+//! noted and give none); films, lights, materials, textures and media are read past. Object instances are flattened
 //! into world space (each instance copies its object's triangles). Includes resolve relative to the file
 //! that names them, then to the main file's directory (pbrt's search directory).
 
@@ -13,7 +14,7 @@ use std::path::{Path, PathBuf};
 use glam::{DMat4, DVec3, DVec4, Vec3};
 use rayon::prelude::*;
 
-use super::{Location, Mesh, SceneError, open_reader};
+use super::{Camera, Location, Mesh, SceneError, open_reader};
 
 /// Deepest Include/Import nesting accepted (a guard beside the cycle check).
 const MAX_INCLUDE_DEPTH: usize = 64;
@@ -23,7 +24,7 @@ const MAX_INCLUDE_DEPTH: usize = 64;
 const MAX_PIECES: usize = 1 << 20;
 
 /// What the parser found besides the triangles, for the user's information.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct PbrtSummary {
     /// Shapes turned into triangles (an instanced shape counts once per instance).
     pub shapes: usize,
@@ -35,6 +36,13 @@ pub struct PbrtSummary {
     pub includes: usize,
     /// Shapes that are not triangle meshes, by name, skipped.
     pub skipped: BTreeMap<String, usize>,
+    /// `loopsubdiv` shapes read as their control mesh (not subdivided).
+    pub loopsubdiv: usize,
+    /// The last `Camera "perspective"`: its camera-to-world transform is the inverse of the transform
+    /// current at the directive (pbrt's `LookAt` and friends), its `"float fov"` 90 unless given.
+    pub camera: Option<Camera>,
+    /// Why the file's last `Camera` gave no camera (another type, a bad fov, a degenerate transform).
+    pub camera_note: Option<String>,
 }
 
 impl PbrtSummary {
@@ -46,6 +54,26 @@ impl PbrtSummary {
         let n: usize = self.skipped.values().sum();
         let names: Vec<String> = self.skipped.iter().map(|(k, v)| format!("{k} x{v}")).collect();
         Some(format!("skipped {n} non-mesh shape(s): {}", names.join(", ")))
+    }
+
+    /// The warning that `loopsubdiv` shapes are used unsubdivided, if there were any.
+    pub fn loopsubdiv_warning(&self) -> Option<String> {
+        (self.loopsubdiv > 0).then(|| {
+            format!(
+                "{} loopsubdiv shape(s) used as their control mesh, not subdivided (pbrt renders the smooth limit surface)",
+                self.loopsubdiv
+            )
+        })
+    }
+
+    /// Everything the user is told about the file: skipped shapes, `loopsubdiv`, the camera not used,
+    /// flattened instances.
+    pub fn notes(&self) -> Vec<String> {
+        let camera = self.camera_note.clone();
+        [self.skipped_warning(), self.loopsubdiv_warning(), camera, self.instance_note()]
+            .into_iter()
+            .flatten()
+            .collect()
     }
 
     /// One line on the flattened instances and included files, if there were any.
@@ -455,13 +483,14 @@ impl Parser {
                     };
                 }
                 "Camera" => {
-                    c.string()?;
-                    c.params()?;
+                    let name = c.string()?;
+                    let params = c.params()?;
                     // pbrt names the camera's space; shapes never see this transform (WorldBegin resets it).
                     let inv = self.state.ctm.inverse();
                     if inv.is_finite() {
                         self.named.insert("camera".into(), inv);
                     }
+                    self.camera(&name, &params, &inv, file, line);
                 }
                 "WorldBegin" => {
                     self.state.ctm = DMat4::IDENTITY;
@@ -526,10 +555,49 @@ impl Parser {
         }
     }
 
+    /// Records the camera of a `Camera` directive with camera-to-world transform `to_world` (the last
+    /// one counts), or why there is none.
+    fn camera(&mut self, name: &str, params: &[Param], to_world: &DMat4, file: &Path, line: usize) {
+        let at = format!("{} line {line}", file.file_name().unwrap_or(file.as_os_str()).to_string_lossy());
+        let tok = format!("Camera \"{}\"", super::quote(name));
+        let none = |why: &str| format!("{tok} ({at}) {why}: the standard view is used instead");
+        self.summary.camera = None;
+        self.summary.camera_note = None;
+        if name != "perspective" {
+            self.summary.camera_note = Some(none("is not a perspective camera"));
+            return;
+        }
+        // pbrt-v3 also reads "float halffov" (half the angle), which wins when positive.
+        let number = |key: &str| -> Result<Option<f64>, ()> {
+            match params.iter().rev().find(|p| p.name == key) {
+                None => Ok(None),
+                Some(Param { ty, values: Values::Nums(v), .. }) if ty == "float" && v.len() == 1 => Ok(Some(v[0])),
+                Some(_) => Err(()),
+            }
+        };
+        let fov = match (number("fov"), number("halffov")) {
+            (_, Ok(Some(h))) if h > 0.0 => Ok(2.0 * h),
+            (Ok(f), Ok(_)) => Ok(f.unwrap_or(90.0)),
+            _ => Err(()),
+        };
+        let Ok(fov) = fov.map(|f| f as f32).and_then(|f| if f > 0.0 && f < 180.0 { Ok(f) } else { Err(()) }) else {
+            self.summary.camera_note = Some(none("has a \"float fov\" that is not one number in (0, 180)"));
+            return;
+        };
+        let source = format!("pbrt {tok} ({at})");
+        match Camera::from_transform(to_world, 1.0, fov, source) {
+            Some(cam) => self.summary.camera = Some(cam),
+            None => self.summary.camera_note = Some(none("has a degenerate transform")),
+        }
+    }
+
     fn shape(&mut self, name: &str, params: Vec<Param>, c: &Cursor, dir: &Path) -> Result<(), SceneError> {
         if !MESH_SHAPES.contains(&name) {
             *self.summary.skipped.entry(name.to_string()).or_default() += 1;
             return Ok(());
+        }
+        if name == "loopsubdiv" {
+            self.summary.loopsubdiv += 1;
         }
         let tok = format!("Shape \"{name}\"");
         if name == "plymesh" {

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use anyhow::Result;
 
 use super::super::analysis::{thesis_leaf_growth, thesis_ranges};
-use super::super::format::{f, ray_count};
+use super::super::format::{f, ray_count, scene_title};
 use super::super::report_data::ReportData;
 use super::super::summary::{SummaryRow, groups};
 use super::table::no_times_caption;
@@ -50,6 +50,7 @@ pub(super) fn section(w: &mut String, d: &ReportData) -> Result<()> {
         let per_leaf =
             |s: &SummaryRow| Some(s.med("prim_refs")? / (s.med("leaves")? - s.med("empty_leaves")?).max(1.0));
         growth.extend(per_leaf(one).zip(per_leaf(full)).map(|(a, b)| a / b.max(1e-9)));
+        let scene = scene_title(&scene);
         writeln!(
             w,
             "| {scene} | {kind} | {} | {}% | x{} | {} / {} | {} | {} | {} (full build: {}) |",

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::super::format::f;
+use super::super::format::{f, scene_title};
 use super::super::report_data::ReportData;
 use super::super::summary::{SummaryRow, groups};
 use super::table::{MAX_BODY_COLUMNS, Table, caption, no_times_caption, rays_text, total_stages, untraced_rays};
@@ -70,7 +70,7 @@ pub(super) fn kind_section(w: &mut String, appendix: &mut String, d: &ReportData
 fn structure_tables(w: &mut String, k: &KindLines) -> Result<()> {
     writeln!(w, "### Tree levels and primitive numbers (thesis Figure 2)\n")?;
     for chunk in k.scenes.chunks(MAX_BODY_COLUMNS - 1) {
-        let mut t = Table::new(std::iter::once("").chain(chunk.iter().copied()));
+        let mut t = Table::new(std::iter::once(String::new()).chain(chunk.iter().map(|s| scene_title(s))));
         let row = |name: &str, val: &dyn Fn(&SummaryRow) -> String| -> Vec<String> {
             std::iter::once(name.to_string())
                 .chain(
@@ -144,7 +144,7 @@ fn percent_tables(w: &mut String, d: &ReportData, k: &KindLines) -> Result<()> {
     for (title, m, digits, scale, cap) in tables {
         writeln!(w, "### {title}\n")?;
         for chunk in k.scenes.chunks(MAX_BODY_COLUMNS - 1) {
-            let mut t = Table::new(std::iter::once("percent").chain(chunk.iter().copied()));
+            let mut t = Table::new(std::iter::once("percent".to_string()).chain(chunk.iter().map(|s| scene_title(s))));
             for &p in &k.percents {
                 let cells = chunk.iter().map(|s| f(k.get(s, p).and_then(|r| r.med(m)).map(|v| v * scale), digits));
                 t.row(std::iter::once(p.to_string()).chain(cells).collect());
@@ -158,7 +158,7 @@ fn percent_tables(w: &mut String, d: &ReportData, k: &KindLines) -> Result<()> {
 /// Figures 5-8: nodes, leaves and levels per percent, one table per scene.
 fn node_tables(w: &mut String, k: &KindLines) -> Result<()> {
     for s in &k.scenes {
-        writeln!(w, "### Nodes and levels per percent: {s} (thesis Figures 5-8)\n")?;
+        writeln!(w, "### Nodes and levels per percent: {} (thesis Figures 5-8)\n", scene_title(s))?;
         let mut t = Table::new([
             "percent",
             "sample",
@@ -199,7 +199,7 @@ fn ratio_table(d: &ReportData, k: &KindLines) -> Table {
     };
     let mut head: Vec<String> = vec!["percent".into()];
     for s in &k.scenes {
-        head.extend([format!("{s} SAH x"), format!("{s} time x")]);
+        head.extend([format!("{} SAH x", scene_title(s)), format!("{} time x", scene_title(s))]);
     }
     for t in &th.scenes {
         head.extend([format!("thesis {} SAH x", t.name), format!("thesis {} time x", t.name)]);
@@ -248,7 +248,7 @@ fn ratio_tables(w: &mut String, appendix: &mut String, d: &ReportData, k: &KindL
         writeln!(w, "{what} as a ratio to 100%, ours beside the thesis's scenes:\n")?;
         for chunk in k.scenes.chunks(per_table) {
             let mut names: Vec<String> = vec!["percent".into()];
-            names.extend(chunk.iter().map(|s| format!("{s} {suffix}")));
+            names.extend(chunk.iter().map(|s| format!("{} {suffix}", scene_title(s))));
             names.extend(th.scenes.iter().map(|t| format!("thesis {} {suffix}", t.name)));
             let mut t = wide.select(&names.iter().map(String::as_str).collect::<Vec<_>>());
             // The body's headers name the scene alone (the paragraph says which ratio).

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::super::format::{f, model_label, preset_isect, ray_count};
+use super::super::format::{f, model_label, preset_isect, ray_count, scene_title};
 use super::super::report_data::ReportData;
 use super::super::summary::{BreakEven, SummaryRow, full_line, groups, model_metric};
 use super::super::trace::{RAY_TYPES, TIMING_RUNS};
@@ -117,7 +117,7 @@ fn intro(w: &mut String, d: &ReportData, params: &BuildParams) -> Result<()> {
 
 /// One traced scene: its ray counts, then each of its tables and notes.
 fn scene_section(w: &mut String, appendix: &mut String, d: &ReportData, t: &Traced) -> Result<()> {
-    writeln!(w, "### {}\n", t.scene)?;
+    writeln!(w, "### {}\n", scene_title(t.scene))?;
     ray_counts(w, t)?;
     let wide = wide_table(t);
     counted(w, d, t, &wide)?;
@@ -142,7 +142,7 @@ fn scene_section(w: &mut String, appendix: &mut String, d: &ReportData, t: &Trac
         "break-even rays",
     ])
     .write(w, &caption(&t.all_rays, &timed))?;
-    writeln!(appendix, "### {}: real rays, every column in one table\n", t.scene)?;
+    writeln!(appendix, "### {}: real rays, every column in one table\n", scene_title(t.scene))?;
     wide.write(appendix, &caption(&t.all_rays, &format!("SAH and measured cost counted, not timed; {timed}")))?;
     per_type(w, appendix, t)?;
     heatmaps_and_plots(w, d, t)
@@ -398,7 +398,7 @@ fn per_type(w: &mut String, appendix: &mut String, t: &Traced) -> Result<()> {
         .select(&["mode", "percent", "primary Mrays/s", "shadow Mrays/s", "bounce Mrays/s"])
         .write(w, &caption(&t.all_rays, &speeds))?;
     if per_type.head.len() > MAX_BODY_COLUMNS {
-        writeln!(appendix, "### {}: per ray type, every column in one table\n", t.scene)?;
+        writeln!(appendix, "### {}: per ray type, every column in one table\n", scene_title(t.scene))?;
         per_type.write(appendix, &caption(&t.all_rays, &format!("nodes and tests counted; {speeds}")))?;
     }
     Ok(())
@@ -428,7 +428,7 @@ fn heatmaps_and_plots(w: &mut String, d: &ReportData, t: &Traced) -> Result<()> 
     {
         let p = format!("{base}_{suffix}.svg");
         if d.plots.contains(&p) {
-            writeln!(w, "![{scene}: {what}]({p})\n")?;
+            writeln!(w, "![{}: {what}]({p})\n", scene_title(scene))?;
         }
     }
     Ok(())

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::super::format::{f, model_label};
+use super::super::format::{f, model_label, scene_title};
 use super::super::report_data::ReportData;
 use super::super::summary::{BreakEven, SummaryRow, full_line, groups, model_metric};
 use super::table::{caption, rays_text, total_stages, untraced_rays};
@@ -32,7 +32,7 @@ pub(super) fn section(w: &mut String, d: &ReportData) -> Result<()> {
             }
         }
         let rays = g.iter().any(|s| s.med("seconds_per_ray").is_some());
-        writeln!(w, "### {scene} ({kind})\n")?;
+        writeln!(w, "### {} ({kind})\n", scene_title(&scene))?;
         table(w, d, &g, &percents, &kind, rays)?;
         if rays {
             best_model_line(w, d, &g, &percents, &scene, &kind)?;

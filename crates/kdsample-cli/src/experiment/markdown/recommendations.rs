@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::Result;
 
-use super::super::format::{f, ray_count};
+use super::super::format::{f, ray_count, scene_title};
 use super::super::report_data::ReportData;
 use super::super::summary::SummaryRow;
 use super::table::{caption, rays_text, total_stages};
@@ -83,7 +83,7 @@ fn table(w: &mut String, d: &ReportData) -> Result<()> {
         writeln!(
             w,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            r.scene,
+            scene_title(&r.scene),
             r.kind,
             r.knee_mode.as_deref().unwrap_or("-"),
             r.knee_percent.map_or("-".into(), |p| p.to_string()),
@@ -110,7 +110,7 @@ fn full_builds(w: &mut String, d: &ReportData) -> Result<()> {
         writeln!(
             w,
             "| {} | {} | {} | {} | {} | {} | {} | {} |",
-            s.scene,
+            scene_title(&s.scene),
             s.kind,
             s.builder,
             f(s.med("total_seconds"), 3),

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use anyhow::Result;
 
 use super::super::context::{Thesis, ThesisLine, scene_lines};
+use super::super::format::scene_title;
 use super::super::summary::SummaryRow;
 use super::table::{Table, caption, no_times_caption};
 
@@ -230,9 +231,10 @@ pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[Su
         let rows: Vec<&SummaryRow> =
             summary.iter().filter(|s| s.mode == mode && s.scene == scene && s.kind == kind).collect();
         let first = rows[0];
+        let title = scene_title(scene);
         writeln!(
             w,
-            "`{scene}`, {kind} ({} primitives; the thesis's: {}), preset `{preset}`, {mode} mode, medians over \
+            "`{title}`, {kind} ({} primitives; the thesis's: {}), preset `{preset}`, {mode} mode, medians over \
              {} seed(s). *x* is the ratio to the same column's 100% line; *diff* is ours / thesis - 1; *deepest* \
              is our deepest leaf's depth, the root at 0. Build times: ours are the builder's wall seconds here, the thesis's are on its machine, so compare \
              their ratios.\n",
@@ -260,7 +262,7 @@ pub fn section(w: &mut String, appendix: &mut String, th: &Thesis, summary: &[Su
             "build only (ours: the builder on the sample, here; the thesis's: its build time, its machine)",
         );
         part(&[0, 13, 14, 15, 16]).write(w, &build_caption)?;
-        writeln!(appendix, "### The thesis's BMW beside ours: `{scene}`, {kind}, every column in one table\n")?;
+        writeln!(appendix, "### The thesis's BMW beside ours: `{title}`, {kind}, every column in one table\n")?;
         t.write(appendix, &build_caption)?;
         fit.write(w)?;
         why_they_differ(w, th, &lines, &rows, preset)?;
