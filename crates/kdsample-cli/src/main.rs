@@ -114,9 +114,7 @@ enum Command {
         /// Seed of the sample's shuffle (with --sample) and of the bounce directions.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// The view: auto (the scene's camera if it has one, else the standard view with the up axis
-        /// guessed from the scene's box), standard (the standard view, +Y up), camera (the scene's own), or
-        /// eye,target,up,fov as ten numbers, e.g. 0,1,5,0,0,0,0,1,0,40.
+        /// auto (the scene's camera, else the standard view), standard, camera, or ten numbers eye,target,up,fov.
         #[arg(long, default_value = "auto", value_name = "VIEW")]
         view: ViewChoice,
         /// Up axis of the standard view (asks for the standard view even when the scene has a camera).

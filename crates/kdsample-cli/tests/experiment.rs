@@ -366,7 +366,13 @@ fn report_tables_are_narrow_in_the_body_captioned_and_show_the_best_predicting_s
         let tri: Vec<&Row> = rows.iter().filter(|r| r.scene == *scene && r.kind == "triangles").collect();
         let shadow = tri[0].shadow_rays.unwrap();
         assert!(tri.iter().all(|r| r.shadow_rays == Some(shadow)), "one set of rays per scene");
-        let section = md.split(&format!("### {scene}\n")).nth(1).unwrap().split("\n### ").next().unwrap();
+        // Headings name a file by its name (`suzanne.obj`), a built-in by its spec.
+        let title = if scene.starts_with("builtin:") {
+            scene.clone()
+        } else {
+            Path::new(scene).file_name().unwrap().to_string_lossy().into_owned()
+        };
+        let section = md.split(&format!("### {title}\n")).nth(1).unwrap().split("\n### ").next().unwrap();
         let want = format!("{CAPTION_START}576 primary (24x24 view) + {shadow} shadow + {shadow} bounce per tree");
         assert!(section.contains(&want), "{scene}: captions lack {want}");
     }
@@ -396,7 +402,13 @@ fn report_tables_are_narrow_in_the_body_captioned_and_show_the_best_predicting_s
         let best = rs.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
         assert_eq!(fit["best_model"], best.0.as_str(), "{fit}");
         let head = format!("SAH (best-predicting model: {}, r = {:.3})", best.0, best.1);
-        let section = md.split(&format!("### {scene}\n")).nth(1).unwrap().split("\n### ").next().unwrap();
+        // Headings name a file by its name (`suzanne.obj`), a built-in by its spec.
+        let title = if scene.starts_with("builtin:") {
+            scene.to_string()
+        } else {
+            Path::new(scene).file_name().unwrap().to_string_lossy().into_owned()
+        };
+        let section = md.split(&format!("### {title}\n")).nth(1).unwrap().split("\n### ").next().unwrap();
         assert!(section.contains(&format!("| {head} |")), "{scene}: no column {head}");
         // Its cells are the summary's medians of that model's SAH.
         let col = format!("sah_{}", best.0);
@@ -406,7 +418,7 @@ fn report_tables_are_narrow_in_the_body_captioned_and_show_the_best_predicting_s
             assert!(section.contains(&line), "{scene}: no line {line}");
         }
         // And the side-by-side section names it too.
-        let side = md.split(&format!("### {scene} (triangles)\n")).nth(1).unwrap();
+        let side = md.split(&format!("### {title} (triangles)\n")).nth(1).unwrap();
         assert!(side.contains(&format!("SAH (best-predicting model: {}, r = {:.3};", best.0, best.1)), "{scene}");
     }
     let mut summary_csv = csv::Reader::from_path(out.join("summary.csv")).unwrap();
@@ -592,6 +604,8 @@ fn without_timing(r: &Row) -> Row {
         trace_seconds: None,
         seconds_per_ray: None,
         peak_rss_bytes: None,
+        trace_samples: None,
+        trace_spread: None,
         ..r.clone()
     }
 }

@@ -6,6 +6,7 @@
 
 #[path = "../../kdsample/tests/common/mod.rs"]
 mod common;
+mod runs;
 use common::check_success;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -54,17 +55,10 @@ fn spawn(out: &Path, extra: &[&str]) -> Child {
         .expect("spawn kdsample")
 }
 
-/// Header and records with the columns that measure time or memory emptied.
+/// Header and records with the columns that measure time or memory emptied, the header first.
 fn rows_without_timings(path: &Path) -> Vec<Vec<String>> {
-    let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let head: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
-    let timing: Vec<bool> =
-        head.iter().map(|h| h.contains("seconds") || h.contains("mrays") || h == "peak_rss_bytes").collect();
-    let mut rows = vec![head.clone()];
-    for r in rd.records() {
-        let r = r.unwrap_or_else(|e| panic!("{}: a broken row: {e}", path.display()));
-        rows.push(r.iter().zip(&timing).map(|(v, t)| if *t { String::new() } else { v.to_string() }).collect());
-    }
+    let (head, mut rows) = runs::rows_without_timings(path);
+    rows.insert(0, head);
     rows
 }
 

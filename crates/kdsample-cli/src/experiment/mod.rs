@@ -83,7 +83,7 @@ pub struct ExperimentArgs {
     #[allow(rustdoc::broken_intra_doc_links)] // `[:SIZE]` is help text, not a link
     /// Mesh files or builtin:NAME[:SIZE] (default: four built-in scenes of graded size).
     pub scenes: Vec<String>,
-    /// Primitive kinds to run (default: triangles for mesh files, both for the built-in scenes).
+    /// Primitive kinds (default: triangles when every scene is a file, else both).
     #[arg(long, value_enum)]
     pub kind: Option<KindSel>,
     /// What follows the refill: refill (the thesis's method) or refine; each row runs once per mode.
@@ -98,7 +98,7 @@ pub struct ExperimentArgs {
     /// Seeds per percentage (seeds 1..=K).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
-    /// Preset for every kind (default: thesis for points; for triangles pbrt on built-ins, fast on files).
+    /// Preset for every kind (default: thesis for points; for triangles fast on files alone, else pbrt).
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
     /// Primitive count for count-dependent depth rules.
@@ -122,8 +122,7 @@ pub struct ExperimentArgs {
     /// Side in pixels of the standard view traced through every triangle tree (0: no tracing).
     #[arg(long, default_value_t = RAY_VIEW_SIZE)]
     pub ray_view: u32,
-    /// The traced view: auto (the scene's camera, else the standard view with a guessed up axis),
-    /// standard (+Y up), camera (the scene's own), or ten numbers eye,target,up,fov.
+    /// The traced view: auto (the scene's camera, else the standard view), standard, camera, or ten numbers.
     #[arg(long, default_value = "auto", value_name = "VIEW")]
     pub view: crate::render::view::ViewChoice,
     /// Up axis of the standard view (asks for the standard view even when a scene has a camera).
@@ -133,7 +132,7 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub no_trace: bool,
     /// Least tracing per tree, in seconds, repeated until the timing spread is under 5% (0: two passes).
-    #[arg(long, default_value_t = trace::TimingPolicy::DEFAULT.min_seconds)]
+    #[arg(long, value_name = "S", default_value_t = trace::TimingPolicy::DEFAULT.min_seconds)]
     pub min_trace_seconds: f64,
     /// Worker threads (default: all cores).
     #[arg(long)]
@@ -453,11 +452,12 @@ pub struct Plan {
     pub timing: trace::TimingPolicy,
 }
 
-/// `--kind`'s default: the thesis's two kinds for the built-in scenes (its tables set points beside
-/// triangles), triangles alone once a mesh file is named (a user's rays hit its surface; nobody asked
-/// about its vertices).
-fn default_kinds(scenes: &[String]) -> KindSel {
-    if scenes.iter().all(|s| s.starts_with("builtin:")) { KindSel::Both } else { KindSel::Triangles }
+/// Whether every scene is a user's file: then `--kind` defaults to triangles (a user's rays hit its
+/// surface; nobody asked about its vertices) and the triangles' preset to `fast` (the saving is measured
+/// against the fastest full build we have). A run that names a built-in keeps the thesis's two kinds
+/// and presets, whose tables it sets beside the thesis's.
+fn files_only(scenes: &[String]) -> bool {
+    scenes.iter().all(|s| !s.starts_with("builtin:"))
 }
 
 impl Plan {
@@ -521,8 +521,8 @@ impl Plan {
         if !(a.ray_budget.is_finite() && a.ray_budget >= 0.0) {
             bail!("--ray-budget must be a finite number >= 0, got {}", a.ray_budget);
         }
-        let kinds = a.kind.unwrap_or(default_kinds(&scenes)).kinds();
-        let builtin_only = scenes.iter().all(|s| s.starts_with("builtin:"));
+        let files = files_only(&scenes);
+        let kinds = a.kind.unwrap_or(if files { KindSel::Triangles } else { KindSel::Both }).kinds();
         Ok(Plan {
             scenes,
             kinds,
@@ -531,9 +531,7 @@ impl Plan {
             percents,
             seeds: a.seeds,
             points_preset: a.preset.unwrap_or(Preset::Thesis),
-            // The thesis's tables keep pbrt's builder for the built-in set; a user's mesh is measured against
-            // the fastest full build we have.
-            triangles_preset: a.preset.unwrap_or(if builtin_only { Preset::Pbrt } else { Preset::Fast }),
+            triangles_preset: a.preset.unwrap_or(if files { Preset::Fast } else { Preset::Pbrt }),
             depth_from: a.depth_from,
             ray_budget: a.ray_budget,
             ray_view: a.ray_view,

@@ -6,8 +6,10 @@ use std::path::Path;
 pub fn rows_without_timings(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let head: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
-    let timing: Vec<bool> =
-        head.iter().map(|h| h.contains("seconds") || h.contains("mrays") || h == "peak_rss_bytes").collect();
+    let timing: Vec<bool> = head
+        .iter()
+        .map(|h| h.contains("seconds") || h.contains("mrays") || h.starts_with("trace_") || h == "peak_rss_bytes")
+        .collect();
     let rows = rd
         .records()
         .map(|r| r.unwrap().iter().zip(&timing).map(|(v, t)| if *t { String::new() } else { v.to_string() }).collect())
