@@ -301,9 +301,14 @@ impl<'a> BudgetChoice<'a> {
 /// seed shows no spread of its own).
 pub const BUILD_NOISE: f64 = 0.05;
 
+/// The least relative uncertainty of a measured time per ray: how far one tree's rays measured at
+/// another moment of the run may differ on these shared machines (both modes' 100% trees, the same tree,
+/// measured 1-6% apart in a quick run).
+pub const TRACE_DRIFT: f64 = 0.05;
+
 /// The half-width of a line's `T + R t_ray` from its noise: T's spread over the seeds (at least
-/// [`BUILD_NOISE`]), plus R times t_ray's, where t_ray was measured: the larger of the timing samples'
-/// spread (`trace_spread`, [`super::trace::MAX_SPREAD`] for rows without it) and the seeds' spread.
+/// [`BUILD_NOISE`]), plus R times t_ray's, where t_ray was measured: the largest of the timing samples'
+/// standard error (`trace_spread`), the seeds' spread and [`TRACE_DRIFT`].
 pub fn value_uncertainty(s: &SummaryRow, ray_budget: f64, source: &str) -> f64 {
     let half = |a: Agg| (a.max - a.min) / 2.0;
     let t = s.agg("total_seconds").map_or(0.0, |a| half(a).max(BUILD_NOISE * a.median));
@@ -311,7 +316,7 @@ pub fn value_uncertainty(s: &SummaryRow, ray_budget: f64, source: &str) -> f64 {
         return t;
     }
     let Some(r) = s.agg("seconds_per_ray") else { return t };
-    let spread = s.med("trace_spread").unwrap_or(super::trace::MAX_SPREAD);
+    let spread = s.med("trace_spread").unwrap_or(0.0).max(TRACE_DRIFT);
     t + ray_budget * half(r).max(spread * r.median)
 }
 

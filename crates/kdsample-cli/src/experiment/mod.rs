@@ -131,7 +131,7 @@ pub struct ExperimentArgs {
     /// Build-only sweep: trace no rays and draw no heatmaps (as --ray-view 0); SAH costs only.
     #[arg(long)]
     pub no_trace: bool,
-    /// Least tracing per tree, in seconds, repeated until the timing spread is under 5% (0: two passes).
+    /// Least tracing per tree, in seconds, repeated until its median is known to 2% (0: two passes).
     #[arg(long, value_name = "S", default_value_t = trace::TimingPolicy::DEFAULT.min_seconds)]
     pub min_trace_seconds: f64,
     /// Worker threads (default: all cores).

@@ -234,8 +234,9 @@ fn fastest(runs: usize, mut f: impl FnMut() -> usize) -> f64 {
 }
 
 /// How long a tree's all-threads trace is timed: samples, each every ray type once, until at least
-/// `min_seconds` of tracing over at least [`MIN_SAMPLES`] samples whose [`relative_spread`] is at most
-/// [`MAX_SPREAD`], or `max_seconds` in all. `min_seconds` 0: [`TIMING_RUNS`] samples, nothing more.
+/// `min_seconds` of tracing over at least [`MIN_SAMPLES`] samples whose median is known to
+/// [`MAX_SPREAD`] ([`relative_spread`]), or `max_seconds` in all. `min_seconds` 0: [`TIMING_RUNS`]
+/// samples, nothing more.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TimingPolicy {
     pub min_seconds: f64,
@@ -244,13 +245,13 @@ pub struct TimingPolicy {
 
 /// Fewest timing samples that count as a measurement (with a non-zero `min_seconds`).
 pub const MIN_SAMPLES: usize = 3;
-/// The relative spread of the samples a measurement stops at.
-pub const MAX_SPREAD: f64 = 0.05;
+/// The relative standard error of the median at which a measurement stops.
+pub const MAX_SPREAD: f64 = 0.02;
 /// Most timing samples of one tree, whatever the time.
 const MAX_SAMPLES: usize = 400;
 
 impl TimingPolicy {
-    /// At least 0.2 s of tracing per tree and a spread under 5%, at most 3 s.
+    /// At least 0.2 s of tracing per tree and its median known to 2%, at most 3 s.
     pub const DEFAULT: TimingPolicy = TimingPolicy { min_seconds: 0.2, max_seconds: 3.0 };
 
     /// Whether `samples` (each sample's seconds) are enough.
@@ -265,18 +266,23 @@ impl TimingPolicy {
     }
 }
 
-/// The spread of timing samples relative to their median: half their range over the median, the
-/// slowest one left out from 5 samples on (a sample the machine preempted should not decide).
+/// How well timing samples know their median, relative to it: the median's standard error,
+/// 1.2533 sigma / sqrt(n), with sigma estimated robustly from the interquartile range (IQR / 1.349), so
+/// that a sample the machine preempted widens it little and more samples narrow it.
 pub fn relative_spread(samples: &[f64]) -> f64 {
     let mut v = samples.to_vec();
     v.sort_by(f64::total_cmp);
-    if v.len() >= 5 {
-        v.pop();
+    let n = v.len();
+    let m = median(&v);
+    if n < 2 || m <= 0.0 {
+        return 0.0;
     }
-    match (v.first(), v.last()) {
-        (Some(&lo), Some(&hi)) if median(&v) > 0.0 => (hi - lo) / 2.0 / median(&v),
-        _ => 0.0,
-    }
+    let q = |p: f64| {
+        let x = p * (n - 1) as f64;
+        let (i, f) = (x.floor() as usize, x - x.floor());
+        v[i] + f * (v[(i + 1).min(n - 1)] - v[i])
+    };
+    1.2533 * (q(0.75) - q(0.25)) / 1.349 / (n as f64).sqrt() / m
 }
 
 /// The median of sorted or unsorted values (0 for none).
@@ -399,4 +405,26 @@ pub fn heatmaps_json(out: &Path, base: &str) -> std::path::PathBuf {
 pub fn read_heatmaps(out: &Path, base: &str) -> Option<Heatmaps> {
     let h: Heatmaps = serde_json::from_str(&std::fs::read_to_string(heatmaps_json(out, base)).ok()?).ok()?;
     h.images.iter().all(|i| out.join(&i.file).is_file()).then_some(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The spread is the median's relative standard error: 0 for equal samples, narrower with more
+    /// samples of the same noise, and one preempted sample widens it little.
+    #[test]
+    fn relative_spread_is_the_medians_standard_error_and_shrinks_with_samples() {
+        assert_eq!(relative_spread(&[1.0; 7]), 0.0);
+        let noisy = |n: usize| (0..n).map(|i| 1.0 + 0.1 * ((i * 7 % 11) as f64 / 10.0 - 0.5)).collect::<Vec<_>>();
+        let (few, many) = (relative_spread(&noisy(9)), relative_spread(&noisy(99)));
+        assert!(few > 0.0 && many < 0.5 * few, "{few} {many}");
+        let mut outlier = noisy(9);
+        outlier[3] = 10.0;
+        assert!(relative_spread(&outlier) < 2.0 * few, "{} {few}", relative_spread(&outlier));
+        // The policy stops on a quiet measurement once it has the time, and never without MIN_SAMPLES.
+        let p = TimingPolicy::DEFAULT;
+        assert!(!p.done(&[0.5, 0.5]) && p.done(&[0.1, 0.1, 0.1]) && !p.done(&[0.01, 0.01, 0.01]));
+        assert!(TimingPolicy { min_seconds: 0.0, max_seconds: 0.0 }.done(&[0.01; TIMING_RUNS]));
+    }
 }
