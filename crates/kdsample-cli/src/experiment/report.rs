@@ -1,6 +1,6 @@
 //! The experiment's outputs besides results.csv: summary.csv, results.json, plots/ and report.md.
 //!
-//! [`ReportData`](super::report_data::ReportData) computes everything first; this file writes it:
+//! [`ReportData`] computes everything first; this file writes it:
 //! the CSV and JSON here, the plots by [`plot`](super::plot), report.md by [`markdown`](super::markdown).
 
 use anyhow::Result;
