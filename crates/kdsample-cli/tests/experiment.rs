@@ -841,8 +841,11 @@ fn a_mesh_file_runs_triangles_and_its_verdict_names_the_file_and_the_command_tha
 
 /// The verdict is stable: three runs of one small experiment name the same choice, or choices whose
 /// uncertainty ranges overlap; and the two modes' 100% rows (the same tree) report the same ray time
-/// within their stated noise.
+/// within their stated noise. A timing test, so not in the default run: beside the suite's other tests
+/// the machine's load swings (CI saw one tree's two measurements 2x apart); run it alone on a quiet
+/// machine.
 #[test]
+#[ignore = "timing: run alone, `cargo test --release -p kdsample-cli --test experiment -- --ignored three_runs`"]
 fn three_runs_give_the_same_verdict_or_overlapping_ones() {
     let mut recs = Vec::new();
     for i in 0..3 {
@@ -858,13 +861,13 @@ fn three_runs_give_the_same_verdict_or_overlapping_ones() {
         let r = json["recommendations"][0].clone();
         assert!(r["budget_uncertainty"].as_f64().unwrap() > 0.0, "{r}");
         // 100% refill and refine: one tree, one ray time within the timing noise (and 5% more for the
-        // machine between the two measurements; at least 25%: the other tests of this file run beside it).
+        // machine between the two measurements).
         let rows = read_rows(&out.join("results.csv")).unwrap();
         let full: Vec<&Row> = rows.iter().filter(|r| r.percent == 100.0 && r.mode != "full").collect();
         assert_eq!(full.len(), 2);
         let (a, b) = (full[0].seconds_per_ray.unwrap(), full[1].seconds_per_ray.unwrap());
         let noise = full[0].trace_spread.unwrap() + full[1].trace_spread.unwrap() + 0.05;
-        assert!((a / b - 1.0).abs() <= (3.0 * noise).max(0.25), "100% rows: {a} vs {b}, spreads {noise}");
+        assert!((a / b - 1.0).abs() <= 3.0 * noise, "100% rows: {a} vs {b}, spreads {noise}");
         assert!(full.iter().all(|r| r.trace_samples.unwrap() >= 3), "at least 3 timing samples");
         recs.push(r);
     }
