@@ -212,23 +212,8 @@ pub struct StandardView {
 impl StandardView {
     /// The standard view of a scene with box `b`: 1024 x 1024, vertical field of view 45 degrees.
     pub fn new(b: &Aabb) -> Self {
-        let c = b.center();
-        let d = b.extent().length();
-        let eye = c + d * Vec3::new(0.6, 0.5, 1.0).normalize();
-        let forward = (c - eye).normalize();
-        let right = forward.cross(Vec3::Y).normalize();
-        let up = right.cross(forward);
-        StandardView {
-            eye,
-            forward,
-            right,
-            up,
-            tan_half: (0.5f32 * 45.0 * std::f32::consts::PI / 180.0).tan(),
-            width: 1024,
-            height: 1024,
-            light: c + d * Vec3::new(0.3, 1.0, 0.2),
-            diag: d,
-        }
+        // The Y-up frame is X, Y, Z: with_up's sums are then exactly today's constants.
+        Self::with_up(b, Up::Y)
     }
 
     /// The standard view of box `b` in the frame whose up axis is `up` ([`Up::frame`]: across a, up u,
