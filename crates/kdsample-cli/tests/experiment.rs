@@ -456,6 +456,24 @@ fn resume_does_not_duplicate_rows_and_fills_missing_ones() {
     }
 }
 
+/// Without Embree compiled in, asking for its builds is a clear error before any work.
+#[cfg(not(feature = "embree"))]
+#[test]
+fn embree_full_builds_without_embree_say_how_to_get_them() {
+    let out = out_dir("no-embree");
+    let o = kdsample(&[
+        "experiment",
+        "builtin:tetra:3",
+        "--full-builders",
+        "pruned,embree-high",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("embree-high") && err.contains("--features embree"), "{err}");
+    assert!(!out.join("results.csv").exists());
+}
+
 #[test]
 fn bad_scene_fails_before_any_work() {
     let out = out_dir("bad");

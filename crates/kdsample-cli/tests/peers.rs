@@ -300,6 +300,49 @@ mod embree {
         }
     }
 
+    /// `experiment` built with Embree weighs Embree MEDIUM and HIGH as full builds: their rows trace the
+    /// k-d trees' very rays, count no nodes, and a verdict that picks Embree carries kdsample's own choice.
+    #[test]
+    fn experiment_weighs_embree_builds_traced_on_the_same_rays() {
+        let out = std::env::temp_dir().join(format!("kdsample-embree-experiment-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let args = ["experiment", "builtin:tetra:5", "--kind", "triangles", "--percents", "100,20", "--seeds", "1"];
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_kdsample"))
+            .args(args)
+            .args(["--min-trace-seconds", "0", "--ray-view", "64", "--quiet", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rows = kdsample_cli::experiment::read_rows(&out.join("results.csv")).unwrap();
+        let kd = rows.iter().find(|r| r.mode == "refill" && r.percent == 100.0).expect("the full k-d row");
+        for b in ["embree-medium", "embree-high"] {
+            let e = rows.iter().find(|r| r.builder == b).unwrap_or_else(|| panic!("no {b} row in {rows:?}"));
+            assert_eq!((e.mode.as_str(), e.percent, e.primitives), ("full", 100.0, kd.primitives));
+            assert_eq!(
+                (e.primary_rays, e.shadow_rays, e.bounce_rays),
+                (kd.primary_rays, kd.shadow_rays, kd.bounce_rays)
+            );
+            let (he, hk) = (e.primary_hit_fraction.unwrap(), kd.primary_hit_fraction.unwrap());
+            assert!((he - hk).abs() < 0.01, "{b} hits {he} of the primary rays, the k-d tree {hk}");
+            assert!(e.build_seconds > 0.0 && e.seconds_per_ray.unwrap() > 0.0, "{e:?}");
+            assert_eq!((e.primary_nodes_per_ray, e.measured_cost, e.nodes), (None, None, 0), "Embree counts nothing");
+        }
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+        let rec = &json["recommendations"][0];
+        let embree_wins = rec["budget_builder"].as_str().unwrap().starts_with("embree-");
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        if embree_wins {
+            assert!(rec["command"].is_null() && rec["without_embree"]["command"].is_string(), "{rec}");
+            assert!(md.contains("use Embree") && md.contains("with kdsample alone"), "{md}");
+        } else {
+            assert!(rec["command"].is_string(), "{rec}");
+        }
+        assert!(md.contains("| embree-medium |") && md.contains("| embree-high |"), "{md}");
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
     #[test]
     fn embree_mesh_rejects_out_of_range_indices() {
         assert!(Mesh::new(&[Vec3::ZERO; 2], &[[0, 1, 2]]).is_err());

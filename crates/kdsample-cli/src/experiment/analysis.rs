@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use super::context::Thesis;
 use super::format::{range_text, ray_count, scene_title};
+use super::full_build::{builder_label, is_embree};
 use super::summary::*;
 
 /// Seconds per SAH unit when no triangle ray measurement of the scene exists (a nominal 1 ns).
@@ -184,6 +185,23 @@ pub struct Recommendation {
     pub ray_cost_source: String,
     /// The choice (b) in one plain sentence.
     pub sentence: String,
+    /// When the choice is Embree's BVH: the recommendation among kdsample's own builds alone (what to
+    /// use with kdsample; its `command` applies it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub without_embree: Option<Box<Recommendation>>,
+}
+
+impl Recommendation {
+    /// The builder the advice applies: the fastest full build's when the best choice is not better
+    /// beyond the noise, else the best choice's.
+    pub fn chosen_builder(&self) -> Option<&str> {
+        if self.beyond_noise == Some(false) { self.full_builder.as_deref() } else { self.budget_builder.as_deref() }
+    }
+
+    /// Whether the advice is Embree's BVH rather than a kdsample tree.
+    pub fn chooses_embree(&self) -> bool {
+        self.chosen_builder().is_some_and(is_embree)
+    }
 }
 
 /// The ray counts R >= 0 over which line `c` of `lines` (T, t) has the least `T + R t` (inclusive; the
@@ -327,7 +345,7 @@ fn budget_sentence(scene: &str, kind: &str, c: &BudgetChoice, source: &str, ray_
     };
     let full = c.full();
     let what = if s.percent == 100.0 {
-        format!("the full build (100%, {} builder)", s.builder)
+        format!("the full build (100%, {})", builder_label(&s.builder))
     } else {
         format!("{} at {}%", s.mode, s.percent)
     };
@@ -341,11 +359,11 @@ fn budget_sentence(scene: &str, kind: &str, c: &BudgetChoice, source: &str, ray_
     let range = c.range.map_or(String::new(), |(lo, hi)| format!("; best for {}", range_text(lo, hi)));
     let vs = match full {
         Some((fs, ft, fr)) if s.percent < 100.0 => format!(
-            " (at {} rays: {:.3} s against the fastest full build's {:.3} s, {} builder)",
+            " (at {} rays: {:.3} s against the fastest full build's {:.3} s, {})",
             ray_count(ray_budget),
             t + ray_budget * r,
             ft + ray_budget * fr,
-            fs.builder
+            builder_label(&fs.builder)
         ),
         _ => format!(" (at {} rays: {:.3} s; no sampled pair beats it)", ray_count(ray_budget), t + ray_budget * r),
     };
@@ -353,8 +371,22 @@ fn budget_sentence(scene: &str, kind: &str, c: &BudgetChoice, source: &str, ray_
 }
 
 /// Both recommendations for every scene x kind in the summary; `alts` are the full builds by other
-/// builders (mode `full`), candidates of (b) beside the preset's full build.
+/// builders (mode `full`), candidates of (b) beside the preset's full build. Where Embree is the choice,
+/// the choice among kdsample's own builds comes with it ([`Recommendation::without_embree`]).
 pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
+    let mut recs = recommend_among(summary, alts, ray_budget);
+    if recs.iter().any(Recommendation::chooses_embree) {
+        let kd_alts: Vec<SummaryRow> = alts.iter().filter(|s| !is_embree(&s.builder)).cloned().collect();
+        let own = recommend_among(summary, &kd_alts, ray_budget);
+        for r in recs.iter_mut().filter(|r| r.chooses_embree()) {
+            r.without_embree = own.iter().find(|o| o.scene == r.scene && o.kind == r.kind).cloned().map(Box::new);
+        }
+    }
+    recs
+}
+
+/// [`recommend`] among the summary's lines and `alts`, without the nested choice.
+fn recommend_among(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -> Vec<Recommendation> {
     let mut out = Vec::new();
     for (scene, kind) in groups(summary) {
         let g: Vec<&SummaryRow> = summary.iter().filter(|s| s.scene == scene && s.kind == kind).collect();
@@ -364,7 +396,10 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
         // other modes' 100% lines build the same tree and differ from it only by timing noise), and the
         // full builds by other builders.
         let full_ref = full_line(summary, &scene, &kind);
-        let my_alts = alts.iter().filter(|s| s.scene == scene && s.kind == kind);
+        // Embree's builds count with measured rays only: they have no SAH cost to price rays by.
+        let my_alts = alts
+            .iter()
+            .filter(|s| s.scene == scene && s.kind == kind && (source == "measured" || !is_embree(&s.builder)));
         let cands: Vec<(&SummaryRow, f64, f64)> = g
             .iter()
             .copied()
@@ -408,6 +443,7 @@ pub fn recommend(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64) -
             best_to_rays: c.range.and_then(|r| r.1),
             ray_budget,
             ray_cost_source: source.into(),
+            without_embree: None,
         });
     }
     out
@@ -427,6 +463,13 @@ fn shell_word(s: &str) -> String {
 /// choice, applied. `depth_from` is the run's `--depth-from`.
 pub fn apply_commands(recs: &mut [Recommendation], depth_from: &str) {
     for r in recs {
+        // Embree's choice is applied in Embree; kdsample's own best comes with its command.
+        if let Some(own) = r.without_embree.as_deref_mut() {
+            apply_commands(std::slice::from_mut(own), depth_from);
+        }
+        if r.chooses_embree() {
+            continue;
+        }
         // Within the noise the advice is the fastest full build.
         let (preset, p, mode, chosen) = if r.beyond_noise == Some(false) {
             (&r.full_preset, Some(100.0), &Some("refill".to_string()), &r.full_builder)
@@ -479,9 +522,13 @@ pub fn verdict_lines(recs: &[Recommendation]) -> Vec<String> {
 }
 
 fn verdict_line(r: &Recommendation) -> String {
-    let head = format!("{} ({})", scene_title(&r.scene), r.kind);
+    format!("{} ({}): {}", scene_title(&r.scene), r.kind, verdict_text(r))
+}
+
+/// A verdict after its head: "for R rays use ...", with the numbers and the command that applies it.
+fn verdict_text(r: &Recommendation) -> String {
     let (Some(p), Some(t), Some(full)) = (r.budget_percent, r.budget_seconds, r.full_budget_seconds) else {
-        return format!("{head}: no recommendation (no full build in the plan)");
+        return "no recommendation (no full build in the plan)".into();
     };
     // Two decimals, more where the uncertainty needs them to show (a point cloud's 0.004 s).
     let u_min = r.budget_uncertainty.into_iter().chain(r.full_budget_uncertainty).fold(f64::INFINITY, f64::min);
@@ -490,9 +537,9 @@ fn verdict_line(r: &Recommendation) -> String {
     let (ub, uf) = (pm(r.budget_uncertainty), pm(r.full_budget_uncertainty));
     let (t_s, full_s) = (format!("{t:.d$}"), format!("{full:.d$}"));
     let mode = r.budget_mode.as_deref().unwrap_or("refill");
-    let builder = r.budget_builder.as_deref().unwrap_or("");
-    let what = if p >= 100.0 { format!("the full build ({builder} builder)") } else { format!("{mode} at {p}%") };
-    let full_by = r.full_builder.as_deref().unwrap_or("");
+    let builder = builder_label(r.budget_builder.as_deref().unwrap_or(""));
+    let what = if p >= 100.0 { format!("the full build ({builder})") } else { format!("{mode} at {p}%") };
+    let full_by = builder_label(r.full_builder.as_deref().unwrap_or(""));
     let saving = if full > 0.0 { 100.0 * (1.0 - t / full) } else { 0.0 };
     let source = match r.ray_cost_source.as_str() {
         "measured" => String::new(),
@@ -502,18 +549,38 @@ fn verdict_line(r: &Recommendation) -> String {
         (Some(c), Some(p)) => format!(": `{c}`, in Python `{p}`"),
         _ => String::new(),
     };
+    let rays = format!("for {:.0} rays", r.ray_budget);
+    if r.chooses_embree() {
+        let chosen = r.chosen_builder().unwrap_or_default();
+        let label = builder_label(chosen);
+        let how = format!(
+            "Embree 3's rtcCommitScene at RTC_BUILD_QUALITY_{}, rays by rtcIntersect1 / rtcOccluded1",
+            chosen.trim_start_matches("embree-").to_uppercase()
+        );
+        let own = r
+            .without_embree
+            .as_deref()
+            .map_or(String::new(), |o| format!("; with kdsample alone, {}", verdict_text(o)));
+        if r.beyond_noise == Some(false) {
+            return format!(
+                "{rays} no kdsample build beats {label} beyond the measurement noise (the best, {what}, {t_s}{ub} s \
+                 build + trace against {full_s}{uf} s); use {label} ({how}){own}"
+            );
+        }
+        return format!("{rays} use {label}: {t_s}{ub} s build + trace, the least of all builds measured ({how}){own}");
+    }
+    if p >= 100.0 {
+        return format!("{rays} use {what}: {t_s}{ub} s build + trace; no sampling rate beats it{source}{apply}");
+    }
     if r.beyond_noise == Some(false) {
         return format!(
-            "{head}: for {:.0} rays no sampling rate beats the full build beyond the measurement noise (the best, \
-             {what}, {t_s}{ub} s build + trace against {full_s}{uf} s at 100%, {full_by} builder{source}); use \
-             the full build{apply}",
-            r.ray_budget
+            "{rays} no sampling rate beats the full build beyond the measurement noise (the best, {what}, {t_s}{ub} \
+             s build + trace against {full_s}{uf} s at 100%, {full_by}{source}); use the full build{apply}"
         );
     }
     format!(
-        "{head}: for {:.0} rays use {what}: {t_s}{ub} s build + trace against {full_s}{uf} s at 100% \
-         ({saving:.0}% less than the fastest full build, {full_by} builder{source}){apply}",
-        r.ray_budget
+        "{rays} use {what}: {t_s}{ub} s build + trace against {full_s}{uf} s at 100% ({saving:.0}% less than the \
+         fastest full build, {full_by}{source}){apply}"
     )
 }
 

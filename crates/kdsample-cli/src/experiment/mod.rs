@@ -5,6 +5,7 @@
 pub mod analysis;
 pub mod context;
 pub mod format;
+pub mod full_build;
 pub mod markdown;
 pub mod plot;
 pub mod report;
@@ -22,10 +23,11 @@ use std::time::Instant;
 
 use crate::progress::Progress;
 use anyhow::{Context, Result, bail};
+use full_build::FullBuild;
 use serde::{Deserialize, Serialize};
 use shard::Shard;
 
-use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, Preset, TriangleAccel};
+use kdsample::kdtree::{BuildParams, KdTree, Preset, TriangleAccel};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene, builtin, detect_format, open_scene};
 use trace::TraceRays;
@@ -89,8 +91,10 @@ pub struct ExperimentArgs {
     /// What follows the refill: refill (the thesis's method) or refine; each row runs once per mode.
     #[arg(long, value_enum, value_delimiter = ',', num_args = 1.., default_values = ["refill", "refine"])]
     pub modes: Vec<Mode>,
-    /// Full builds by these builders too, as alternatives in the verdict (exact, pruned, binned, ... or none).
-    #[arg(long, value_name = "B", value_delimiter = ',', num_args = 1.., default_values = ["pruned"])]
+    /// Full builds to weigh too: exact, pruned, binned, embree-medium, embree-high or none (default: see --help).
+    ///
+    /// Default: pruned, and embree-medium,embree-high when kdsample is built with `--features embree`.
+    #[arg(long, value_name = "B", value_delimiter = ',', num_args = 1..)]
     pub full_builders: Vec<String>,
     /// Sample percentages, each in (0, 100] (default: the thesis's 11).
     #[arg(long, value_delimiter = ',', num_args = 1..)]
@@ -356,6 +360,20 @@ impl Row {
         self.kind != PrimKind::Triangles.to_string() || !plan.trace() || self.seconds_per_ray.is_some()
     }
 
+    /// Empties the node and test counts and the costs made of them (an Embree row: Embree counts nothing).
+    fn clear_counts(&mut self) {
+        for t in [&mut self.primary_nodes_per_ray, &mut self.primary_tests_per_ray, &mut self.primary_measured_cost] {
+            *t = None;
+        }
+        for t in [&mut self.shadow_nodes_per_ray, &mut self.shadow_tests_per_ray, &mut self.shadow_measured_cost] {
+            *t = None;
+        }
+        for t in [&mut self.bounce_nodes_per_ray, &mut self.bounce_tests_per_ray, &mut self.bounce_measured_cost] {
+            *t = None;
+        }
+        self.measured_cost = None;
+    }
+
     /// Fills the ray columns from a measurement with the tree's costs `trav` and `isect`.
     fn set_trace(&mut self, (m, timing): &([trace::TypeMeasure; 3], trace::TraceTiming), trav: f64, isect: f64) {
         let [p, s, b] = m;
@@ -407,14 +425,14 @@ impl Row {
 type RowKey = (String, String, String, String, String, u64, u64);
 
 /// One build of a scene's plan: a sampled build in a mode, or (`builder` set) a full build by another
-/// builder than the preset's.
+/// builder than the preset's, or Embree's.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Job {
     pub kind: PrimKind,
     pub mode: Mode,
     pub percent: f64,
     pub seed: u64,
-    pub builder: Option<BuilderKind>,
+    pub builder: Option<FullBuild>,
 }
 
 impl Job {
@@ -430,8 +448,8 @@ pub struct Plan {
     pub scenes: Vec<String>,
     pub kinds: Vec<PrimKind>,
     pub modes: Vec<Mode>,
-    /// Builders of the extra full builds ([`Job::builder`]), before removing each kind's own.
-    pub full_builders: Vec<BuilderKind>,
+    /// The extra full builds ([`Job::builder`]), before removing each kind's own builder.
+    pub full_builders: Vec<FullBuild>,
     pub percents: Vec<f64>,
     pub seeds: u64,
     pub points_preset: Preset,
@@ -498,16 +516,19 @@ impl Plan {
         if let Some(dup) = modes.iter().find(|m| !seen.insert(**m)) {
             bail!("--modes: {} is given twice", dup.name());
         }
-        let mut full_builders: Vec<BuilderKind> = Vec::new();
+        let mut full_builders: Vec<FullBuild> = Vec::new();
         for b in &a.full_builders {
             if b == "none" {
                 continue;
             }
-            let b = BuilderKind::parse(b).map_err(|e| anyhow::anyhow!("--full-builders: {e}"))?;
+            let b = FullBuild::parse(b).map_err(|e| anyhow::anyhow!("--full-builders: {e}"))?;
             if full_builders.contains(&b) {
                 bail!("--full-builders: {} is given twice", b.name());
             }
             full_builders.push(b);
+        }
+        if a.full_builders.is_empty() {
+            full_builders = FullBuild::defaults();
         }
         if a.seeds == 0 {
             bail!("--seeds must be at least 1");
@@ -561,15 +582,17 @@ impl Plan {
         }
     }
 
-    /// The full-build builders a kind gets besides its preset's own.
-    pub fn extra_builders(&self, kind: PrimKind) -> Vec<BuilderKind> {
-        let own = BuildParams::preset(self.preset(kind)).builder;
-        self.full_builders.iter().copied().filter(|b| *b != own).collect()
+    /// The full builds a kind gets besides its preset's own: Embree's for traced triangles only (its
+    /// rays are what it is weighed by).
+    pub fn extra_builders(&self, kind: PrimKind) -> Vec<FullBuild> {
+        let own = FullBuild::Kd(BuildParams::preset(self.preset(kind)).builder);
+        let embree_ok = kind == PrimKind::Triangles && self.trace();
+        self.full_builders.iter().copied().filter(|b| *b != own && (embree_ok || !b.is_embree())).collect()
     }
 
     /// The builder name of a job's row.
     fn builder_name(&self, j: &Job) -> String {
-        j.builder.unwrap_or(BuildParams::preset(self.preset(j.kind)).builder).name()
+        j.builder.unwrap_or(FullBuild::Kd(BuildParams::preset(self.preset(j.kind)).builder)).name()
     }
 
     /// Every build of one scene in output order: per kind, modes x percents x seeds, then the extra full
@@ -708,7 +731,7 @@ fn run_row(
     let Job { mode, percent, seed, .. } = *job;
     let preset = plan.preset(kind);
     let mut params = BuildParams::preset(preset);
-    if let Some(b) = job.builder {
+    if let Some(FullBuild::Kd(b)) = job.builder {
         params.builder = b;
     }
     let spec = SampleSpec { depth_from: plan.depth_from, mode, ..SampleSpec::new(percent, seed) };
@@ -758,9 +781,7 @@ fn run_row(
     {
         let accel = TriangleAccel::new(tree, tris);
         if rays.is_none() {
-            let (view, _) = trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
-                .with_context(|| format!("scene {}", scene.name))?;
-            *rays = Some(TraceRays::new(&accel, tris, &view));
+            *rays = Some(make_rays(scene, &accel, tris, plan)?);
         }
         let rays = rays.as_ref().expect("made above");
         let m = trace::measure(&accel, rays, &plan.timing);
@@ -768,6 +789,41 @@ fn run_row(
         tree = accel.into_tree();
     }
     Ok((row, tree))
+}
+
+/// The scene's rays (its view's primary rays, and the secondary rays from their hits in `accel`).
+fn make_rays(scene: &Scene, accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], plan: &Plan) -> Result<TraceRays> {
+    let (view, _) = trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
+        .with_context(|| format!("scene {}", scene.name))?;
+    Ok(TraceRays::new(accel, tris, &view))
+}
+
+/// Makes the scene's rays from the preset's full build when no k-d row of this invocation has made them
+/// yet (a resumed run whose Embree rows are all that is left), so Embree traces the k-d trees' rays.
+fn ensure_rays(scene: &Scene, set: &PrimSet, plan: &Plan, rays: &mut Option<TraceRays>) -> Result<()> {
+    if let (None, PrimSet::Triangles(tris), true) = (&rays, set, plan.trace()) {
+        let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(100.0, 1) };
+        let tree = set.sampled(&BuildParams::preset(plan.preset(PrimKind::Triangles)), &spec, 0)?.tree;
+        *rays = Some(make_rays(scene, &TriangleAccel::new(tree, tris), tris, plan)?);
+    }
+    Ok(())
+}
+
+/// One job's row (and, for a k-d job, its tree): Embree's build by [`full_build::embree_row`], else
+/// [`run_row`].
+fn job_row(
+    scene: &Scene,
+    set: &PrimSet,
+    plan: &Plan,
+    job: &Job,
+    rays: &mut Option<TraceRays>,
+) -> Result<(Row, Option<KdTree>)> {
+    if let Some(FullBuild::Embree(q)) = job.builder {
+        ensure_rays(scene, set, plan, rays)?;
+        return Ok((full_build::embree_row(scene, plan, job, q, rays.as_ref())?, None));
+    }
+    let (row, tree) = run_row(scene, set, job.kind, plan, job, rays)?;
+    Ok((row, Some(tree)))
 }
 
 /// The percents whose seed-1 triangle trees get heatmaps: the largest (normally 100) and the smallest.
@@ -916,6 +972,11 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         }
         let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
         let need_heat = need_heat && !scene.is_point_cloud();
+        // A view the scene cannot give (`--view camera` without a camera) fails before its first build.
+        if plan.trace() && plan.kinds.contains(&PrimKind::Triangles) {
+            trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
+                .with_context(|| format!("scene {scene_spec}"))?;
+        }
         for note in &scene.notes {
             bar.println(format!("{scene_spec}: {note}"));
         }
@@ -938,8 +999,8 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
                 None => format!("{} {percent}%", mode.name()),
             };
             bar.set_message(format!("{scene_spec} {kind} {what} seed {seed}"));
-            let (row, tree) = run_row(&scene, set, kind, plan, &job, &mut rays)?;
-            if need_heat && draws_heatmap(plan, &job, &heat) {
+            let (row, tree) = job_row(&scene, set, plan, &job, &mut rays)?;
+            if let Some(tree) = tree.filter(|_| need_heat && draws_heatmap(plan, &job, &heat)) {
                 kept.push((percent, tree));
             }
             let cost = mine.get(&row.key()).copied().unwrap_or(0.0);

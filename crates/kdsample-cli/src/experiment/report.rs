@@ -252,4 +252,45 @@ mod verdict_tests {
         let r = &recommend(&noisy, &alts, 1e5)[0];
         assert!(r.budget_uncertainty.unwrap() > 1e5 * 0.3 * 1.7e-6, "{r:?}");
     }
+
+    /// When Embree's build + trace is the least, the verdict says "use Embree" with its build quality, and
+    /// gives kdsample's own best choice with the command that applies it.
+    #[test]
+    fn verdict_names_embree_when_it_wins_and_gives_kdsamples_own_choice_with_its_command() {
+        let summary = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 0.5, 1.1e-6)];
+        let alts =
+            vec![line("embree-medium", "full", 100.0, 0.2, 0.5e-6), line("embree-high", "full", 100.0, 0.6, 0.45e-6)];
+        // 1M rays: exact 3.0 s, 10% 1.6 s, MEDIUM 0.7 s, HIGH 1.05 s.
+        let mut recs = recommend(&summary, &alts, 1e6);
+        let r = &recs[0];
+        assert_eq!(r.budget_builder.as_deref(), Some("embree-medium"));
+        assert!(r.chooses_embree());
+        let own = r.without_embree.as_deref().expect("kdsample's own choice");
+        assert_eq!((own.budget_mode.as_deref(), own.budget_percent), (Some("refill"), Some(10.0)));
+        assert_eq!(own.full_builder.as_deref(), Some("exact"));
+        apply_commands(&mut recs, "sample");
+        assert_eq!(recs[0].command, None, "Embree's choice is no kdsample command");
+        let v = &verdict_lines(&recs)[0];
+        assert!(v.starts_with("s (triangles): for 1000000 rays use Embree MEDIUM: 0.700 ± "), "{v}");
+        assert!(v.contains("RTC_BUILD_QUALITY_MEDIUM"), "{v}");
+        assert!(v.contains("with kdsample alone, for 1000000 rays use refill at 10%"), "{v}");
+        assert!(v.ends_with("`kdsample build s --preset pbrt --sample 10`, in Python `v, f = kdsample.load(\"s\"); tree = KdTree(v, f, preset=\"pbrt\", sample=10)`"), "{v}");
+        // A kdsample build within Embree's noise: no kdsample build beats Embree beyond it.
+        let close = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refine", 10.0, 0.18, 0.51e-6)];
+        let mut recs = recommend(&close, &alts, 1e6);
+        assert_eq!((recs[0].budget_percent, recs[0].beyond_noise), (Some(10.0), Some(false)));
+        assert!(recs[0].chooses_embree());
+        apply_commands(&mut recs, "sample");
+        let v = &verdict_lines(&recs)[0];
+        assert!(v.contains("no kdsample build beats Embree MEDIUM beyond the measurement noise"), "{v}");
+        assert!(v.contains("with kdsample alone, for 1000000 rays use refine at 10%") && v.contains("--refine"), "{v}");
+        // Embree's lines need measured rays: with ray times from the SAH they are not weighed.
+        let mut untraced = summary.clone();
+        for l in &mut untraced {
+            l.trace_metrics.clear();
+        }
+        let r = &recommend(&untraced, &alts, 1e6)[0];
+        assert_ne!(r.ray_cost_source, "measured");
+        assert!(!r.chooses_embree() && r.without_embree.is_none(), "{r:?}");
+    }
 }

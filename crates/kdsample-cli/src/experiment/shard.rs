@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use kdsample::kdtree::{BuilderKind, Preset};
+use kdsample::kdtree::Preset;
 use kdsample::sample::{DepthFrom, Mode};
 use kdsample::scene::{PrimKind, builtin};
 
@@ -176,7 +176,7 @@ impl RunId {
             scenes: self.scenes.clone(),
             kinds: self.kinds.clone(),
             modes: self.modes.clone(),
-            full_builders: self.full_builders.iter().filter_map(|b| BuilderKind::parse(b).ok()).collect(),
+            full_builders: self.full_builders.iter().filter_map(|b| super::FullBuild::parse(b).ok()).collect(),
             percents: self.percents.clone(),
             seeds: self.seeds,
             points_preset: self.points_preset,

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use anyhow::Result;
 
 use super::super::format::{f, ray_count, scene_title};
+use super::super::full_build::is_embree;
 use super::super::report_data::ReportData;
 use super::super::summary::SummaryRow;
 use super::table::{caption, rays_text, total_stages};
@@ -104,6 +105,13 @@ fn full_builds(w: &mut String, d: &ReportData) -> Result<()> {
         "\nFull builds by builder (`--full-builders`; the preset's own builder is the 100% line of the tables \
          above; medians over the seeds; an exact and a pruned build give the same tree):\n"
     )?;
+    if d.alts.iter().any(|s| is_embree(&s.builder)) {
+        writeln!(
+            w,
+            "Embree's rows are its BVH (`rtcCommitScene` at that build quality, on kdsample's thread count) traced \
+             on the same rays by `rtcIntersect1` / `rtcOccluded1` from the root; a BVH has no SAH cost here.\n"
+        )?;
+    }
     writeln!(w, "| scene | kind | builder | build + cost T (s) | T x full | SAH x full | t_ray (ns) | t_ray x full |")?;
     writeln!(w, "|---|---|---|---|---|---|---|---|")?;
     for s in d.thesis_lines.iter().filter(|s| s.percent == 100.0).chain(&d.alts) {
@@ -115,7 +123,7 @@ fn full_builds(w: &mut String, d: &ReportData) -> Result<()> {
             s.builder,
             f(s.med("total_seconds"), 3),
             f(s.total_ratio, 2),
-            f(s.sah_ratio, 3),
+            f(s.sah_ratio.filter(|_| !is_embree(&s.builder)), 3),
             f(s.med("seconds_per_ray").map(|t| t * 1e9), 1),
             f(s.seconds_per_ray_ratio, 2)
         )?;
