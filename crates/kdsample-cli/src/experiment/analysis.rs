@@ -160,6 +160,9 @@ pub struct Recommendation {
     pub budget_uncertainty: Option<f64>,
     pub full_budget_uncertainty: Option<f64>,
     pub beyond_noise: Option<bool>,
+    /// The relative noise of a measured time per ray used in those half-widths: the run's own
+    /// [`same_tree_drift`], at least [`TRACE_DRIFT`] (None when the rays were not traced).
+    pub trace_drift: Option<f64>,
     /// The fastest full build's preset (the command applies it when the choice is not beyond the noise).
     pub full_preset: Option<String>,
     /// The choice as a command and as a Python call ([`apply_commands`]).
@@ -321,20 +324,42 @@ pub const BUILD_NOISE: f64 = 0.05;
 
 /// The least relative uncertainty of a measured time per ray: how far one tree's rays measured at
 /// another moment of the run may differ on these shared machines (both modes' 100% trees, the same tree,
-/// measured 1-6% apart in a quick run).
+/// measured 1-6% apart in a quick run). A run measures its own ([`same_tree_drift`]) where it can.
 pub const TRACE_DRIFT: f64 = 0.05;
+
+/// How far apart one tree's time per ray came out in different rows of the run: the half-range over the
+/// median of the preset's 100% lines' `seconds_per_ray` (every mode and seed builds the same tree there),
+/// or None with fewer than two such rows. On the 2-vCPU EPYC the mansion's six came out 81-99 ns while
+/// each row's own median was known to 0.3-2%: the rows' spread, not the samples', is the noise.
+pub fn same_tree_drift(g: &[&SummaryRow]) -> Option<f64> {
+    let full: Vec<(&SummaryRow, Agg)> = g
+        .iter()
+        .filter(|s| s.percent >= 100.0 && s.mode != super::FULL_MODE)
+        .filter_map(|s| Some((*s, s.agg("seconds_per_ray")?)))
+        .collect();
+    if full.iter().map(|(s, _)| s.seeds).sum::<usize>() < 2 {
+        return None;
+    }
+    let lo = full.iter().map(|f| f.1.min).fold(f64::INFINITY, f64::min);
+    let hi = full.iter().map(|f| f.1.max).fold(f64::NEG_INFINITY, f64::max);
+    let mut med: Vec<f64> = full.iter().map(|f| f.1.median).collect();
+    med.sort_by(f64::total_cmp);
+    let m = med[med.len() / 2];
+    (m > 0.0).then(|| (hi - lo) / 2.0 / m)
+}
 
 /// The half-width of a line's `T + R t_ray` from its noise: T's spread over the seeds (at least
 /// [`BUILD_NOISE`]), plus R times t_ray's, where t_ray was measured: the largest of the timing samples'
-/// standard error (`trace_spread`), the seeds' spread and [`TRACE_DRIFT`].
-pub fn value_uncertainty(s: &SummaryRow, ray_budget: f64, source: &str) -> f64 {
+/// standard error (`trace_spread`), the seeds' spread and `drift` (the run's [`same_tree_drift`], at
+/// least [`TRACE_DRIFT`]).
+pub fn value_uncertainty(s: &SummaryRow, ray_budget: f64, source: &str, drift: f64) -> f64 {
     let half = |a: Agg| (a.max - a.min) / 2.0;
     let t = s.agg("total_seconds").map_or(0.0, |a| half(a).max(BUILD_NOISE * a.median));
     if source != "measured" {
         return t;
     }
     let Some(r) = s.agg("seconds_per_ray") else { return t };
-    let spread = s.med("trace_spread").unwrap_or(0.0).max(TRACE_DRIFT);
+    let spread = s.med("trace_spread").unwrap_or(0.0).max(drift);
     t + ray_budget * half(r).max(spread * r.median)
 }
 
@@ -409,7 +434,8 @@ fn recommend_among(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64)
             .collect();
         let c = BudgetChoice::new(cands, ray_budget);
         let (b, full) = (c.best(), c.full());
-        let unc = |x: Option<(&SummaryRow, f64, f64)>| x.map(|x| value_uncertainty(x.0, ray_budget, source));
+        let drift = same_tree_drift(&g).unwrap_or(0.0).max(TRACE_DRIFT);
+        let unc = |x: Option<(&SummaryRow, f64, f64)>| x.map(|x| value_uncertainty(x.0, ray_budget, source, drift));
         let (ub, uf) = (unc(b), unc(full));
         let beyond_noise = match (b, full, ub, uf) {
             (Some(b), Some(f), Some(ub), Some(uf)) if b.0.percent < 100.0 => {
@@ -431,6 +457,7 @@ fn recommend_among(summary: &[SummaryRow], alts: &[SummaryRow], ray_budget: f64)
             budget_uncertainty: ub,
             full_budget_uncertainty: uf,
             beyond_noise,
+            trace_drift: (source == "measured").then_some(drift),
             full_preset: full.map(|f| f.0.preset.clone()),
             command: None,
             python: None,

@@ -253,6 +253,26 @@ mod verdict_tests {
         assert!(r.budget_uncertainty.unwrap() > 1e5 * 0.3 * 1.7e-6, "{r:?}");
     }
 
+    /// One tree measured in several rows (every mode and seed at 100%) shows the run's own drift between
+    /// rows; every line's noise is at least that.
+    #[test]
+    fn the_same_trees_spread_between_rows_widens_every_lines_noise() {
+        let mut full = line("exact", "refill", 100.0, 2.0, 1e-6);
+        full.seeds = 3;
+        full.trace_metrics = vec![("seconds_per_ray".into(), Some(Agg { median: 1e-6, min: 0.9e-6, max: 1.1e-6 }))];
+        let summary = vec![full, line("exact", "refine", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 0.5, 1.2e-6)];
+        let g: Vec<&SummaryRow> = summary.iter().collect();
+        assert!((same_tree_drift(&g).unwrap() - 0.1).abs() < 1e-9);
+        assert_eq!(same_tree_drift(&g[2..]), None, "no 100% row, no drift to measure");
+        let r = &recommend(&summary, &[], 1e6)[0];
+        assert!((r.trace_drift.unwrap() - 0.1).abs() < 1e-9, "{r:?}");
+        // The 10% line: 5% of its 0.5 s build plus 10% of its 1.2 s of rays.
+        assert!((r.budget_uncertainty.unwrap() - (0.025 + 0.12)).abs() < 1e-9, "{r:?}");
+        // A steadier run keeps the 5% floor.
+        let steady = vec![line("exact", "refill", 100.0, 2.0, 1e-6), line("exact", "refill", 10.0, 0.5, 1.2e-6)];
+        assert_eq!(recommend(&steady, &[], 1e6)[0].trace_drift, Some(TRACE_DRIFT));
+    }
+
     /// When Embree's build + trace is the least, the verdict says "use Embree" with its build quality, and
     /// gives kdsample's own best choice with the command that applies it.
     #[test]
