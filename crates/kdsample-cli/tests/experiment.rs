@@ -624,6 +624,7 @@ fn without_timing(r: &Row) -> Row {
         peak_rss_bytes: None,
         trace_samples: None,
         trace_spread: None,
+        trace_reference_ratio: None,
         ..r.clone()
     }
 }
@@ -652,6 +653,11 @@ fn both_modes_make_rows_that_agree_at_100_percent_and_the_report_compares_them()
         assert_eq!((fill.refined_leaves, fill.refine_seconds, fill.top_rule.as_str()), (0, 0.0, ""));
         assert!(!fine.top_rule.is_empty() && fine.total_seconds >= fine.refine_seconds, "{fine:?}");
     }
+    // The scene's first traced tree is the reference; every later tree is timed in turn with it.
+    let tri: Vec<&Row> = rows.iter().filter(|r| r.kind == "triangles").collect();
+    assert_eq!(tri[0].trace_reference_ratio, None, "{:?}", tri[0]);
+    assert!(tri[1..].iter().all(|r| r.trace_reference_ratio.is_some_and(|x| x > 0.0)), "{tri:?}");
+    assert!(rows.iter().filter(|r| r.kind == "points").all(|r| r.trace_reference_ratio.is_none()));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     let modes: Vec<&str> = json["summary"].as_array().unwrap().iter().map(|s| s["mode"].as_str().unwrap()).collect();

@@ -21,8 +21,9 @@ fn dir(name: &str) -> PathBuf {
     d
 }
 
-/// Small scenes, two percents, two seeds, a tiny view: seconds per run.
-const RUN: [&str; 11] = [
+/// Small scenes, two percents, two seeds, a tiny view, the pruned full build alone (with or without
+/// Embree compiled in): seconds per run.
+const RUN: [&str; 13] = [
     "experiment",
     "builtin:tetra:3",
     "builtin:city:1",
@@ -30,6 +31,8 @@ const RUN: [&str; 11] = [
     "100,20",
     "--seeds",
     "2",
+    "--full-builders",
+    "pruned",
     "--ray-view",
     "16",
     "--quiet",

@@ -89,15 +89,15 @@ pub fn builder_label(builder: &str) -> String {
 /// Embree's build of `scene`'s triangles at quality `q` and its trace of `rays`: the row of results.csv,
 /// with T the `rtcCommitScene` time on a device with kdsample's thread count (after one untimed commit
 /// that starts Embree's threads, as `bench` and `../shared/peers/embree_peer.c` time it) and t_ray by
-/// [`super::trace::measure`] on the same rays as the k-d trees (Embree's rays start at the root; it counts
-/// no nodes or tests, so those columns stay empty).
+/// [`super::trace::measure`] on the same rays as the k-d trees, in turn with their reference tree
+/// (Embree's rays start at the root; it counts no nodes or tests, so those columns stay empty).
 #[cfg(feature = "embree")]
 pub fn embree_row(
     scene: &kdsample::scene::Scene,
     plan: &super::Plan,
     job: &super::Job,
     q: EmbreeQuality,
-    rays: Option<&super::trace::TraceRays>,
+    traced: Option<(&super::trace::TraceRays, &super::trace::Reference)>,
 ) -> Result<super::Row> {
     use crate::peers::embree::{Device, Mesh, Quality, Scene as EScene};
     use std::time::Instant;
@@ -133,9 +133,10 @@ pub fn embree_row(
         peak_rss_bytes: crate::memory::peak_rss_bytes(),
         ..super::Row::default()
     };
-    if let Some(rays) = rays {
+    if let Some((rays, reference)) = traced {
         let p = kdsample::kdtree::BuildParams::preset(preset);
-        row.set_trace(&super::trace::measure(&s, rays, &plan.timing), p.trav_cost as f64, p.isect_cost as f64);
+        let m = super::trace::measure(&s, rays, &plan.timing, Some(reference));
+        row.set_trace(&m, p.trav_cost as f64, p.isect_cost as f64);
         row.clear_counts();
     }
     Ok(row)
@@ -148,7 +149,7 @@ pub fn embree_row(
     _: &super::Plan,
     _: &super::Job,
     _: EmbreeQuality,
-    _: Option<&super::trace::TraceRays>,
+    _: Option<(&super::trace::TraceRays, &super::trace::Reference)>,
 ) -> Result<super::Row> {
     bail!("this kdsample was built without Embree; rebuild with `--features embree`")
 }

@@ -287,6 +287,11 @@ pub struct Row {
     pub trace_samples: Option<usize>,
     #[serde(default)]
     pub trace_spread: Option<f64>,
+    /// This tree's all-threads time over the scene's reference tree's (its first traced tree), sample by
+    /// sample in turn ([`trace::Reference`]); the times above are this ratio times the reference's first
+    /// measurement. Empty for the reference itself and untraced rows.
+    #[serde(default)]
+    pub trace_reference_ratio: Option<f64>,
 }
 
 /// The mode of a full build by one of `--full-builders` (an alternative to sampling in the verdict).
@@ -379,6 +384,7 @@ impl Row {
         let [p, s, b] = m;
         self.trace_samples = Some(timing.samples);
         self.trace_spread = Some(timing.spread);
+        self.trace_reference_ratio = timing.reference_ratio;
         self.primary_rays = Some(p.rays);
         self.primary_hit_fraction = Some(p.hit_fraction());
         self.primary_mrays_1t = Some(p.mrays(p.seconds_1t));
@@ -727,6 +733,7 @@ fn run_row(
     plan: &Plan,
     job: &Job,
     rays: &mut Option<TraceRays>,
+    reference: &mut Option<trace::Reference>,
 ) -> Result<(Row, KdTree)> {
     let Job { mode, percent, seed, .. } = *job;
     let preset = plan.preset(kind);
@@ -784,9 +791,12 @@ fn run_row(
             *rays = Some(make_rays(scene, &accel, tris, plan)?);
         }
         let rays = rays.as_ref().expect("made above");
-        let m = trace::measure(&accel, rays, &plan.timing);
+        let m = trace::measure(&accel, rays, &plan.timing, reference.as_ref());
         row.set_trace(&m, params.trav_cost as f64, params.isect_cost as f64);
         tree = accel.into_tree();
+        if reference.is_none() {
+            *reference = Some(trace::Reference::new(TriangleAccel::new(tree.clone(), tris), rays, &m.0));
+        }
     }
     Ok((row, tree))
 }
@@ -798,13 +808,27 @@ fn make_rays(scene: &Scene, accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], pla
     Ok(TraceRays::new(accel, tris, &view))
 }
 
-/// Makes the scene's rays from the preset's full build when no k-d row of this invocation has made them
-/// yet (a resumed run whose Embree rows are all that is left), so Embree traces the k-d trees' rays.
-fn ensure_rays(scene: &Scene, set: &PrimSet, plan: &Plan, rays: &mut Option<TraceRays>) -> Result<()> {
-    if let (None, PrimSet::Triangles(tris), true) = (&rays, set, plan.trace()) {
+/// Makes the scene's rays and reference tree from the preset's full build when no k-d row of this
+/// invocation has made them yet (a resumed run whose Embree rows are all that is left), so Embree traces
+/// the k-d trees' rays, timed against a k-d tree.
+fn ensure_rays(
+    scene: &Scene,
+    set: &PrimSet,
+    plan: &Plan,
+    rays: &mut Option<TraceRays>,
+    reference: &mut Option<trace::Reference>,
+) -> Result<()> {
+    if let (None, PrimSet::Triangles(tris), true) = (&reference, set, plan.trace()) {
         let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(100.0, 1) };
         let tree = set.sampled(&BuildParams::preset(plan.preset(PrimKind::Triangles)), &spec, 0)?.tree;
-        *rays = Some(make_rays(scene, &TriangleAccel::new(tree, tris), tris, plan)?);
+        let accel = TriangleAccel::new(tree, tris);
+        let r = match rays.take() {
+            Some(r) => r,
+            None => make_rays(scene, &accel, tris, plan)?,
+        };
+        let m = trace::measure(&accel, &r, &plan.timing, None);
+        *reference = Some(trace::Reference::new(accel, &r, &m.0));
+        *rays = Some(r);
     }
     Ok(())
 }
@@ -817,12 +841,14 @@ fn job_row(
     plan: &Plan,
     job: &Job,
     rays: &mut Option<TraceRays>,
+    reference: &mut Option<trace::Reference>,
 ) -> Result<(Row, Option<KdTree>)> {
     if let Some(FullBuild::Embree(q)) = job.builder {
-        ensure_rays(scene, set, plan, rays)?;
-        return Ok((full_build::embree_row(scene, plan, job, q, rays.as_ref())?, None));
+        ensure_rays(scene, set, plan, rays, reference)?;
+        let traced = rays.as_ref().zip(reference.as_ref());
+        return Ok((full_build::embree_row(scene, plan, job, q, traced)?, None));
     }
-    let (row, tree) = run_row(scene, set, job.kind, plan, job, rays)?;
+    let (row, tree) = run_row(scene, set, job.kind, plan, job, rays, reference)?;
     Ok((row, Some(tree)))
 }
 
@@ -982,6 +1008,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         }
         let mut current: Option<(PrimKind, PrimSet)> = None;
         let mut rays: Option<TraceRays> = None;
+        let mut reference: Option<trace::Reference> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();
         let mut stopped = false;
         for job in todo {
@@ -999,7 +1026,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
                 None => format!("{} {percent}%", mode.name()),
             };
             bar.set_message(format!("{scene_spec} {kind} {what} seed {seed}"));
-            let (row, tree) = job_row(&scene, set, plan, &job, &mut rays)?;
+            let (row, tree) = job_row(&scene, set, plan, &job, &mut rays, &mut reference)?;
             if let Some(tree) = tree.filter(|_| need_heat && draws_heatmap(plan, &job, &heat)) {
                 kept.push((percent, tree));
             }

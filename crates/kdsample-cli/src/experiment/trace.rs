@@ -254,15 +254,16 @@ impl TimingPolicy {
     /// At least 0.2 s of tracing per tree and its median known to 2%, at most 3 s.
     pub const DEFAULT: TimingPolicy = TimingPolicy { min_seconds: 0.2, max_seconds: 3.0 };
 
-    /// Whether `samples` (each sample's seconds) are enough.
-    fn done(&self, samples: &[f64]) -> bool {
-        let (n, total) = (samples.len(), samples.iter().sum::<f64>());
+    /// Whether the samples are enough: `seconds` each sample's tracing time, `values` what its spread is
+    /// judged on (the seconds, or their ratios to a reference's).
+    fn done(&self, seconds: &[f64], values: &[f64]) -> bool {
+        let (n, total) = (seconds.len(), seconds.iter().sum::<f64>());
         if self.min_seconds <= 0.0 {
             return n >= TIMING_RUNS;
         }
         n >= MAX_SAMPLES
             || (n >= 2 && total >= self.max_seconds)
-            || (n >= MIN_SAMPLES && total >= self.min_seconds && relative_spread(samples) <= MAX_SPREAD)
+            || (n >= MIN_SAMPLES && total >= self.min_seconds && relative_spread(values) <= MAX_SPREAD)
     }
 }
 
@@ -296,18 +297,55 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// How a tree's all-threads trace time was measured: samples taken and their relative spread.
+/// How a tree's all-threads trace time was measured: samples taken, their relative spread, and (timed
+/// against a [`Reference`]) the median ratio of its samples to the reference's beside them.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TraceTiming {
     pub samples: usize,
     pub spread: f64,
+    pub reference_ratio: Option<f64>,
+}
+
+/// The tree a scene's later trees are timed against, sample by sample in turn (A B A B), so that the
+/// machine's drift between rows cancels: the scene's first traced tree, its rays' start leaves, and its
+/// all-threads seconds per ray type as first measured (the level the later trees' ratios scale).
+pub struct Reference {
+    accel: TriangleAccel,
+    starts: [Vec<StartLeaf>; 3],
+    level: [f64; 3],
+}
+
+impl Reference {
+    /// `accel` as the reference of `rays`, with its seconds per type `m` measured alone.
+    pub fn new(accel: TriangleAccel, rays: &TraceRays, m: &[TypeMeasure; 3]) -> Reference {
+        let leaves = primary_leaves(&accel, &rays.primary);
+        let starts = RAY_TYPES.map(|t| rays.starts_in(&leaves, t));
+        Reference { accel, starts, level: m.map(|x| x.seconds) }
+    }
+
+    /// One all-threads pass of every ray type, seconds per type.
+    fn sample(&self, rays: &TraceRays) -> [f64; 3] {
+        [0, 1, 2].map(|i| {
+            let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
+            let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(&self.accel, r, *s, &mut NoCounters) as usize;
+            fastest(1, || rs.par_iter().zip(&self.starts[i]).map(q).sum())
+        })
+    }
 }
 
 /// Measures every ray type through `accel`: a counted pass (which also warms the caches), uncounted
 /// timing on one thread (the faster of [`TIMING_RUNS`]), then on all threads by `policy`: each type's
-/// time is its median over the samples. Shadow and bounce rays start in the leaf of their primary hit
-/// in this tree ([`TraceRays::starts`], untimed).
-pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays, policy: &TimingPolicy) -> ([TypeMeasure; 3], TraceTiming) {
+/// time is its median over the samples. With a `reference`, each sample is followed by one of the
+/// reference's, and a type's time is the median of the two's ratios times the reference's level: what
+/// the tree would have measured beside the reference's first measurement (the policy's spread is then the
+/// ratios'). Shadow and bounce rays start in the leaf of their primary hit in this tree
+/// ([`TraceRays::starts`], untimed).
+pub fn measure<A: Accelerator>(
+    accel: &A,
+    rays: &TraceRays,
+    policy: &TimingPolicy,
+    reference: Option<&Reference>,
+) -> ([TypeMeasure; 3], TraceTiming) {
     let leaves = primary_leaves(accel, &rays.primary);
     let starts = RAY_TYPES.map(|t| rays.starts_in(&leaves, t));
     let q = |t: RayType, (r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
@@ -317,21 +355,37 @@ pub fn measure<A: Accelerator>(accel: &A, rays: &TraceRays, policy: &TimingPolic
         let seconds_1t = fastest(TIMING_RUNS, || rs.iter().zip(&starts[i]).map(|x| q(t, x)).sum());
         TypeMeasure { rays: rs.len(), hits, seconds_1t, seconds: 0.0, counters }
     });
-    let (mut per_type, mut totals): ([Vec<f64>; 3], Vec<f64>) = (Default::default(), Vec::new());
-    while !policy.done(&totals) {
-        let mut total = 0.0;
-        for (i, t) in RAY_TYPES.into_iter().enumerate() {
-            let rs = rays.of(t);
-            let secs = fastest(1, || rs.par_iter().zip(&starts[i]).map(|x| q(t, x)).sum());
-            per_type[i].push(secs);
-            total += secs;
+    // Per type: seconds, or ratios to the reference's sample; per sample: seconds and the spread's values.
+    let (mut per_type, mut secs, mut noise): ([Vec<f64>; 3], Vec<f64>, Vec<f64>) = Default::default();
+    while !policy.done(&secs, &noise) {
+        let mine = [0, 1, 2].map(|i| {
+            let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
+            fastest(1, || rs.par_iter().zip(&starts[i]).map(|x| q(t, x)).sum())
+        });
+        let total: f64 = mine.iter().sum();
+        secs.push(total);
+        match reference {
+            Some(r) => {
+                let theirs = r.sample(rays);
+                for i in 0..3 {
+                    per_type[i].push(if theirs[i] > 0.0 { mine[i] / theirs[i] } else { 1.0 });
+                }
+                let t: f64 = theirs.iter().sum();
+                noise.push(if t > 0.0 { total / t } else { 1.0 });
+            }
+            None => {
+                for i in 0..3 {
+                    per_type[i].push(mine[i]);
+                }
+                noise.push(total);
+            }
         }
-        totals.push(total);
     }
-    for (mi, v) in m.iter_mut().zip(&per_type) {
-        mi.seconds = median(v);
+    for (i, (mi, v)) in m.iter_mut().zip(&per_type).enumerate() {
+        mi.seconds = median(v) * reference.map_or(1.0, |r| r.level[i]);
     }
-    (m, TraceTiming { samples: totals.len(), spread: relative_spread(&totals) })
+    let reference_ratio = reference.map(|_| median(&noise));
+    (m, TraceTiming { samples: secs.len(), spread: relative_spread(&noise), reference_ratio })
 }
 
 /// A heatmap written for the report: which tree, where, and its own largest per-pixel count.
@@ -424,7 +478,9 @@ mod tests {
         assert!(relative_spread(&outlier) < 2.0 * few, "{} {few}", relative_spread(&outlier));
         // The policy stops on a quiet measurement once it has the time, and never without MIN_SAMPLES.
         let p = TimingPolicy::DEFAULT;
-        assert!(!p.done(&[0.5, 0.5]) && p.done(&[0.1, 0.1, 0.1]) && !p.done(&[0.01, 0.01, 0.01]));
-        assert!(TimingPolicy { min_seconds: 0.0, max_seconds: 0.0 }.done(&[0.01; TIMING_RUNS]));
+        let done = |v: &[f64]| p.done(v, v);
+        assert!(!done(&[0.5, 0.5]) && done(&[0.1, 0.1, 0.1]) && !done(&[0.01, 0.01, 0.01]));
+        assert!(!p.done(&[0.1, 0.1, 0.1], &[1.0, 1.5, 0.7]), "noisy ratios to a reference go on");
+        assert!(TimingPolicy { min_seconds: 0.0, max_seconds: 0.0 }.done(&[0.01; TIMING_RUNS], &[1.0; TIMING_RUNS]));
     }
 }
