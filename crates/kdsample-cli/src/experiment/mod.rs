@@ -366,6 +366,7 @@ impl Row {
     }
 
     /// Empties the node and test counts and the costs made of them (an Embree row: Embree counts nothing).
+    #[cfg_attr(not(feature = "embree"), allow(dead_code))]
     fn clear_counts(&mut self) {
         for t in [&mut self.primary_nodes_per_ray, &mut self.primary_tests_per_ray, &mut self.primary_measured_cost] {
             *t = None;
