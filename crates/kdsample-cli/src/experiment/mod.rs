@@ -992,18 +992,8 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
             continue;
         }
         bar.set_message(format!("{scene_spec}: loading"));
-        // A point cloud will do when no triangle rows are asked for.
-        let load_kind = if plan.kinds.contains(&PrimKind::Triangles) { PrimKind::Triangles } else { plan.kinds[0] };
-        if let Some(tris) = builtin_triangles(scene_spec) {
-            check_scene_fits(plan, scene_spec, tris, crate::memory::rss_bytes().unwrap_or(0))?;
-        }
-        let scene = Scene::load_as(scene_spec, load_kind).with_context(|| format!("loading scene {scene_spec}"))?;
+        let scene = load_scene(plan, scene_spec)?;
         let need_heat = need_heat && !scene.is_point_cloud();
-        // A view the scene cannot give (`--view camera` without a camera) fails before its first build.
-        if plan.trace() && plan.kinds.contains(&PrimKind::Triangles) {
-            trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
-                .with_context(|| format!("scene {scene_spec}"))?;
-        }
         for note in &scene.notes {
             bar.println(format!("{scene_spec}: {note}"));
         }
@@ -1055,6 +1045,23 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
         RunEnd::Complete
     };
     Ok((rows, end))
+}
+
+/// Loads a scene for the plan's rows (a point cloud will do when no triangle rows are asked for), after
+/// checking that a built-in fits; a view the scene cannot give (`--view camera` without a camera) fails
+/// here, before its first build.
+fn load_scene(plan: &Plan, spec: &str) -> Result<Scene> {
+    let triangles = plan.kinds.contains(&PrimKind::Triangles);
+    let load_kind = if triangles { PrimKind::Triangles } else { plan.kinds[0] };
+    if let Some(tris) = builtin_triangles(spec) {
+        check_scene_fits(plan, spec, tris, crate::memory::rss_bytes().unwrap_or(0))?;
+    }
+    let scene = Scene::load_as(spec, load_kind).with_context(|| format!("loading scene {spec}"))?;
+    if plan.trace() && triangles {
+        trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
+            .with_context(|| format!("scene {spec}"))?;
+    }
+    Ok(scene)
 }
 
 /// Fails early when a built-in scene of `tris` triangles would not fit for one of the plan's kinds.
