@@ -62,6 +62,8 @@ fn run_block(dir: &Path, code: &str) -> std::process::Output {
         .current_dir(dir)
         .env("PATH", path)
         .env("KDSAMPLE_PROGRESS_AFTER", "3600")
+        // The examples' outputs are checked, not their times: two timing passes per tree.
+        .env("KDSAMPLE_MIN_TRACE_SECONDS", "0")
         .output()
         .expect("run bash")
 }

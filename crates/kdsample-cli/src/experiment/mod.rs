@@ -135,9 +135,11 @@ pub struct ExperimentArgs {
     /// Build-only sweep: trace no rays and draw no heatmaps (as --ray-view 0); SAH costs only.
     #[arg(long)]
     pub no_trace: bool,
-    /// Least tracing per tree, in seconds, repeated until its median is known to 2% (0: two passes).
-    #[arg(long, value_name = "S", default_value_t = trace::TimingPolicy::DEFAULT.min_seconds)]
-    pub min_trace_seconds: f64,
+    /// Least tracing per tree in seconds, until its median is known to 2% (0: two passes; default: 0.2).
+    ///
+    /// The default is $KDSAMPLE_MIN_TRACE_SECONDS where set (scripted runs that check outputs, not times).
+    #[arg(long, value_name = "S")]
+    pub min_trace_seconds: Option<f64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -477,6 +479,23 @@ pub struct Plan {
     pub timing: trace::TimingPolicy,
 }
 
+/// The least tracing per tree: `--min-trace-seconds`, else `$KDSAMPLE_MIN_TRACE_SECONDS` (for scripted
+/// runs that check outputs, not times: 0 takes two passes), else 0.2 s; in 0..=60.
+fn min_trace_seconds(flag: Option<f64>) -> Result<f64> {
+    const VAR: &str = "KDSAMPLE_MIN_TRACE_SECONDS";
+    let (s, from) = match (flag, std::env::var(VAR)) {
+        (Some(s), _) => (s, "--min-trace-seconds".to_string()),
+        (None, Ok(v)) => {
+            (v.trim().parse().map_err(|_| anyhow::anyhow!("{VAR}={v:?} is not a number"))?, VAR.to_string())
+        }
+        (None, Err(_)) => (trace::TimingPolicy::DEFAULT.min_seconds, String::new()),
+    };
+    if !(s.is_finite() && (0.0..=60.0).contains(&s)) {
+        bail!("{from} must be in 0..=60, got {s}");
+    }
+    Ok(s)
+}
+
 /// Whether every scene is a user's file: then `--kind` defaults to triangles (a user's rays hit its
 /// surface; nobody asked about its vertices) and the triangles' preset to `fast` (the saving is measured
 /// against the fastest full build we have). A run that names a built-in keeps the thesis's two kinds
@@ -543,9 +562,7 @@ impl Plan {
         if a.ray_view > MAX_RAY_VIEW {
             bail!("--ray-view: {} is more than {MAX_RAY_VIEW} pixels a side", a.ray_view);
         }
-        if !(a.min_trace_seconds.is_finite() && (0.0..=60.0).contains(&a.min_trace_seconds)) {
-            bail!("--min-trace-seconds must be in 0..=60, got {}", a.min_trace_seconds);
-        }
+        let min_trace_seconds = min_trace_seconds(a.min_trace_seconds)?;
         if !(a.ray_budget.is_finite() && a.ray_budget >= 0.0) {
             bail!("--ray-budget must be a finite number >= 0, got {}", a.ray_budget);
         }
@@ -571,8 +588,8 @@ impl Plan {
             quick: a.quick,
             shard: a.shard,
             timing: trace::TimingPolicy {
-                min_seconds: a.min_trace_seconds,
-                max_seconds: trace::TimingPolicy::DEFAULT.max_seconds.max(a.min_trace_seconds),
+                min_seconds: min_trace_seconds,
+                max_seconds: trace::TimingPolicy::DEFAULT.max_seconds.max(min_trace_seconds),
             },
         })
     }
