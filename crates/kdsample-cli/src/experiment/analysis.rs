@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use super::context::Thesis;
 use super::format::{range_text, ray_count, scene_title};
-use super::full_build::{builder_label, is_embree};
+use super::full_build::{builder_label, embree_quality, is_embree};
 use super::summary::*;
 
 /// Seconds per SAH unit when no triangle ray measurement of the scene exists (a nominal 1 ns).
@@ -582,7 +582,7 @@ fn verdict_text(r: &Recommendation) -> String {
         let label = builder_label(chosen);
         let how = format!(
             "Embree 3's rtcCommitScene at RTC_BUILD_QUALITY_{}, rays by rtcIntersect1 / rtcOccluded1",
-            chosen.trim_start_matches("embree-").to_uppercase()
+            embree_quality(chosen).unwrap_or_default()
         );
         let own = r
             .without_embree

@@ -78,10 +78,15 @@ pub fn is_embree(builder: &str) -> bool {
     builder.starts_with(EMBREE_PREFIX)
 }
 
+/// The build quality an Embree `builder` column names, as Embree spells it (`MEDIUM`, `HIGH`).
+pub fn embree_quality(builder: &str) -> Option<String> {
+    builder.strip_prefix(EMBREE_PREFIX).map(str::to_uppercase)
+}
+
 /// A builder column as words: `Embree MEDIUM`, or `pruned:64 builder`.
 pub fn builder_label(builder: &str) -> String {
-    match builder.strip_prefix(EMBREE_PREFIX) {
-        Some(q) => format!("Embree {}", q.to_uppercase()),
+    match embree_quality(builder) {
+        Some(q) => format!("Embree {q}"),
         None => format!("{builder} builder"),
     }
 }
@@ -97,7 +102,7 @@ pub fn embree_row(
     plan: &super::Plan,
     job: &super::Job,
     q: EmbreeQuality,
-    traced: Option<(&super::trace::TraceRays, &super::trace::Reference)>,
+    traced: Option<&super::Traced>,
 ) -> Result<super::Row> {
     use crate::peers::embree::{Device, Mesh, Quality, Scene as EScene};
     use std::time::Instant;
@@ -149,7 +154,7 @@ pub fn embree_row(
     _: &super::Plan,
     _: &super::Job,
     _: EmbreeQuality,
-    _: Option<(&super::trace::TraceRays, &super::trace::Reference)>,
+    _: Option<&super::Traced>,
 ) -> Result<super::Row> {
     bail!("this kdsample was built without Embree; rebuild with `--features embree`")
 }

@@ -383,7 +383,7 @@ impl Row {
     }
 
     /// Fills the ray columns from a measurement with the tree's costs `trav` and `isect`.
-    fn set_trace(&mut self, (m, timing): &([trace::TypeMeasure; 3], trace::TraceTiming), trav: f64, isect: f64) {
+    fn set_trace(&mut self, (m, timing): &trace::Measure, trav: f64, isect: f64) {
         let [p, s, b] = m;
         self.trace_samples = Some(timing.samples);
         self.trace_spread = Some(timing.spread);
@@ -742,16 +742,20 @@ pub fn write_rows(path: &Path, rows: &[Row]) -> Result<()> {
     write_atomic(path, &bytes)
 }
 
-/// Runs one sampled build and makes its row; traces `rays` (made from the first traced tree) through a
-/// triangle tree when the plan traces. Returns the tree too, for heatmaps.
+/// The scene's rays and the reference tree its later trees are timed against, both from its first
+/// traced tree ([`first_traced`]).
+type Traced = (TraceRays, trace::Reference);
+
+/// Runs one sampled build and makes its row; traces the scene's rays through a triangle tree when the
+/// plan traces (the first traced tree makes them and becomes the reference: `traced`). Returns the tree
+/// too, for heatmaps.
 fn run_row(
     scene: &Scene,
     set: &PrimSet,
     kind: PrimKind,
     plan: &Plan,
     job: &Job,
-    rays: &mut Option<TraceRays>,
-    reference: &mut Option<trace::Reference>,
+    traced: &mut Option<Traced>,
 ) -> Result<(Row, KdTree)> {
     let Job { mode, percent, seed, .. } = *job;
     let preset = plan.preset(kind);
@@ -805,48 +809,48 @@ fn run_row(
         && plan.trace()
     {
         let accel = TriangleAccel::new(tree, tris);
-        if rays.is_none() {
-            *rays = Some(make_rays(scene, &accel, tris, plan)?);
-        }
-        let rays = rays.as_ref().expect("made above");
-        let m = trace::measure(&accel, rays, &plan.timing, reference.as_ref());
+        let m = match traced {
+            Some((rays, reference)) => {
+                let m = trace::measure(&accel, rays, &plan.timing, Some(reference));
+                tree = accel.into_tree();
+                m
+            }
+            None => {
+                tree = accel.tree().clone();
+                let (m, t) = first_traced(scene, accel, tris, plan)?;
+                *traced = Some(t);
+                m
+            }
+        };
         row.set_trace(&m, params.trav_cost as f64, params.isect_cost as f64);
-        tree = accel.into_tree();
-        if reference.is_none() {
-            *reference = Some(trace::Reference::new(TriangleAccel::new(tree.clone(), tris), rays, &m.0));
-        }
     }
     Ok((row, tree))
 }
 
-/// The scene's rays (its view's primary rays, and the secondary rays from their hits in `accel`).
-fn make_rays(scene: &Scene, accel: &TriangleAccel, tris: &[[glam::Vec3; 3]], plan: &Plan) -> Result<TraceRays> {
+/// The scene's first traced tree `accel`: its primary hits place the scene's rays (its view's primary
+/// rays, and the secondary rays from their hits), it is measured alone, and it becomes the reference.
+fn first_traced(
+    scene: &Scene,
+    accel: TriangleAccel,
+    tris: &[[glam::Vec3; 3]],
+    plan: &Plan,
+) -> Result<(trace::Measure, Traced)> {
     let (view, _) = trace::scene_view(scene.camera.as_ref(), &scene.bounds, &plan.view, plan.ray_view)
         .with_context(|| format!("scene {}", scene.name))?;
-    Ok(TraceRays::new(accel, tris, &view))
+    let rays = TraceRays::new(&accel, tris, &view);
+    let m = trace::measure(&accel, &rays, &plan.timing, None);
+    let reference = trace::Reference::new(accel, &rays, &m.0);
+    Ok((m, (rays, reference)))
 }
 
 /// Makes the scene's rays and reference tree from the preset's full build when no k-d row of this
 /// invocation has made them yet (a resumed run whose Embree rows are all that is left), so Embree traces
 /// the k-d trees' rays, timed against a k-d tree.
-fn ensure_rays(
-    scene: &Scene,
-    set: &PrimSet,
-    plan: &Plan,
-    rays: &mut Option<TraceRays>,
-    reference: &mut Option<trace::Reference>,
-) -> Result<()> {
-    if let (None, PrimSet::Triangles(tris), true) = (&reference, set, plan.trace()) {
+fn ensure_traced(scene: &Scene, set: &PrimSet, plan: &Plan, traced: &mut Option<Traced>) -> Result<()> {
+    if let (None, PrimSet::Triangles(tris), true) = (&traced, set, plan.trace()) {
         let spec = SampleSpec { depth_from: plan.depth_from, ..SampleSpec::new(100.0, 1) };
         let tree = set.sampled(&BuildParams::preset(plan.preset(PrimKind::Triangles)), &spec, 0)?.tree;
-        let accel = TriangleAccel::new(tree, tris);
-        let r = match rays.take() {
-            Some(r) => r,
-            None => make_rays(scene, &accel, tris, plan)?,
-        };
-        let m = trace::measure(&accel, &r, &plan.timing, None);
-        *reference = Some(trace::Reference::new(accel, &r, &m.0));
-        *rays = Some(r);
+        *traced = Some(first_traced(scene, TriangleAccel::new(tree, tris), tris, plan)?.1);
     }
     Ok(())
 }
@@ -858,15 +862,13 @@ fn job_row(
     set: &PrimSet,
     plan: &Plan,
     job: &Job,
-    rays: &mut Option<TraceRays>,
-    reference: &mut Option<trace::Reference>,
+    traced: &mut Option<Traced>,
 ) -> Result<(Row, Option<KdTree>)> {
     if let Some(FullBuild::Embree(q)) = job.builder {
-        ensure_rays(scene, set, plan, rays, reference)?;
-        let traced = rays.as_ref().zip(reference.as_ref());
-        return Ok((full_build::embree_row(scene, plan, job, q, traced)?, None));
+        ensure_traced(scene, set, plan, traced)?;
+        return Ok((full_build::embree_row(scene, plan, job, q, traced.as_ref())?, None));
     }
-    let (row, tree) = run_row(scene, set, job.kind, plan, job, rays, reference)?;
+    let (row, tree) = run_row(scene, set, job.kind, plan, job, traced)?;
     Ok((row, Some(tree)))
 }
 
@@ -1015,8 +1017,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
             bar.println(format!("{scene_spec}: {note}"));
         }
         let mut current: Option<(PrimKind, PrimSet)> = None;
-        let mut rays: Option<TraceRays> = None;
-        let mut reference: Option<trace::Reference> = None;
+        let mut traced: Option<Traced> = None;
         let mut kept: Vec<(f64, KdTree)> = Vec::new();
         let mut stopped = false;
         for job in todo {
@@ -1034,7 +1035,7 @@ pub fn run_rows_until(plan: &Plan) -> Result<(Vec<Row>, RunEnd)> {
                 None => format!("{} {percent}%", mode.name()),
             };
             bar.set_message(format!("{scene_spec} {kind} {what} seed {seed}"));
-            let (row, tree) = job_row(&scene, set, plan, &job, &mut rays, &mut reference)?;
+            let (row, tree) = job_row(&scene, set, plan, &job, &mut traced)?;
             if let Some(tree) = tree.filter(|_| need_heat && draws_heatmap(plan, &job, &heat)) {
                 kept.push((percent, tree));
             }

@@ -318,20 +318,28 @@ pub struct Reference {
 impl Reference {
     /// `accel` as the reference of `rays`, with its seconds per type `m` measured alone.
     pub fn new(accel: TriangleAccel, rays: &TraceRays, m: &[TypeMeasure; 3]) -> Reference {
-        let leaves = primary_leaves(&accel, &rays.primary);
-        let starts = RAY_TYPES.map(|t| rays.starts_in(&leaves, t));
+        let starts = type_starts(&accel, rays);
         Reference { accel, starts, level: m.map(|x| x.seconds) }
     }
-
-    /// One all-threads pass of every ray type, seconds per type.
-    fn sample(&self, rays: &TraceRays) -> [f64; 3] {
-        [0, 1, 2].map(|i| {
-            let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
-            let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(&self.accel, r, *s, &mut NoCounters) as usize;
-            fastest(1, || rs.par_iter().zip(&self.starts[i]).map(q).sum())
-        })
-    }
 }
+
+/// Where each ray of each type starts in `accel` ([`TraceRays::starts_in`] from one untimed primary pass).
+fn type_starts<A: Accelerator>(accel: &A, rays: &TraceRays) -> [Vec<StartLeaf>; 3] {
+    let leaves = primary_leaves(accel, &rays.primary);
+    RAY_TYPES.map(|t| rays.starts_in(&leaves, t))
+}
+
+/// One all-threads pass of every ray type through `accel` from `starts`: seconds per type.
+fn all_threads_pass<A: Accelerator>(accel: &A, rays: &TraceRays, starts: &[Vec<StartLeaf>; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| {
+        let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
+        let q = |(r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
+        fastest(1, || rs.par_iter().zip(&starts[i]).map(q).sum())
+    })
+}
+
+/// A tree's measurement: per ray type, and how the all-threads time was taken.
+pub type Measure = ([TypeMeasure; 3], TraceTiming);
 
 /// Measures every ray type through `accel`: a counted pass (which also warms the caches), uncounted
 /// timing on one thread (the faster of [`TIMING_RUNS`]), then on all threads by `policy`: each type's
@@ -345,9 +353,8 @@ pub fn measure<A: Accelerator>(
     rays: &TraceRays,
     policy: &TimingPolicy,
     reference: Option<&Reference>,
-) -> ([TypeMeasure; 3], TraceTiming) {
-    let leaves = primary_leaves(accel, &rays.primary);
-    let starts = RAY_TYPES.map(|t| rays.starts_in(&leaves, t));
+) -> Measure {
+    let starts = type_starts(accel, rays);
     let q = |t: RayType, (r, s): (&Ray, &StartLeaf)| t.query_from(accel, r, *s, &mut NoCounters) as usize;
     let mut m = [0, 1, 2].map(|i| {
         let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
@@ -358,15 +365,12 @@ pub fn measure<A: Accelerator>(
     // Per type: seconds, or ratios to the reference's sample; per sample: seconds and the spread's values.
     let (mut per_type, mut secs, mut noise): ([Vec<f64>; 3], Vec<f64>, Vec<f64>) = Default::default();
     while !policy.done(&secs, &noise) {
-        let mine = [0, 1, 2].map(|i| {
-            let (t, rs) = (RAY_TYPES[i], rays.of(RAY_TYPES[i]));
-            fastest(1, || rs.par_iter().zip(&starts[i]).map(|x| q(t, x)).sum())
-        });
+        let mine = all_threads_pass(accel, rays, &starts);
         let total: f64 = mine.iter().sum();
         secs.push(total);
         match reference {
             Some(r) => {
-                let theirs = r.sample(rays);
+                let theirs = all_threads_pass(&r.accel, rays, &r.starts);
                 for i in 0..3 {
                     per_type[i].push(if theirs[i] > 0.0 { mine[i] / theirs[i] } else { 1.0 });
                 }
