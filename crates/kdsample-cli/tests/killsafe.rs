@@ -32,6 +32,9 @@ fn args_seeds(out: &Path, seeds: &str) -> Vec<String> {
         "100,50,10",
         "--seeds",
         seeds,
+        // The row counts below hold with or without Embree compiled in.
+        "--full-builders",
+        "pruned",
         "--ray-view",
         "16",
         "--quiet",
