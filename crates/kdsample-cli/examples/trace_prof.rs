@@ -3,13 +3,14 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+halves` for all threads (rayon; rayon in runs of N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TriangleAccel, Triangles};
 use kdsample::scene::Scene;
 use kdsample_cli::bench::{ViewRays, median};
 use kdsample_cli::experiment::trace::RayType;
+use rayon::prelude::*;
 use std::time::Instant;
 
 fn main() {
@@ -74,27 +75,60 @@ fn main() {
         }
         (rays, starts) = (order.iter().map(|&i| rays[i]).collect(), order.iter().map(|&i| starts[i]).collect());
     }
+    #[cfg(feature = "embree")]
+    let mesh = kdsample_cli::peers::embree::Mesh::new(&scene.positions, &scene.triangles).expect("Embree mesh");
+    #[cfg(feature = "embree")]
+    let device = kdsample_cli::peers::embree::Device::new(&format!("threads={}", rayon::current_num_threads()))
+        .expect("Embree device");
+    #[cfg(feature = "embree")]
+    let embree = |q| {
+        let mut s = kdsample_cli::peers::embree::Scene::new(&device, &mesh, q).expect("Embree scene");
+        s.commit().expect("Embree build");
+        s
+    };
+    #[cfg(feature = "embree")]
+    let (medium, high) = {
+        use kdsample_cli::peers::embree::Quality;
+        let wants = |q: &str| variants.iter().any(|v| v.starts_with(q));
+        (wants("embree-medium").then(|| embree(Quality::Medium)), wants("embree-high").then(|| embree(Quality::High)))
+    };
     let mut times = vec![Vec::new(); variants.len()];
     for round in 0..rounds {
         for k in 0..variants.len() {
             // Rotate the order each round so that no variant always runs first.
             let i = (k + round) % variants.len();
             let name = variants[i].as_str();
-            let (from, packet) = set_variant(&mut accel, name);
+            let spread = spread_of(name);
             let (t0, c0) = (Instant::now(), cpu_seconds());
-            let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
-            let n = if packet {
-                rays.chunks(8).map(|c| packet_hits(&accel, ty, c, &mut NoCounters)).sum()
+            let n = if name.starts_with("embree") {
+                #[cfg(feature = "embree")]
+                {
+                    let s = if name.starts_with("embree-high") { high.as_ref() } else { medium.as_ref() };
+                    let s = s.expect("built above");
+                    pass(spread, rays.len(), |j| ty.query(s, &rays[j], &mut NoCounters))
+                }
+                #[cfg(not(feature = "embree"))]
+                panic!("{name}: build with --features embree")
             } else {
-                (0..rays.len()).filter(|&j| ty.query_from(&accel, &rays[j], start(j), &mut NoCounters)).count()
+                let (from, packet) = set_variant(&mut accel, name);
+                let accel = &accel;
+                let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
+                match spread {
+                    Spread::One if packet => rays.chunks(8).map(|c| packet_hits(accel, ty, c, &mut NoCounters)).sum(),
+                    _ => pass(spread, rays.len(), |j| ty.query_from(accel, &rays[j], start(j), &mut NoCounters)),
+                }
             };
             let wall = rays.len() as f64 / t0.elapsed().as_secs_f64() * 1e-6;
-            let mrays = rays.len() as f64 / (cpu_seconds() - c0) * 1e-6;
+            // All-threads variants count wall time per thread (their threads' CPU time is not this thread's).
+            let mrays = match spread {
+                Spread::One => rays.len() as f64 / (cpu_seconds() - c0) * 1e-6,
+                _ => wall / rayon::current_num_threads() as f64,
+            };
             println!("{which} {name}: {mrays:.3} Mrays/s per CPU second, {wall:.3} per wall second ({n} hits)");
             times[i].push(mrays);
         }
     }
-    for name in &variants {
+    for name in variants.iter().filter(|v| !v.starts_with("embree")) {
         let mut c = RayCounters::default();
         let (from, packet) = set_variant(&mut accel, name);
         if packet {
@@ -111,13 +145,57 @@ fn main() {
     let base_best = times[0].iter().cloned().fold(0.0, f64::max);
     for (name, t) in variants.iter().zip(&times) {
         let (m, best) = (median(t), t.iter().cloned().fold(0.0, f64::max));
+        // The median of the round-by-round ratios: each round's pair ran back to back, so a machine
+        // whose speed drifts between rounds moves both alike.
+        let ratios: Vec<f64> = t.iter().zip(&times[0]).map(|(a, b)| a / b).collect();
         println!(
-            "median {which} {name}: {m:.3} Mrays/s per CPU second, {:.3}x {} (best {best:.3}, {:.3}x)",
+            "median {which} {name}: {m:.3} Mrays/s per CPU second, {:.3}x {} (best {best:.3}, {:.3}x; per round {:.3}x)",
             m / base,
             variants[0],
-            best / base_best
+            best / base_best,
+            median(&ratios)
         );
     }
+}
+
+/// How a variant spreads its rays over threads (`+par`: rayon; `+minN`: rayon in runs of at least N
+/// rays; `+halves`: one contiguous part per thread); all-threads variants report wall time per thread.
+#[derive(Clone, Copy)]
+enum Spread {
+    One,
+    Rayon,
+    Chunks(usize),
+    Halves,
+}
+
+/// How many of the rays `0..n` `hit` answers true for, spread over threads as `spread` says.
+fn pass(spread: Spread, n: usize, hit: impl Fn(usize) -> bool + Sync) -> usize {
+    match spread {
+        Spread::One => (0..n).filter(|&j| hit(j)).count(),
+        Spread::Rayon => (0..n).into_par_iter().filter(|&j| hit(j)).count(),
+        Spread::Chunks(k) => (0..n).into_par_iter().with_min_len(k).filter(|&j| hit(j)).count(),
+        Spread::Halves => {
+            let threads = rayon::current_num_threads();
+            let (per, hit) = (n.div_ceil(threads), &hit);
+            std::thread::scope(|s| {
+                let parts: Vec<_> = (0..threads)
+                    .map(|t| s.spawn(move || (t * per..((t + 1) * per).min(n)).filter(|&j| hit(j)).count()))
+                    .collect();
+                parts.into_iter().map(|p| p.join().expect("a tracing thread")).sum()
+            })
+        }
+    }
+}
+
+fn spread_of(name: &str) -> Spread {
+    let flags: Vec<&str> = name.split('+').skip(1).collect();
+    if flags.contains(&"par") {
+        return Spread::Rayon;
+    }
+    if flags.contains(&"halves") {
+        return Spread::Halves;
+    }
+    flags.iter().find_map(|f| f.strip_prefix("min")?.parse().ok()).map_or(Spread::One, Spread::Chunks)
 }
 
 /// Hits among `rays` (at most 8) traced as packets from the root.
@@ -141,7 +219,8 @@ fn set_variant(accel: &mut TriangleAccel, name: &str) -> (bool, bool) {
     let kernel = *Kernel::ALL.iter().find(|k| k.name() == kname).expect("known kernel");
     accel.set_kernel(kernel);
     let flags: Vec<&str> = parts.collect();
-    assert!(flags.iter().all(|f| ["wide", "from", "packet"].contains(f)), "unknown variant flag in {name}");
+    let known = |f: &&str| ["wide", "from", "packet", "par", "halves"].contains(f) || f.starts_with("min");
+    assert!(flags.iter().all(known), "unknown variant flag in {name}");
     let t = Traversal::ALL.into_iter().find(|t| flags.contains(&t.name())).unwrap_or(Traversal::Binary);
     accel.set_traversal(t);
     (flags.contains(&"from"), flags.contains(&"packet"))

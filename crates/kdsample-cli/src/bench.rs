@@ -203,16 +203,17 @@ pub fn median(v: &[f64]) -> f64 {
     if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) }
 }
 
-/// Times `f` `runs` times and returns the median seconds.
-fn time_median(runs: usize, mut f: impl FnMut()) -> f64 {
-    let t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let t0 = Instant::now();
-            f();
-            t0.elapsed().as_secs_f64()
-        })
-        .collect();
-    median(&t)
+/// Times `one` and `all` in turn (one, all, one, all: `runs` pairs) and returns each one's median
+/// seconds. In turn, not each `runs` times in a block, so that a host whose speed moves between the
+/// two blocks (a vCPU's sibling busy, a boost lost) moves both alike and their ratio, the scaling, holds.
+pub fn time_pairs(runs: usize, mut one: impl FnMut(), mut all: impl FnMut()) -> (f64, f64) {
+    let time = |f: &mut dyn FnMut()| {
+        let t0 = Instant::now();
+        f();
+        t0.elapsed().as_secs_f64()
+    };
+    let (a, b): (Vec<f64>, Vec<f64>) = (0..runs.max(1)).map(|_| (time(&mut one), time(&mut all))).unzip();
+    (median(&a), median(&b))
 }
 
 /// Builds `repeat` times (the full build, or the sampled pipeline with `sample`) and measures trace
@@ -253,12 +254,11 @@ pub fn trace_report(
         // One untimed pass first, so that no timed pass pays for first touches of a new tree's pages
         // (each interleaved round traces a tree built just before).
         std::hint::black_box(rs.par_iter().zip(&starts).map(q).sum::<usize>());
-        let one = time_median(repeat, || {
-            std::hint::black_box(rs.iter().zip(&starts).map(q).sum::<usize>());
-        });
-        let all = time_median(repeat, || {
-            std::hint::black_box(rs.par_iter().zip(&starts).map(q).sum::<usize>());
-        });
+        let (one, all) = time_pairs(
+            repeat,
+            || _ = std::hint::black_box(rs.iter().zip(&starts).map(q).sum::<usize>()),
+            || _ = std::hint::black_box(rs.par_iter().zip(&starts).map(q).sum::<usize>()),
+        );
         let (c, hits) = count_from(accel, t, rs, &starts);
         (one, all, c, hits)
     };
@@ -782,4 +782,33 @@ pub fn render_tables(tables: &[PeerTable]) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::RefCell;
+
+    #[test]
+    fn time_pairs_runs_the_two_passes_in_turn_and_gives_each_its_own_median() {
+        let order = RefCell::new(String::new());
+        let sleep = |ms| std::thread::sleep(std::time::Duration::from_millis(ms));
+        let (one, all) = time_pairs(
+            3,
+            || {
+                order.borrow_mut().push('a');
+                sleep(1);
+            },
+            || {
+                order.borrow_mut().push('b');
+                sleep(12);
+            },
+        );
+        assert_eq!(order.into_inner(), "ababab");
+        assert!(one >= 0.001 && all >= 0.012 && all > one, "one {one} s, all {all} s");
+        // At least one pair, whatever `runs` says.
+        let n = RefCell::new(0);
+        time_pairs(0, || *n.borrow_mut() += 1, || *n.borrow_mut() += 10);
+        assert_eq!(n.into_inner(), 11);
+    }
 }

@@ -8,8 +8,6 @@
 pub mod embree;
 pub mod pbrt3;
 
-use std::time::Instant;
-
 use anyhow::{Context, Result, bail};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -123,8 +121,9 @@ impl Trace {
     }
 }
 
-/// Times `query` over `rays`: one untimed pass, then the median of `repeat` passes on one thread and of
-/// `repeat` on all threads (rayon; `init` makes each task's per-thread state, e.g. an Embree context).
+/// Times `query` over `rays`: one untimed pass, then the medians of `repeat` passes on one thread and on
+/// all threads (rayon), in turn ([`crate::bench::time_pairs`]); `init` makes each task's per-thread
+/// state, e.g. an Embree context.
 pub fn trace<S>(
     rays: &[Ray],
     repeat: usize,
@@ -158,17 +157,8 @@ pub fn trace_by<S>(
             .sum::<usize>()
     };
     let count = one();
-    let time = |f: &dyn Fn() -> usize| {
-        let t: Vec<f64> = (0..repeat.max(1))
-            .map(|_| {
-                let t0 = Instant::now();
-                std::hint::black_box(f());
-                t0.elapsed().as_secs_f64()
-            })
-            .collect();
-        median(&t)
-    };
-    let (t1, tn) = (time(&one), time(&all));
+    let (t1, tn) =
+        crate::bench::time_pairs(repeat, || _ = std::hint::black_box(one()), || _ = std::hint::black_box(all()));
     let mrays = |t: f64| if t > 0.0 { rays.len() as f64 / t * 1e-6 } else { 0.0 };
     Trace { mrays_1t: mrays(t1), mrays: mrays(tn), count, rays: rays.len() }
 }
@@ -337,7 +327,7 @@ fn embree_rows(scene: &Scene, rays: &ViewRays, repeat: usize, peers: &[Peer]) ->
         EScene::new(dev, &mesh, q)?.commit()?;
         median_of(repeat, || {
             let mut s = EScene::new(dev, &mesh, q)?;
-            let t0 = Instant::now();
+            let t0 = std::time::Instant::now();
             s.commit()?;
             Ok(t0.elapsed().as_secs_f64())
         })
