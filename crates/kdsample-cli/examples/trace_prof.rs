@@ -3,7 +3,7 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+halves` for all threads (rayon; rayon in runs of N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+maxN` / `+halves` for all threads (rayon; rayon in runs of at least / at most N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TriangleAccel, Triangles};
@@ -165,6 +165,8 @@ enum Spread {
     One,
     Rayon,
     Chunks(usize),
+    /// Rayon in runs of at most N rays (`+maxN`).
+    AtMost(usize),
     Halves,
 }
 
@@ -174,6 +176,7 @@ fn pass(spread: Spread, n: usize, hit: impl Fn(usize) -> bool + Sync) -> usize {
         Spread::One => (0..n).filter(|&j| hit(j)).count(),
         Spread::Rayon => (0..n).into_par_iter().filter(|&j| hit(j)).count(),
         Spread::Chunks(k) => (0..n).into_par_iter().with_min_len(k).filter(|&j| hit(j)).count(),
+        Spread::AtMost(k) => (0..n).into_par_iter().with_max_len(k).filter(|&j| hit(j)).count(),
         Spread::Halves => {
             let threads = rayon::current_num_threads();
             let (per, hit) = (n.div_ceil(threads), &hit);
@@ -194,6 +197,9 @@ fn spread_of(name: &str) -> Spread {
     }
     if flags.contains(&"halves") {
         return Spread::Halves;
+    }
+    if let Some(k) = flags.iter().find_map(|f| f.strip_prefix("max")?.parse().ok()) {
+        return Spread::AtMost(k);
     }
     flags.iter().find_map(|f| f.strip_prefix("min")?.parse().ok()).map_or(Spread::One, Spread::Chunks)
 }
@@ -219,7 +225,9 @@ fn set_variant(accel: &mut TriangleAccel, name: &str) -> (bool, bool) {
     let kernel = *Kernel::ALL.iter().find(|k| k.name() == kname).expect("known kernel");
     accel.set_kernel(kernel);
     let flags: Vec<&str> = parts.collect();
-    let known = |f: &&str| ["wide", "from", "packet", "par", "halves"].contains(f) || f.starts_with("min");
+    let known = |f: &&str| {
+        ["wide", "from", "packet", "par", "halves"].contains(f) || f.starts_with("min") || f.starts_with("max")
+    };
     assert!(flags.iter().all(known), "unknown variant flag in {name}");
     let t = Traversal::ALL.into_iter().find(|t| flags.contains(&t.name())).unwrap_or(Traversal::Binary);
     accel.set_traversal(t);

@@ -235,7 +235,7 @@ impl TriangleAccel {
         at_best
     }
 
-    /// The ropes, made on first use (about 48 bytes per leaf): only rays started in a leaf need them.
+    /// The ropes, made on first use (48 bytes per node): only rays started in a leaf need them.
     pub fn ropes(&self) -> &Ropes {
         self.ropes.get_or_init(|| Ropes::new(&self.nodes, &self.tree.bounds))
     }

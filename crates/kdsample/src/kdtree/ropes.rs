@@ -29,18 +29,21 @@ struct LeafCell {
 /// The ropes of a tree, for walks that start in a leaf.
 #[derive(Clone, Debug)]
 pub struct Ropes {
-    /// Each node's slot in `cells` (`NONE` for inner nodes).
-    slot: Vec<u32>,
+    /// Each leaf's cell at the leaf's node index (inner nodes hold an unused cell): a rope's leaf
+    /// finds its cell with one load, not through a node-to-cell slot first (that second dependent load
+    /// was the walk's costliest line; examples/trace_prof.rs, docs/WIDE.md).
     cells: Vec<LeafCell>,
 }
+
+/// What inner nodes' places in [`Ropes::cells`] hold (never read: walks only look up leaves).
+const NO_CELL: LeafCell = LeafCell { lo: [f32::NAN; 3], hi: [f32::NAN; 3], rope: [NONE; 6] };
 
 impl Ropes {
     /// Ropes of the tree `nodes` with root cell `bounds`, each pushed down as far as the face allows.
     pub fn new(nodes: &[KdNode], bounds: &Aabb) -> Self {
-        let mut slot = vec![NONE; nodes.len()];
-        let mut cells = Vec::new();
+        let mut cells = vec![NO_CELL; nodes.len()];
         if nodes.is_empty() {
-            return Ropes { slot, cells };
+            return Ropes { cells };
         }
         let mut stack = vec![(0usize, bounds.lo.to_array(), bounds.hi.to_array(), [NONE; 6])];
         while let Some((i, lo, hi, rope)) = stack.pop() {
@@ -50,8 +53,7 @@ impl Ropes {
                 for (face, r) in rope.iter_mut().enumerate() {
                     *r = push_down(nodes, *r, face, &lo, &hi);
                 }
-                slot[i] = cells.len() as u32;
-                cells.push(LeafCell { lo, hi, rope });
+                cells[i] = LeafCell { lo, hi, rope };
                 continue;
             }
             let (axis, split) = (n.axis(), n.split());
@@ -65,12 +67,12 @@ impl Ropes {
             stack.push((above, above_lo, hi, above_rope));
             stack.push((below, lo, below_hi, below_rope));
         }
-        Ropes { slot, cells }
+        Ropes { cells }
     }
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.slot.len() * 4 + self.cells.len() * std::mem::size_of::<LeafCell>()
+        self.cells.len() * std::mem::size_of::<LeafCell>()
     }
 }
 
@@ -163,11 +165,10 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
             return rest.rest(&rest_ray, t_best, counters, $leaf);
         }};
     }
-    let Some(&s) = ropes.slot.get(start as usize) else { rest_from!(t0, leaf) };
-    if s == NONE {
+    if !nodes.get(start as usize).is_some_and(KdNode::is_leaf) || ropes.cells.len() != nodes.len() {
         rest_from!(t0, leaf);
     }
-    let mut cell = &ropes.cells[s as usize];
+    let mut cell = &ropes.cells[start as usize];
     // The start must lie clearly inside the cell: entered more than `tol` before `t0` and left more
     // than `tol` after it on every axis the ray crosses, strictly inside the slab of any it runs along.
     for a in 0..3 {
@@ -244,7 +245,7 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
             }
             node = if (neg_bits >> b) & 1 != 0 { step!(above, below) } else { step!(below, above) };
         }
-        cell = &ropes.cells[ropes.slot[node] as usize];
+        cell = &ropes.cells[node];
     }
 }
 
