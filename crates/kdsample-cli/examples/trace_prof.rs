@@ -103,8 +103,12 @@ fn main() {
             let n = if name.starts_with("embree") {
                 #[cfg(feature = "embree")]
                 {
-                    let s = if name.starts_with("embree-high") { high.as_ref() } else { medium.as_ref() };
-                    let s = s.expect("built above");
+                    let s = match name.split('+').next() {
+                        Some("embree-medium") => medium.as_ref(),
+                        Some("embree-high") => high.as_ref(),
+                        _ => panic!("{name}: Embree variants are embree-medium or embree-high"),
+                    };
+                    let s = s.expect("built above for every Embree variant named");
                     pass(spread, rays.len(), |j| ty.query(s, &rays[j], &mut NoCounters))
                 }
                 #[cfg(not(feature = "embree"))]
@@ -158,14 +162,14 @@ fn main() {
     }
 }
 
-/// How a variant spreads its rays over threads (`+par`: rayon; `+minN`: rayon in runs of at least N
-/// rays; `+halves`: one contiguous part per thread); all-threads variants report wall time per thread.
+/// How a variant spreads its rays over threads (`+par`: rayon; `+minN` / `+maxN`: rayon in runs of at
+/// least / at most N rays; `+halves`: one contiguous part per thread); all-threads variants report wall
+/// time per thread.
 #[derive(Clone, Copy)]
 enum Spread {
     One,
     Rayon,
     Chunks(usize),
-    /// Rayon in runs of at most N rays (`+maxN`).
     AtMost(usize),
     Halves,
 }
