@@ -1,5 +1,7 @@
-//! The experiment module's shape, checked on its source: no import circle between its files and no
-//! function over 100 lines (issue 25: the report is computed first, then written by small formatters).
+//! The modules' shape, checked on their source: no import circle between the experiment's files nor
+//! between the core's k-d tree files and folders (`build/`, `sampled/`, `trace/`; issue 38), and no
+//! experiment function over 100 lines (issue 25: the report is computed first, then written by small
+//! formatters).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -53,9 +55,9 @@ fn first_segments(s: &str) -> Vec<String> {
     items.into_iter().filter(|i| !i.is_empty()).collect()
 }
 
-/// The modules that the file of module `me` names through `super::` paths.
+/// The modules that the file of module `me` names through `super::` and `crate::` paths.
 fn references(me: &[String], text: &str, modules: &BTreeSet<Vec<String>>) -> BTreeSet<Vec<String>> {
-    let mut out = BTreeSet::new();
+    let mut out = crate_references(text, modules);
     let mut rest = without_tests(text);
     while let Some(i) = rest.find("super::") {
         // Each `super` is one module up from this file's module (a mod.rs is its folder's module).
@@ -79,19 +81,54 @@ fn references(me: &[String], text: &str, modules: &BTreeSet<Vec<String>>) -> BTr
     out
 }
 
+/// The deepest known module each `crate::a::b::{c, d}` path of `text` names (a module, or the module
+/// holding the item named).
+fn crate_references(text: &str, modules: &BTreeSet<Vec<String>>) -> BTreeSet<Vec<String>> {
+    let ident = |t: &str| t.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect::<String>();
+    let mut out = BTreeSet::new();
+    let mut rest = without_tests(text);
+    while let Some(i) = rest.find("crate::") {
+        rest = &rest[i + 7..];
+        let (mut base, mut s) = (Vec::new(), rest);
+        loop {
+            let seg = ident(s);
+            let mut m = base.clone();
+            m.push(seg.clone());
+            if seg.is_empty() || !modules.contains(&m) {
+                break;
+            }
+            base = m;
+            s = &s[seg.len()..];
+            match s.strip_prefix("::") {
+                Some(t) => s = t,
+                None => break,
+            }
+        }
+        if s.starts_with('{') {
+            for seg in first_segments(s) {
+                let mut m = base.clone();
+                m.push(seg);
+                out.insert(if modules.contains(&m) { m } else { base.clone() });
+            }
+        } else if !base.is_empty() {
+            out.insert(base);
+        }
+    }
+    out
+}
+
 fn is_ancestor(a: &[String], b: &[String]) -> bool {
     a.len() <= b.len() && b[..a.len()] == *a
 }
 
-#[test]
-fn the_experiment_modules_import_each_other_without_a_circle() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+/// The import edges between the modules of the files under `src/dir` (neither containing the other: a
+/// child naming its parent's items, or a parent its children's, is how Rust modules work, not a circle).
+fn import_edges(src: &Path, dir: &str) -> BTreeMap<Vec<String>, BTreeSet<Vec<String>>> {
     let mut files = Vec::new();
-    module_files(&src, &src.join("experiment"), &mut files);
-    assert!(files.len() >= 10, "found {} files", files.len());
-    let modules: BTreeSet<Vec<String>> = files.iter().map(|(m, _)| m.clone()).collect();
-    // Edges between modules of which neither contains the other (a child naming its parent's items, or a
-    // parent its children's, is how Rust modules work, not a circle).
+    module_files(src, &src.join(dir), &mut files);
+    let mut modules: BTreeSet<Vec<String>> = files.iter().map(|(m, _)| m.clone()).collect();
+    // A folder's module is known even where the walk started inside it.
+    modules.insert(dir.split('/').map(String::from).collect());
     let mut edges: BTreeMap<Vec<String>, BTreeSet<Vec<String>>> = BTreeMap::new();
     for (m, p) in &files {
         let text = std::fs::read_to_string(p).unwrap();
@@ -101,10 +138,11 @@ fn the_experiment_modules_import_each_other_without_a_circle() {
             .collect();
         edges.insert(m.clone(), to);
     }
-    // The checker sees real imports: markdown's sections use the report data and the summary.
-    let md = edges.get(&vec!["experiment".into(), "markdown".into(), "measured".into()]).expect("markdown/measured.rs");
-    assert!(md.contains(&vec!["experiment".to_string(), "report_data".to_string()]), "{md:?}");
-    // Depth-first search for a back edge; the circle is reported as its files.
+    edges
+}
+
+/// The first import circle of `edges`, as its modules, if any (depth-first search for a back edge).
+fn find_circle(edges: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>) -> Option<Vec<String>> {
     fn visit(
         n: &Vec<String>,
         edges: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>,
@@ -134,9 +172,55 @@ fn the_experiment_modules_import_each_other_without_a_circle() {
     let mut state = BTreeMap::new();
     for n in edges.keys() {
         if state.get(n).copied().unwrap_or(0) == 0
-            && let Some(c) = visit(n, &edges, &mut state, &mut Vec::new())
+            && let Some(c) = visit(n, edges, &mut state, &mut Vec::new())
         {
-            panic!("import circle: {}", c.join(" -> "));
+            return Some(c);
+        }
+    }
+    None
+}
+
+fn path(s: &str) -> Vec<String> {
+    s.split("::").map(String::from).collect()
+}
+
+#[test]
+fn the_experiment_modules_import_each_other_without_a_circle() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let edges = import_edges(&src, "experiment");
+    assert!(edges.len() >= 10, "found {} files", edges.len());
+    // The checker sees real imports: markdown's sections use the report data and the summary.
+    let md = edges.get(&path("experiment::markdown::measured")).expect("markdown/measured.rs");
+    assert!(md.contains(&path("experiment::report_data")), "{md:?}");
+    if let Some(c) = find_circle(&edges) {
+        panic!("import circle: {}", c.join(" -> "));
+    }
+}
+
+#[test]
+fn the_kdtree_files_and_folders_import_each_other_without_a_circle() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../kdsample/src");
+    let edges = import_edges(&src, "kdtree");
+    // Builders, the sampled pipeline and traversal each have a folder of their own.
+    for folder in ["kdtree::build", "kdtree::sampled", "kdtree::trace"] {
+        assert!(edges.contains_key(&path(folder)), "no folder {folder}");
+    }
+    assert!(edges.len() >= 20, "found {} files", edges.len());
+    // The checker sees real imports, through `super::` and `crate::` paths alike.
+    let refine = edges.get(&path("kdtree::sampled::refine")).expect("sampled/refine.rs");
+    assert!(refine.contains(&path("kdtree::build")) && refine.contains(&path("kdtree::sampled::refill")), "{refine:?}");
+    if let Some(c) = find_circle(&edges) {
+        panic!("import circle: {}", c.join(" -> "));
+    }
+    // Folder by folder too: building never reaches into the sampled pipeline or traversal, and tracing
+    // into neither builder folder.
+    let folder = |m: &Vec<String>| m.get(1).cloned().unwrap_or_default();
+    for (from, to) in &edges {
+        for t in to {
+            let (a, b) = (folder(from), folder(t));
+            let bad = (a == "build" && (b == "sampled" || b == "trace"))
+                || (a == "trace" && (b == "build" || b == "sampled"));
+            assert!(!bad, "{} imports {}", from.join("::"), t.join("::"));
         }
     }
 }

@@ -1,22 +1,15 @@
-//! The SAH k-d tree: parameters, builder, node layout, traversal and statistics, each in its own file.
+//! The SAH k-d tree: its nodes, parameters and statistics here; the builders in `build/`, building from a
+//! sample in `sampled/`, tracing rays in `trace/`.
 
-pub mod binned;
 pub mod build;
-pub mod crossings;
-mod items;
-pub mod nearest;
 pub mod node;
-pub mod packet;
 pub mod params;
-mod pruned;
-pub mod query;
-pub mod refill;
-pub mod refine;
-pub mod ropes;
-mod sorted;
+pub mod sampled;
 pub mod stats;
-pub mod traverse;
-pub mod wide;
+pub mod trace;
+
+// The traversal modules keep their paths of before the folders (`kdtree::query`, `kdtree::traverse`, ...).
+pub use trace::{crossings, nearest, packet, query, ropes, traverse, wide};
 
 use std::time::Instant;
 
@@ -24,7 +17,7 @@ pub use build::{BuildStages, NodePlace, Points, Primitives, Spheres, Subtree, Tr
 pub use node::KdNode;
 pub use params::{BuildParams, BuilderKind, MaxDepth, Preset, SortedAxes, SortedStop};
 pub use query::{StartLeaf, TriangleAccel};
-pub use refill::Refilled;
+pub use sampled::refill::Refilled;
 pub use stats::TreeStats;
 pub use wide::Traversal;
 

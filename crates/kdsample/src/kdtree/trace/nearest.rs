@@ -7,9 +7,10 @@ use std::collections::BinaryHeap;
 
 use glam::Vec3;
 
+use super::query::TriangleAccel;
 use super::traverse::{Counters, NoCounters};
-use super::{KdNode, KdTree, TriangleAccel};
 use crate::geometry::{Aabb, closest_point_on_triangle};
+use crate::kdtree::{KdNode, KdTree};
 
 /// A triangle's point nearest a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -9,9 +9,9 @@
 //! start cell. Anywhere else the walk hands the rest of the ray, from just before where it stands,
 //! to the stack traversal from the root, which is exact for any range.
 
-use super::KdNode;
 use super::traverse::{Counters, LeafVisitor, RaySetup, traverse_nodes};
 use crate::geometry::{Aabb, Ray};
+use crate::kdtree::KdNode;
 
 /// No neighbour: the face lies on the root cell's boundary.
 const NONE: u32 = u32::MAX;

@@ -11,10 +11,11 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::build::{AxisSah, Output, ordered, unordered};
-use super::node::KdNode;
-use super::params::{BuildParams, SortedAxes, SortedStop};
+use super::prims::Primitives;
+use super::sah::{AxisSah, Output, ordered, unordered};
 use crate::geometry::Aabb;
+use crate::kdtree::node::KdNode;
+use crate::kdtree::params::{BuildParams, BuilderKind, SortedAxes, SortedStop};
 
 /// Nodes with more points than this have their children built as parallel tasks.
 const PARALLEL: usize = 8 * 1024;
@@ -55,9 +56,9 @@ struct Sorted<'a> {
 
 /// Builds the thesis's tree shape over `points` (ids 0..n) inside `root` (which holds every point);
 /// the returned leaves hold the index partition's points, which the caller replaces by a refill.
-pub(super) fn build(points: &[glam::Vec3], params: &BuildParams, max_depth: u32, root: Aabb) -> Output {
+pub(crate) fn build(points: &[glam::Vec3], params: &BuildParams, max_depth: u32, root: Aabb) -> Output {
     let (axes, stop) = match params.builder {
-        super::BuilderKind::Sorted { axes, stop } => (axes, stop),
+        BuilderKind::Sorted { axes, stop } => (axes, stop),
         _ => (SortedAxes::Longest, SortedStop::Inside),
     };
     let n = points.len();
@@ -211,7 +212,7 @@ impl Sorted<'_> {
 
 /// The thesis's tree over `items` (a primitive and its box, clipped to `cell`) inside `cell`: the shape
 /// from the boxes' centres, the leaves filled with the items by the side rule.
-pub(super) fn build_filled<P: super::Primitives>(
+pub(crate) fn build_filled<P: Primitives>(
     prims: &P,
     params: &BuildParams,
     max_depth: u32,
@@ -221,7 +222,7 @@ pub(super) fn build_filled<P: super::Primitives>(
     let centres: Vec<glam::Vec3> = items.iter().map(|(_, b)| b.center()).collect();
     let mut out = build(&centres, params, max_depth, cell);
     drop(centres);
-    out.prim_indices = super::refill::fill_shape(&mut out.nodes, prims, cell, items);
+    out.prim_indices = super::side::fill_shape(&mut out.nodes, prims, cell, items);
     out
 }
 
@@ -232,7 +233,7 @@ mod tests {
     use glam::Vec3;
 
     fn params(axes: SortedAxes, stop: SortedStop) -> BuildParams {
-        BuildParams { builder: super::super::BuilderKind::Sorted { axes, stop }, ..BuildParams::thesis() }
+        BuildParams { builder: BuilderKind::Sorted { axes, stop }, ..BuildParams::thesis() }
     }
 
     fn cloud(n: usize, dups: usize) -> Vec<Vec3> {

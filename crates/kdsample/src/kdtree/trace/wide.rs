@@ -16,9 +16,9 @@
 
 use std::mem::MaybeUninit;
 
-use super::KdNode;
 use super::traverse::{Counters, LeafVisitor, RaySetup};
 use crate::geometry::{Aabb, Ray};
+use crate::kdtree::KdNode;
 
 /// A cell that holds a leaf: the low bits index [`WideTree::leaves`].
 const LEAF_BIT: u32 = 1 << 31;

@@ -12,13 +12,13 @@
 use glam::{IVec3, Vec3A};
 use rayon::prelude::*;
 
-use super::build::{
-    AxisSah, Builder, END, Output, PLANAR, Primitives, START, Split, accept_split, consider, ev_pos, ev_type, event,
-    ordered,
-};
 use super::items::{CHUNK, Item, Node, partition};
-use super::node::{KdNode, MAX_LEAF_PRIMS};
+use super::prims::Primitives;
+use super::sah::{
+    AxisSah, Builder, END, Output, PLANAR, START, Split, accept_split, consider, ev_pos, ev_type, event, ordered,
+};
 use crate::geometry::Aabb;
+use crate::kdtree::node::{KdNode, MAX_LEAF_PRIMS};
 
 /// A node's bins: at most the caller's maximum, about one per 16 items (one bin, a plain sort, for
 /// small nodes).
@@ -50,7 +50,7 @@ const BOUND_SLACK: f32 = 1e-5;
 
 /// Reused buffers of one depth-first task.
 #[derive(Default)]
-pub(super) struct Scratch {
+pub(crate) struct Scratch {
     events: Vec<u64>,
     /// Per axis and bin: items starting below the bin, and items ending in or above it.
     init: Vec<(u32, u32)>,
@@ -60,7 +60,7 @@ pub(super) struct Scratch {
 
 /// The exact builder's decision for `node`: its split and the bad refines on the path including it,
 /// or `None` for a leaf (the same stopping rules as `Builder::build_node`).
-pub(super) fn choose_split<P: Primitives>(
+pub(crate) fn choose_split<P: Primitives>(
     b: &Builder<'_, P>,
     max_bins: usize,
     node: &Node,
@@ -76,7 +76,7 @@ pub(super) fn choose_split<P: Primitives>(
 }
 
 /// Builds `node`'s subtree depth-first into `out` with the exact builder's splits and rules.
-pub(super) fn build_depth_first<P: Primitives>(
+pub(crate) fn build_depth_first<P: Primitives>(
     b: &Builder<'_, P>,
     max_bins: usize,
     node: Node,

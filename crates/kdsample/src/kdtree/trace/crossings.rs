@@ -4,9 +4,9 @@
 
 use glam::Vec3;
 
-use super::KdTree;
 use super::traverse::NoCounters;
 use crate::geometry::{Hit, Ray, WatertightRay};
+use crate::kdtree::KdTree;
 
 /// Every triangle of `tris` (indexed as the tree's primitives) that `ray` hits within `[ray.t_min,
 /// ray.t_max]` under the tie rule, into `hits` (cleared first), sorted by `t`, then by index: the

@@ -5,40 +5,41 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::build::{Builder, Primitives, Split};
+use super::prims::Primitives;
+use super::sah::{Builder, Split};
 use crate::geometry::Aabb;
 
 /// A primitive reference of the binned and pruned builders: its bounds clipped to the node's cell, and
 /// its global index.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Item {
-    pub(super) lo: Vec3,
-    pub(super) hi: Vec3,
-    pub(super) prim: u32,
+pub(crate) struct Item {
+    pub(crate) lo: Vec3,
+    pub(crate) hi: Vec3,
+    pub(crate) prim: u32,
 }
 
 impl Item {
-    pub(super) fn bounds(&self) -> Aabb {
+    pub(crate) fn bounds(&self) -> Aabb {
         Aabb::new(self.lo, self.hi)
     }
 }
 
 /// A node still to be decided: its cell, its items, and the items' own bounds (inside the cell).
-pub(super) struct Node {
-    pub(super) cell: Aabb,
-    pub(super) items: Vec<Item>,
-    pub(super) extent: Aabb,
-    pub(super) depth: u32,
-    pub(super) bad_refines: u32,
+pub(crate) struct Node {
+    pub(crate) cell: Aabb,
+    pub(crate) items: Vec<Item>,
+    pub(crate) extent: Aabb,
+    pub(crate) depth: u32,
+    pub(crate) bad_refines: u32,
 }
 
 /// Primitives per parallel chunk of binning and partitioning.
-pub(super) const CHUNK: usize = 16 * 1024;
+pub(crate) const CHUNK: usize = 16 * 1024;
 
 /// Splits a node's items between its children by the exact builder's side rule (a box ending at the
 /// plane goes below, one starting there above, one lying in it by `planar_below`);
 /// straddlers are clipped to each child. Parallel in chunks when large; the order of items is kept.
-pub(super) fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split, bad_refines: u32) -> (Node, Node) {
+pub(crate) fn partition<P: Primitives>(b: &Builder<'_, P>, node: Node, s: Split, bad_refines: u32) -> (Node, Node) {
     let (below_cell, above_cell) = node.cell.split(s.axis, s.pos);
     let (k, pos) = (s.axis, s.pos);
     let side = |chunk: &[Item]| {

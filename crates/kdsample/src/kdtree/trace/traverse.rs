@@ -3,8 +3,8 @@
 
 use std::mem::MaybeUninit;
 
-use super::{KdNode, KdTree};
 use crate::geometry::{Aabb, Ray};
+use crate::kdtree::{KdNode, KdTree};
 
 /// Traversal counters; the no-op implementation compiles away, so uncounted queries pay nothing.
 pub trait Counters {

@@ -15,9 +15,9 @@ use super::packet::{LANES, Lanes, Packet, PacketLeaf, Scalar8, neg_bits, travers
 use super::ropes::{RestWalk, Ropes, traverse_from, traverse_from_with};
 use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_tracked};
 use super::wide::{Traversal, WideTree, traverse_wide};
-use super::{KdNode, KdTree};
 use crate::geometry::wide::{WideHits, push_lane_block};
 use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
+use crate::kdtree::{KdNode, KdTree};
 
 /// Which leaf-test width a [`TriangleAccel`] uses. All answer bit for bit alike; they differ in speed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

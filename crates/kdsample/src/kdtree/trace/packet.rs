@@ -10,9 +10,9 @@
 
 use std::mem::MaybeUninit;
 
-use super::KdNode;
 use super::traverse::{Counters, RaySetup};
 use crate::geometry::{Aabb, Ray};
+use crate::kdtree::KdNode;
 
 /// Rays per packet.
 pub const LANES: usize = 8;

@@ -5,10 +5,13 @@
 
 use rayon::prelude::*;
 
-use super::build::Primitives;
-use super::node::mark_empty_children;
-use super::{KdNode, KdTree};
+use super::check::{binned_best_cost, trusted};
 use crate::geometry::Aabb;
+use crate::kdtree::build::prims::Primitives;
+use crate::kdtree::build::sah::{is_bad_refine, split_cost};
+use crate::kdtree::build::side::{Side, clip_or_box, side};
+use crate::kdtree::node::mark_empty_children;
+use crate::kdtree::{BuildParams, KdNode, KdTree};
 
 /// Nodes with more primitives than this have their children refilled as parallel tasks.
 const PARALLEL_REFILL: usize = 16 * 1024;
@@ -36,8 +39,8 @@ impl KdTree {
     }
 
     /// [`Self::refill_tightening`] for [`Self::refine`] with the full set's depth limit `max_depth`:
-    /// also checks each split of the tree (at nodes of [`TRUST_MIN_PRIMS`](super::refine::TRUST_MIN_PRIMS)
-    /// or more primitives) against the full set's own ([`trusted`](super::refine::trusted)). A node whose
+    /// also checks each split of the tree (at nodes of [`TRUST_MIN_PRIMS`](super::check::TRUST_MIN_PRIMS)
+    /// or more primitives) against the full set's own ([`trusted`]). A node whose
     /// split fails, and which the builder would still split, becomes a leaf holding all its primitives
     /// (its sampled subtree is dropped), so refining builds it from them as the full builder would.
     /// The thesis's sorted builder has no such check (its splits are not pbrt's SAH sweep's): nothing is
@@ -189,24 +192,6 @@ impl KdTree {
     }
 }
 
-/// Fills the leaves of the tree shape `nodes` (its root cell `cell`) with `items` (primitive, box
-/// clipped to `cell`) by the side rule, as [`KdTree::refill`] does; returns the leaves' primitives.
-pub(super) fn fill_shape<P: Primitives>(
-    nodes: &mut [KdNode],
-    prims: &P,
-    cell: Aabb,
-    items: Vec<(u32, Aabb)>,
-) -> Vec<u32> {
-    let mut out = Filled::default();
-    fill(nodes, prims, false, (0, cell, Path::default()), items, &mut out);
-    let mut offset = 0u32;
-    for &(node, count) in &out.leaves {
-        nodes[node as usize] = KdNode::leaf(count, offset);
-        offset += count;
-    }
-    out.prims
-}
-
 /// What a refill found: primitives per node (indexed like `nodes`) and, when asked for, each leaf
 /// reference's box (parallel to `prim_indices`).
 #[derive(Clone, Debug, Default)]
@@ -219,7 +204,7 @@ pub struct Refilled {
 /// depth limit.
 #[derive(Clone, Copy, Debug)]
 struct Check {
-    params: super::BuildParams,
+    params: BuildParams,
     max_depth: u32,
 }
 
@@ -276,9 +261,9 @@ fn fill<P: Primitives>(
     let n = &n;
     let (axis, s) = (n.axis(), n.split());
     let count = items.len();
-    // Only nodes the check applies to (large enough for `binned_best_cost`) count their sides before
+    // Only nodes the check applies to (at least TRUST_MIN_PRIMS, for `binned_best_cost`) count their sides before
     // the partition; the others take the counts from it.
-    let check = out.check.map(|c| (c, super::refine::binned_best_cost(&c.params, &cell, &items)));
+    let check = out.check.map(|c| (c, binned_best_cost(&c.params, &cell, &items)));
     if let Some((Check { params, max_depth }, best @ Some(_))) = check {
         let (mut nl, mut nr) = (0, 0);
         for (_, b) in &items {
@@ -288,10 +273,8 @@ fn fill<P: Primitives>(
                 Side::Both => (nl, nr) = (nl + 1, nr + 1),
             }
         }
-        let cost = super::build::split_cost(&params, &cell, axis, s, nl, nr);
-        if !super::refine::trusted(cost, best)
-            && KdTree::would_split(&params, count, path.depth, max_depth, path.bad_refines)
-        {
+        let cost = split_cost(&params, &cell, axis, s, nl, nr);
+        if !trusted(cost, best) && KdTree::would_split(&params, count, path.depth, max_depth, path.bad_refines) {
             // Not the full set's split: a leaf of all the node's primitives, for refining to build on.
             out.cut = true;
             out.leaves.push((node as u32, count as u32));
@@ -314,8 +297,8 @@ fn fill<P: Primitives>(
     }
     let mut child_path = Path { depth: path.depth + 1, bad_refines: path.bad_refines };
     if let Some((Check { params, .. }, _)) = check {
-        let cost = super::build::split_cost(&params, &cell, axis, s, below.len(), above.len());
-        child_path.bad_refines += super::build::is_bad_refine(&params, cost, count) as u32;
+        let cost = split_cost(&params, &cell, axis, s, below.len(), above.len());
+        child_path.bad_refines += is_bad_refine(&params, cost, count) as u32;
     }
     let (bi, ai) = (node + 1, n.above_child() as usize);
     if below.len() + above.len() >= PARALLEL_REFILL {
@@ -352,30 +335,4 @@ fn tightened(n: &KdNode, cell: &Aabb, items: &[(u32, Aabb)]) -> Option<KdNode> {
         (items.iter().map(|(_, b)| b.lo[axis]).fold(f32::INFINITY, f32::min), false)
     };
     (pos > lo && pos < hi && pos != n.split()).then(|| KdNode::inner(axis, pos, n.above_child(), planar_below))
-}
-
-enum Side {
-    Below,
-    Above,
-    Both,
-}
-
-/// The builder's side rule for a primitive with (clipped) box `b` at plane `s` on `axis`.
-#[inline]
-fn side(planar_below: bool, axis: usize, s: f32, b: &Aabb) -> Side {
-    if b.lo[axis] == b.hi[axis] && b.lo[axis] == s {
-        if planar_below { Side::Below } else { Side::Above }
-    } else if b.hi[axis] <= s {
-        Side::Below
-    } else if b.lo[axis] >= s {
-        Side::Above
-    } else {
-        Side::Both
-    }
-}
-
-/// A straddler's box in a child cell; never dropped (as the builder does when rounding empties a clip).
-#[inline]
-fn clip_or_box<P: Primitives>(prims: &P, p: u32, cell: &Aabb) -> Aabb {
-    prims.clip(p, cell).unwrap_or_else(|| prims.bounds(p).intersect(*cell))
 }
