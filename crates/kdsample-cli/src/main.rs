@@ -420,6 +420,9 @@ struct StageSeconds {
     bottom: f64,
     refill: f64,
     refine: f64,
+    /// The guided build's scatter passes and split checks (0 for the other builders).
+    scatter: f64,
+    check: f64,
 }
 
 fn cmd_formats() {
@@ -521,6 +524,8 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
         bottom: st.bottom_seconds,
         refill: sample.as_ref().map_or(0.0, |s| s.refill_seconds),
         refine: sample.as_ref().map_or(0.0, |s| s.refine_seconds),
+        scatter: st.scatter_seconds,
+        check: st.check_seconds,
     };
     progress.inc(1);
     progress.finish();
@@ -564,12 +569,17 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
         );
         outln!("  memory           {:>12}   bytes", stats.memory_bytes);
         outln!(
-            "  build            {:>12.3}   s, {} threads ({:.2} busy), builder {} (top {:.3} s, bottom {:.3} s)",
+            "  build            {:>12.3}   s, {} threads ({:.2} busy), builder {} (top {:.3} s,{} bottom {:.3} s)",
             stats.build_seconds,
             rayon::current_num_threads(),
             busy_threads.unwrap_or(f64::NAN),
             params.builder.name(),
             stage_seconds.top,
+            if st.scatter_seconds > 0.0 {
+                format!(" scatter {:.3} s, check {:.3} s,", st.scatter_seconds, st.check_seconds)
+            } else {
+                String::new()
+            },
             stage_seconds.bottom
         );
         if let Some(s) = &sample {

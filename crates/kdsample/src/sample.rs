@@ -5,12 +5,11 @@ use std::time::Instant;
 
 use crate::error::{Error, Result};
 use glam::Vec3;
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Aabb, Sphere};
+use crate::kdtree::sampled::guided;
+pub use crate::kdtree::sampled::{sample_indices, sample_size};
 use crate::kdtree::{BuildParams, KdTree, Points, Primitives, Spheres, TreeStats, Triangles};
 use crate::scene::{PrimKind, Scene};
 
@@ -210,30 +209,6 @@ pub struct SampledBuild {
     pub info: SampleInfo,
 }
 
-/// Number of primitives a p% sample of `n` takes: ceil(p/100 * n), at least 1 and at most n.
-pub fn sample_size(n: usize, percent: f64) -> usize {
-    if percent >= 100.0 {
-        return n;
-    }
-    let k = (percent * n as f64 / 100.0).ceil() as usize;
-    k.clamp(n.min(1), n)
-}
-
-/// The sample's indices into `0..n`, ascending: the first `sample_size` of a seeded PCG shuffle (a partial
-/// Fisher-Yates, which draws the same distribution); the identity at 100%, so p = 100 is the full build.
-pub fn sample_indices(n: usize, percent: f64, seed: u64) -> Vec<u32> {
-    let k = sample_size(n, percent);
-    let mut idx: Vec<u32> = (0..n as u32).collect();
-    if k == n {
-        return idx;
-    }
-    let mut rng = Pcg64::seed_from_u64(seed);
-    let (chosen, _) = idx.partial_shuffle(&mut rng, k);
-    let mut out = chosen.to_vec();
-    out.sort_unstable();
-    out
-}
-
 /// An item type the builder takes slices of: triangle corners, points or spheres.
 trait Item: Copy + Sync + Sized {
     type Prims<'a>: Primitives
@@ -274,6 +249,12 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     let t0 = Instant::now();
     let idx = sample_indices(n, spec.percent, spec.seed);
     let full = idx.len() == n;
+    // Refine mode with an SAH builder is the guided build with the user's p: the sample decides the top,
+    // every primitive is scattered through it, its splits checked, the bottoms built in full.
+    if !full && spec.mode == Mode::Refine && !params.builder.is_sorted() {
+        let sample_seconds = t0.elapsed().as_secs_f64();
+        return Ok(guided_pipeline(&wrap(items), params, spec, &idx, t0, sample_seconds));
+    }
     let subset: Vec<T> = if full { Vec::new() } else { idx.iter().map(|&i| items[i as usize]).collect() };
     let sample_seconds = t0.elapsed().as_secs_f64();
     let mut tree = if full {
@@ -330,6 +311,43 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
         total_seconds: t0.elapsed().as_secs_f64(),
     };
     Ok(SampledBuild { tree, stats, info })
+}
+
+/// Refine mode through the guided build (`kdtree/sampled/guided.rs`) on the sample `idx` of `prims`.
+fn guided_pipeline<P: Primitives>(
+    prims: &P,
+    params: &BuildParams,
+    spec: &SampleSpec,
+    idx: &[u32],
+    t0: Instant,
+    sample_seconds: f64,
+) -> SampledBuild {
+    let n = prims.len();
+    let (top, top_depth) = spec.top_params(params, idx.len(), n);
+    let top = BuildParams { builder: guided::bottom_builder(params.builder), ..top };
+    let max_depth = params.max_depth_for(n);
+    let (built, stages, g) = guided::build_from_sample(prims, params, max_depth, idx, &top, top_depth, t0);
+    let mut tree = KdTree::from_built(built, params, t0.elapsed().as_secs_f64(), stages);
+    let t2 = Instant::now();
+    let stats = tree.stats(n, 0);
+    let cost_seconds = t2.elapsed().as_secs_f64();
+    tree.set_build_seconds(stages.top_seconds + stages.scatter_seconds + stages.check_seconds + stages.bottom_seconds);
+    let info = SampleInfo {
+        sample_percent: spec.percent,
+        sample_size: idx.len(),
+        seed: spec.seed,
+        depth_from: spec.depth_from,
+        sample_seconds,
+        sample_build_seconds: stages.top_seconds - sample_seconds,
+        refill_seconds: stages.scatter_seconds + stages.check_seconds,
+        refine: true,
+        refine_seconds: stages.bottom_seconds,
+        refined_leaves: g.bottoms,
+        top_rule: spec.top.name(),
+        cost_seconds,
+        total_seconds: t0.elapsed().as_secs_f64(),
+    };
+    SampledBuild { tree, stats, info }
 }
 
 /// Sampled build over triangles (indices of the result refer to `tris`).

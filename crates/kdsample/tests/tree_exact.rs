@@ -5,6 +5,7 @@ use glam::Vec3;
 use kdsample::geometry::{Aabb, Ray, clip_triangle_bounds};
 use kdsample::kdtree::node::mark_empty_children;
 use kdsample::kdtree::query::{BruteForce, brute_any_hit, brute_closest_hit};
+use kdsample::kdtree::sampled::guided;
 use kdsample::kdtree::stats::child_fractions;
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{
@@ -37,10 +38,13 @@ fn params() -> impl Strategy<Value = BuildParams> {
 
 /// The exact builder, the binned one with a threshold small enough that soups of a few dozen
 /// triangles are binned for several levels (and few bins, so that bin boundaries meet grid planes),
-/// the pruned one, or the thesis's sorted builder in any of its readings.
+/// the pruned one, the guided one with top leaves of a few primitives (so soups of a few dozen are
+/// scattered through a sampled top, down to a sample of one), or the thesis's sorted builder in any
+/// of its readings.
 fn builder() -> impl Strategy<Value = BuilderKind> {
     prop_oneof![
         Just(BuilderKind::Exact),
+        (1u32..16, 1u32..8).prop_map(|(leaf, samples)| BuilderKind::Guided { leaf: leaf.max(samples), samples }),
         (2u32..9, 0u32..24).prop_map(|(bins, threshold)| BuilderKind::Binned { bins, threshold }),
         (2u32..9).prop_map(|bins| BuilderKind::Pruned { bins }),
         (any::<bool>(), any::<bool>()).prop_map(|(all, cheaper)| BuilderKind::Sorted {
@@ -177,6 +181,60 @@ proptest! {
     fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(60), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
         check_leaf_membership(&tree, &tris)?;
+    }
+
+    #[test]
+    fn guided_trees_of_flat_duplicated_soups_hit_as_brute_force_does(
+        tris in soup(40),
+        flat in 0usize..4,
+        copies in 1usize..4,
+        p in params(),
+        (leaf, samples) in (1u32..12, 1u32..6),
+        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3()), 1..30),
+    ) {
+        // The scatter on zero-extent cells, flat boxes lying on the sampled planes, identical boxes,
+        // and tops from a sample down to one primitive.
+        let tris = flat_duplicated(&tris, flat, copies);
+        prop_assume!(!tris.is_empty());
+        let p = BuildParams { builder: BuilderKind::Guided { leaf: leaf.max(samples), samples }, ..p };
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        check_leaf_membership(&tree, &tris)?;
+        let accel = TriangleAccel::new(tree, &tris);
+        for (kind, i, j, o, d) in rays {
+            let ray = ray_for(&tris, kind, i, j, o * 2.0, d, f32::INFINITY);
+            let got = accel.closest_hit(&ray, &mut NoCounters);
+            let want = brute_closest_hit(&tris, &ray);
+            prop_assert!(hits_agree(got, want), "{:?}: {:?} vs {:?}", ray, got, want);
+            prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), want.is_some());
+        }
+    }
+
+    #[test]
+    fn guided_trees_from_any_sample_hit_as_brute_force_does(
+        tris in soup(60),
+        p in params(),
+        picks in prop::collection::vec(0usize..1000, 1..8),
+        levels in 0u32..6,
+        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3()), 1..30),
+    ) {
+        // A top from an arbitrary sample (one primitive, duplicates, a corner of the scene), cut at any
+        // depth: whatever it decides, the scatter and the check keep the tree exact.
+        let mut sample: Vec<u32> = picks.iter().map(|&i| (i % tris.len()) as u32).collect();
+        sample.sort_unstable();
+        let p = BuildParams { builder: BuilderKind::PRUNED, ..p };
+        let top = BuildParams { leaf_size: 1, ..p };
+        let max_depth = p.max_depth_for(tris.len());
+        let t0 = std::time::Instant::now();
+        let (built, _, _) = guided::build_from_sample(&Triangles(&tris), &p, max_depth, &sample, &top, levels, t0);
+        let tree = KdTree::from_parts(built.nodes, built.prim_indices, built.bounds, p, max_depth, 0.0).unwrap();
+        check_leaf_membership(&tree, &tris)?;
+        let accel = TriangleAccel::new(tree, &tris);
+        for (kind, i, j, o, d) in rays {
+            let ray = ray_for(&tris, kind, i, j, o * 2.0, d, f32::INFINITY);
+            let (got, want) = (accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray));
+            prop_assert!(hits_agree(got, want), "{:?}: {:?} vs {:?}", ray, got, want);
+            prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), brute_any_hit(&tris, &ray));
+        }
     }
 
     #[test]
@@ -541,5 +599,67 @@ fn refined_trees_with_checked_splits_hit_as_brute_force_does() {
             assert!(hits_agree(a, want), "case {case}: tree {a:?} brute {want:?} ray {ray:?}");
             assert_eq!(accel.any_hit(&ray, &mut NoCounters), want.is_some(), "case {case}: {ray:?}");
         }
+    }
+}
+
+/// The guided build on a clustered soup large enough for several scatter passes and the check: the
+/// same hits as brute force for rays of every kind and an SAH within 2% of the exact builder's under
+/// both presets (leaf membership is checked on the smaller soups: it costs leaves x triangles).
+#[test]
+fn guided_trees_of_a_large_soup_are_exact_and_near_the_exact_builders_sah() {
+    use rand::{RngExt, SeedableRng};
+    let tris = clustered_soup(60_000, 9);
+    let n = tris.len();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+    for preset in [BuildParams::fast(), BuildParams::pbrt()] {
+        let exact = KdTree::build(&Triangles(&tris), &BuildParams { builder: BuilderKind::Exact, ..preset });
+        let p = BuildParams { builder: BuilderKind::Guided { leaf: 1024, samples: 64 }, ..preset };
+        let (_, _, info) = guided::build(&Triangles(&tris), &p, p.max_depth_for(n));
+        assert!(info.passes >= 2 && info.bottoms >= 20, "{info:?}");
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        let (sah, want) = (tree.stats(n, 0).sah_cost, exact.stats(n, 0).sah_cost);
+        assert!(
+            sah <= 1.02 * want,
+            "guided SAH {sah} against the exact builder's {want} ({:?}, {info:?})",
+            preset.isect_cost
+        );
+        let accel = TriangleAccel::new(tree, &tris);
+        for r in 0..400 {
+            let (i, j) = (rng.random_range(0..n), rng.random_range(0..3));
+            let v = |rng: &mut rand_pcg::Pcg64| {
+                Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+            };
+            let (o, d) = (v(&mut rng) * 40.0, v(&mut rng));
+            let ray = ray_for(&tris, (r % 6) as u8, i, j, o, d, f32::INFINITY);
+            let (a, want) = (accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray));
+            assert!(hits_agree(a, want), "tree {a:?} brute {want:?} ray {ray:?}");
+        }
+    }
+}
+
+/// A top built on a biased sample (one end of the scene) splits where the full set would not: the
+/// guided build's check cuts those splits and builds the nodes from all their primitives, so the SAH
+/// stays near the full build's, and the tree is exact.
+#[test]
+fn guided_splits_the_full_set_refutes_are_built_from_all_primitives() {
+    let tris = clustered_soup(20_000, 5);
+    let p = BuildParams::pbrt();
+    let n = tris.len();
+    let full = KdTree::build(&Triangles(&tris), &p).stats(n, 0).sah_cost;
+    let sample: Vec<u32> = (0..n as u32).filter(|&i| tris[i as usize][0].x < 5.0).collect();
+    let max_depth = p.max_depth_for(n);
+    let top = BuildParams { leaf_size: 64, ..p };
+    let (built, _, info) =
+        guided::build_from_sample(&Triangles(&tris), &p, max_depth, &sample, &top, 4, std::time::Instant::now());
+    assert!(info.cut > 0, "no split refuted: {info:?}");
+    let tree = KdTree::from_parts(built.nodes, built.prim_indices, built.bounds, p, max_depth, 0.0).unwrap();
+    let sah = tree.stats(n, 0).sah_cost;
+    assert!(sah <= 1.05 * full, "checked: SAH {sah} against the full build's {full}");
+    check_leaf_membership(&tree, &tris).unwrap();
+    let accel = TriangleAccel::new(tree, &tris);
+    for (i, t) in tris.iter().enumerate().step_by(40) {
+        let o = Vec3::new(-3.0 + (i % 7) as f32, 20.0, 5.0 - (i % 5) as f32);
+        let ray = Ray::new(o, (t[0] + t[1] + t[2]) / 3.0 - o);
+        assert!(hits_agree(accel.closest_hit(&ray, &mut NoCounters), brute_closest_hit(&tris, &ray)), "{ray:?}");
     }
 }

@@ -60,7 +60,13 @@ impl KdTree {
     /// sample's tree in the whole scene's box; see [`build::build_staged_in`]).
     pub fn build_in_root<P: Primitives>(prims: &P, params: &BuildParams, max_depth: u32, root: Option<Aabb>) -> KdTree {
         let t0 = Instant::now();
-        let (b, build_stages) = build::build_staged_in(prims, params, max_depth, root);
+        let (b, build_stages) = match params.builder {
+            BuilderKind::Guided { .. } => {
+                let (b, stages, _) = sampled::guided::build(prims, params, max_depth);
+                (b, stages)
+            }
+            _ => build::build_staged_in(prims, params, max_depth, root),
+        };
         KdTree {
             nodes: b.nodes,
             prim_indices: b.prim_indices,
@@ -68,6 +74,24 @@ impl KdTree {
             params: *params,
             max_depth_limit: b.max_depth_limit,
             build_seconds: t0.elapsed().as_secs_f64(),
+            build_stages,
+        }
+    }
+
+    /// A tree from a build's output, with the wall time and stages it took.
+    pub(crate) fn from_built(
+        b: build::BuiltTree,
+        params: &BuildParams,
+        build_seconds: f64,
+        build_stages: BuildStages,
+    ) -> KdTree {
+        KdTree {
+            nodes: b.nodes,
+            prim_indices: b.prim_indices,
+            bounds: b.bounds,
+            params: *params,
+            max_depth_limit: b.max_depth_limit,
+            build_seconds,
             build_stages,
         }
     }
@@ -96,7 +120,7 @@ impl KdTree {
                 return bad(format!("inner node {i} has above child {} out of order", n.above_child()));
             }
         }
-        let build_stages = BuildStages { top_seconds: 0.0, bottom_seconds: build_seconds };
+        let build_stages = BuildStages { bottom_seconds: build_seconds, ..BuildStages::default() };
         Ok(KdTree { nodes, prim_indices, bounds, params, max_depth_limit, build_seconds, build_stages })
     }
 

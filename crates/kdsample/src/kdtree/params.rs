@@ -32,6 +32,12 @@ pub enum BuilderKind {
     /// The thesis's own builder (section 4.3.1, `kdtree/sorted.rs`): the points (a primitive's box
     /// centre) sorted per axis, splits at an index (no child empty), (1 - eb) on every split's cost.
     Sorted { axes: SortedAxes, stop: SortedStop },
+    /// The sample decides the top (`kdtree/sampled/guided.rs`): the pruned builder on a sample of
+    /// `samples` per `leaf` primitives chooses the splits down to nodes expected to hold `leaf`; every
+    /// primitive is scattered through them a few levels per pass, each split checked against the full
+    /// set's counts (rebuilt from them where the sample misled), and the bottoms, in cache, by the
+    /// pruned builder: a full-quality tree, the `fast` preset's since issue 38.
+    Guided { leaf: u32, samples: u32 },
 }
 
 /// Which axes the sorted builder searches at a node (the thesis: "for each axis", then "repeated 2
@@ -84,6 +90,9 @@ impl BuilderKind {
     /// Most bins per axis the binned builder takes.
     pub const MAX_BINS: u32 = 1024;
     /// The thesis's builder as the `thesis` preset reads it (see [`Preset::Thesis`]).
+    /// The guided builder's default: top leaves expected to hold 8192 primitives, decided on 256 samples
+    /// each (a 3.1% sample), chosen by `crates/kdsample/examples/build_prof.rs` (docs/BUILD.md).
+    pub const GUIDED: BuilderKind = BuilderKind::Guided { leaf: 8192, samples: 256 };
     pub const SORTED: BuilderKind = BuilderKind::Sorted { axes: SortedAxes::Longest, stop: SortedStop::Inside };
 
     /// Whether this is the thesis's sorted builder (no bad refines, no SAH-sweep split check).
@@ -91,7 +100,7 @@ impl BuilderKind {
         matches!(self, BuilderKind::Sorted { .. })
     }
 
-    /// `exact`, `binned:BINS:THRESHOLD`, `pruned:BINS` or `sorted:AXES:STOP` (the syntax [`Self::parse`]
+    /// `exact`, `binned:BINS:THRESHOLD`, `pruned:BINS`, `guided:LEAF:SAMPLES` or `sorted:AXES:STOP` (the syntax [`Self::parse`]
     /// reads).
     pub fn name(&self) -> String {
         match self {
@@ -99,6 +108,7 @@ impl BuilderKind {
             BuilderKind::Binned { bins, threshold } => format!("binned:{bins}:{threshold}"),
             BuilderKind::Pruned { bins } => format!("pruned:{bins}"),
             BuilderKind::Sorted { axes, stop } => format!("sorted:{}:{}", axes.name(), stop.name()),
+            BuilderKind::Guided { leaf, samples } => format!("guided:{leaf}:{samples}"),
         }
     }
 
@@ -114,6 +124,8 @@ impl BuilderKind {
             ["pruned"] => BuilderKind::PRUNED,
             ["pruned", b] => BuilderKind::Pruned { bins: num(b)? },
             ["sorted"] => BuilderKind::SORTED,
+            ["guided"] => BuilderKind::GUIDED,
+            ["guided", l, n] => BuilderKind::Guided { leaf: num(l)?, samples: num(n)? },
             ["sorted", a, t] => {
                 let axes = match *a {
                     "longest" => SortedAxes::Longest,
@@ -129,8 +141,8 @@ impl BuilderKind {
             }
             _ => {
                 return Err(format!(
-                    "builder {s}: expected exact, binned, binned:BINS:THRESHOLD, pruned, pruned:BINS, sorted or \
-                     sorted:longest|all:inside|cheaper"
+                    "builder {s}: expected exact, binned, binned:BINS:THRESHOLD, pruned, pruned:BINS, guided, \
+                     guided:LEAF:SAMPLES, sorted or sorted:longest|all:inside|cheaper"
                 ));
             }
         };
@@ -144,6 +156,11 @@ impl BuilderKind {
             && !(2..=Self::MAX_BINS).contains(&bins)
         {
             return Err(format!("bins must be in 2..={}, got {bins}", Self::MAX_BINS));
+        }
+        if let BuilderKind::Guided { leaf, samples } = *self
+            && !(samples >= 1 && leaf >= samples)
+        {
+            return Err(format!("guided builder: need 1 <= samples <= leaf, got leaf {leaf}, samples {samples}"));
         }
         Ok(())
     }
@@ -199,7 +216,7 @@ pub enum Preset {
     #[cfg_attr(feature = "clap", value(name = "thesis-fit"))]
     #[serde(rename = "thesis-fit")]
     ThesisFit,
-    /// Tuned to our kernel: isect 0.25, trav 1, leaf at 16, the pruned builder; the fastest rays.
+    /// Tuned to our kernel: isect 0.25, trav 1, leaf at 16, the guided builder; the fastest rays.
     //
     // `kdsample calibrate` measured a node visit at about 4.6x a triangle test (4-wide SIMD leaf test,
     // so a leaf of a few triangles costs about one), hence a low isect cost and fat leaves;
@@ -208,8 +225,9 @@ pub enum Preset {
     // mountain and Iceland (one run, 2026-12-14, A/B against `pbrt`): 0.65-0.97x the `pbrt` preset's
     // time per ray (geometric mean 0.75x), build work 0.94x (limit 1.2x); empty bonus 0.5, pbrt's depth
     // rule, leaf as soon as no split beats a leaf. Since 2026-12-17 it builds with the pruned builder
-    // ([`BuilderKind::PRUNED`]: the exact builder's tree in about half its time); `pbrt` and
-    // `thesis-pbrt` keep the Wald-Havran sweep, as references.
+    // ([`BuilderKind::PRUNED`]: the exact builder's tree in about half its time), and since issue 38
+    // with the guided builder ([`BuilderKind::GUIDED`]: a 3% sample decides the top, the pruned builder
+    // the bottoms; docs/BUILD.md); `pbrt` and `thesis-pbrt` keep the Wald-Havran sweep, as references.
     Fast,
 }
 
@@ -279,7 +297,7 @@ impl BuildParams {
                 max_depth: MaxDepth::Pbrt,
                 leaf_size: 16,
                 max_bad_refines: 1,
-                builder: BuilderKind::PRUNED,
+                builder: BuilderKind::GUIDED,
             },
         }
     }

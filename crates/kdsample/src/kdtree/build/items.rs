@@ -19,6 +19,9 @@ pub(crate) struct Item {
 }
 
 impl Item {
+    /// A placeholder, overwritten before it is read (buffers are allocated, then written).
+    pub(crate) const ZERO: Item = Item { lo: Vec3::ZERO, hi: Vec3::ZERO, prim: 0 };
+
     pub(crate) fn bounds(&self) -> Aabb {
         Aabb::new(self.lo, self.hi)
     }

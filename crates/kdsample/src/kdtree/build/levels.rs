@@ -132,7 +132,7 @@ pub(crate) fn run<P: Primitives>(
     let mut out = Output::default();
     emit(&slots, 0, &mut subtrees, &mut out);
     let bottom_seconds = t0.elapsed().as_secs_f64() - top_seconds;
-    (out, BuildStages { top_seconds, bottom_seconds })
+    (out, BuildStages { top_seconds, bottom_seconds, ..BuildStages::default() })
 }
 
 /// Appends slot `i`'s subtree depth-first.

@@ -30,13 +30,18 @@ pub struct BuiltTree {
     pub max_depth_limit: u32,
 }
 
-/// Wall time of a build's two phases: the upper levels decided breadth-first with parallel passes
-/// (binned, or the pruned builder's nodes above 32K primitives; 0 for the exact builder) and the
-/// subtrees built depth-first below them (for the exact builder: the whole build).
+/// Wall time of a build's phases: the upper levels decided breadth-first with parallel passes (binned,
+/// or the pruned builder's nodes above 32K primitives; 0 for the exact builder; for the guided build,
+/// the sample and its top), and the subtrees built depth-first below them (for the exact builder: the
+/// whole build); for the guided build also the scatter and the check.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BuildStages {
     pub top_seconds: f64,
     pub bottom_seconds: f64,
+    /// The guided build's passes routing every primitive through the sample's top (0 for the others).
+    pub scatter_seconds: f64,
+    /// The guided build's checks of the top's splits against the full counts, with their recounts.
+    pub check_seconds: f64,
 }
 
 /// Builds an SAH k-d tree over `prims` whose nodes at depth `max_depth` become leaves.
@@ -68,9 +73,11 @@ pub fn build_staged_in<P: Primitives>(
             levels::build(&builder, Mode::Binned { bins: bins as usize, threshold: threshold as usize })
         }
         BuilderKind::Pruned { bins } => levels::build(&builder, Mode::Pruned { bins: bins as usize }),
+        // `KdTree::build` runs the guided build (`sampled/guided.rs`); here, its reference builder.
+        BuilderKind::Guided { .. } => levels::build(&builder, Mode::Pruned { bins: 64 }),
         BuilderKind::Exact => {
             let (bounds, out) = exact::build_root(&builder);
-            (bounds, out, BuildStages { top_seconds: 0.0, bottom_seconds: t0.elapsed().as_secs_f64() })
+            (bounds, out, BuildStages { bottom_seconds: t0.elapsed().as_secs_f64(), ..BuildStages::default() })
         }
         BuilderKind::Sorted { .. } => {
             let own = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
@@ -78,7 +85,7 @@ pub fn build_staged_in<P: Primitives>(
             let items: Vec<(u32, Aabb)> =
                 (0..n as u32).filter_map(|i| prims.clip(i, &bounds).map(|b| (i, b))).collect();
             let out = sorted::build_filled(prims, params, max_depth, bounds, items);
-            (bounds, out, BuildStages { top_seconds: 0.0, bottom_seconds: t0.elapsed().as_secs_f64() })
+            (bounds, out, BuildStages { bottom_seconds: t0.elapsed().as_secs_f64(), ..BuildStages::default() })
         }
     };
     assert!(out.nodes.len() <= MAX_NODES, "tree exceeds {MAX_NODES} nodes");
@@ -123,6 +130,10 @@ pub fn build_in_cell<P: Primitives>(
         }
         BuilderKind::Pruned { bins } => {
             levels::build_in_cell(&builder, Mode::Pruned { bins: bins as usize }, cell, items, depth, bad_refines)
+        }
+        // A node of a guided tree is built by its reference builder.
+        BuilderKind::Guided { .. } => {
+            levels::build_in_cell(&builder, Mode::Pruned { bins: 64 }, cell, items, depth, bad_refines)
         }
         BuilderKind::Exact => {
             let mut out = Output::default();
