@@ -20,8 +20,9 @@ use crate::kdtree::build::{BuildStages, BuiltTree, build_staged_in, exact};
 use crate::kdtree::node::{KdNode, MAX_NODES, mark_empty_children};
 use crate::kdtree::params::{BuildParams, BuilderKind, MAX_SUPPORTED_DEPTH};
 
-/// Levels of the top that one scatter pass routes through (chosen by measurement, docs/BUILD.md).
-pub const LEVELS_PER_PASS: usize = 4;
+/// Levels of the top that one scatter pass routes through: 8 took 0.10 s on the dragon where 4 took
+/// 0.18 s and 6 0.11-0.15 s (the sampled top is some 20 levels deep; docs/BUILD.md).
+pub const LEVELS_PER_PASS: usize = 8;
 
 /// The seed of the full build's sample (the tree is the same on every run).
 pub const GUIDED_SEED: u64 = 0x6b64_7361;
@@ -256,9 +257,7 @@ impl<'a, P: Primitives> Run<'a, P> {
     /// The group of up to [`LEVELS_PER_PASS`] levels from top node `root`: its inner nodes route, its
     /// leaves and the nodes at the group's depth are outputs.
     fn group(&self, root: usize) -> Levels {
-        let levels =
-            std::env::var("KDSAMPLE_SCATTER_LEVELS").ok().and_then(|v| v.parse().ok()).unwrap_or(LEVELS_PER_PASS);
-        let levels = levels.min(MAX_GROUP_LEVELS) as u32;
+        let levels = LEVELS_PER_PASS.min(MAX_GROUP_LEVELS) as u32;
         let (mut nodes, mut top, mut parent) = (Vec::new(), vec![root], vec![0u16]);
         let mut outs = 0u16;
         let mut i = 0;
@@ -387,19 +386,7 @@ impl<'a, P: Primitives> Run<'a, P> {
                 let p = if be { sum.lo[l][axis] } else { sum.hi[l][axis] };
                 if !(p > cell.lo[axis] && p < cell.hi[axis]) {
                     // The items reach the face: no empty space to cut; the node goes, its child stays.
-                    self.fate[t] = Fate::Collapsed;
-                    let nd = self.top[t];
-                    self.bad[t + 1] = self.bad[t];
-                    self.bad[nd.above_child() as usize] = self.bad[t];
-                    // The child takes the node's place, one level up with all below it.
-                    let mut stack = vec![if be { nd.above_child() as usize } else { t + 1 }];
-                    while let Some(i) = stack.pop() {
-                        self.depth[i] -= 1;
-                        let c = self.top[i];
-                        if !c.is_leaf() {
-                            stack.extend([i + 1, c.above_child() as usize]);
-                        }
-                    }
+                    self.collapse(t);
                     continue;
                 }
                 let nd = self.top[t];
@@ -426,7 +413,11 @@ impl<'a, P: Primitives> Run<'a, P> {
                     ),
                     GUIDED_SLACK,
                 );
-            if !splits || after >= params.max_bad_refines || refuted {
+            if (be || ae) && splits && (after >= params.max_bad_refines || refuted) {
+                // A sliver of empty space the full set's own splits beat: dropped, so that the sample's
+                // split below is checked in this cell instead of everything below built again.
+                self.collapse(t);
+            } else if !splits || after >= params.max_bad_refines || refuted {
                 self.fate[t] = Fate::Cut;
                 cut_below(&mut lv.group, l);
             } else {
@@ -438,6 +429,23 @@ impl<'a, P: Primitives> Run<'a, P> {
                     // The cells below now follow the moved plane (the next passes clip to them).
                     self.fill_cells(t);
                 }
+            }
+        }
+    }
+
+    /// Leaves out the sampled empty-space cut at top node `t`: its other child takes its place (cell,
+    /// bad refines), one level up with everything below it.
+    fn collapse(&mut self, t: usize) {
+        self.fate[t] = Fate::Collapsed;
+        let nd = self.top[t];
+        self.bad[t + 1] = self.bad[t];
+        self.bad[nd.above_child() as usize] = self.bad[t];
+        let mut stack = vec![if self.sample_empty[t].0 { nd.above_child() as usize } else { t + 1 }];
+        while let Some(i) = stack.pop() {
+            self.depth[i] -= 1;
+            let c = self.top[i];
+            if !c.is_leaf() {
+                stack.extend([i + 1, c.above_child() as usize]);
             }
         }
     }
