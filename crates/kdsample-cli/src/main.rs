@@ -221,7 +221,8 @@ struct TreeArgs {
     /// Make a leaf after this many splits that cost more than a leaf.
     #[arg(long)]
     bad_refines: Option<u32>,
-    /// Split search: exact, pruned[:BINS], binned[:BINS:THRESHOLD] or sorted[:AXES:STOP] (bench takes a list).
+    /// Builder: guided[:LEAF:SAMPLES], exact, pruned[:BINS], binned[:BINS:THRESHOLD], sorted[:AXES:STOP].
+    /// bench takes a list.
     #[arg(long, value_name = "BUILDER", value_delimiter = ',')]
     builder: Vec<String>,
     /// Worker threads (default: all cores).
@@ -402,7 +403,8 @@ struct BuildOutput<'a> {
     /// Peak resident memory of the process up to the end of the build (bytes, from the OS: VmHWM or
     /// ru_maxrss); it includes the loaded scene.
     peak_rss_bytes: Option<u64>,
-    /// The split search (`exact`, `pruned:BINS` or `binned:BINS:THRESHOLD`, as `--builder` reads it).
+    /// The split search (`guided:LEAF:SAMPLES`, `exact`, `pruned:BINS`, `binned:BINS:THRESHOLD` or
+    /// `sorted:AXES:STOP`, as `--builder` reads it).
     builder: String,
     /// Wall seconds of the build's stages: the top levels decided breadth-first (binned, or pruned nodes
     /// above 32K primitives), the subtrees built depth-first below them (for a sampled build: the

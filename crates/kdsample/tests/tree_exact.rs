@@ -110,18 +110,22 @@ proptest! {
     }
 
     #[test]
-    fn binned_trees_of_flat_duplicated_soups_hit_as_brute_force_does(
+    fn binned_and_guided_trees_of_flat_duplicated_soups_hit_as_brute_force_does(
         tris in soup(40),
         flat in 0usize..4,
         copies in 1usize..4,
         p in params(),
-        bins in 2u32..6,
+        builder in prop_oneof![
+            (2u32..6).prop_map(|bins| BuilderKind::Binned { bins, threshold: 0 }),
+            (1u32..12, 1u32..6).prop_map(|(leaf, samples)| BuilderKind::Guided { leaf: leaf.max(samples), samples }),
+        ],
         rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3()), 1..30),
     ) {
-        // Zero-extent cells, planar boxes on the split planes, and identical boxes.
+        // Zero-extent cells, planar boxes on the split planes, and identical boxes; for the guided
+        // builder, scattered through a sampled top (down to a sample of one).
         let tris = flat_duplicated(&tris, flat, copies);
         prop_assume!(!tris.is_empty());
-        let p = BuildParams { builder: BuilderKind::Binned { bins, threshold: 0 }, ..p };
+        let p = BuildParams { builder, ..p };
         let tree = KdTree::build(&Triangles(&tris), &p);
         check_leaf_membership(&tree, &tris)?;
         let accel = TriangleAccel::new(tree, &tris);
@@ -181,32 +185,6 @@ proptest! {
     fn every_triangle_is_in_every_leaf_whose_interior_it_enters(tris in soup(60), p in params()) {
         let tree = KdTree::build(&Triangles(&tris), &p);
         check_leaf_membership(&tree, &tris)?;
-    }
-
-    #[test]
-    fn guided_trees_of_flat_duplicated_soups_hit_as_brute_force_does(
-        tris in soup(40),
-        flat in 0usize..4,
-        copies in 1usize..4,
-        p in params(),
-        (leaf, samples) in (1u32..12, 1u32..6),
-        rays in prop::collection::vec((0u8..6, 0usize..1000, 0usize..3, vec3(), vec3()), 1..30),
-    ) {
-        // The scatter on zero-extent cells, flat boxes lying on the sampled planes, identical boxes,
-        // and tops from a sample down to one primitive.
-        let tris = flat_duplicated(&tris, flat, copies);
-        prop_assume!(!tris.is_empty());
-        let p = BuildParams { builder: BuilderKind::Guided { leaf: leaf.max(samples), samples }, ..p };
-        let tree = KdTree::build(&Triangles(&tris), &p);
-        check_leaf_membership(&tree, &tris)?;
-        let accel = TriangleAccel::new(tree, &tris);
-        for (kind, i, j, o, d) in rays {
-            let ray = ray_for(&tris, kind, i, j, o * 2.0, d, f32::INFINITY);
-            let got = accel.closest_hit(&ray, &mut NoCounters);
-            let want = brute_closest_hit(&tris, &ray);
-            prop_assert!(hits_agree(got, want), "{:?}: {:?} vs {:?}", ray, got, want);
-            prop_assert_eq!(accel.any_hit(&ray, &mut NoCounters), want.is_some());
-        }
     }
 
     #[test]

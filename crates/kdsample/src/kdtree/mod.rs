@@ -67,15 +67,7 @@ impl KdTree {
             }
             _ => build::build_staged_in(prims, params, max_depth, root),
         };
-        KdTree {
-            nodes: b.nodes,
-            prim_indices: b.prim_indices,
-            bounds: b.bounds,
-            params: *params,
-            max_depth_limit: b.max_depth_limit,
-            build_seconds: t0.elapsed().as_secs_f64(),
-            build_stages,
-        }
+        Self::from_built(b, params, t0.elapsed().as_secs_f64(), build_stages)
     }
 
     /// A tree from a build's output, with the wall time and stages it took.

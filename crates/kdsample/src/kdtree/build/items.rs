@@ -36,6 +36,23 @@ pub(crate) struct Node {
     pub(crate) bad_refines: u32,
 }
 
+/// Every primitive as an item with its bounds, and their union (in parallel).
+pub(crate) fn all_items<P: Primitives>(prims: &P) -> (Vec<Item>, Aabb) {
+    let items: Vec<Item> = (0..prims.len() as u32)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|i| {
+            let b = prims.bounds(i);
+            Item { lo: b.lo, hi: b.hi, prim: i }
+        })
+        .collect();
+    let bounds = items
+        .par_chunks(CHUNK)
+        .map(|c| c.iter().fold(Aabb::EMPTY, |a, it| a.union(it.bounds())))
+        .reduce(|| Aabb::EMPTY, Aabb::union);
+    (items, bounds)
+}
+
 /// Primitives per parallel chunk of binning and partitioning.
 pub(crate) const CHUNK: usize = 16 * 1024;
 

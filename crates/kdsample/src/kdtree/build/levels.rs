@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use super::BuildStages;
 use super::binned::find_split;
-use super::items::{CHUNK, Item, Node, partition};
+use super::items::{Item, Node, all_items, partition};
 use super::prims::Primitives;
 use super::pruned;
 use super::sah::{Builder, Output, Split, is_bad_refine};
@@ -45,19 +45,7 @@ pub(crate) enum Mode {
 /// Builds the whole tree from the root.
 pub(crate) fn build<P: Primitives>(b: &Builder<'_, P>, mode: Mode) -> (Aabb, Output, BuildStages) {
     let t0 = std::time::Instant::now();
-    let n = b.prims.len();
-    let items: Vec<Item> = (0..n as u32)
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|i| {
-            let bb = b.prims.bounds(i);
-            Item { lo: bb.lo, hi: bb.hi, prim: i }
-        })
-        .collect();
-    let bounds = items
-        .par_chunks(CHUNK)
-        .map(|c| c.iter().fold(Aabb::EMPTY, |a, it| a.union(it.bounds())))
-        .reduce(|| Aabb::EMPTY, Aabb::union);
+    let (items, bounds) = all_items(b.prims);
     let root = Node { cell: bounds, items, extent: bounds, depth: 0, bad_refines: 0 };
     let (out, stages) = run(b, mode, root, t0);
     (bounds, out, stages)

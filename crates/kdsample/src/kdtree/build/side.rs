@@ -34,6 +34,30 @@ pub fn clip_or_box<P: Primitives>(prims: &P, p: u32, cell: &Aabb) -> Aabb {
     prims.clip(p, cell).unwrap_or_else(|| prims.bounds(p).intersect(*cell))
 }
 
+/// Splits `items` (primitive, box inside `cell`) at inner node `n`'s plane by the side rule, straddlers
+/// clipped to each child's cell.
+pub fn split_items<P: Primitives>(
+    prims: &P,
+    n: &KdNode,
+    cell: &Aabb,
+    items: Vec<(u32, Aabb)>,
+) -> (Vec<(u32, Aabb)>, Vec<(u32, Aabb)>) {
+    let (axis, s) = (n.axis(), n.split());
+    let (bc, ac) = cell.split(axis, s);
+    let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
+    for (p, b) in items {
+        match side(n.planar_below(), axis, s, &b) {
+            Side::Below => below.push((p, b)),
+            Side::Above => above.push((p, b)),
+            Side::Both => {
+                below.push((p, clip_or_box(prims, p, &bc)));
+                above.push((p, clip_or_box(prims, p, &ac)));
+            }
+        }
+    }
+    (below, above)
+}
+
 /// Fills the leaves of the tree shape `nodes` (its root cell `cell`) with `items` (primitive, box
 /// clipped to `cell`) by the side rule, leaves in node order; returns the leaves' primitives.
 pub(crate) fn fill_shape<P: Primitives>(
@@ -52,19 +76,8 @@ pub(crate) fn fill_shape<P: Primitives>(
             out.extend(items.iter().map(|&(p, _)| p));
             continue;
         }
-        let (axis, s) = (n.axis(), n.split());
-        let (bc, ac) = cell.split(axis, s);
-        let (mut below, mut above) = (Vec::new(), Vec::new());
-        for (p, b) in items {
-            match side(n.planar_below(), axis, s, &b) {
-                Side::Below => below.push((p, b)),
-                Side::Above => above.push((p, b)),
-                Side::Both => {
-                    below.push((p, clip_or_box(prims, p, &bc)));
-                    above.push((p, clip_or_box(prims, p, &ac)));
-                }
-            }
-        }
+        let (bc, ac) = cell.split(n.axis(), n.split());
+        let (below, above) = split_items(prims, &n, &cell, items);
         // Below first: the stack pops it first, so leaves come in node (depth-first) order.
         stack.push((n.above_child() as usize, ac, above));
         stack.push((i + 1, bc, below));

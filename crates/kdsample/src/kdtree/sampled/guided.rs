@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use super::check::{GUIDED_SLACK, TRUST_MIN_PRIMS, best_of_bins, trusted_within};
 use super::scatter::{self, Group, MAX_GROUP_LEVELS, Route, Tally};
 use crate::geometry::Aabb;
-use crate::kdtree::build::items::{CHUNK, Item, Node};
+use crate::kdtree::build::items::{Item, Node, all_items};
 use crate::kdtree::build::levels::{self, Mode};
 use crate::kdtree::build::prims::Primitives;
 use crate::kdtree::build::sah::{Builder, Output, is_bad_refine, split_cost};
@@ -117,18 +117,7 @@ pub fn build_from_sample<P: Primitives>(
     let max_depth = max_depth.min(MAX_SUPPORTED_DEPTH);
     let n = prims.len();
     assert!(n < (1 << 30), "at most 2^30 primitives are supported");
-    let items: Vec<Item> = (0..n as u32)
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|i| {
-            let b = prims.bounds(i);
-            Item { lo: b.lo, hi: b.hi, prim: i }
-        })
-        .collect();
-    let bounds = items
-        .par_chunks(CHUNK)
-        .map(|c| c.iter().fold(Aabb::EMPTY, |a, it| a.union(it.bounds())))
-        .reduce(|| Aabb::EMPTY, Aabb::union);
+    let (items, bounds) = all_items(prims);
     let top_nodes = if sample.is_empty() {
         vec![KdNode::leaf(0, 0)]
     } else {

@@ -9,7 +9,7 @@ use super::check::{binned_best_cost, trusted};
 use crate::geometry::Aabb;
 use crate::kdtree::build::prims::Primitives;
 use crate::kdtree::build::sah::{is_bad_refine, split_cost};
-use crate::kdtree::build::side::{Side, clip_or_box, side};
+use crate::kdtree::build::side::{Side, clip_or_box, side, split_items};
 use crate::kdtree::node::mark_empty_children;
 use crate::kdtree::{BuildParams, KdNode, KdTree};
 
@@ -284,17 +284,7 @@ fn fill<P: Primitives>(
         }
     }
     let (bc, ac) = cell.split(axis, s);
-    let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
-    for (p, b) in items {
-        match side(n.planar_below(), axis, s, &b) {
-            Side::Below => below.push((p, b)),
-            Side::Above => above.push((p, b)),
-            Side::Both => {
-                below.push((p, clip_or_box(prims, p, &bc)));
-                above.push((p, clip_or_box(prims, p, &ac)));
-            }
-        }
-    }
+    let (below, above) = split_items(prims, n, &cell, items);
     let mut child_path = Path { depth: path.depth + 1, bad_refines: path.bad_refines };
     if let Some((Check { params, .. }, _)) = check {
         let cost = split_cost(&params, &cell, axis, s, below.len(), above.len());
