@@ -221,8 +221,7 @@ struct TreeArgs {
     /// Make a leaf after this many splits that cost more than a leaf.
     #[arg(long)]
     bad_refines: Option<u32>,
-    /// Builder: guided[:LEAF:SAMPLES], exact, pruned[:BINS], binned[:BINS:THRESHOLD], sorted[:AXES:STOP].
-    /// bench takes a list.
+    /// Builder: guided[:LEAF:N], exact, pruned[:BINS], binned[:BINS:T], sorted[:AXES:STOP] (bench: a list).
     #[arg(long, value_name = "BUILDER", value_delimiter = ',')]
     builder: Vec<String>,
     /// Worker threads (default: all cores).
