@@ -200,7 +200,7 @@ struct BuildOptions {
 }
 
 impl BuildOptions {
-    /// `builder=`: another builder than the preset's (`exact`, `pruned`, `binned`, `sorted`, ... as
+    /// `builder=`: another builder than the preset's (`guided`, `exact`, `pruned`, `binned`, `sorted`, ... as
     /// `kdsample build --builder` takes them).
     fn set_builder(&mut self, builder: Option<&str>) -> PyResult<()> {
         if let Some(b) = builder {

@@ -34,14 +34,12 @@ pub fn clip_or_box<P: Primitives>(prims: &P, p: u32, cell: &Aabb) -> Aabb {
     prims.clip(p, cell).unwrap_or_else(|| prims.bounds(p).intersect(*cell))
 }
 
+/// Primitives with their boxes clipped to a cell, as refill and the sorted builder's fill carry them.
+pub type BoxedPrims = Vec<(u32, Aabb)>;
+
 /// Splits `items` (primitive, box inside `cell`) at inner node `n`'s plane by the side rule, straddlers
 /// clipped to each child's cell.
-pub fn split_items<P: Primitives>(
-    prims: &P,
-    n: &KdNode,
-    cell: &Aabb,
-    items: Vec<(u32, Aabb)>,
-) -> (Vec<(u32, Aabb)>, Vec<(u32, Aabb)>) {
+pub fn split_items<P: Primitives>(prims: &P, n: &KdNode, cell: &Aabb, items: BoxedPrims) -> (BoxedPrims, BoxedPrims) {
     let (axis, s) = (n.axis(), n.split());
     let (bc, ac) = cell.split(axis, s);
     let (mut below, mut above) = (Vec::with_capacity(items.len()), Vec::with_capacity(items.len()));
