@@ -31,11 +31,11 @@ pub fn check_scales(cell: &Aabb) -> glam::Vec3 {
     glam::Vec3::from_array(std::array::from_fn(|k| if e[k] > 0.0 { TRUST_BINS as f32 / e[k] } else { 0.0 }))
 }
 
-/// The least SAH cost (the builder's [`split_cost`] in `cell`) over the planes between [`TRUST_BINS`]
-/// equal bins per axis of `frame` (the box the bins cover, holding `cell`) and the extent ends of the
-/// `n` boxes (the empty-space cuts), with counts from the min-max bins `bins` of `binned` of them (all,
-/// or a subsample whose counts are scaled to `n`): an upper bound on the best split of these boxes. None
-/// if no plane lies strictly inside the cell.
+/// The least SAH cost (the builder's [`split_cost`](crate::kdtree::build::split_cost) in `cell`) over
+/// the planes between [`TRUST_BINS`] equal bins per axis of `frame` (the box the bins cover, holding
+/// `cell`) and the extent ends of the `n` boxes (the empty-space cuts), with counts from the min-max bins
+/// `bins` of `binned` of them (all, or a subsample whose counts are scaled to `n`): an upper bound on the
+/// best split of these boxes. None if no plane lies strictly inside the cell.
 pub fn best_of_bins(
     params: &BuildParams,
     frame: &Aabb,
@@ -107,7 +107,7 @@ pub fn binned_best_cost(params: &BuildParams, cell: &Aabb, items: &[(u32, Aabb)]
 /// own: within [`TRUST_SLACK`] of `best` (from [`binned_best_cost`]; None: not checked, trusted). A
 /// split the sample placed where the full set would not (`builtin:city:60` at 10% with the `pbrt`
 /// preset: SAH 1.3-1.6x the full build's) fails, and refining builds the node from all its primitives
-/// ([`KdTree::refill_for_refine`]).
+/// ([`KdTree::refill_for_refine`](crate::kdtree::KdTree::refill_for_refine)).
 pub fn trusted(cost: f32, best: Option<f32>) -> bool {
     trusted_within(cost, best, TRUST_SLACK)
 }
