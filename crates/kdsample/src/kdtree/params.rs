@@ -100,8 +100,8 @@ impl BuilderKind {
         matches!(self, BuilderKind::Sorted { .. })
     }
 
-    /// `exact`, `binned:BINS:THRESHOLD`, `pruned:BINS`, `guided:LEAF:SAMPLES` or `sorted:AXES:STOP` (the syntax [`Self::parse`]
-    /// reads).
+    /// `exact`, `binned:BINS:THRESHOLD`, `pruned:BINS`, `guided:LEAF:SAMPLES` or `sorted:AXES:STOP`
+    /// (the syntax [`Self::parse`] reads).
     pub fn name(&self) -> String {
         match self {
             BuilderKind::Exact => "exact".into(),
@@ -113,7 +113,8 @@ impl BuilderKind {
     }
 
     /// Parses `exact`, `binned` (the default bins and threshold), `binned:BINS:THRESHOLD`, `pruned`,
-    /// `pruned:BINS`, `sorted` ([`Self::SORTED`]) or `sorted:longest|all:inside|cheaper`.
+    /// `pruned:BINS`, `guided` ([`Self::GUIDED`]), `guided:LEAF:SAMPLES`, `sorted` ([`Self::SORTED`]) or
+    /// `sorted:longest|all:inside|cheaper`.
     pub fn parse(s: &str) -> Result<BuilderKind, String> {
         let parts: Vec<&str> = s.split(':').collect();
         let num = |t: &str| t.parse::<u32>().map_err(|_| format!("builder {s}: '{t}' is not a count"));
