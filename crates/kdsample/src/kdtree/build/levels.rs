@@ -15,6 +15,7 @@ use super::pruned;
 use super::sah::{Builder, Output, Split, is_bad_refine};
 use crate::geometry::Aabb;
 use crate::kdtree::node::KdNode;
+use crate::kdtree::params::BuilderKind;
 
 /// What a node of the upper levels became; indices point into the same list (inner nodes) or into
 /// the list of exact subtrees.
@@ -40,6 +41,21 @@ pub(crate) enum Mode {
     Binned { bins: usize, threshold: usize },
     /// The exact split everywhere, found by the pruned sweep with at most `bins` bins.
     Pruned { bins: usize },
+}
+
+impl Mode {
+    /// The levels' mode of builder `kind`: binned, pruned, or the guided builder's reference (pruned with
+    /// [`BuilderKind::PRUNED`]'s bins); `None` for the builders that do not work by levels (exact, sorted).
+    pub(crate) fn of(kind: BuilderKind) -> Option<Mode> {
+        match kind {
+            BuilderKind::Binned { bins, threshold } => {
+                Some(Mode::Binned { bins: bins as usize, threshold: threshold as usize })
+            }
+            BuilderKind::Pruned { bins } => Some(Mode::Pruned { bins: bins as usize }),
+            BuilderKind::Guided { .. } => Mode::of(BuilderKind::PRUNED),
+            BuilderKind::Exact | BuilderKind::Sorted { .. } => None,
+        }
+    }
 }
 
 /// Builds the whole tree from the root.

@@ -68,18 +68,15 @@ pub fn build_staged_in<P: Primitives>(
     let max_depth = max_depth.min(crate::kdtree::params::MAX_SUPPORTED_DEPTH);
     let builder = Builder { prims, params: *params, max_depth };
     let t0 = std::time::Instant::now();
-    let (bounds, mut out, stages) = match params.builder {
-        BuilderKind::Binned { bins, threshold } => {
-            levels::build(&builder, Mode::Binned { bins: bins as usize, threshold: threshold as usize })
-        }
-        BuilderKind::Pruned { bins } => levels::build(&builder, Mode::Pruned { bins: bins as usize }),
-        // `KdTree::build` runs the guided build (`sampled/guided.rs`); here, its reference builder.
-        BuilderKind::Guided { .. } => levels::build(&builder, Mode::Pruned { bins: 64 }),
-        BuilderKind::Exact => {
+    // `KdTree::build` runs the guided build (`sampled/guided.rs`); here it is its reference builder.
+    let (bounds, mut out, stages) = match (Mode::of(params.builder), params.builder) {
+        (Some(mode), _) => levels::build(&builder, mode),
+        (None, BuilderKind::Exact) => {
             let (bounds, out) = exact::build_root(&builder);
             (bounds, out, BuildStages { bottom_seconds: t0.elapsed().as_secs_f64(), ..BuildStages::default() })
         }
-        BuilderKind::Sorted { .. } => {
+        (None, _) => {
+            // The sorted builder (every other works by levels, above, or is exact).
             let own = (0..n as u32).fold(Aabb::EMPTY, |b, i| b.union(prims.bounds(i)));
             let bounds = root.map_or(own, |r| r.union(own));
             let items: Vec<(u32, Aabb)> =
@@ -123,25 +120,16 @@ pub fn build_in_cell<P: Primitives>(
     let NodePlace { depth, max_depth, bad_refines } = place;
     assert!(items.len() <= PRIM_MASK as usize, "at most 2^30 primitives are supported");
     let builder = Builder { prims, params: *params, max_depth };
-    let out = match params.builder {
-        BuilderKind::Binned { bins, threshold } => {
-            let mode = Mode::Binned { bins: bins as usize, threshold: threshold as usize };
-            levels::build_in_cell(&builder, mode, cell, items, depth, bad_refines)
-        }
-        BuilderKind::Pruned { bins } => {
-            levels::build_in_cell(&builder, Mode::Pruned { bins: bins as usize }, cell, items, depth, bad_refines)
-        }
-        // A node of a guided tree is built by its reference builder.
-        BuilderKind::Guided { .. } => {
-            levels::build_in_cell(&builder, Mode::Pruned { bins: 64 }, cell, items, depth, bad_refines)
-        }
-        BuilderKind::Exact => {
+    // A node of a guided tree is built by its reference builder.
+    let out = match (Mode::of(params.builder), params.builder) {
+        (Some(mode), _) => levels::build_in_cell(&builder, mode, cell, items, depth, bad_refines),
+        (None, BuilderKind::Exact) => {
             let mut out = Output::default();
             builder.build_node(exact::Work::new(cell, items, depth, bad_refines), &mut out);
             out
         }
-        BuilderKind::Sorted { .. } => {
-            // The depth left below this node; the sorted builder has no bad refines.
+        (None, _) => {
+            // The sorted builder. The depth left below this node; it has no bad refines.
             let left = max_depth.saturating_sub(depth);
             sorted::build_filled(prims, params, left, cell, items.to_vec())
         }

@@ -23,6 +23,7 @@ use crate::kdtree::params::{BuildParams, BuilderKind, MAX_SUPPORTED_DEPTH};
 /// Levels of the top that one scatter pass routes through: 8 took 0.10 s on the dragon where 4 took
 /// 0.18 s and 6 0.11-0.15 s (the sampled top is some 20 levels deep; docs/BUILD.md).
 pub const LEVELS_PER_PASS: usize = 8;
+const _: () = assert!(LEVELS_PER_PASS <= MAX_GROUP_LEVELS, "a walk's stack holds MAX_GROUP_LEVELS straddlers");
 
 /// The seed of the full build's sample (the tree is the same on every run).
 pub const GUIDED_SEED: u64 = 0x6b64_7361;
@@ -182,12 +183,6 @@ struct Run<'a, P: Primitives> {
     passes: usize,
 }
 
-/// A group of levels as the check sees it: the scatter's group, each local node's top node and parent.
-struct Levels {
-    group: Group,
-    top: Vec<usize>,
-}
-
 impl<'a, P: Primitives> Run<'a, P> {
     fn new(prims: &'a P, params: &BuildParams, max_depth: u32, top: Vec<KdNode>, bounds: Aabb) -> Self {
         let t = top.len();
@@ -243,10 +238,10 @@ impl<'a, P: Primitives> Run<'a, P> {
         }
     }
 
-    /// The group of up to [`LEVELS_PER_PASS`] levels from top node `root`: its inner nodes route, its
-    /// leaves and the nodes at the group's depth are outputs.
-    fn group(&self, root: usize) -> Levels {
-        let levels = LEVELS_PER_PASS.min(MAX_GROUP_LEVELS) as u32;
+    /// The group of up to [`LEVELS_PER_PASS`] levels from top node `root` (its inner nodes route, its
+    /// leaves and the nodes at the group's depth are outputs), and each group node's top node.
+    fn group(&self, root: usize) -> (Group, Vec<usize>) {
+        let levels = LEVELS_PER_PASS as u32;
         let (mut nodes, mut top, mut parent) = (Vec::new(), vec![root], vec![0u16]);
         let mut outs = 0u16;
         let mut i = 0;
@@ -274,7 +269,7 @@ impl<'a, P: Primitives> Run<'a, P> {
         }
         // The union of the items is kept where a sampled empty-space cut may move to it.
         let track = top.iter().map(|&t| self.sample_empty[t] != (false, false)).collect();
-        Levels { group: Group { nodes, outs: outs as usize, track, parent }, top }
+        (Group { nodes, outs: outs as usize, track, parent }, top)
     }
 
     /// Scatters `items` (every primitive, in the root cell) through the top, group by group, checking
@@ -285,34 +280,32 @@ impl<'a, P: Primitives> Run<'a, P> {
         let (mut buf, mut roots) = (items, vec![(0usize, 0..n)]);
         while !roots.is_empty() {
             let t = Instant::now();
-            let mut groups: Vec<Levels> = roots.iter().map(|(r, _)| self.group(*r)).collect();
+            let (mut groups, tops): (Vec<Group>, Vec<Vec<usize>>) = roots.iter().map(|(r, _)| self.group(*r)).unzip();
             let ranges: Vec<_> = roots.iter().map(|(_, r)| r.clone()).collect();
             let chunks = scatter::chunks(&ranges);
-            let gs: Vec<Group> = groups.iter().map(|l| l.group.clone()).collect();
             let mut by_group: Vec<Vec<usize>> = vec![Vec::new(); groups.len()];
             for (i, c) in chunks.iter().enumerate() {
                 by_group[c.group].push(i);
             }
-            let tallies = scatter::count_chunks(&gs, self.prims, &buf, &chunks, true);
+            let tallies = scatter::count_chunks(&groups, self.prims, &buf, &chunks);
             self.passes += 1;
             stages.scatter_seconds += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            for (g, lv) in groups.iter_mut().enumerate() {
-                let sum = sum_tallies(&tallies, &by_group[g], lv.top.len());
-                self.check(lv, &sum);
+            let sums: Vec<Tally> =
+                by_group.iter().zip(&tops).map(|(cs, top)| sum_tallies(&tallies, cs, top.len())).collect();
+            for ((group, top), sum) in groups.iter_mut().zip(&tops).zip(&sums) {
+                self.check(group, top, sum);
             }
             stages.check_seconds += t.elapsed().as_secs_f64();
             let t = Instant::now();
             // Outputs: the top's leaves and cut nodes become jobs, the other nodes roots of the next pass
             // (their lengths, in output order).
-            let gs: Vec<Group> = groups.iter().map(|l| l.group.clone()).collect();
             let (mut next_roots, mut round_jobs, mut outputs) = (Vec::new(), Vec::new(), Vec::new());
             let mut next_len = 0usize;
-            for (g, lv) in groups.iter().enumerate() {
-                let sum = sum_tallies(&tallies, &by_group[g], lv.top.len());
+            for ((group, top), sum) in groups.iter().zip(&tops).zip(&sums) {
                 let mut slots = Vec::new();
-                for &l in &scatter::out_nodes(&lv.group) {
-                    let tn = lv.top[l];
+                for &l in &scatter::out_nodes(group) {
+                    let tn = top[l];
                     let count = sum.count[l] as usize;
                     if !self.top[tn].is_leaf() && self.fate[tn] != Fate::Cut {
                         next_roots.push((tn, next_len..next_len + count));
@@ -344,7 +337,7 @@ impl<'a, P: Primitives> Run<'a, P> {
                     }
                     dest.push(d);
                 }
-                scatter::write_chunks(&gs, self.prims, &buf, &chunks, &tallies, dest);
+                scatter::write_chunks(&groups, self.prims, &buf, &chunks, &tallies, dest);
             }
             drop(buf);
             buf = next;
@@ -359,14 +352,13 @@ impl<'a, P: Primitives> Run<'a, P> {
     /// to the full set's extreme (or drops it where the full set reaches the cell's face), cuts a split
     /// the stopping rules refuse or the full set's bins refute (built from all its primitives), keeps the
     /// rest.
-    fn check(&mut self, lv: &mut Levels, sum: &Tally) {
-        for l in 0..lv.top.len() {
+    fn check(&mut self, group: &mut Group, top: &[usize], sum: &Tally) {
+        for (l, &t) in top.iter().enumerate() {
             // Nodes below a cut are `Gone`; outputs are not checked here.
-            let Route::Split { axis, mut pos, below, above, .. } = lv.group.nodes[l].0 else { continue };
-            let t = lv.top[l];
+            let Route::Split { axis, mut pos, below, above, .. } = group.nodes[l].0 else { continue };
             // The node's cell, and the larger one its items were binned in where a sampled empty-space
             // cut above it in this pass has since moved.
-            let (cell, frame) = (self.cells[t], lv.group.nodes[l].1);
+            let (cell, frame) = (self.cells[t], group.nodes[l].1);
             let (cnt, nl, nr) =
                 (sum.count[l] as usize, sum.count[below as usize] as usize, sum.count[above as usize] as usize);
             let (be, ae) = self.sample_empty[t];
@@ -408,7 +400,7 @@ impl<'a, P: Primitives> Run<'a, P> {
                 self.collapse(t);
             } else if !splits || after >= params.max_bad_refines || refuted {
                 self.fate[t] = Fate::Cut;
-                cut_below(&mut lv.group, l);
+                cut_below(group, l);
             } else {
                 self.fate[t] = Fate::Kept;
                 let nd = self.top[t];
@@ -422,6 +414,11 @@ impl<'a, P: Primitives> Run<'a, P> {
         }
     }
 
+    /// The child of sampled empty-space cut `t` that the sample did not see empty.
+    fn kept_child(&self, t: usize) -> usize {
+        if self.sample_empty[t].0 { self.top[t].above_child() as usize } else { t + 1 }
+    }
+
     /// Leaves out the sampled empty-space cut at top node `t`: its other child takes its place (cell,
     /// bad refines), one level up with everything below it.
     fn collapse(&mut self, t: usize) {
@@ -429,7 +426,7 @@ impl<'a, P: Primitives> Run<'a, P> {
         let nd = self.top[t];
         self.bad[t + 1] = self.bad[t];
         self.bad[nd.above_child() as usize] = self.bad[t];
-        let mut stack = vec![if self.sample_empty[t].0 { nd.above_child() as usize } else { t + 1 }];
+        let mut stack = vec![self.kept_child(t)];
         while let Some(i) = stack.pop() {
             self.depth[i] -= 1;
             let c = self.top[i];
@@ -476,11 +473,10 @@ impl<'a, P: Primitives> Run<'a, P> {
             out.append(sub);
             return;
         }
-        let nd = self.top[t];
         if self.fate[t] == Fate::Collapsed {
-            let child = if self.sample_empty[t].0 { nd.above_child() as usize } else { t + 1 };
-            return self.emit(child, subtrees, out);
+            return self.emit(self.kept_child(t), subtrees, out);
         }
+        let nd = self.top[t];
         debug_assert!(!nd.is_leaf() && self.fate[t] == Fate::Kept, "top node {t} neither kept nor built");
         let here = out.nodes.len();
         out.nodes.push(KdNode::leaf(0, 0));
@@ -493,7 +489,7 @@ impl<'a, P: Primitives> Run<'a, P> {
 
 /// A group's counts summed over its chunks (`chunks`: their indices in `tallies`).
 fn sum_tallies(tallies: &[Tally], chunks: &[usize], nodes: usize) -> Tally {
-    let mut sum = Tally::new(nodes, true);
+    let mut sum = Tally::new(nodes);
     for &c in chunks {
         sum.merge(&tallies[c]);
     }
@@ -535,18 +531,14 @@ fn cut_below(group: &mut Group, l: usize) {
 
 /// Builds one bottom with the reference builder `kind`.
 fn bottom<P: Primitives>(b: &Builder<'_, P>, kind: BuilderKind, node: Node) -> Output {
-    match kind {
-        BuilderKind::Pruned { bins } => levels::run(b, Mode::Pruned { bins: bins as usize }, node, Instant::now()).0,
-        BuilderKind::Binned { bins, threshold } => {
-            let mode = Mode::Binned { bins: bins as usize, threshold: threshold as usize };
-            levels::run(b, mode, node, Instant::now()).0
-        }
-        BuilderKind::Exact => {
+    match Mode::of(kind) {
+        Some(mode) => levels::run(b, mode, node, Instant::now()).0,
+        None => {
+            // The exact builder ([`bottom_builder`] never gives the sorted one).
             let items: Vec<(u32, Aabb)> = node.items.iter().map(|it| (it.prim, it.bounds())).collect();
             let mut out = Output::default();
             b.build_node(exact::Work::new(node.cell, &items, node.depth, node.bad_refines), &mut out);
             out
         }
-        BuilderKind::Guided { .. } | BuilderKind::Sorted { .. } => unreachable!("bottom_builder gives a reference"),
     }
 }

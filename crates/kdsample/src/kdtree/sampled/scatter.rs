@@ -62,8 +62,7 @@ impl Group {
 }
 
 /// What a counting pass saw at every node of a group: items reaching it, their boxes' union (at the
-/// tracked nodes), and (for split nodes, when asked) their min-max bins over the node's cell for the
-/// check.
+/// tracked nodes), and (for split nodes) their min-max bins over the node's cell for the check.
 #[derive(Clone, Debug)]
 pub(crate) struct Tally {
     pub count: Vec<u32>,
@@ -85,13 +84,13 @@ pub(crate) const SPLIT: u16 = u16::MAX;
 pub(crate) const BIN_EVERY: usize = 4;
 
 impl Tally {
-    /// Zero counts for `nodes` nodes (with check bins if `binned`).
-    pub fn new(nodes: usize, binned: bool) -> Tally {
+    /// Zero counts for `nodes` nodes.
+    pub fn new(nodes: usize) -> Tally {
         Tally {
             count: vec![0; nodes],
             lo: vec![Vec3::INFINITY; nodes],
             hi: vec![Vec3::NEG_INFINITY; nodes],
-            bins: if binned { vec![[0; 6 * TRUST_BINS]; nodes] } else { Vec::new() },
+            bins: vec![[0; 6 * TRUST_BINS]; nodes],
             binned: vec![0; nodes],
             dest: Vec::new(),
         }
@@ -217,10 +216,10 @@ fn route<P: Primitives>(
 const ROUNDER: f32 = 8_388_608.0;
 const MANTISSA: u32 = (1 << 23) - 1;
 
-/// Counts `items` through `group`: at every node the items reaching it and their union, and with
-/// `binned` the split nodes' check bins.
-pub(crate) fn count<P: Primitives>(group: &Group, prims: &P, items: &[Item], binned: bool) -> Tally {
-    let mut t = Tally::new(group.nodes.len(), binned);
+/// Counts `items` through `group`: at every node the items reaching it, their union at the tracked
+/// nodes, and the split nodes' check bins.
+pub(crate) fn count<P: Primitives>(group: &Group, prims: &P, items: &[Item]) -> Tally {
+    let mut t = Tally::new(group.nodes.len());
     // Per node: the cell's low corner and the bins' scale, three lanes at once; the bin is the position
     // in bins less a half, rounded through the mantissa (the floor of `check_bin`, but at exact ties),
     // without the checks of a saturating float-to-int cast. Output nodes get no bins.
@@ -229,7 +228,7 @@ pub(crate) fn count<P: Primitives>(group: &Group, prims: &P, items: &[Item], bin
         .iter()
         .zip(&group.track)
         .map(|((r, c), &track)| {
-            let bin = binned && matches!(r, Route::Split { .. });
+            let bin = matches!(r, Route::Split { .. });
             (Vec3A::from(c.lo), Vec3A::from(check_scales(c)), bin, track)
         })
         .collect();
@@ -315,14 +314,8 @@ pub(crate) fn chunks(ranges: &[std::ops::Range<usize>]) -> Vec<Chunk> {
 }
 
 /// The counting pass over every chunk, in parallel: each chunk's tally.
-pub(crate) fn count_chunks<P: Primitives>(
-    groups: &[Group],
-    prims: &P,
-    items: &[Item],
-    chunks: &[Chunk],
-    binned: bool,
-) -> Vec<Tally> {
-    chunks.par_iter().with_max_len(1).map(|c| count(&groups[c.group], prims, &items[c.range.clone()], binned)).collect()
+pub(crate) fn count_chunks<P: Primitives>(groups: &[Group], prims: &P, items: &[Item], chunks: &[Chunk]) -> Vec<Tally> {
+    chunks.par_iter().with_max_len(1).map(|c| count(&groups[c.group], prims, &items[c.range.clone()])).collect()
 }
 
 /// The writing pass: `dest[g][slot]` is the output of group `g`'s slot (as long as all its chunks'
