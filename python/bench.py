@@ -243,7 +243,11 @@ def main():
     ap.add_argument("--neighbours", action="store_true", help="time point queries against scipy's cKDTree")
     ap.add_argument("--points", type=int, default=1_000_000, help="query points for --methods and --neighbours")
     a = ap.parse_args()
-    v, f = kdsample.load(a.scene)
+    try:
+        v, f = kdsample.load(a.scene)
+    except (OSError, ValueError) as e:
+        # One line, as the command line says it (a missing file, a folder, a malformed mesh).
+        ap.exit(2, f"bench.py: {e}\n")
     if a.neighbours:
         rows = bench_neighbours(v, a.points, a.repeat)
         print(f"{a.scene}: build + {a.points} queries per round, both cores, medians of {a.repeat} rounds")

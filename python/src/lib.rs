@@ -19,7 +19,9 @@ use kd::scene::{SceneError, builtin, load_mesh};
 use kd::spheres::SphereTree;
 use kd::{Accel, Geometries, Ray, RayHit, Scene, StartLeaf, TreeStats};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyRuntimeError, PyTypeError, PyValueError,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 use rayon::prelude::*;
@@ -36,6 +38,7 @@ fn scene_err(e: SceneError) -> PyErr {
             PyFileNotFoundError::new_err(e.to_string())
         }
         SceneError::Io { .. } => PyOSError::new_err(e.to_string()),
+        SceneError::Folder { .. } => PyIsADirectoryError::new_err(e.to_string()),
         _ => PyValueError::new_err(e.to_string()),
     }
 }

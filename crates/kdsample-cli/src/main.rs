@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use kdsample::kdtree::{BuildParams, BuilderKind, MaxDepth, Preset, TreeStats, TriangleAccel};
 use kdsample::sample::{DepthFrom, Mode, PrimSet, SampleInfo, SampleSpec, TopRule};
-use kdsample::scene::{PrimKind, Scene, builtin};
+use kdsample::scene::{PrimKind, Scene, SceneError, builtin};
 use kdsample::verify;
 use kdsample_cli::progress::Progress;
 use kdsample_cli::render::shade::{ImageFormat, Legend, RenderOptions, Shade, render_with, write_image};
@@ -58,7 +58,7 @@ enum Command {
     },
     /// Build a tree and print its statistics.
     #[command(after_help = "Example: kdsample build mesh.ply --preset fast --sample 10 --refine --json\n\
-        Flags and presets explained: docs/GUIDE.md")]
+        Flags and presets explained: the guide, docs/GUIDE.md at https://github.com/kdsample/kdsample")]
     Build {
         #[command(flatten)]
         tree: TreeArgs,
@@ -96,7 +96,8 @@ enum Command {
     },
     /// Run the thesis's experiment: sampled builds over percents, seeds and scenes, with report and plots.
     #[command(after_help = "Example: kdsample experiment mesh.ply --quick --out results-mesh\n\
-        Reading the report: docs/EXPERIMENT.md; shards and merging: docs/SCALING.md")]
+        Reading the report: docs/EXPERIMENT.md, shards and merging: docs/SCALING.md,\n\
+        both at https://github.com/kdsample/kdsample")]
     Experiment(experiment::ExperimentArgs),
     /// Render a view to PNG or JPEG: diffuse with shadows, normals, or a traversal-cost heatmap.
     #[command(after_help = "Example: kdsample render mesh.ply -o view.png --shade heatmap --heat-log")]
@@ -201,7 +202,8 @@ struct TreeArgs {
     #[arg(long, value_enum, default_value_t = KindArg::Triangles)]
     kind: KindArg,
     /// Parameter preset; the flags below override single fields. bench takes a comma list (fast,pbrt).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "pbrt")]
+    /// [default: fast; pbrt for points and corners]
+    #[arg(long, value_enum, value_delimiter = ',')]
     preset: Vec<Preset>,
     /// Cost of one primitive test in the SAH (overrides the preset's; pbrt 80, fast 0.25).
     #[arg(long)]
@@ -273,6 +275,10 @@ enum KindArg {
 impl TreeArgs {
     /// The presets named, repeats dropped, in order.
     fn presets(&self) -> Vec<Preset> {
+        if self.preset.is_empty() {
+            // The fastest rays for triangles (README's advice); pbrt's for point trees, as before.
+            return vec![if self.kind().is_points() { Preset::Pbrt } else { Preset::Fast }];
+        }
         let mut v: Vec<Preset> = Vec::new();
         for &p in &self.preset {
             if !v.contains(&p) {
@@ -361,6 +367,25 @@ impl TreeArgs {
     }
 
     /// Sets up the thread pool, validates the flags and loads the scene.
+    /// [`Self::load`] for a command that traces rays at triangles: a point cloud gets a hint that leads
+    /// to what works on it.
+    fn load_for_rays(&self, command: &str) -> Result<(Scene, BuildParams, f64)> {
+        let params = self.params()?;
+        let (scene, seconds) = self.load_scene_for_rays(command)?;
+        Ok((scene, params, seconds))
+    }
+
+    /// [`Self::load_scene`] with [`Self::load_for_rays`]'s hint.
+    fn load_scene_for_rays(&self, command: &str) -> Result<(Scene, f64)> {
+        if self.kind().is_points() {
+            return Err(rays_need_triangles(command, &self.scene));
+        }
+        self.load_scene().map_err(|e| match e.downcast_ref::<SceneError>() {
+            Some(SceneError::PointCloud { .. }) => rays_need_triangles(command, &self.scene),
+            _ => e,
+        })
+    }
+
     fn load(&self) -> Result<(Scene, BuildParams, f64)> {
         let params = self.params()?;
         let (scene, seconds) = self.load_scene()?;
@@ -383,6 +408,15 @@ impl TreeArgs {
         }
         Ok((scene, seconds))
     }
+}
+
+/// What `render` and `bench` say of a point cloud: they trace rays at triangles; what works instead.
+fn rays_need_triangles(command: &str, scene: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{scene}: {command} traces rays at triangles, and this is a point cloud (or --kind points was given); \
+         its point tree: `kdsample build {scene} --kind points` (and `verify`); rays at its points as spheres: \
+         Python's `kdsample.KdTree(points, radius=R)` (docs/PYTHON.md at https://github.com/kdsample/kdsample)"
+    )
 }
 
 /// `kdsample build --json`: the statistics at top level, plus what was built.
@@ -424,6 +458,9 @@ struct StageSeconds {
     /// The guided build's scatter passes and split checks (0 for the other builders).
     scatter: f64,
     check: f64,
+    /// Drawing the sample and the statistics' bottom-up costing (0 without `--sample`).
+    sample: f64,
+    cost: f64,
 }
 
 fn cmd_formats() {
@@ -527,6 +564,8 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
         refine: sample.as_ref().map_or(0.0, |s| s.refine_seconds),
         scatter: st.scatter_seconds,
         check: st.check_seconds,
+        sample: sample.as_ref().map_or(0.0, |s| s.sample_seconds),
+        cost: sample.as_ref().map_or(0.0, |s| s.cost_seconds),
     };
     progress.inc(1);
     progress.finish();
@@ -569,19 +608,21 @@ fn cmd_build(args: &TreeArgs, json: bool, sample: Option<SampleSpec>, quiet: boo
             c.calibrated
         );
         outln!("  memory           {:>12}   bytes", stats.memory_bytes);
+        // A sampled build's time is the whole construction's; its stages follow on the `stages` line.
+        let stages = match &sample {
+            Some(_) => "whole construction, stages below".to_string(),
+            None if st.scatter_seconds > 0.0 => format!(
+                "top {:.3} s, scatter {:.3} s, check {:.3} s, bottom {:.3} s",
+                stage_seconds.top, st.scatter_seconds, st.check_seconds, stage_seconds.bottom
+            ),
+            None => format!("top {:.3} s, bottom {:.3} s", stage_seconds.top, stage_seconds.bottom),
+        };
         outln!(
-            "  build            {:>12.3}   s, {} threads ({:.2} busy), builder {} (top {:.3} s,{} bottom {:.3} s)",
+            "  build            {:>12.3}   s, {} threads ({:.2} busy), builder {} ({stages})",
             stats.build_seconds,
             rayon::current_num_threads(),
             busy_threads.unwrap_or(f64::NAN),
             params.builder.name(),
-            stage_seconds.top,
-            if st.scatter_seconds > 0.0 {
-                format!(" scatter {:.3} s, check {:.3} s,", st.scatter_seconds, st.check_seconds)
-            } else {
-                String::new()
-            },
-            stage_seconds.bottom
         );
         if let Some(s) = &sample {
             outln!("{}", kdsample::sample::describe(s));
@@ -657,14 +698,12 @@ fn cmd_bench(
         }
     }
     let params: Vec<BuildParams> = rows.iter().map(|r| r.1).collect();
-    if args.kind().is_points() {
-        bail!("bench traces rays, which need --kind triangles");
-    }
+
     // Interleaved rounds: every row (kdsample's presets and builders, then the peers) once per round,
     // in turn, so that a slow spell of the machine hits every row alike; medians over the rounds, and
     // the per-round ratios' spread.
-    let progress = Progress::new("bench: load, rounds", 1 + repeat as u64, "stages", quiet);
-    let (scene, _) = args.load_scene()?;
+    let progress = Progress::new(&format!("bench: load + {repeat} rounds"), 1 + repeat as u64, "steps", quiet);
+    let (scene, _) = args.load_scene_for_rays("bench")?;
     progress.inc(1);
     let tris = scene.triangle_soup();
     let multi = rows.len() > 1;
@@ -843,11 +882,8 @@ fn cmd_render(args: &TreeArgs, r: RenderArgs) -> Result<ExitCode> {
         spec.validate()?;
     }
     let light = r.light.map(|l| parse_numbers("--light", l, 3)).transpose()?;
-    if args.kind().is_points() {
-        bail!("render traces rays, which need --kind triangles");
-    }
     let progress = Progress::new("render: load, build", 2, "stages", r.quiet);
-    let (scene, params, _) = args.load()?;
+    let (scene, params, _) = args.load_for_rays("render")?;
     progress.inc(1);
     let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
     let (tree, _, _) = set.tree(&params, r.sample.as_ref(), 0)?;

@@ -45,6 +45,8 @@ struct State {
     done_before: u64,
     /// Whether the progress has appeared (the work outlasted [`show_after`]).
     shown: std::sync::atomic::AtomicBool,
+    /// Whether a line with every unit done has been printed: the final line would repeat it.
+    shown_complete: std::sync::atomic::AtomicBool,
 }
 
 impl State {
@@ -128,6 +130,7 @@ impl Progress {
             cost: cost.map(|c| (c, Mutex::new(0.0))),
             done_before,
             shown: std::sync::atomic::AtomicBool::new(false),
+            shown_complete: std::sync::atomic::AtomicBool::new(false),
         });
         let bar = match mode {
             Mode::Bar => {
@@ -231,8 +234,12 @@ impl Progress {
             *self.state.stopped.lock().unwrap_or_else(|e| e.into_inner()) = true;
             self.state.wake.notify_all();
             let _ = t.join();
-            // The final line, for lines that have appeared (a bar was cleared above).
-            if !had_bar && self.state.shown.load(Ordering::Relaxed) {
+            // A bar was cleared above; lines that have appeared end with the final one, unless the last
+            // line printed already said every unit was done.
+            if !had_bar
+                && self.state.shown.load(Ordering::Relaxed)
+                && !self.state.shown_complete.load(Ordering::Relaxed)
+            {
                 eprintln!("{}", self.state.line());
             }
         }
@@ -256,7 +263,9 @@ fn show(s: &State, bar: Option<&ProgressBar>, mode: Mode) -> Option<Duration> {
             None
         }
         (None, Mode::Lines(every)) => {
+            let complete = s.done.load(Ordering::Relaxed) >= s.total;
             eprintln!("{}", s.line());
+            s.shown_complete.store(complete, Ordering::Relaxed);
             Some(every)
         }
         _ => None,

@@ -127,18 +127,32 @@ fn a_closed_stdout_ends_every_command_quietly() {
 }
 
 #[test]
-fn help_is_one_short_line_per_flag_and_value_with_an_example() {
-    for cmd in COMMANDS {
-        let o = kdsample(&[cmd, "--help"]);
-        assert!(o.status.success());
-        let text = String::from_utf8_lossy(&o.stdout);
-        for line in text.lines() {
-            assert!(
-                line.chars().count() <= 120,
-                "`kdsample {cmd} --help`: a line of {} characters: {line}",
-                line.len()
-            );
+fn help_fits_100_columns_honours_columns_and_has_an_example() {
+    // No COLUMNS and no terminal: 100 columns; COLUMNS narrower than that: its width.
+    for (columns, width) in [(None, 100), (Some("100"), 100), (Some("80"), 80)] {
+        for cmd in std::iter::once(None).chain(COMMANDS.map(Some)) {
+            let mut c = Command::new(env!("CARGO_BIN_EXE_kdsample"));
+            c.args(cmd.into_iter().chain(["--help"]));
+            match columns {
+                Some(w) => c.env("COLUMNS", w),
+                None => c.env_remove("COLUMNS"),
+            };
+            let o = c.output().expect("kdsample runs");
+            assert!(o.status.success());
+            let text = String::from_utf8_lossy(&o.stdout);
+            let name = cmd.unwrap_or("");
+            for line in text.lines() {
+                let n = line.chars().count();
+                assert!(
+                    n <= width,
+                    "`kdsample {name} --help` at COLUMNS {columns:?}: a line of {n} characters: {line}"
+                );
+            }
+            if let Some(cmd) = cmd {
+                let example = text.lines().any(|l| l.starts_with("Example: kdsample "));
+                assert!(example, "`kdsample {cmd} --help` has no example");
+                assert!(!text.contains(" docs/") || text.contains("https://"), "{cmd}: a docs path without its site");
+            }
         }
-        assert!(text.lines().any(|l| l.starts_with("Example: kdsample ")), "`kdsample {cmd} --help` has no example");
     }
 }

@@ -413,21 +413,26 @@ fn point_cloud_commands_build_points_and_refuse_rays_clearly() {
     let out = kdsample(&["build", &path, "--kind", "points", "--sample", "50"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let png = dir.0.join("x.png");
-    for args in [
-        vec!["build", &path],
-        vec!["verify", &path],
-        vec!["bench", &path, "--repeat", "1"],
-        vec!["render", &path, "-o", png.to_str().unwrap(), "--size", "8x8"],
-    ] {
+    for args in [vec!["build", &path], vec!["verify", &path]] {
         let out = kdsample(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert_contains(&err, &["has no faces: it is a point cloud; use --kind points"]);
     }
-    for args in [vec!["bench", &path, "--kind", "points"], vec!["render", &path, "--kind", "points", "-o", "x.png"]] {
+    // render and bench trace rays at triangles: with or without --kind points, the hint leads to the
+    // point tree's commands (which work, above) and to spheres, not back to --kind points.
+    for args in [
+        vec!["bench", &path, "--repeat", "1"],
+        vec!["render", &path, "-o", png.to_str().unwrap(), "--size", "8x8"],
+        vec!["bench", &path, "--kind", "points"],
+        vec!["render", &path, "--kind", "points", "-o", "x.png"],
+    ] {
         let out = kdsample(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
-        assert_contains(&String::from_utf8_lossy(&out.stderr), &["need --kind triangles"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        let build = format!("`kdsample build {path} --kind points`");
+        assert_contains(&err, &["traces rays at triangles", "is a point cloud", &build, "radius=R"]);
+        assert!(!err.contains("use --kind points"), "{err}");
     }
 }
 
@@ -830,6 +835,11 @@ fn gltf_errors_are_clear() {
         (g.embedded().replace(r#""asset""#, r#""asst""#), "glTF JSON"),
         (g.embedded()[..40].to_string(), "glTF JSON ends early"),
         ("{\"asset\": [}".into(), "glTF JSON"),
+        // An extension the file requires and we do not read (glTF 2.0 section 3.12: the loader refuses).
+        (
+            g.embedded().replace(r#""asset""#, r#""extensionsRequired":["KHR_draco_mesh_compression"],"asset""#),
+            "requires extension KHR_draco_mesh_compression, which kdsample does not read",
+        ),
     ];
     for (text, what) in cases {
         let msg = dir.load_err("bad.gltf", &text);
@@ -837,6 +847,9 @@ fn gltf_errors_are_clear() {
     }
     let glb = g.glb();
     assert_contains(&dir.load_err("bad.glb", &glb[..30]), &["bad.glb", "GLB"]);
+    // A required extension that changes only looks leaves the geometry as it is.
+    let looks = g.embedded().replace(r#""asset""#, r#""extensionsRequired":["KHR_materials_unlit"],"asset""#);
+    assert_eq!(dir.load_ok("looks.gltf", &looks).triangles.len(), 1);
 }
 
 #[test]

@@ -286,12 +286,32 @@ fn build_refine_json_reports_refine_stage_and_matches_the_library() {
     let stages = ["sample_seconds", "sample_build_seconds", "refill_seconds", "refine_seconds", "cost_seconds"];
     let sum: f64 = stages.iter().map(|f| v[f].as_f64().unwrap_or_else(|| panic!("missing {f}"))).sum();
     assert!(v["total_seconds"].as_f64().unwrap() >= sum * 0.999, "total covers every stage");
+    assert_eq!(v["build_seconds"], v["total_seconds"], "a sampled build's time is the whole construction's");
+    assert_eq!(v["stage_seconds"]["sample"], v["sample_seconds"]);
     let tris = Scene::load("builtin:mountain:6").unwrap().triangle_soup();
     let lib = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(5.0, 1).refined()).unwrap();
     assert_eq!((v["nodes"].as_u64(), v["sah_cost"].as_f64()), (Some(lib.stats.nodes as u64), Some(lib.stats.sah_cost)));
     let plain = kdsample(&["build", "builtin:mountain:6", "--sample", "5", "--json"]);
     let p: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
     assert_eq!((p["refine"].as_bool(), p["refine_seconds"].as_f64()), (Some(false), Some(0.0)));
+}
+
+#[test]
+fn build_main_line_reports_the_whole_sampled_construction() {
+    for mode in [&["--sample", "10"][..], &["--sample", "10", "--refine"][..]] {
+        let out = kdsample(&[&["build", "builtin:mountain:6", "--preset", "fast"][..], mode].concat());
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+        let secs = |prefix: &str, after: &str| -> f64 {
+            let line = text.lines().find(|l| l.trim_start().starts_with(prefix)).unwrap_or_else(|| panic!("{text}"));
+            let rest = line.split(after).nth(1).unwrap_or_else(|| panic!("{line}"));
+            rest.split_whitespace().next().unwrap().trim_end_matches(',').parse().unwrap()
+        };
+        let (build, total) = (secs("build ", "build"), secs("stages ", "total"));
+        assert!(text.contains("whole construction, stages below"), "{text}");
+        assert!((build - total).abs() <= 0.0011, "main line {build} s, stages total {total} s:\n{text}");
+        assert!(text.contains("sample's tree"), "{text}");
+    }
 }
 
 #[test]

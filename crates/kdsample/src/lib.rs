@@ -5,8 +5,8 @@
 //! cast rays, read the tree's statistics:
 //!
 //! ```
+//! use kdsample::glam::Vec3;
 //! use kdsample::{Accel, BuildParams, Ray, SampleSpec, Scene};
-//! use glam::Vec3;
 //!
 //! // A mesh file (here written on the spot: a unit square as two triangles).
 //! let path = std::env::temp_dir().join(format!("kdsample-doc-{}.obj", std::process::id()));
@@ -57,6 +57,10 @@ pub mod verify;
 #[doc = include_str!("../../../README.md")]
 #[doc = include_str!("../../../docs/GUIDE.md")]
 pub struct DocExamples;
+
+/// The vector crate of kdsample's interface (`Vec3` in rays, scenes and hits), re-exported so that a
+/// user's project needs no `glam` line of its own, nor a matching version.
+pub use glam;
 
 pub use accel::{Accel, Accelerator, RayHit};
 pub use error::{Error, Result};

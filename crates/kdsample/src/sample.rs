@@ -161,7 +161,7 @@ pub struct SampleInfo {
     pub depth_from: DepthFrom,
     /// Drawing the sample and gathering its primitives.
     pub sample_seconds: f64,
-    /// The builder's time on the sample (the statistics' `build_seconds`).
+    /// The builder's time on the sample (the top's, for the guided build), one stage of `total_seconds`.
     pub sample_build_seconds: f64,
     /// Growing the root cell to all primitives' box, emptying the leaves and refilling them with all
     /// primitives (0 at 100%: nothing to refill).
@@ -176,7 +176,7 @@ pub struct SampleInfo {
     pub top_rule: String,
     /// Statistics and bottom-up SAH cost of the refilled tree.
     pub cost_seconds: f64,
-    /// Wall time of all stages together (`build_seconds` in the stats is the builder's own).
+    /// Wall time of all stages together: the whole construction, also the statistics' `build_seconds`.
     pub total_seconds: f64,
 }
 
@@ -189,7 +189,7 @@ pub fn describe(s: &SampleInfo) -> String {
     };
     format!(
         "  sample           {:>12}   ({}% , seed {}, depth rule from {})\n  stages           sample {:.3} s, \
-         build {:.3} s, refill {:.3} s{refine}, cost {:.3} s, total {:.3} s",
+         sample's tree {:.3} s, refill {:.3} s{refine}, cost {:.3} s, total {:.3} s",
         s.sample_size,
         s.sample_percent,
         s.seed,
@@ -292,23 +292,28 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     };
     drop(filled);
     let refine_seconds = if refine && !full { t_refine.elapsed().as_secs_f64() } else { 0.0 };
+    let sample_build_seconds = tree.build_seconds;
     let t2 = Instant::now();
-    let stats = tree.stats(n, 0);
+    let mut stats = tree.stats(n, 0);
     let cost_seconds = t2.elapsed().as_secs_f64();
+    let total_seconds = t0.elapsed().as_secs_f64();
+    // A sampled tree's build time is the whole construction's; the sample's own build is a stage.
+    tree.set_build_seconds(total_seconds);
+    stats.build_seconds = total_seconds;
     let info = SampleInfo {
         sample_percent: spec.percent,
         sample_size: idx.len(),
         seed: spec.seed,
         depth_from: spec.depth_from,
         sample_seconds,
-        sample_build_seconds: tree.build_seconds,
+        sample_build_seconds,
         refill_seconds,
         refine,
         refine_seconds,
         refined_leaves,
         top_rule: if refine { spec.top.name() } else { String::new() },
         cost_seconds,
-        total_seconds: t0.elapsed().as_secs_f64(),
+        total_seconds,
     };
     Ok(SampledBuild { tree, stats, info })
 }
@@ -329,9 +334,11 @@ fn guided_pipeline<P: Primitives>(
     let (built, stages, g) = guided::build_from_sample(prims, params, max_depth, idx, &top, top_depth, t0);
     let mut tree = KdTree::from_built(built, params, t0.elapsed().as_secs_f64(), stages);
     let t2 = Instant::now();
-    let stats = tree.stats(n, 0);
+    let mut stats = tree.stats(n, 0);
     let cost_seconds = t2.elapsed().as_secs_f64();
-    tree.set_build_seconds(stages.top_seconds + stages.scatter_seconds + stages.check_seconds + stages.bottom_seconds);
+    let total_seconds = t0.elapsed().as_secs_f64();
+    tree.set_build_seconds(total_seconds);
+    stats.build_seconds = total_seconds;
     let info = SampleInfo {
         sample_percent: spec.percent,
         sample_size: idx.len(),
@@ -345,7 +352,7 @@ fn guided_pipeline<P: Primitives>(
         refined_leaves: g.bottoms,
         top_rule: spec.top.name(),
         cost_seconds,
-        total_seconds: t0.elapsed().as_secs_f64(),
+        total_seconds,
     };
     SampledBuild { tree, stats, info }
 }

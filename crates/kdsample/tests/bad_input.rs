@@ -1019,3 +1019,21 @@ fn shared_scenes_load_with_expected_triangle_counts() {
         assert_eq!(Some(s.triangles.len() + s.degenerate_skipped), count, "{name}");
     }
 }
+
+#[test]
+fn a_folder_given_as_a_scene_names_the_scene_files_inside() {
+    let dir = TempDir::new();
+    let empty = dir.0.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let err = Scene::load(empty.to_str().unwrap()).unwrap_err().to_string();
+    assert_contains(&err, &["empty: a folder, not a scene file", "holds no scene file", ".gltf"]);
+    let model = dir.0.join("model");
+    std::fs::create_dir(&model).unwrap();
+    std::fs::write(model.join("scene.gltf"), "{}").unwrap();
+    std::fs::write(model.join("scene.bin"), [0u8; 4]).unwrap();
+    let err = Scene::load(model.to_str().unwrap()).unwrap_err();
+    assert!(matches!(err, SceneError::Folder { .. }), "{err:?}");
+    let gltf = model.join("scene.gltf");
+    assert_contains(&err.to_string(), &["give the scene file it holds: ", gltf.to_str().unwrap()]);
+    assert!(!err.to_string().contains("scene.bin"), "{err}");
+}

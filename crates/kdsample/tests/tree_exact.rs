@@ -65,6 +65,39 @@ fn flat_duplicated(tris: &[[Vec3; 3]], flat: usize, copies: usize) -> Vec<[Vec3;
     tris
 }
 
+/// Whether `a` and `b` have the same inner nodes and leaves whose triangles differ only by ones that do
+/// not reach into the leaf's cell (none of the triangle lies deeper than a rounding margin inside it).
+fn same_up_to_touching(a: &KdTree, b: &KdTree, tris: &[[Vec3; 3]]) -> Result<(), TestCaseError> {
+    prop_assert_eq!(a.nodes().len(), b.nodes().len(), "node counts");
+    let leaf = |t: &KdTree, n: &kdsample::kdtree::KdNode| -> Vec<u32> {
+        let o = n.prim_offset() as usize;
+        let mut v = t.prim_indices()[o..o + n.prim_count() as usize].to_vec();
+        v.sort_unstable();
+        v
+    };
+    let mut stack = vec![(0usize, a.bounds())];
+    while let Some((i, cell)) = stack.pop() {
+        let (x, y) = (a.nodes()[i], b.nodes()[i]);
+        prop_assert_eq!(x.is_leaf(), y.is_leaf(), "node {}", i);
+        if !x.is_leaf() {
+            // The empty-child marks follow the leaves, which may differ as above.
+            let plane = |n: kdsample::kdtree::KdNode| (n.axis(), n.split(), n.above_child(), n.planar_below());
+            prop_assert_eq!(plane(x), plane(y), "inner node {}", i);
+            let (lo, hi) = cell.split(x.axis(), x.split());
+            stack.extend([(i + 1, lo), (x.above_child() as usize, hi)]);
+            continue;
+        }
+        let (la, lb) = (leaf(a, &x), leaf(b, &y));
+        let margin = (cell.lo.abs().max(cell.hi.abs())) * 1e-5;
+        let inner = kdsample::Aabb::new(cell.lo + margin, cell.hi - margin);
+        for &t in la.iter().filter(|t| !lb.contains(t)).chain(lb.iter().filter(|t| !la.contains(t))) {
+            let reaches = kdsample::geometry::clip_triangle_bounds(&tris[t as usize], &inner).is_some();
+            prop_assert!(!reaches, "leaf {} of cell {:?}: triangle {} reaches inside, in one tree only", i, cell, t);
+        }
+    }
+    Ok(())
+}
+
 /// Whether two trees have the same nodes, leaves and primitive lists.
 fn same_tree(a: &KdTree, b: &KdTree) -> Result<(), TestCaseError> {
     prop_assert_eq!(a.nodes().len(), b.nodes().len(), "node counts");
@@ -366,8 +399,16 @@ proptest! {
         let tree = KdTree::build(&Triangles(&tris), &p);
         let mut refilled = tree.clone();
         refilled.refill(&Triangles(&tris));
-        prop_assert_eq!(&refilled.nodes(), &tree.nodes());
-        prop_assert_eq!(&refilled.prim_indices(), &tree.prim_indices());
+        if !matches!(p.builder, BuilderKind::Guided { .. }) {
+            prop_assert_eq!(&refilled.nodes(), &tree.nodes());
+            prop_assert_eq!(&refilled.prim_indices(), &tree.prim_indices());
+        } else {
+            // The guided build routes the items below a moved empty-space cut in the larger cell it
+            // counted them in; clipping a triangle to it can round its box an ulp from the moved cell's,
+            // so a leaf may gain or lose a triangle that only touches its cell. Every other placement
+            // is the refill's, and the split planes are the same.
+            same_up_to_touching(&tree, &refilled, &tris)?;
+        }
     }
 
     #[test]

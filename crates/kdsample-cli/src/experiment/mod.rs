@@ -121,7 +121,7 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub quick: bool,
     /// Rays to trace with the tree, for recommendation (b) (default: one 1024x1024 image plus shadow rays).
-    #[arg(long, default_value_t = 2.0 * 1024.0 * 1024.0)]
+    #[arg(long, default_value_t = DEFAULT_RAY_BUDGET)]
     pub ray_budget: f64,
     /// Side in pixels of the standard view traced through every triangle tree (0: no tracing).
     #[arg(long, default_value_t = RAY_VIEW_SIZE)]
@@ -788,7 +788,8 @@ fn run_row(
         sah_cost: s.sah_cost,
         memory_bytes: s.memory_bytes,
         sample_seconds: i.sample_seconds,
-        build_seconds: s.build_seconds,
+        // The experiment's rows keep the stages apart: the sample's build here, the whole in total_seconds.
+        build_seconds: i.sample_build_seconds,
         refill_seconds: i.refill_seconds,
         cost_seconds: i.cost_seconds,
         total_seconds: i.total_seconds,
@@ -1102,6 +1103,9 @@ fn builtin_triangles(spec: &str) -> Option<u64> {
     spec.starts_with("builtin:").then(|| shard::expected_primitives(spec) as u64)
 }
 
+/// `--ray-budget`'s default: one 1024x1024 image's primary rays and as many shadow rays.
+pub const DEFAULT_RAY_BUDGET: f64 = 2.0 * 1024.0 * 1024.0;
+
 /// The lines `experiment` ends with: files written, the verdict, the report's path.
 pub fn print_written(plan: &Plan, out: &report::Outputs) {
     let in_plots = |f: &&String| std::path::Path::new(f).parent().and_then(|d| d.file_name()) == Some("plots".as_ref());
@@ -1113,6 +1117,13 @@ pub fn print_written(plan: &Plan, out: &report::Outputs) {
     );
     for line in &out.verdict {
         eprintln!("{line}");
+    }
+    if !out.verdict.is_empty() {
+        eprintln!(
+            "(the ray count is --ray-budget, the rays you will trace with the tree: {:.0} by default, one \
+             1024x1024 image and its shadow rays)",
+            DEFAULT_RAY_BUDGET
+        );
     }
     eprintln!("read {}", plan.out.join("report.md").display());
 }

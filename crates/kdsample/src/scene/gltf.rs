@@ -28,6 +28,12 @@ pub fn load_with_camera(path: &Path, mut reader: Box<dyn BufRead>) -> Result<(Me
     let raw = Gltf::from_slice_without_validation(&bytes).map_err(|e| err(describe(&e)))?;
     // gltf-json's validation indexes the POSITION accessor before checking it exists: check first.
     let json = raw.document.into_json();
+    // glTF 2.0 section 3.12: a loader must refuse a file that requires an extension it does not support.
+    if let Some(ext) = json.extensions_required.iter().find(|e| !ignorable_extension(e)) {
+        return Err(err(format!(
+            "requires extension {ext}, which kdsample does not read (its triangles could not be placed exactly)"
+        )));
+    }
     for (m, mesh) in json.meshes.iter().enumerate() {
         for (p, prim) in mesh.primitives.iter().enumerate() {
             if let Some(acc) = prim.attributes.get(&gltf::json::validation::Checked::Valid(Semantic::Positions))
@@ -110,6 +116,14 @@ fn node_camera(path: &Path, node: &gltf::Node, world: &DMat4) -> Option<Camera> 
     let file = path.file_name().unwrap_or(path.as_os_str()).to_string_lossy();
     let source = format!("glTF camera {} (node {} of {file})", cam.index(), node.index());
     Camera::from_transform(world, -1.0, p.yfov().to_degrees(), source)
+}
+
+/// Required extensions that change only looks (materials, textures, lights), never positions or indices:
+/// a file that requires one loads, its geometry read as usual.
+fn ignorable_extension(name: &str) -> bool {
+    name.starts_with("KHR_materials_")
+        || name.starts_with("KHR_texture_")
+        || matches!(name, "KHR_lights_punctual" | "EXT_texture_webp" | "EXT_texture_avif" | "MSFT_texture_dds")
 }
 
 /// What the traversal collects.

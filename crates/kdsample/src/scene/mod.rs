@@ -152,6 +152,9 @@ pub enum SceneError {
     NonFinite { path: PathBuf, loc: Location },
     #[error("{path}: no faces")]
     NoFaces { path: PathBuf },
+    /// A folder was given where a scene file was expected; `inside` lists the scene files it holds.
+    #[error("{path}: a folder, not a scene file; {}", folder_hint(inside))]
+    Folder { path: PathBuf, inside: Vec<String> },
     #[error("{path} has no faces: it is a point cloud; use --kind points")]
     PointCloud { path: PathBuf },
     #[error("{path}: every face is degenerate (zero area)")]
@@ -160,6 +163,37 @@ pub enum SceneError {
     UnknownBuiltin { name: String },
     #[error("built-in scene '{name}': bad size '{size}': {msg}")]
     BadBuiltinSize { name: String, size: String, msg: String },
+}
+
+/// `SceneError::Folder`'s advice: the scene files in the folder, or that there are none.
+fn folder_hint(inside: &[String]) -> String {
+    match inside {
+        [] => format!("it holds no scene file ({}, optionally .gz)", EXTENSIONS.join(", ")),
+        [one] => format!("give the scene file it holds: {one}"),
+        many if many.len() <= 4 => format!("give one of the scene files it holds: {}", many.join(", ")),
+        many => format!("give one of the {} scene files it holds, such as {}", many.len(), many[..3].join(", ")),
+    }
+}
+
+/// The scene files directly inside folder `dir` (by extension, optionally .gz), sorted.
+fn scene_files_in(dir: &Path) -> Vec<String> {
+    let mut files: Vec<String> = std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| p.is_file())
+                .filter(|p| {
+                    let name = p.file_name().map_or(String::new(), |n| n.to_string_lossy().to_lowercase());
+                    let name = name.strip_suffix(".gz").unwrap_or(&name);
+                    EXTENSIONS.iter().any(|e| name.ends_with(e))
+                })
+                .map(|p| p.display().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    files
 }
 
 /// File formats we read.
@@ -371,6 +405,9 @@ pub fn load_mesh_with_notes(path: &Path) -> Result<(Mesh, Vec<String>), SceneErr
 
 /// As [`load_mesh_with_notes`], with the file's own camera if it defines one (pbrt, glTF).
 pub fn load_mesh_with_camera(path: &Path) -> Result<(Mesh, Vec<String>, Option<Camera>), SceneError> {
+    if path.is_dir() {
+        return Err(SceneError::Folder { path: path.into(), inside: scene_files_in(path) });
+    }
     let (format, reader) = open_scene(path)?;
     if format == Format::Pbrt {
         // The pbrt parser opens the file itself, and every file it includes.

@@ -78,12 +78,15 @@ impl PbrtSummary {
 
     /// One line on the flattened instances and included files, if there were any.
     pub fn instance_note(&self) -> Option<String> {
-        (self.instances > 0 || self.includes > 0).then(|| {
-            format!(
-                "{} object instance(s) flattened into world space, {} included file(s)",
-                self.instances, self.includes
-            )
-        })
+        // Only the parts that happened: "0 object instance(s)" on every plain scene says nothing.
+        let parts: Vec<String> = [
+            (self.instances > 0).then(|| format!("{} object instance(s) flattened into world space", self.instances)),
+            (self.includes > 0).then(|| format!("{} included file(s) read", self.includes)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        (!parts.is_empty()).then(|| parts.join(", "))
     }
 }
 

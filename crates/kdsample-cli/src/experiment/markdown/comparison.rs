@@ -18,6 +18,18 @@ pub(super) fn section(w: &mut String, d: &ReportData) -> Result<()> {
     let refine = d.modes.iter().any(|m| m == "refine");
     let Some(((s_lo, s_hi), (l_lo, l_hi), (n_lo, n_hi))) = thesis_ranges(t) else { return Ok(()) };
     let tg = thesis_leaf_growth(t);
+    // The triangles' cost constants are this run's preset's: absolute SAH values scale with them.
+    let tp = d.plan.triangles_preset;
+    let c = kdsample::kdtree::BuildParams::preset(tp);
+    let tri_costs = format!(
+        "Triangles here use the `{}` preset's isect {} and trav {} (pbrt-v3's: 80 and 1): one more primitive in a \
+         leaf costs as much as {} node traversals, and absolute SAH values differ from the thesis's by the ratio \
+         of the constants.",
+        tp.name(),
+        c.isect_cost,
+        c.trav_cost,
+        c.isect_cost / c.trav_cost
+    );
     writeln!(w, "## Thesis comparison\n")?;
     writeln!(
         w,
@@ -72,9 +84,8 @@ pub(super) fn section(w: &mut String, d: &ReportData) -> Result<()> {
          exactly one leaf; a triangle is referenced by every leaf its clipped box overlaps, so a triangle tree \
          holds more references per leaf and its refilled leaves grow faster as p falls.\n\
          - **Cost constants.** The thesis states none; least-squares fits to its BMW give its own builder \
-         trav 3-4.1 and isect 0.04-0.1 (the `thesis` and `thesis-fit` presets; docs/THESIS.md). Triangles here use pbrt-v3's isect 80, under which the SAH of a \
-         leaf grows 80 times faster with its count than a node's traversal: absolute SAH values differ by that \
-         factor, and a refilled leaf that holds 1/p times too many primitives costs 1/p times more.\n\
+         trav 3-4.1 and isect 0.04-0.1 (the `thesis` and `thesis-fit` presets; docs/THESIS.md). {tri_costs} A refilled leaf that holds 1/p \
+         times too many primitives costs 1/p times more.\n\
          - **Depth.** The thesis's text says depth 50 and leaves of 1..32 points, but its trees were {l_lo:.0}-{l_hi:.0} \
          levels, and its BMW's node counts fit a depth limit of 19 with leaves of one point (`thesis-fit`, \
          docs/THESIS.md); pbrt's rule splits down to one primitive per leaf within 8 + 1.3 log2 N levels. A deep tree \
