@@ -17,7 +17,8 @@ fn every_flag_of_every_command_has_a_description() {
         let help = String::from_utf8_lossy(&o.stdout);
         for line in help.lines() {
             let t = line.trim_start();
-            if !t.starts_with('-') {
+            // Flags sit in the first columns; a wrapped description's next line is indented further.
+            if !t.starts_with('-') || line.len() - t.len() > 8 {
                 continue;
             }
             // `  -o, --out <OUT>  Output image` : the flag column, then at least one word.

@@ -177,6 +177,7 @@ fn kdsample(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn build_sample_json_has_pipeline_fields_and_describes_refilled_tree() {
+    // No --preset: the default for triangles, `fast`.
     let out = kdsample(&["build", "builtin:tetra:5", "--sample", "10", "--seed", "4", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -201,7 +202,7 @@ fn build_sample_json_has_pipeline_fields_and_describes_refilled_tree() {
     assert_eq!(v["primitives"], 4096);
     assert_eq!(v["sample_size"], 410);
     let tris = Scene::load("builtin:tetra:5").unwrap().triangle_soup();
-    let lib = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(10.0, 4)).unwrap();
+    let lib = sampled_triangles(&tris, &BuildParams::fast(), &spec(10.0, 4)).unwrap();
     assert_eq!(v["nodes"], lib.stats.nodes);
     assert_eq!(v["sah_cost"], lib.stats.sah_cost);
 }
@@ -289,7 +290,7 @@ fn build_refine_json_reports_refine_stage_and_matches_the_library() {
     assert_eq!(v["build_seconds"], v["total_seconds"], "a sampled build's time is the whole construction's");
     assert_eq!(v["stage_seconds"]["sample"], v["sample_seconds"]);
     let tris = Scene::load("builtin:mountain:6").unwrap().triangle_soup();
-    let lib = sampled_triangles(&tris, &BuildParams::pbrt(), &spec(5.0, 1).refined()).unwrap();
+    let lib = sampled_triangles(&tris, &BuildParams::fast(), &spec(5.0, 1).refined()).unwrap();
     assert_eq!((v["nodes"].as_u64(), v["sah_cost"].as_f64()), (Some(lib.stats.nodes as u64), Some(lib.stats.sah_cost)));
     let plain = kdsample(&["build", "builtin:mountain:6", "--sample", "5", "--json"]);
     let p: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();

@@ -42,7 +42,7 @@ pub use crate::output::{tmp_path, write_atomic};
 pub const DEFAULT_SCENES: [&str; 4] =
     ["builtin:mountain:9", "builtin:sphereflake:3", "builtin:tetra:9", "builtin:city:60"];
 
-/// `--quick` scenes: small versions of the same four, well under a minute in all.
+/// `--quick` scenes: small versions of the same four (the run: 92 s on two cores, 2026-12-23).
 pub const QUICK_SCENES: [&str; 4] =
     ["builtin:mountain:7", "builtin:sphereflake:2", "builtin:tetra:6", "builtin:city:8"];
 
@@ -117,7 +117,7 @@ pub struct ExperimentArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
-    /// Small scenes and 6 percentages: finishes in well under a minute.
+    /// Small scenes and 6 percentages: about 1 1/2 min on two cores.
     #[arg(long)]
     pub quick: bool,
     /// Rays to trace with the tree, for recommendation (b) (default: one 1024x1024 image plus shadow rays).

@@ -27,13 +27,15 @@ pub fn load_with_camera(path: &Path, mut reader: Box<dyn BufRead>) -> Result<(Me
     let err = |msg: String| SceneError::Parse { path: path.into(), loc: Location::None, msg };
     let raw = Gltf::from_slice_without_validation(&bytes).map_err(|e| err(describe(&e)))?;
     // gltf-json's validation indexes the POSITION accessor before checking it exists: check first.
-    let json = raw.document.into_json();
+    let mut json = raw.document.into_json();
     // glTF 2.0 section 3.12: a loader must refuse a file that requires an extension it does not support.
     if let Some(ext) = json.extensions_required.iter().find(|e| !ignorable_extension(e)) {
         return Err(err(format!(
             "requires extension {ext}, which kdsample does not read (its triangles could not be placed exactly)"
         )));
     }
+    // The looks-only ones are met by reading the geometry as usual (the crate's validation refuses any).
+    json.extensions_required.clear();
     for (m, mesh) in json.meshes.iter().enumerate() {
         for (p, prim) in mesh.primitives.iter().enumerate() {
             if let Some(acc) = prim.attributes.get(&gltf::json::validation::Checked::Valid(Semantic::Positions))

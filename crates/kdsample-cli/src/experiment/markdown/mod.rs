@@ -97,9 +97,10 @@ fn method(w: &mut String, d: &ReportData) -> Result<()> {
     {
         writeln!(
             w,
-            "Scenes: the {} built-in set, four procedural scenes of different character, at sizes chosen so that \
-             the whole run takes a few minutes on a 2-core machine (the thesis's scenes had 0.43M to 5.5M points; \
-             larger sizes are available, see `kdsample scenes`).\n",
+            "Scenes: the {} built-in set, four procedural scenes of different character, at sizes chosen for a short \
+             run (this one's wall time is on the first line; on this project's 2-vCPU AMD EPYC, 2026-12-23, the \
+             default run took 9 min 44 s and `--quick` 92 s; the thesis's scenes had 0.43M to 5.5M points; larger \
+             sizes are available, see `kdsample scenes`).\n",
             if plan.quick { "`--quick`" } else { "default" }
         )?;
     }
