@@ -98,7 +98,7 @@ fn named_cost_models_are_the_renderers_defaults() {
 
 #[test]
 fn build_json_gives_sah_under_every_named_model_and_keeps_sah_cost() {
-    let v = json(&kdsample(&["build", "builtin:mountain:4", "--json"]));
+    let v = json(&kdsample(&["build", "builtin:mountain:4", "--preset", "pbrt", "--json"]));
     assert!(v["sah_cost"].is_number());
     for k in ["pbrt_v3", "pbrt_v4", "mitsuba", "calibrated"] {
         assert!(v["sah_costs"][k].as_f64().is_some_and(|x| x > 0.0), "sah_costs lacks {k}");
