@@ -18,18 +18,7 @@ pub(super) fn section(w: &mut String, d: &ReportData) -> Result<()> {
     let refine = d.modes.iter().any(|m| m == "refine");
     let Some(((s_lo, s_hi), (l_lo, l_hi), (n_lo, n_hi))) = thesis_ranges(t) else { return Ok(()) };
     let tg = thesis_leaf_growth(t);
-    // The triangles' cost constants are this run's preset's: absolute SAH values scale with them.
-    let tp = d.plan.triangles_preset;
-    let c = kdsample::kdtree::BuildParams::preset(tp);
-    let tri_costs = format!(
-        "Triangles here use the `{}` preset's isect {} and trav {} (pbrt-v3's: 80 and 1): one more primitive in a \
-         leaf costs as much as {} node traversals, and absolute SAH values differ from the thesis's by the ratio \
-         of the constants.",
-        tp.name(),
-        c.isect_cost,
-        c.trav_cost,
-        c.isect_cost / c.trav_cost
-    );
+    let tri_costs = triangle_costs(d.plan.triangles_preset);
     writeln!(w, "## Thesis comparison\n")?;
     writeln!(
         w,
@@ -113,4 +102,18 @@ pub(super) fn section(w: &mut String, d: &ReportData) -> Result<()> {
         )?;
     }
     Ok(())
+}
+
+/// The sentence on the triangles' cost constants: this run's preset's, to which absolute SAH values scale.
+fn triangle_costs(tp: kdsample::kdtree::Preset) -> String {
+    let c = kdsample::kdtree::BuildParams::preset(tp);
+    format!(
+        "Triangles here use the `{}` preset's isect {} and trav {} (pbrt-v3's: 80 and 1): one more primitive in a \
+         leaf costs as much as {} node traversals, and absolute SAH values differ from the thesis's by the ratio \
+         of the constants.",
+        tp.name(),
+        c.isect_cost,
+        c.trav_cost,
+        c.isect_cost / c.trav_cost
+    )
 }
