@@ -366,7 +366,6 @@ impl TreeArgs {
         }
     }
 
-    /// Sets up the thread pool, validates the flags and loads the scene.
     /// [`Self::load`] for a command that traces rays at triangles: a point cloud gets a hint that leads
     /// to what works on it.
     fn load_for_rays(&self, command: &str) -> Result<(Scene, BuildParams, f64)> {
@@ -386,6 +385,7 @@ impl TreeArgs {
         })
     }
 
+    /// Sets up the thread pool, validates the flags and loads the scene.
     fn load(&self) -> Result<(Scene, BuildParams, f64)> {
         let params = self.params()?;
         let (scene, seconds) = self.load_scene()?;
