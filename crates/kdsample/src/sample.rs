@@ -293,13 +293,7 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     drop(filled);
     let refine_seconds = if refine && !full { t_refine.elapsed().as_secs_f64() } else { 0.0 };
     let sample_build_seconds = tree.build_seconds;
-    let t2 = Instant::now();
-    let mut stats = tree.stats(n, 0);
-    let cost_seconds = t2.elapsed().as_secs_f64();
-    let total_seconds = t0.elapsed().as_secs_f64();
-    // A sampled tree's build time is the whole construction's; the sample's own build is a stage.
-    tree.set_build_seconds(total_seconds);
-    stats.build_seconds = total_seconds;
+    let (stats, cost_seconds, total_seconds) = cost_and_close(&mut tree, n, t0);
     let info = SampleInfo {
         sample_percent: spec.percent,
         sample_size: idx.len(),
@@ -318,6 +312,19 @@ fn pipeline<T: Item>(items: &[T], params: &BuildParams, spec: &SampleSpec) -> Re
     Ok(SampledBuild { tree, stats, info })
 }
 
+/// The last stage of both pipelines: the tree's statistics (their seconds), and the whole construction's
+/// seconds since `t0`, which become the tree's and the statistics' `build_seconds` (the sample's own build
+/// is a stage of it).
+fn cost_and_close(tree: &mut KdTree, n: usize, t0: Instant) -> (TreeStats, f64, f64) {
+    let t = Instant::now();
+    let mut stats = tree.stats(n, 0);
+    let cost_seconds = t.elapsed().as_secs_f64();
+    let total_seconds = t0.elapsed().as_secs_f64();
+    tree.set_build_seconds(total_seconds);
+    stats.build_seconds = total_seconds;
+    (stats, cost_seconds, total_seconds)
+}
+
 /// Refine mode through the guided build (`kdtree/sampled/guided.rs`) on the sample `idx` of `prims`.
 fn guided_pipeline<P: Primitives>(
     prims: &P,
@@ -333,12 +340,7 @@ fn guided_pipeline<P: Primitives>(
     let max_depth = params.max_depth_for(n);
     let (built, stages, g) = guided::build_from_sample(prims, params, max_depth, idx, &top, top_depth, t0);
     let mut tree = KdTree::from_built(built, params, t0.elapsed().as_secs_f64(), stages);
-    let t2 = Instant::now();
-    let mut stats = tree.stats(n, 0);
-    let cost_seconds = t2.elapsed().as_secs_f64();
-    let total_seconds = t0.elapsed().as_secs_f64();
-    tree.set_build_seconds(total_seconds);
-    stats.build_seconds = total_seconds;
+    let (stats, cost_seconds, total_seconds) = cost_and_close(&mut tree, n, t0);
     let info = SampleInfo {
         sample_percent: spec.percent,
         sample_size: idx.len(),
