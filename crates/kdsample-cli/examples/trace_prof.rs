@@ -43,10 +43,14 @@ fn main() {
         tree.prim_indices().len() as f64
             / tree.nodes().iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
     );
-    let mut accel = TriangleAccel::new(tree, &tris);
     let t0 = Instant::now();
-    let ropes = accel.ropes().memory_bytes();
-    println!("ropes: {:.1} ms, {:.1} MB", t0.elapsed().as_secs_f64() * 1e3, ropes as f64 * 1e-6);
+    let mut accel = TriangleAccel::new(tree, &tris);
+    println!(
+        "accelerator ({} nodes): {:.1} ms, {:.1} MB",
+        accel.node_order().name(),
+        t0.elapsed().as_secs_f64() * 1e3,
+        accel.memory_bytes() as f64 * 1e-6
+    );
     let t0 = Instant::now();
     let wide = accel.wide();
     println!(

@@ -1,9 +1,10 @@
 //! Rays started in a leaf (shadow and bounce rays walking the ropes from the leaf of the hit they
 //! leave) answer exactly as brute force does, whatever leaf they are given: the hit's own, any other
-//! leaf of the tree, an inner node or a value out of range.
+//! leaf of the tree, an inner node or a value out of range, in every node order.
 
 use glam::Vec3;
 use kdsample::geometry::Ray;
+use kdsample::kdtree::layout::NodeOrder;
 use kdsample::kdtree::query::{Kernel, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, MaxDepth, Preset, StartLeaf, Traversal, TriangleAccel, Triangles};
@@ -60,9 +61,12 @@ proptest! {
         rays in prop::collection::vec((vec3(), (0usize..1000, 0.0f32..1.0, 0.0f32..1.0, 0u8..4), 0u8..12, prop_oneof![Just(0.0f32), Just(1e-4), Just(-1e-3), 0.0f32..0.3],
             vec3(), prop_oneof![Just(f32::INFINITY), 0.0f32..3.0]), 1..16),
     ) {
-        let mut accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &p), &tris);
-        let nodes = accel.tree().nodes().len() as u32;
-        let leaves: Vec<u32> = (0..nodes).filter(|&i| accel.tree().nodes()[i as usize].is_leaf()).collect();
+        let tree = KdTree::build(&Triangles(&tris), &p);
+        let order = NodeOrder::ALL[rays.len() % NodeOrder::ALL.len()];
+        let mut accel = TriangleAccel::with_order(tree, &tris, order);
+        let leaves = accel.start_leaves();
+        // Node indices past every leaf the accelerator has.
+        let nodes = 2 * accel.tree().nodes().len() as u32 + 64;
         for (o, (i, u, v, aim), kind, offset, d, t_max) in rays {
             // At a point of a triangle: inside, on an edge, or at a vertex.
             let t = tris[i % tris.len()];
@@ -75,10 +79,10 @@ proptest! {
             let ray = secondary(&tris, h.prim, primary.at(h.t), kind, offset, d, t_max);
             let (want, want_any) = (brute_closest_hit(&tris, &ray), brute_any_hit(&tris, &ray));
             // The hit's own leaf, every leaf, an inner node (when there is one), and values out of range.
-            let inner = (0..nodes).find(|&i| !accel.tree().nodes()[i as usize].is_leaf());
+            let inner = (leaves.len() > 1).then_some(StartLeaf(0)); // the root
             let starts = std::iter::once(at)
-                .chain(leaves.iter().map(|&l| StartLeaf(l)))
-                .chain(inner.map(StartLeaf))
+                .chain(leaves.iter().copied())
+                .chain(inner)
                 .chain([StartLeaf::NONE, StartLeaf(nodes), StartLeaf(nodes + 1000)]);
             for s in starts {
                 for (w, k) in Traversal::ALL.into_iter().flat_map(|w| Kernel::available().into_iter().map(move |k| (w, k))) {

@@ -103,7 +103,7 @@ fn check_all(accel: &mut TriangleAccel, tris: &[[Vec3; 3]], rays: &[Ray]) -> Res
                 prop_assert_eq!(bits(a), binary, "{:?} {:?} differs from the binary walk: ray {:?}", w, k, ray);
                 let (b, at) = accel.closest_hit_leaf(ray, &mut NoCounters);
                 prop_assert_eq!(bits(b), binary, "{:?} {:?} tracked: ray {:?}", w, k, ray);
-                prop_assert!(at == StartLeaf::NONE || accel.tree().nodes()[at.0 as usize].is_leaf());
+                prop_assert!(at == StartLeaf::NONE || accel.start_leaves().contains(&at));
                 prop_assert_eq!(accel.any_hit(ray, &mut NoCounters), want_any, "{:?} {:?} any: ray {:?}", w, k, ray);
             }
         }

@@ -9,7 +9,7 @@ pub mod stats;
 pub mod trace;
 
 // The traversal modules keep their paths of before the folders (`kdtree::query`, `kdtree::traverse`, ...).
-pub use trace::{crossings, nearest, packet, query, ropes, traverse, wide};
+pub use trace::{crossings, layout, nearest, packet, query, ropes, traverse, wide};
 
 use std::time::Instant;
 

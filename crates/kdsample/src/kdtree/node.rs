@@ -71,6 +71,12 @@ impl KdNode {
         self.flags >> ABOVE_SHIFT
     }
 
+    /// The inner node with its stored child index replaced (the accelerator's reordering).
+    pub(crate) fn with_child(self, child: u32) -> Self {
+        debug_assert!(!self.is_leaf() && (child as usize) <= MAX_NODES);
+        KdNode { flags: (self.flags & ((1 << ABOVE_SHIFT) - 1)) | (child << ABOVE_SHIFT), ..self }
+    }
+
     /// Whether the below child is an empty leaf (set by [`mark_empty_children`]).
     #[inline(always)]
     pub fn below_empty(&self) -> bool {
@@ -101,6 +107,36 @@ impl KdNode {
         } else {
             KdNode { flags: self.flags + (node_base << ABOVE_SHIFT), ..self }
         }
+    }
+}
+
+/// Where an inner node's children sit in its node array: the walks are written once over this, for the
+/// tree's own depth-first order and for the accelerator's cache-line treelets ([`super::trace::layout`]).
+pub trait ChildOrder {
+    /// The (below, above) children of inner node `n`, which sits at `i`.
+    fn children(i: usize, n: &KdNode) -> (usize, usize);
+}
+
+/// The tree's order ([`super::KdTree::nodes`]): depth first, the below child right after its parent,
+/// the above child at the stored index.
+pub struct DepthFirst;
+
+impl ChildOrder for DepthFirst {
+    #[inline(always)]
+    fn children(i: usize, n: &KdNode) -> (usize, usize) {
+        (i + 1, n.above_child() as usize)
+    }
+}
+
+/// The accelerator's order: the two children side by side, below first, at the stored index (so that
+/// a parent and its children can share a cache line wherever the parent sits).
+pub struct Paired;
+
+impl ChildOrder for Paired {
+    #[inline(always)]
+    fn children(_: usize, n: &KdNode) -> (usize, usize) {
+        let c = n.above_child() as usize;
+        (c, c + 1)
     }
 }
 

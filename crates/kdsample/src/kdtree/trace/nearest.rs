@@ -10,6 +10,7 @@ use glam::Vec3;
 use super::query::TriangleAccel;
 use super::traverse::{Counters, NoCounters};
 use crate::geometry::{Aabb, closest_point_on_triangle};
+use crate::kdtree::node::{ChildOrder, DepthFirst, Paired};
 use crate::kdtree::{KdNode, KdTree};
 
 /// A triangle's point nearest a query point.
@@ -60,7 +61,7 @@ fn box_dist2(b: &Aabb, p: Vec3) -> f32 {
 pub fn nearest_triangle(tree: &KdTree, tris: &[[Vec3; 3]], p: Vec3) -> Option<Nearest> {
     let prims = tree.prim_indices();
     let (mut best, mut reach) = (None, (f32::INFINITY, slack(&tree.bounds(), p)));
-    walk(tree.nodes(), &tree.bounds(), p, &mut NoCounters, |off, count| {
+    walk::<DepthFirst, _>(tree.nodes(), &tree.bounds(), p, &mut NoCounters, |off, count| {
         for &prim in &prims[off..off + count] {
             let [a, b, c] = tris[prim as usize];
             consider(p, a, b, c, prim, &mut best, &mut reach);
@@ -82,7 +83,7 @@ impl TriangleAccel {
     pub fn nearest<C: Counters>(&self, p: Vec3, counters: &mut C) -> Option<Nearest> {
         let root = self.tree().bounds();
         let (mut best, mut reach) = (None, (f32::INFINITY, slack(&root, p)));
-        walk(self.lane_nodes(), &root, p, counters, |first, count| {
+        walk::<Paired, C>(self.lane_nodes(), &root, p, counters, |first, count| {
             let (block, stride, prims) = self.leaf_block(first, count);
             let at = |lane: usize, corner: usize| {
                 let k = 3 * corner * stride + lane;
@@ -118,7 +119,7 @@ fn consider(p: Vec3, a: Vec3, b: Vec3, c: Vec3, prim: u32, best: &mut Option<Nea
 /// which nothing can improve the answer; infinite until one is known). Cells farther than the reach
 /// are never visited.
 #[inline(always)]
-pub(crate) fn walk<C: Counters>(
+pub(crate) fn walk<O: ChildOrder, C: Counters>(
     nodes: &[KdNode],
     root: &Aabb,
     p: Vec3,
@@ -141,7 +142,7 @@ pub(crate) fn walk<C: Counters>(
             counters.tests(n.prim_count() as usize);
             reach = leaf(n.prim_offset() as usize, n.prim_count() as usize);
         } else {
-            let (near, far) = children(n, node, &cell, p);
+            let (near, far) = children::<O>(n, node, &cell, p);
             if !far.2 {
                 let d = box_dist2(&far.1, p);
                 if d <= reach {
@@ -164,11 +165,17 @@ pub(crate) fn walk<C: Counters>(
 
 /// An inner node's children as (node, cell, empty), the one on `p`'s side first.
 #[inline(always)]
-fn children(n: &KdNode, node: usize, cell: &Aabb, p: Vec3) -> ((usize, Aabb, bool), (usize, Aabb, bool)) {
+fn children<O: ChildOrder>(
+    n: &KdNode,
+    node: usize,
+    cell: &Aabb,
+    p: Vec3,
+) -> ((usize, Aabb, bool), (usize, Aabb, bool)) {
     let (axis, split) = (n.axis(), n.split());
     let (below, above) = cell.split(axis, split);
-    let below = (node + 1, below, n.below_empty());
-    let above = (n.above_child() as usize, above, n.above_empty());
+    let (bi, ai) = O::children(node, n);
+    let below = (bi, below, n.below_empty());
+    let above = (ai, above, n.above_empty());
     if p[axis] <= split { (below, above) } else { (above, below) }
 }
 
@@ -199,7 +206,7 @@ pub(crate) fn walk_depth_first(
         if n.is_leaf() {
             reach = leaf(n.prim_offset() as usize, n.prim_count() as usize);
         } else {
-            let (near, far) = children(n, node, &cell, p);
+            let (near, far) = children::<DepthFirst>(n, node, &cell, p);
             if !far.2 {
                 let d = box_dist2(&far.1, p);
                 if d <= reach {

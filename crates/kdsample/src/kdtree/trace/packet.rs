@@ -13,6 +13,7 @@ use std::mem::MaybeUninit;
 use super::traverse::{Counters, RaySetup};
 use crate::geometry::{Aabb, Ray};
 use crate::kdtree::KdNode;
+use crate::kdtree::node::ChildOrder;
 
 /// Rays per packet.
 pub const LANES: usize = 8;
@@ -230,7 +231,7 @@ struct Entry<L> {
 /// (its ray's `t_max` at the start). With `TRACK`, `leaf_at_best[i]` is set as the single walk's
 /// `traverse_tracked` sets it.
 #[inline(always)]
-pub(crate) fn traverse_packet<const TRACK: bool, L: Lanes, C: Counters, V: PacketLeaf<C>>(
+pub(crate) fn traverse_packet<const TRACK: bool, O: ChildOrder, L: Lanes, C: Counters, V: PacketLeaf<C>>(
     nodes: &[KdNode],
     p: &Packet,
     t_best: &mut [f32; LANES],
@@ -295,7 +296,7 @@ pub(crate) fn traverse_packet<const TRACK: bool, L: Lanes, C: Counters, V: Packe
         // (`t_split + tol > tmax` for near-only lanes, `t_split - tol < tmin` for far-only ones).
         let near_only = t_split.gt(tmax.add(tol));
         let far_only = t_split.lt(tmin.sub(tol));
-        let (above, below) = (n.above_child() as usize, node + 1);
+        let (below, above) = O::children(node, n);
         let (near, far, near_empty, far_empty) = if (p.neg_bits >> axis) & 1 != 0 {
             (above, below, n.above_empty(), n.below_empty())
         } else {

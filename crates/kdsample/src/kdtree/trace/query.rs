@@ -1,4 +1,6 @@
-//! Ray queries over triangles: closest hit and any hit through the tree, and brute force.
+//! Ray queries over triangles: closest hit, any hit and every hit through the tree, one ray or a
+//! packet, with the leaf visitors that fold a leaf's lane tests (`kernels.rs`) into the answer.
+//! Brute force, the reference, is in `brute.rs`.
 //!
 //! `TriangleAccel` stores each leaf's triangles contiguously in leaf order as one lane block (strided
 //! SoA, see [`crate::geometry::wide`]; one copy per reference), so a leaf's tests read one run of
@@ -9,87 +11,38 @@ use std::sync::OnceLock;
 
 use glam::Vec3;
 
+pub use super::brute::{BruteForce, brute_any_hit, brute_closest_hit};
+pub use super::kernels::Kernel;
+#[cfg(target_arch = "x86_64")]
+use super::kernels::{Avx2, Avx512};
+use super::kernels::{LeafTest, Sse4};
+use super::layout::{Aligned, NodeOrder, reorder};
+use super::leaves::LeafRecords;
 #[cfg(target_arch = "x86_64")]
 use super::packet::Avx8;
 use super::packet::{LANES, Lanes, Packet, PacketLeaf, Scalar8, neg_bits, traverse_packet};
-use super::ropes::{RestWalk, Ropes, traverse_from, traverse_from_with};
-use super::traverse::{Counters, LeafVisitor, traverse_nodes, traverse_tracked};
+use super::ropes::{BinaryRest, RestWalk, traverse_from_with};
+use super::traverse::{Counters, LeafVisitor, traverse_in, traverse_tracked};
 use super::wide::{Traversal, WideTree, traverse_wide};
-use crate::geometry::wide::{WideHits, push_lane_block};
-use crate::geometry::{Hit, Ray, TrianglePack, WatertightRay};
+use crate::geometry::{Hit, Ray, WatertightRay};
+use crate::kdtree::node::Paired;
 use crate::kdtree::{KdNode, KdTree};
-
-/// Which leaf-test width a [`TriangleAccel`] uses. All answer bit for bit alike; they differ in speed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Kernel {
-    /// Four lanes through glam's `Vec4` (SSE on x86-64): the portable path.
-    Sse4,
-    /// Eight lanes with AVX2, four for a leaf's last four.
-    Avx2,
-    /// Sixteen lanes with AVX-512F (masked past a leaf's end), AVX2 for leaves of at most eight.
-    Avx512,
-}
-
-impl Kernel {
-    /// Every kernel, narrowest first.
-    pub const ALL: [Kernel; 3] = [Kernel::Sse4, Kernel::Avx2, Kernel::Avx512];
-
-    /// Whether this CPU runs the kernel (detected at run time).
-    pub fn is_available(self) -> bool {
-        match self {
-            Kernel::Sse4 => true,
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => is_x86_feature_detected!("avx2"),
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("avx512f"),
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => false,
-        }
-    }
-
-    /// The kernels this CPU runs.
-    pub fn available() -> Vec<Kernel> {
-        Kernel::ALL.into_iter().filter(|k| k.is_available()).collect()
-    }
-
-    /// The kernel [`TriangleAccel::new`] selects: `$KDSAMPLE_KERNEL` (`sse4`, `avx2`, `avx512`) when
-    /// set and available, so that `verify` and `bench` can run every path, else AVX2 when present,
-    /// else SSE. AVX-512 is opt-in: on the pbrt preset's small leaves it measured 4-6% slower than
-    /// AVX2 (examples/trace_prof.rs, dragon), as only leaves of more than eight triangles use it.
-    pub fn best() -> Kernel {
-        let forced = std::env::var("KDSAMPLE_KERNEL").ok();
-        if let Some(k) = Kernel::ALL.into_iter().find(|k| forced.as_deref() == Some(k.name()) && k.is_available()) {
-            return k;
-        }
-        if Kernel::Avx2.is_available() { Kernel::Avx2 } else { Kernel::Sse4 }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Kernel::Sse4 => "sse4",
-            Kernel::Avx2 => "avx2",
-            Kernel::Avx512 => "avx512",
-        }
-    }
-}
 
 /// A k-d tree over triangles with the triangles laid out in leaf order, one lane block per leaf.
 #[derive(Clone, Debug)]
 pub struct TriangleAccel {
     tree: KdTree,
     /// The tree's nodes with each leaf's offset pointing at its first lane instead of `prim_indices`,
-    /// so a leaf's triangles are one load away.
-    nodes: Vec<KdNode>,
-    /// Lane blocks of the leaves in node order: a leaf at lane `o` with `n` triangles owns
-    /// `lanes[9 * o..9 * (o + n.div_ceil(4) * 4)]`.
-    lanes: Vec<f32>,
-    /// The primitive in each lane (`u32::MAX` for padding).
-    lane_prims: Vec<u32>,
+    /// so a leaf's triangles are one load away, as [`Paired`] children in the order `order`
+    /// (cache-line treelets by default, see [`super::layout`]).
+    nodes: Aligned<KdNode>,
+    order: NodeOrder,
+    /// Each leaf's cell, ropes, lane block and lane primitives in one record ([`super::leaves`]); a
+    /// leaf node's data is its record's offset.
+    leaves: LeafRecords,
     kernel: Kernel,
     /// Which node layout the walks use.
     traversal: Traversal,
-    /// Made on first use by [`Self::ropes`].
-    ropes: OnceLock<Ropes>,
     /// The wide nodes, made when [`Traversal::Wide`] is selected.
     wide: OnceLock<WideTree>,
 }
@@ -97,28 +50,21 @@ pub struct TriangleAccel {
 impl TriangleAccel {
     /// Lays out `tris` (indexed by primitive) in the leaf order of `tree`, tested with [`Kernel::best`].
     pub fn new(tree: KdTree, tris: &[[Vec3; 3]]) -> Self {
-        let mut lanes = Vec::new();
-        let mut lane_prims = Vec::new();
-        let mut nodes = tree.nodes.clone();
-        for node in nodes.iter_mut() {
-            if !node.is_leaf() {
-                continue;
-            }
-            let prims = tree.leaf_prims(node);
-            *node = KdNode::leaf(node.prim_count(), lane_prims.len() as u32);
-            let t: Vec<[Vec3; 3]> = prims.iter().map(|&p| tris[p as usize]).collect();
-            let stride = push_lane_block(&t, &mut lanes);
-            lane_prims.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
-        }
-        assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
+        Self::with_order(tree, tris, NodeOrder::best())
+    }
+
+    /// [`Self::new`] with the nodes laid out in `order`.
+    pub fn with_order(tree: KdTree, tris: &[[Vec3; 3]], order: NodeOrder) -> Self {
+        let (words, nodes) = LeafRecords::lay_out(&tree, tris);
+        let (nodes, _) = reorder(&nodes, order);
+        let leaves = LeafRecords::set_ropes(words, &nodes, &tree.bounds);
         let mut accel = TriangleAccel {
             tree,
-            nodes,
-            lanes,
-            lane_prims,
+            nodes: Aligned::new(&nodes, KdNode::leaf(0, 0)),
+            order,
+            leaves,
             kernel: Kernel::best(),
             traversal: Traversal::Binary,
-            ropes: OnceLock::new(),
             wide: OnceLock::new(),
         };
         accel.set_traversal(Traversal::best());
@@ -133,6 +79,28 @@ impl TriangleAccel {
     /// Gives the tree back (the packed triangles are dropped).
     pub fn into_tree(self) -> KdTree {
         self.tree
+    }
+
+    /// The order the accelerator's nodes are laid out in.
+    pub fn node_order(&self) -> NodeOrder {
+        self.order
+    }
+
+    /// The leaves a walk can start in ([`StartLeaf`]s: every non-empty leaf of the accelerator).
+    pub fn start_leaves(&self) -> Vec<StartLeaf> {
+        let nodes = self.nodes.as_slice();
+        let mut out = Vec::new();
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            let n = nodes[i];
+            if n.is_leaf() {
+                out.push(StartLeaf(i as u32));
+            } else {
+                let c = n.above_child() as usize;
+                stack.extend([c + 1, c]);
+            }
+        }
+        out
     }
 
     /// The kernel the queries use.
@@ -163,16 +131,15 @@ impl TriangleAccel {
 
     /// The wide nodes, collapsed from the binary tree on first use.
     pub fn wide(&self) -> &WideTree {
-        self.wide.get_or_init(|| WideTree::new(&self.nodes))
+        self.wide.get_or_init(|| WideTree::new(self.nodes.as_slice()))
     }
 
-    /// Bytes of the tree plus the packed triangles, and the ropes once made.
+    /// Bytes of the tree plus the nodes and leaf records (triangles, cells, ropes), and the wide nodes
+    /// once made.
     pub fn memory_bytes(&self) -> usize {
         self.tree.memory_bytes()
-            + self.lanes.len() * 4
-            + self.lane_prims.len() * 4
-            + self.nodes.len() * std::mem::size_of::<KdNode>()
-            + self.ropes.get().map_or(0, Ropes::memory_bytes)
+            + self.leaves.memory_bytes()
+            + self.nodes.as_slice().len() * std::mem::size_of::<KdNode>()
             + self.wide.get().map_or(0, WideTree::memory_bytes)
     }
 
@@ -193,15 +160,27 @@ impl TriangleAccel {
             Traversal::Binary => {}
             Traversal::Wide => return self.traverse_wide::<TRACKS, W, C, V>(ray, walk, t_best, counters, leaf),
         }
+        let (nodes, bounds) = (self.nodes.as_slice(), &self.tree.bounds);
         match walk {
-            Walk::Root => traverse_nodes(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf),
+            Walk::Root => traverse_in::<Paired, C>(nodes, bounds, ray, t_best, counters, leaf),
             // Any-hit queries only walk from the root or from a start (`any_hit`, `any_hit_from`).
             Walk::Track if !TRACKS => unreachable!("a tracking walk of an any-hit query"),
             Walk::Track => {
-                traverse_tracked::<true, C>(&self.nodes, &self.tree.bounds, ray, t_best, counters, leaf, &mut at_best)
+                traverse_tracked::<true, Paired, C>(nodes, bounds, ray, t_best, counters, leaf, &mut at_best)
             }
             Walk::From(start) => {
-                traverse_from(&self.nodes, self.ropes(), &self.tree.bounds, ray, start, t_best, counters, leaf)
+                let rest = BinaryRest::<Paired> { nodes, bounds, order: PhantomData };
+                traverse_from_with::<Paired, _, C, V>(
+                    nodes,
+                    &self.leaves,
+                    bounds,
+                    ray,
+                    start,
+                    t_best,
+                    counters,
+                    leaf,
+                    rest,
+                )
             }
         }
         at_best
@@ -229,27 +208,32 @@ impl TriangleAccel {
             }
             Walk::From(start) => {
                 let rest = WideRest::<W> { wide, bounds, width: PhantomData };
-                traverse_from_with(&self.nodes, self.ropes(), bounds, ray, start, t_best, counters, leaf, rest)
+                let nodes = self.nodes.as_slice();
+                traverse_from_with::<Paired, _, C, V>(
+                    nodes,
+                    &self.leaves,
+                    bounds,
+                    ray,
+                    start,
+                    t_best,
+                    counters,
+                    leaf,
+                    rest,
+                )
             }
         }
         at_best
     }
 
-    /// The ropes, made on first use (48 bytes per node): only rays started in a leaf need them.
-    pub fn ropes(&self) -> &Ropes {
-        self.ropes.get_or_init(|| Ropes::new(&self.nodes, &self.tree.bounds))
-    }
-
     /// The nodes the walks use: the tree's, with each leaf's offset pointing at its first lane.
     pub(crate) fn lane_nodes(&self) -> &[KdNode] {
-        &self.nodes
+        self.nodes.as_slice()
     }
 
-    /// A leaf's lane block, its stride and its lanes' primitives.
+    /// A leaf's lane block, its stride and its lanes' primitives (`at`: the leaf node's data).
     #[inline(always)]
-    pub(crate) fn leaf_block(&self, first: usize, count: usize) -> (&[f32], usize, &[u32]) {
-        let stride = count.div_ceil(4) * 4;
-        (&self.lanes[9 * first..9 * (first + stride)], stride, &self.lane_prims[first..first + stride])
+    pub(crate) fn leaf_block(&self, at: usize, count: usize) -> (&[f32], usize, &[u32]) {
+        self.leaves.block(at, count)
     }
 
     /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
@@ -263,9 +247,6 @@ impl TriangleAccel {
     /// per leaf visited.
     #[inline]
     pub fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
-        // Make the ropes here, where starts are found, so that the first started ray is not the one
-        // that pays for them (a timed shadow pass would count it).
-        self.ropes();
         let (hit, leaf) = self.closest_walk(ray, Walk::Track, counters);
         (hit, StartLeaf(leaf))
     }
@@ -516,7 +497,14 @@ impl TriangleAccel {
         let mut t_end = lr.t_max;
         let mut leaf = AllPacket::<W> { accel: self, rays: lr, tris, hits, width: PhantomData };
         let mut unused = [NO_LEAF; LANES];
-        traverse_packet::<false, L, C, _>(&self.nodes, &p, &mut t_end, counters, &mut leaf, &mut unused);
+        traverse_packet::<false, Paired, L, C, _>(
+            self.nodes.as_slice(),
+            &p,
+            &mut t_end,
+            counters,
+            &mut leaf,
+            &mut unused,
+        );
     }
 }
 
@@ -531,7 +519,6 @@ impl TriangleAccel {
         rays: &[Ray],
         counters: &mut C,
     ) -> [(Option<Hit>, StartLeaf); LANES] {
-        self.ropes();
         self.closest_packets::<true, C>(rays, counters)
     }
 
@@ -642,7 +629,14 @@ impl TriangleAccel {
         let mut t_best = lr.t_max;
         let mut leaf = ClosestPacket::<W> { accel: self, rays: lr, best: [None; LANES], width: PhantomData };
         let mut at_best = [NO_LEAF; LANES];
-        traverse_packet::<TRACK, L, C, _>(&self.nodes, &p, &mut t_best, counters, &mut leaf, &mut at_best);
+        traverse_packet::<TRACK, Paired, L, C, _>(
+            self.nodes.as_slice(),
+            &p,
+            &mut t_best,
+            counters,
+            &mut leaf,
+            &mut at_best,
+        );
         let mut m = lanes;
         while m != 0 {
             let i = m.trailing_zeros() as usize;
@@ -664,7 +658,14 @@ impl TriangleAccel {
         let mut t_best = lr.t_max;
         let mut leaf = AnyPacket::<W> { accel: self, rays: lr, hits: 0, width: PhantomData };
         let mut unused = [NO_LEAF; LANES];
-        traverse_packet::<false, L, C, _>(&self.nodes, &p, &mut t_best, counters, &mut leaf, &mut unused);
+        traverse_packet::<false, Paired, L, C, _>(
+            self.nodes.as_slice(),
+            &p,
+            &mut t_best,
+            counters,
+            &mut leaf,
+            &mut unused,
+        );
         leaf.hits
     }
 }
@@ -917,21 +918,6 @@ impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut AllLeaf<
     }
 }
 
-/// Folds the hits of lanes `j..` of a leaf into the closest hit so far.
-#[inline(always)]
-fn take_hits<const W: usize>(h: &WideHits<W>, prims: &[u32], j: usize, t_best: &mut f32, best: &mut Option<Hit>) {
-    let mut mask = h.mask;
-    while mask != 0 {
-        let lane = mask.trailing_zeros() as usize;
-        mask &= mask - 1;
-        let (t, prim) = (h.t[lane], prims[j + lane]);
-        if t <= *t_best && better(t, prim, best) {
-            *t_best = t;
-            *best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
-        }
-    }
-}
-
 /// The wide walk from the root, for the rest of a ropes walk's ray.
 struct WideRest<'a, W> {
     wide: &'a WideTree,
@@ -944,373 +930,5 @@ impl<W: LeafTest, C: Counters, V: LeafVisitor<C>> RestWalk<C, V> for WideRest<'_
     fn rest(self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: V) {
         let mut unused = 0;
         traverse_wide::<false, C>(W::WIDE_AVX2, self.wide, self.bounds, ray, t_best, counters, leaf, &mut unused)
-    }
-}
-
-/// A leaf-test width: tests a whole leaf's lane block for the closest hit or for any hit.
-trait LeafTest {
-    /// Whether the wide traversal steps with AVX2 under this kernel (its code runs with AVX2).
-    const WIDE_AVX2: bool;
-    /// Folds the leaf's hits within `[t_min, *t_best]` into `best`, lowering `t_best`.
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    );
-    /// The number of lanes tested up to and including the first hit, if any hits.
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize>;
-    /// Calls `f(lane, t, u, v)` for every lane of the leaf hit within `[t_min, t_max]`.
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    );
-}
-
-/// Calls `f` for the hit lanes of lanes `j..` of a leaf.
-#[inline(always)]
-fn each_hit<const W: usize>(h: &WideHits<W>, j: usize, f: &mut impl FnMut(usize, f32, f32, f32)) {
-    let mut mask = h.mask;
-    while mask != 0 {
-        let lane = mask.trailing_zeros() as usize;
-        mask &= mask - 1;
-        f(j + lane, h.t[lane], h.u[lane], h.v[lane]);
-    }
-}
-
-/// Four lanes at a time through glam.
-struct Sse4;
-
-impl LeafTest for Sse4 {
-    const WIDE_AVX2: bool = false;
-    #[inline(always)]
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    ) {
-        let mut j = 0;
-        while j < stride {
-            let h = wt.intersect_block4::<KZ>(block, stride, j, t_min, *t_best);
-            take_hits(&h, prims, j, t_best, best);
-            j += 4;
-        }
-    }
-
-    #[inline(always)]
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
-        // Plain loops, not iterator adapters: those are not always inlined, and out of line they lose
-        // the caller's target features.
-        let mut j = 0;
-        while j < stride {
-            if wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0 {
-                return Some(j + 4);
-            }
-            j += 4;
-        }
-        None
-    }
-
-    #[inline(always)]
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    ) {
-        let mut j = 0;
-        while j < stride {
-            each_hit(&wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max), j, f);
-            j += 4;
-        }
-    }
-}
-
-/// Eight lanes at a time with AVX2; only instantiated inside `#[target_feature(enable = "avx2")]`
-/// functions, which are only called after the feature was detected.
-#[cfg(target_arch = "x86_64")]
-struct Avx2;
-
-#[cfg(target_arch = "x86_64")]
-impl LeafTest for Avx2 {
-    const WIDE_AVX2: bool = true;
-    #[inline(always)]
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    ) {
-        let mut j = 0;
-        while j + 8 <= stride {
-            // SAFETY: this is only reached from `closest_hit_avx2` / `closest_hit_avx512`, which are
-            // only called once AVX2 was detected (see `Kernel::is_available`).
-            let h = unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, *t_best) };
-            take_hits(&h, prims, j, t_best, best);
-            j += 8;
-        }
-        if j < stride {
-            let h = wt.intersect_block4::<KZ>(block, stride, j, t_min, *t_best);
-            take_hits(&h, prims, j, t_best, best);
-        }
-    }
-
-    #[inline(always)]
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
-        let mut j = 0;
-        while j + 8 <= stride {
-            // SAFETY: as in `closest`: AVX2 was detected before any caller could get here.
-            if unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, t_max) }.mask != 0 {
-                return Some(j + 8);
-            }
-            j += 8;
-        }
-        (j < stride && wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0).then_some(stride)
-    }
-
-    #[inline(always)]
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    ) {
-        let mut j = 0;
-        while j + 8 <= stride {
-            // SAFETY: as in `closest`: AVX2 was detected before any caller could get here.
-            each_hit(&unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, t_max) }, j, f);
-            j += 8;
-        }
-        if j < stride {
-            each_hit(&wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max), j, f);
-        }
-    }
-}
-
-/// Sixteen lanes at a time with AVX-512F for leaves of more than eight triangles, else as [`Avx2`].
-#[cfg(target_arch = "x86_64")]
-struct Avx512;
-
-#[cfg(target_arch = "x86_64")]
-impl LeafTest for Avx512 {
-    const WIDE_AVX2: bool = true;
-    #[inline(always)]
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    ) {
-        if stride <= 8 {
-            return Avx2::closest::<KZ>(wt, block, stride, prims, t_min, t_best, best);
-        }
-        let mut j = 0;
-        while j < stride {
-            // SAFETY: only reached from `*_avx512`, called once AVX-512F was detected.
-            let h = unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, *t_best) };
-            take_hits(&h, prims, j, t_best, best);
-            j += 16;
-        }
-    }
-
-    #[inline(always)]
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
-        if stride <= 8 {
-            return Avx2::any::<KZ>(wt, block, stride, t_min, t_max);
-        }
-        let mut j = 0;
-        while j < stride {
-            // SAFETY: only reached from `any_hit_avx512`, called once AVX-512F was detected.
-            if unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, t_max) }.mask != 0 {
-                return Some(j + 16);
-            }
-            j += 16;
-        }
-        None
-    }
-
-    #[inline(always)]
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    ) {
-        if stride <= 8 {
-            return Avx2::each::<KZ>(wt, block, stride, t_min, t_max, f);
-        }
-        let mut j = 0;
-        while j < stride {
-            // SAFETY: only reached from `*_avx512`, called once AVX-512F was detected.
-            each_hit(&unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, t_max) }, j, f);
-            j += 16;
-        }
-    }
-}
-
-#[inline(always)]
-fn better(t: f32, prim: u32, best: &Option<Hit>) -> bool {
-    match best {
-        None => true,
-        Some(h) => t < h.t || (t == h.t && prim < h.prim),
-    }
-}
-
-/// Closest hit by testing every triangle: the reference the tree must agree with.
-pub fn brute_closest_hit(tris: &[[Vec3; 3]], ray: &Ray) -> Option<Hit> {
-    let wt = WatertightRay::new(ray);
-    let mut best: Option<Hit> = None;
-    for (p, [a, b, c]) in tris.iter().enumerate() {
-        let t_max = best.map_or(ray.t_max, |h| h.t);
-        if let Some((t, u, v)) = wt.intersect(*a, *b, *c, ray.t_min, t_max)
-            && better(t, p as u32, &best)
-        {
-            best = Some(Hit { t, prim: p as u32, u, v });
-        }
-    }
-    best
-}
-
-/// Any hit by testing every triangle.
-pub fn brute_any_hit(tris: &[[Vec3; 3]], ray: &Ray) -> bool {
-    let wt = WatertightRay::new(ray);
-    tris.iter().any(|[a, b, c]| wt.intersect(*a, *b, *c, ray.t_min, ray.t_max).is_some())
-}
-
-/// Brute force over four-wide packs: tests every triangle like [`brute_closest_hit`] (lane-for-lane the
-/// same arithmetic), about three times faster, so that verification can afford large scenes.
-pub struct BruteForce {
-    packs: Vec<TrianglePack>,
-    len: usize,
-}
-
-impl BruteForce {
-    pub fn new(tris: &[[Vec3; 3]]) -> Self {
-        BruteForce { packs: tris.chunks(4).map(TrianglePack::new).collect(), len: tris.len() }
-    }
-
-    /// Number of triangles.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    /// Whether there are no triangles.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    /// Same answer as [`brute_closest_hit`].
-    pub fn closest_hit(&self, ray: &Ray) -> Option<Hit> {
-        let wt = WatertightRay::new(ray);
-        match wt.dominant_axis() {
-            0 => self.closest_axis::<0>(ray, &wt),
-            1 => self.closest_axis::<1>(ray, &wt),
-            _ => self.closest_axis::<2>(ray, &wt),
-        }
-    }
-
-    /// Same answer as [`brute_any_hit`].
-    pub fn any_hit(&self, ray: &Ray) -> bool {
-        let wt = WatertightRay::new(ray);
-        match wt.dominant_axis() {
-            0 => self.packs.iter().any(|p| wt.intersect4_axis::<0>(p, ray.t_min, ray.t_max).mask != 0),
-            1 => self.packs.iter().any(|p| wt.intersect4_axis::<1>(p, ray.t_min, ray.t_max).mask != 0),
-            _ => self.packs.iter().any(|p| wt.intersect4_axis::<2>(p, ray.t_min, ray.t_max).mask != 0),
-        }
-    }
-
-    /// [`Self::closest_hit`] of every ray in `rays`, the same answers, with the triangles read in
-    /// cache-sized blocks shared by all the rays (a large scene's packs do not fit in cache, so one ray
-    /// at a time streams them all from memory). Each ray still tests the packs in order with its own
-    /// shrinking `t_max`, so its answer is bit for bit [`Self::closest_hit`]'s.
-    pub fn closest_hits(&self, rays: &[Ray]) -> Vec<Option<Hit>> {
-        self.closest_hits_in_blocks(rays, 2048) // 2048 packs: 288 KiB
-    }
-
-    /// [`Self::closest_hits`] with `block` packs per block.
-    pub fn closest_hits_in_blocks(&self, rays: &[Ray], block: usize) -> Vec<Option<Hit>> {
-        assert!(block > 0, "blocks of at least one pack");
-        let wts: Vec<WatertightRay> = rays.iter().map(WatertightRay::new).collect();
-        let mut best: Vec<Option<Hit>> = vec![None; rays.len()];
-        let mut t_best: Vec<f32> = rays.iter().map(|r| r.t_max).collect();
-        for (b, packs) in self.packs.chunks(block).enumerate() {
-            let base = b * block;
-            for (r, ray) in rays.iter().enumerate() {
-                let (wt, best, t_best) = (&wts[r], &mut best[r], &mut t_best[r]);
-                match wt.dominant_axis() {
-                    0 => self.closest_in::<0>(packs, base, ray, wt, best, t_best),
-                    1 => self.closest_in::<1>(packs, base, ray, wt, best, t_best),
-                    _ => self.closest_in::<2>(packs, base, ray, wt, best, t_best),
-                }
-            }
-        }
-        best
-    }
-
-    #[inline]
-    fn closest_in<const KZ: usize>(
-        &self,
-        packs: &[TrianglePack],
-        base: usize,
-        ray: &Ray,
-        wt: &WatertightRay,
-        best: &mut Option<Hit>,
-        t_best: &mut f32,
-    ) {
-        for (k, pack) in packs.iter().enumerate() {
-            let h = wt.intersect4_axis::<KZ>(pack, ray.t_min, *t_best);
-            let mut mask = h.mask;
-            while mask != 0 {
-                let lane = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let (t, prim) = (h.t[lane], (4 * (base + k) + lane) as u32);
-                if (prim as usize) < self.len && t <= *t_best && better(t, prim, best) {
-                    *t_best = t;
-                    *best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
-                }
-            }
-        }
-    }
-
-    fn closest_axis<const KZ: usize>(&self, ray: &Ray, wt: &WatertightRay) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut t_best = ray.t_max;
-        for (k, pack) in self.packs.iter().enumerate() {
-            let h = wt.intersect4_axis::<KZ>(pack, ray.t_min, t_best);
-            let mut mask = h.mask;
-            while mask != 0 {
-                let lane = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let (t, prim) = (h.t[lane], (4 * k + lane) as u32);
-                if (prim as usize) < self.len && t <= t_best && better(t, prim, &best) {
-                    t_best = t;
-                    best = Some(Hit { t, prim, u: h.u[lane], v: h.v[lane] });
-                }
-            }
-        }
-        best
     }
 }

@@ -9,21 +9,24 @@
 //! start cell. Anywhere else the walk hands the rest of the ray, from just before where it stands,
 //! to the stack traversal from the root, which is exact for any range.
 
-use super::traverse::{Counters, LeafVisitor, RaySetup, traverse_nodes};
+use std::marker::PhantomData;
+
+use super::traverse::{Counters, LeafVisitor, RaySetup, traverse_in};
 use crate::geometry::{Aabb, Ray};
 use crate::kdtree::KdNode;
+use crate::kdtree::node::{ChildOrder, DepthFirst};
 
 /// No neighbour: the face lies on the root cell's boundary.
-const NONE: u32 = u32::MAX;
+pub(crate) const NONE: u32 = u32::MAX;
 
 /// One leaf's cell and its six ropes (`rope[2 * axis]` across the low face, `rope[2 * axis + 1]`
 /// across the high face).
 #[derive(Clone, Copy, Debug)]
 #[repr(C)]
-struct LeafCell {
-    lo: [f32; 3],
-    hi: [f32; 3],
-    rope: [u32; 6],
+pub(crate) struct LeafCell {
+    pub lo: [f32; 3],
+    pub hi: [f32; 3],
+    pub rope: [u32; 6],
 }
 
 /// The ropes of a tree, for walks that start in a leaf.
@@ -32,15 +35,21 @@ pub struct Ropes {
     /// Each leaf's cell at the leaf's node index (inner nodes hold an unused cell): a rope's leaf
     /// finds its cell with one load, not through a node-to-cell slot first (that second dependent load
     /// was the walk's costliest line; examples/trace_prof.rs, docs/WIDE.md).
-    cells: Vec<LeafCell>,
+    pub(crate) cells: Vec<LeafCell>,
 }
 
 /// What inner nodes' places in [`Ropes::cells`] hold (never read: walks only look up leaves).
 const NO_CELL: LeafCell = LeafCell { lo: [f32::NAN; 3], hi: [f32::NAN; 3], rope: [NONE; 6] };
 
 impl Ropes {
-    /// Ropes of the tree `nodes` with root cell `bounds`, each pushed down as far as the face allows.
+    /// Ropes of the tree `nodes` (the tree's depth-first order) with root cell `bounds`, each pushed
+    /// down as far as the face allows.
     pub fn new(nodes: &[KdNode], bounds: &Aabb) -> Self {
+        Self::new_in::<DepthFirst>(nodes, bounds)
+    }
+
+    /// [`Self::new`] for nodes whose children sit as `O` says.
+    pub(crate) fn new_in<O: ChildOrder>(nodes: &[KdNode], bounds: &Aabb) -> Self {
         let mut cells = vec![NO_CELL; nodes.len()];
         if nodes.is_empty() {
             return Ropes { cells };
@@ -51,13 +60,13 @@ impl Ropes {
             if n.is_leaf() {
                 let mut rope = rope;
                 for (face, r) in rope.iter_mut().enumerate() {
-                    *r = push_down(nodes, *r, face, &lo, &hi);
+                    *r = push_down::<O>(nodes, *r, face, &lo, &hi);
                 }
                 cells[i] = LeafCell { lo, hi, rope };
                 continue;
             }
             let (axis, split) = (n.axis(), n.split());
-            let (below, above) = (i + 1, n.above_child() as usize);
+            let (below, above) = O::children(i, &n);
             let (mut below_hi, mut above_lo) = (hi, lo);
             below_hi[axis] = split;
             above_lo[axis] = split;
@@ -79,7 +88,7 @@ impl Ropes {
 /// Moves the rope across `face` of the cell `lo..hi` down to the child whose cell still holds the
 /// whole face, while there is one: a split across the face's plane takes the child next to the face
 /// if the split lies strictly beyond it; a split along another axis takes the side the face lies on.
-fn push_down(nodes: &[KdNode], mut r: u32, face: usize, lo: &[f32; 3], hi: &[f32; 3]) -> u32 {
+fn push_down<O: ChildOrder>(nodes: &[KdNode], mut r: u32, face: usize, lo: &[f32; 3], hi: &[f32; 3]) -> u32 {
     let (fa, high) = (face / 2, face % 2 == 1);
     while r != NONE {
         let n = nodes[r as usize];
@@ -87,7 +96,8 @@ fn push_down(nodes: &[KdNode], mut r: u32, face: usize, lo: &[f32; 3], hi: &[f32
             break;
         }
         let (b, s) = (n.axis(), n.split());
-        let (below, above) = (r + 1, n.above_child());
+        let (below, above) = O::children(r as usize, &n);
+        let (below, above) = (below as u32, above as u32);
         r = if b == fa {
             match high {
                 true if s > hi[fa] => below,
@@ -120,7 +130,8 @@ pub fn traverse_from<C: Counters, V: LeafVisitor<C>>(
     counters: &mut C,
     leaf: V,
 ) {
-    traverse_from_with(nodes, ropes, bounds, ray, start, t_best, counters, leaf, BinaryRest { nodes, bounds })
+    let rest = BinaryRest::<DepthFirst> { nodes, bounds, order: PhantomData };
+    traverse_from_with::<DepthFirst, Ropes, C, V>(nodes, ropes, bounds, ray, start, t_best, counters, leaf, rest)
 }
 
 /// The walk from the root that a ropes walk hands the rest of its ray to.
@@ -128,27 +139,77 @@ pub(crate) trait RestWalk<C, V> {
     fn rest(self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: V);
 }
 
-/// The binary stack traversal, [`traverse_nodes`].
-struct BinaryRest<'a> {
-    nodes: &'a [KdNode],
-    bounds: &'a Aabb,
+/// The binary stack traversal, [`super::traverse::traverse_nodes`], over nodes ordered as `O` says.
+pub(crate) struct BinaryRest<'a, O> {
+    pub nodes: &'a [KdNode],
+    pub bounds: &'a Aabb,
+    pub order: PhantomData<O>,
 }
 
-impl<C: Counters, V: LeafVisitor<C>> RestWalk<C, V> for BinaryRest<'_> {
+impl<O: ChildOrder, C: Counters, V: LeafVisitor<C>> RestWalk<C, V> for BinaryRest<'_, O> {
     #[inline(always)]
     fn rest(self, ray: &Ray, t_best: &mut f32, counters: &mut C, leaf: V) {
-        traverse_nodes(self.nodes, self.bounds, ray, t_best, counters, leaf)
+        traverse_in::<O, C>(self.nodes, self.bounds, ray, t_best, counters, leaf)
+    }
+}
+
+/// Where a ropes walk finds a leaf's cell, ropes and primitives: [`Ropes`] (cells by node index, for
+/// any tree) or the accelerator's leaf records (cell, ropes and lanes together, `super::leaves`).
+pub(crate) trait RopeCells {
+    /// Whether every leaf of `nodes` has a cell here.
+    fn covers(&self, nodes: &[KdNode]) -> bool;
+    /// The key of the cell of leaf node `n`, which sits at `node`.
+    fn key(&self, node: usize, n: &KdNode) -> usize;
+    /// The cell at `key`.
+    fn cell(&self, nodes: &[KdNode], key: usize) -> Cell;
+    /// The key a rope leads to without a node walk, if it leads to a leaf directly.
+    fn leaf_key(&self, rope: u32) -> Option<usize>;
+    /// Asks for what the rope leads to (a hint).
+    fn prefetch(&self, nodes: &[KdNode], rope: u32);
+}
+
+/// One leaf's cell, ropes (as [`LeafCell`]) and the data and count its visitor gets.
+#[derive(Clone, Copy)]
+pub(crate) struct Cell {
+    pub lo: [f32; 3],
+    pub hi: [f32; 3],
+    pub rope: [u32; 6],
+    pub data: u32,
+    pub count: u32,
+}
+
+impl RopeCells for Ropes {
+    fn covers(&self, nodes: &[KdNode]) -> bool {
+        self.cells.len() == nodes.len()
+    }
+    #[inline(always)]
+    fn key(&self, node: usize, _: &KdNode) -> usize {
+        node
+    }
+    #[inline(always)]
+    fn cell(&self, nodes: &[KdNode], key: usize) -> Cell {
+        let (c, n) = (&self.cells[key], &nodes[key]);
+        Cell { lo: c.lo, hi: c.hi, rope: c.rope, data: n.prim_offset(), count: n.prim_count() }
+    }
+    #[inline(always)]
+    fn leaf_key(&self, _: u32) -> Option<usize> {
+        None
+    }
+    #[inline(always)]
+    fn prefetch(&self, nodes: &[KdNode], rope: u32) {
+        prefetch(nodes.as_ptr().wrapping_add(rope as usize));
     }
 }
 
 /// [`traverse_from`] with the rest of the ray, wherever the walk hands over, traced by `rest` (a
-/// walk from the root: the binary or the wide traversal). A trait, not a closure, so that it is
-/// sure to be inlined with the caller's target features.
+/// walk from the root: the binary or the wide traversal), children placed as `O` says and cells
+/// found through `cells`. Traits, not closures, so that all is sure to be inlined with the caller's
+/// target features.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // `traverse_from`'s inputs and the walk to hand over to
-pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
+pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: LeafVisitor<C>>(
     nodes: &[KdNode],
-    ropes: &Ropes,
+    cells: &R,
     bounds: &Aabb,
     ray: &Ray,
     start: u32,
@@ -165,10 +226,11 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
             return rest.rest(&rest_ray, t_best, counters, $leaf);
         }};
     }
-    if !nodes.get(start as usize).is_some_and(KdNode::is_leaf) || ropes.cells.len() != nodes.len() {
+    let Some(start_node) = nodes.get(start as usize).filter(|n| n.is_leaf()) else { rest_from!(t0, leaf) };
+    if !cells.covers(nodes) {
         rest_from!(t0, leaf);
     }
-    let mut cell = &ropes.cells[start as usize];
+    let mut cell = cells.cell(nodes, cells.key(start as usize, start_node));
     // The start must lie clearly inside the cell: entered more than `tol` before `t0` and left more
     // than `tol` after it on every axis the ray crosses, strictly inside the slab of any it runs along.
     for a in 0..3 {
@@ -183,13 +245,11 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
             rest_from!(t0, leaf);
         }
     }
-    let mut node = start as usize;
     loop {
-        let n = nodes[node];
         counters.node();
         // The exit face: the nearest of the three planes the ray moves towards (+inf on an axis it
-        // runs along, whose slab it stays strictly inside). Found before the leaf's test, so that the
-        // node its rope leads to is fetched while the triangles are tested.
+        // runs along, whose slab it stays strictly inside). Found before the leaf's test, so that
+        // what its rope leads to is fetched while the triangles are tested.
         let mut t_exit = [0f32; 3];
         for a in 0..3 {
             let plane = if neg[a] { cell.lo[a] } else { cell.hi[a] };
@@ -203,8 +263,8 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
             2
         };
         let r = cell.rope[2 * ax + (!neg[ax]) as usize];
-        prefetch(nodes.as_ptr().wrapping_add(r as usize));
-        if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
+        cells.prefetch(nodes, r);
+        if leaf.leaf(cell.data as usize, cell.count as usize, t_best, counters) {
             return;
         }
         let t = t_exit[ax];
@@ -218,18 +278,23 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
         if r == NONE {
             return; // out of the root cell
         }
+        if let Some(key) = cells.leaf_key(r) {
+            cell = cells.cell(nodes, key);
+            continue;
+        }
         // Down from the rope to the leaf the ray enters at `t`: the near child if the ray reaches
         // the plane clearly after `t`, the far child if clearly before; else hand over.
-        node = r as usize;
+        let mut node = r as usize;
         loop {
             let n = nodes[node];
             if n.is_leaf() {
+                cell = cells.cell(nodes, cells.key(node, &n));
                 break;
             }
             counters.node();
             let b = n.axis();
             let t_split = (n.split() - origin[b]) * inv[b];
-            let (below, above) = (node + 1, n.above_child() as usize);
+            let (below, above) = O::children(node, &n);
             // Written out per direction sign, so that the sign is a predicted branch, not a select
             // that the next node's load waits on (as in `traverse_tracked`).
             macro_rules! step {
@@ -245,13 +310,12 @@ pub(crate) fn traverse_from_with<C: Counters, V: LeafVisitor<C>>(
             }
             node = if (neg_bits >> b) & 1 != 0 { step!(above, below) } else { step!(below, above) };
         }
-        cell = &ropes.cells[node];
     }
 }
 
 /// Asks for the cache line at `p` (a hint: any address is allowed, none is read).
 #[inline(always)]
-fn prefetch<T>(p: *const T) {
+pub(crate) fn prefetch<T>(p: *const T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: a prefetch reads no memory and cannot fault, whatever the address.
     unsafe {

@@ -4,6 +4,7 @@
 use std::mem::MaybeUninit;
 
 use crate::geometry::{Aabb, Ray};
+use crate::kdtree::node::{ChildOrder, DepthFirst};
 use crate::kdtree::{KdNode, KdTree};
 
 /// Traversal counters; the no-op implementation compiles away, so uncounted queries pay nothing.
@@ -125,8 +126,21 @@ pub fn traverse_nodes<C: Counters>(
     counters: &mut C,
     leaf: impl LeafVisitor<C>,
 ) {
+    traverse_in::<DepthFirst, C>(nodes, bounds, ray, t_best, counters, leaf)
+}
+
+/// [`traverse_nodes`] over nodes whose children sit as `O` says.
+#[inline(always)]
+pub(crate) fn traverse_in<O: ChildOrder, C: Counters>(
+    nodes: &[KdNode],
+    bounds: &Aabb,
+    ray: &Ray,
+    t_best: &mut f32,
+    counters: &mut C,
+    leaf: impl LeafVisitor<C>,
+) {
     let mut unused = 0;
-    traverse_tracked::<false, C>(nodes, bounds, ray, t_best, counters, leaf, &mut unused)
+    traverse_tracked::<false, O, C>(nodes, bounds, ray, t_best, counters, leaf, &mut unused)
 }
 
 /// Per-ray constants of a walk: the ray's range in the root cell, reciprocal direction, sign bits
@@ -176,7 +190,7 @@ impl RaySetup {
 /// range along the ray (widened by the rounding slack) holds `*t_best` after its test: the leaf that
 /// holds the closest hit's point, which secondary rays from that point can start in.
 #[inline(always)]
-pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
+pub(crate) fn traverse_tracked<const TRACK: bool, O: ChildOrder, C: Counters>(
     nodes: &[KdNode],
     bounds: &Aabb,
     ray: &Ray,
@@ -220,7 +234,7 @@ pub(crate) fn traverse_tracked<const TRACK: bool, C: Counters>(
         }
         let axis = n.axis();
         let t_split = (n.split() - origin[axis]) * inv[axis];
-        let (above, below) = (n.above_child() as usize, node + 1);
+        let (below, above) = O::children(node, n);
         // One step into the children, written out once per direction sign below: the sign is then a
         // branch, which the predictor resolves ahead, not a select whose result the next node's load
         // waits on. Measured A/B in one run (dragon, fast preset, examples/trace_prof.rs): primary

@@ -19,6 +19,7 @@ use std::mem::MaybeUninit;
 use super::traverse::{Counters, LeafVisitor, RaySetup};
 use crate::geometry::{Aabb, Ray};
 use crate::kdtree::KdNode;
+use crate::kdtree::node::{ChildOrder, Paired};
 
 /// A cell that holds a leaf: the low bits index [`WideTree::leaves`].
 const LEAF_BIT: u32 = 1 << 31;
@@ -110,7 +111,8 @@ enum Entry {
 }
 
 impl WideTree {
-    /// Collapses the binary tree `nodes` (leaves holding lane offsets, as `TriangleAccel` keeps them).
+    /// Collapses the binary tree `nodes` ([`Paired`] children, leaves holding lane offsets, as
+    /// `TriangleAccel` keeps them).
     pub fn new(nodes: &[KdNode]) -> Self {
         let mut t = WideTree { nodes: Vec::new(), leaves: Vec::new() };
         if !nodes.is_empty() {
@@ -186,8 +188,9 @@ impl WideTree {
                 let n = bin[b];
                 node.split[slot] = n.split();
                 node.axis[slot] = n.axis() as u32;
-                let below = if n.below_empty() { Entry::Empty } else { Entry::Node(b + 1) };
-                let above = if n.above_empty() { Entry::Empty } else { Entry::Node(n.above_child() as usize) };
+                let (bi, ai) = Paired::children(b, &n);
+                let below = if n.below_empty() { Entry::Empty } else { Entry::Node(bi) };
+                let above = if n.above_empty() { Entry::Empty } else { Entry::Node(ai) };
                 self.fill(bin, node, inner, 2 * slot + 1, below);
                 self.fill(bin, node, inner, 2 * slot + 2, above);
             }
@@ -560,6 +563,7 @@ mod tests {
             nodes[me] = KdNode::inner(depth, 0.5, above as u32, false);
         }
         build(&mut nodes, &mut i, 0);
+        let (nodes, _) = super::super::layout::reorder(&nodes, super::super::layout::NodeOrder::Treelets);
         let w = WideTree::new(&nodes);
         assert_eq!(w.nodes.len(), 1);
         assert_eq!(w.nodes[0].order[0], 0x0123_4567);
