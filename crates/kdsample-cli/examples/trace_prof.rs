@@ -3,7 +3,8 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+maxN` / `+halves` for all threads (rayon; rayon in runs of at least / at most N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+maxN` / `+halves` for all threads (rayon; rayon in runs of at least / at most N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf, `+tree` / `+t64` / `+t128` / `+df` for the accelerator's nodes in the tree's order, cache-line treelets, two-line treelets or depth-first pairs; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `REPS` traces the rays that many times per timed pass; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+use kdsample::kdtree::layout::NodeOrder;
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
 use kdsample::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TriangleAccel, Triangles};
@@ -22,6 +23,8 @@ fn main() {
         variants.push(Kernel::best().name().into());
     }
     let rounds: usize = std::env::var("ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    // Passes per timed pass: longer passes where the clock is coarse.
+    let reps: usize = std::env::var("REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
     let tris = scene.triangle_soup();
     // `ISECT` / `TRAV` override pbrt's costs, e.g. for trees with larger leaves.
     let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f32>().ok());
@@ -43,29 +46,40 @@ fn main() {
         tree.prim_indices().len() as f64
             / tree.nodes().iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
     );
+    // One accelerator per node order the variants name (`+t64`, `+t128`, `+df`; else the default).
+    let mut orders: Vec<NodeOrder> = variants.iter().map(|v| order_of(v)).collect();
+    orders.dedup();
+    orders.sort_by_key(|o| o.name());
+    orders.dedup();
+    let mut accels: Vec<TriangleAccel> = orders
+        .iter()
+        .map(|&o| {
+            let t0 = Instant::now();
+            let a = TriangleAccel::with_order(tree.clone(), &tris, o);
+            println!(
+                "accelerator ({} nodes): {:.1} ms, {:.1} MB",
+                o.name(),
+                t0.elapsed().as_secs_f64() * 1e3,
+                a.memory_bytes() as f64 * 1e-6
+            );
+            a
+        })
+        .collect();
     let t0 = Instant::now();
-    let mut accel = TriangleAccel::new(tree, &tris);
-    println!(
-        "accelerator ({} nodes): {:.1} ms, {:.1} MB",
-        accel.node_order().name(),
-        t0.elapsed().as_secs_f64() * 1e3,
-        accel.memory_bytes() as f64 * 1e-6
-    );
-    let t0 = Instant::now();
-    let wide = accel.wide();
+    let wide = accels[0].wide();
     println!(
         "wide nodes: {:.1} ms, {} nodes, {:.1} MB",
         t0.elapsed().as_secs_f64() * 1e3,
         wide.len(),
         wide.memory_bytes() as f64 * 1e-6
     );
-    let rays = ViewRays::of_tree(&accel, &tris);
+    let rays = ViewRays::of_tree(&accels[0], &tris);
     let ty = match which.as_str() {
         "shadow" => RayType::Shadow,
         "bounce" => RayType::Bounce,
         _ => RayType::Primary,
     };
-    let mut starts = rays.starts(&accel, ty);
+    let mut all_starts: Vec<Vec<StartLeaf>> = accels.iter().map(|a| rays.starts(a, ty)).collect();
     let mut rays = rays.of(ty).to_vec();
     if std::env::var("SHUFFLE").is_ok_and(|s| s == "1") {
         // Incoherent neighbours: a fixed permutation of the rays (and their starts).
@@ -77,7 +91,10 @@ fn main() {
             x ^= x << 17;
             order.swap(i, (x % (i as u64 + 1)) as usize);
         }
-        (rays, starts) = (order.iter().map(|&i| rays[i]).collect(), order.iter().map(|&i| starts[i]).collect());
+        rays = order.iter().map(|&i| rays[i]).collect();
+        for starts in all_starts.iter_mut() {
+            *starts = order.iter().map(|&i| starts[i]).collect();
+        }
     }
     #[cfg(feature = "embree")]
     let mesh = kdsample_cli::peers::embree::Mesh::new(&scene.positions, &scene.triangles).expect("Embree mesh");
@@ -104,32 +121,42 @@ fn main() {
             let name = variants[i].as_str();
             let spread = spread_of(name);
             let (t0, c0) = (Instant::now(), cpu_seconds());
-            let n = if name.starts_with("embree") {
-                #[cfg(feature = "embree")]
-                {
-                    let s = match name.split('+').next() {
-                        Some("embree-medium") => medium.as_ref(),
-                        Some("embree-high") => high.as_ref(),
-                        _ => panic!("{name}: Embree variants are embree-medium or embree-high"),
-                    };
-                    let s = s.expect("built above for every Embree variant named");
-                    pass(spread, rays.len(), |j| ty.query(s, &rays[j], &mut NoCounters))
-                }
-                #[cfg(not(feature = "embree"))]
-                panic!("{name}: build with --features embree")
-            } else {
-                let (from, packet) = set_variant(&mut accel, name);
-                let accel = &accel;
-                let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
-                match spread {
-                    Spread::One if packet => rays.chunks(8).map(|c| packet_hits(accel, ty, c, &mut NoCounters)).sum(),
-                    _ => pass(spread, rays.len(), |j| ty.query_from(accel, &rays[j], start(j), &mut NoCounters)),
-                }
-            };
-            let wall = rays.len() as f64 / t0.elapsed().as_secs_f64() * 1e-6;
+            let n: usize = (0..reps)
+                .map(|_| {
+                    if name.starts_with("embree") {
+                        #[cfg(feature = "embree")]
+                        {
+                            let s = match name.split('+').next() {
+                                Some("embree-medium") => medium.as_ref(),
+                                Some("embree-high") => high.as_ref(),
+                                _ => panic!("{name}: Embree variants are embree-medium or embree-high"),
+                            };
+                            let s = s.expect("built above for every Embree variant named");
+                            pass(spread, rays.len(), |j| ty.query(s, &rays[j], &mut NoCounters))
+                        }
+                        #[cfg(not(feature = "embree"))]
+                        panic!("{name}: build with --features embree")
+                    } else {
+                        let which_accel = orders.iter().position(|&o| o == order_of(name)).expect("made above");
+                        let (accel, starts) = (&mut accels[which_accel], &all_starts[which_accel]);
+                        let (from, packet) = set_variant(accel, name);
+                        let accel = &*accel;
+                        let start = |j: usize| if from { starts[j] } else { StartLeaf::NONE };
+                        match spread {
+                            Spread::One if packet => {
+                                rays.chunks(8).map(|c| packet_hits(accel, ty, c, &mut NoCounters)).sum()
+                            }
+                            _ => {
+                                pass(spread, rays.len(), |j| ty.query_from(accel, &rays[j], start(j), &mut NoCounters))
+                            }
+                        }
+                    }
+                })
+                .sum();
+            let wall = (reps * rays.len()) as f64 / t0.elapsed().as_secs_f64() * 1e-6;
             // All-threads variants count wall time per thread (their threads' CPU time is not this thread's).
             let mrays = match spread {
-                Spread::One => rays.len() as f64 / (cpu_seconds() - c0) * 1e-6,
+                Spread::One => (reps * rays.len()) as f64 / (cpu_seconds() - c0) * 1e-6,
                 _ => wall / rayon::current_num_threads() as f64,
             };
             println!("{which} {name}: {mrays:.3} Mrays/s per CPU second, {wall:.3} per wall second ({n} hits)");
@@ -138,12 +165,14 @@ fn main() {
     }
     for name in variants.iter().filter(|v| !v.starts_with("embree")) {
         let mut c = RayCounters::default();
-        let (from, packet) = set_variant(&mut accel, name);
+        let which_accel = orders.iter().position(|&o| o == order_of(name)).expect("made above");
+        let (accel, starts) = (&mut accels[which_accel], &all_starts[which_accel]);
+        let (from, packet) = set_variant(accel, name);
         if packet {
-            rays.chunks(8).for_each(|ch| _ = packet_hits(&accel, ty, ch, &mut c));
+            rays.chunks(8).for_each(|ch| _ = packet_hits(accel, ty, ch, &mut c));
         } else {
             for (j, r) in rays.iter().enumerate() {
-                ty.query_from(&accel, r, if from { starts[j] } else { StartLeaf::NONE }, &mut c);
+                ty.query_from(accel, r, if from { starts[j] } else { StartLeaf::NONE }, &mut c);
             }
         }
         let n = rays.len() as f64;
@@ -234,12 +263,31 @@ fn set_variant(accel: &mut TriangleAccel, name: &str) -> (bool, bool) {
     accel.set_kernel(kernel);
     let flags: Vec<&str> = parts.collect();
     let known = |f: &&str| {
-        ["wide", "from", "packet", "par", "halves"].contains(f) || f.starts_with("min") || f.starts_with("max")
+        ["wide", "from", "packet", "par", "halves", "tree", "t64", "t128", "df"].contains(f)
+            || f.starts_with("min")
+            || f.starts_with("max")
     };
     assert!(flags.iter().all(known), "unknown variant flag in {name}");
     let t = Traversal::ALL.into_iter().find(|t| flags.contains(&t.name())).unwrap_or(Traversal::Binary);
     accel.set_traversal(t);
     (flags.contains(&"from"), flags.contains(&"packet"))
+}
+
+/// The node order a variant names: `+tree` (the tree's own), `+t64` (cache-line treelets), `+t128` (two-line treelets), `+df`
+/// (depth-first pairs), else the default ([`NodeOrder::best`]).
+fn order_of(name: &str) -> NodeOrder {
+    let flags: Vec<&str> = name.split('+').skip(1).collect();
+    if flags.contains(&"tree") {
+        NodeOrder::Tree
+    } else if flags.contains(&"t64") {
+        NodeOrder::Treelets
+    } else if flags.contains(&"t128") {
+        NodeOrder::Treelets128
+    } else if flags.contains(&"df") {
+        NodeOrder::DepthFirst
+    } else {
+        NodeOrder::best()
+    }
 }
 
 /// CPU time of this thread so far, from `/proc/thread-self/schedstat` (nanoseconds on the CPU), so

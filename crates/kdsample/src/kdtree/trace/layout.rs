@@ -1,10 +1,12 @@
-//! Where the accelerator's nodes sit in memory. The tree's own order is depth first (below child next
-//! to its parent), so a walk that goes above jumps to a far line on every such step. The accelerator
-//! lays its nodes out as [`Paired`] children in cache-line treelets instead: each 64-byte line holds
-//! four sibling pairs, filled breadth first from a subtree's top, so a walk takes two to three steps
-//! per line it loads; the children of a line's bottom nodes start lines of their own, which follow
-//! depth first, so that a subtree's lines are near each other (pages, prefetchers). The binary walk
-//! and its branch prediction are unchanged; only the node indices differ.
+//! Where the accelerator's nodes sit in memory. The default is the tree's own depth-first order
+//! ([`NodeOrder::Tree`]): the below child right after its parent, so the walk's predicted step below
+//! needs no loaded index. The other orders lay the nodes out as [`Paired`] children (both at a stored
+//! index), either in cache-line treelets (each 64- or 128-byte unit holds sibling pairs filled breadth
+//! first from a subtree's top, the children of its bottom nodes in units of their own, which follow
+//! depth first) or depth first. Treelets touch fewer lines per ray, but every step then waits on the
+//! parent's child index before it can load a child, and on the 2-vCPU EPYC that costs more than the
+//! lines save (docs/PERFORMANCE.md, "Node order"); they stay selectable (`$KDSAMPLE_LAYOUT`) for
+//! machines whose misses cost more. Every order answers bit for bit alike.
 
 use std::collections::VecDeque;
 
@@ -18,7 +20,10 @@ const LINE: usize = 64 / std::mem::size_of::<KdNode>();
 /// bit for bit alike; they differ in cache lines touched per ray.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum NodeOrder {
-    /// Sibling pairs packed into cache-line treelets (this file's default).
+    /// The tree's own order: depth first, the below child right after its parent (no load waits on
+    /// a child index on the way below).
+    Tree,
+    /// Sibling pairs packed into cache-line treelets.
     Treelets,
     /// Sibling pairs packed into treelets of two lines (128 bytes, the unit many L2 prefetchers fetch
     /// together): three levels per unit where one line holds two.
@@ -28,17 +33,19 @@ pub enum NodeOrder {
 }
 
 impl NodeOrder {
-    pub const ALL: [NodeOrder; 3] = [NodeOrder::Treelets, NodeOrder::Treelets128, NodeOrder::DepthFirst];
+    pub const ALL: [NodeOrder; 4] =
+        [NodeOrder::Tree, NodeOrder::Treelets, NodeOrder::Treelets128, NodeOrder::DepthFirst];
 
-    /// The default: `$KDSAMPLE_LAYOUT` (`treelets`, `treelets128`, `depth-first`) when set, else
-    /// treelets.
+    /// The default: `$KDSAMPLE_LAYOUT` (`tree`, `treelets`, `treelets128`, `depth-first`) when set,
+    /// else the tree's order, which measured fastest (docs/PERFORMANCE.md, "Node order").
     pub fn best() -> NodeOrder {
         let forced = std::env::var("KDSAMPLE_LAYOUT").ok();
-        NodeOrder::ALL.into_iter().find(|o| forced.as_deref() == Some(o.name())).unwrap_or(NodeOrder::Treelets)
+        NodeOrder::ALL.into_iter().find(|o| forced.as_deref() == Some(o.name())).unwrap_or(NodeOrder::Tree)
     }
 
     pub fn name(self) -> &'static str {
         match self {
+            NodeOrder::Tree => "tree",
             NodeOrder::Treelets => "treelets",
             NodeOrder::Treelets128 => "treelets128",
             NodeOrder::DepthFirst => "depth-first",
@@ -82,9 +89,13 @@ impl<T: Copy> Clone for Aligned<T> {
     }
 }
 
-/// The tree `dfs` (the tree's depth-first order, root at 0) in [`Paired`] form and `order`, and for
-/// each old index its new one (inner nodes' children re-pointed; leaves keep their data).
+/// The tree `dfs` (the tree's depth-first order, root at 0) in `order` ([`Paired`] form for all but
+/// [`NodeOrder::Tree`]), and for each old index its new one (inner nodes' children re-pointed;
+/// leaves keep their data).
 pub fn reorder(dfs: &[KdNode], order: NodeOrder) -> (Vec<KdNode>, Vec<u32>) {
+    if order == NodeOrder::Tree {
+        return (dfs.to_vec(), (0..dfs.len() as u32).collect());
+    }
     let mut new_of = vec![u32::MAX; dfs.len()];
     if dfs.is_empty() {
         return (Vec::new(), new_of);
@@ -104,6 +115,7 @@ pub fn reorder(dfs: &[KdNode], order: NodeOrder) -> (Vec<KdNode>, Vec<u32>) {
         (b, a)
     };
     match order {
+        NodeOrder::Tree => unreachable!("returned above"),
         NodeOrder::DepthFirst => {
             let mut stack = vec![0usize];
             while let Some(old) = stack.pop() {
@@ -191,7 +203,8 @@ mod tests {
     #[test]
     fn every_order_keeps_the_tree_and_pairs_never_straddle_a_line() {
         let dfs = complete(9);
-        for order in NodeOrder::ALL {
+        assert_eq!(reorder(&dfs, NodeOrder::Tree).0, dfs);
+        for order in NodeOrder::ALL.into_iter().filter(|&o| o != NodeOrder::Tree) {
             let (nodes, new_of) = reorder(&dfs, order);
             assert_eq!(leaves::<Paired>(&nodes), leaves::<DepthFirst>(&dfs), "{order:?}");
             for (old, &new) in new_of.iter().enumerate() {

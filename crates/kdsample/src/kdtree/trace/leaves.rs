@@ -9,16 +9,14 @@
 use glam::Vec3;
 
 use super::layout::Aligned;
-use super::ropes::{Cell, NONE, RopeCells, Ropes, prefetch};
+use super::ropes::{Cell, CellWords, NONE, RopeCells, each_leaf_cell, prefetch};
 use crate::geometry::Aabb;
 use crate::geometry::wide::push_lane_block;
-use crate::kdtree::node::{ChildOrder, Paired};
+use crate::kdtree::node::ChildOrder;
 use crate::kdtree::{KdNode, KdTree};
 
-/// Words of a record (one cache line): cell low corner, high corner, ropes, count, three unused.
+/// Words of a record (one cache line, a leaf's [`CellWords`] with its own offset as the data).
 const RECORD: usize = 16;
-const ROPES: usize = 6;
-const COUNT: usize = 12;
 /// A rope with this bit leads to the leaf whose record starts at the low bits; without, to a node.
 pub(crate) const LEAF_BIT: u32 = 1 << 31;
 
@@ -42,46 +40,29 @@ impl LeafRecords {
             assert!(at < LEAF_BIT as usize, "leaf records fit in 31 bits");
             *node = KdNode::leaf(node.prim_count(), at as u32);
             words.resize(at + RECORD, 0);
-            words[at + COUNT] = prims.len() as u32;
             lanes.clear();
             let t: Vec<[Vec3; 3]> = prims.iter().map(|&p| tris[p as usize]).collect();
             let stride = push_lane_block(&t, &mut lanes);
             words.extend(lanes.iter().map(|x| x.to_bits()));
             words.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
-            // The next record starts a line.
-            words.resize(words.len().next_multiple_of(RECORD), 0);
         }
         (words, nodes)
     }
 
-    /// Writes each leaf's cell and ropes into its record: `nodes` are the accelerator's ([`Paired`]),
+    /// Writes each leaf's cell and ropes into its record: `nodes` are the accelerator's (children as `O` says),
     /// a leaf's data its record's offset in `words`.
-    pub fn set_ropes(mut words: Vec<u32>, nodes: &[KdNode], bounds: &Aabb) -> Self {
-        let ropes = Ropes::new_in::<Paired>(nodes, bounds);
+    pub fn set_ropes<O: ChildOrder>(mut words: Vec<u32>, nodes: &[KdNode], bounds: &Aabb) -> Self {
         // A rope to a leaf holds the leaf's record; one to an inner node (a face with several leaves
         // behind it) the node, from which the walk goes down.
         let target = |r: u32| match nodes.get(r as usize) {
             Some(n) if n.is_leaf() => LEAF_BIT | n.prim_offset(),
             _ => r,
         };
-        let mut stack = vec![0usize];
-        while let Some(i) = stack.pop() {
-            let n = nodes[i];
-            if !n.is_leaf() {
-                let (b, a) = Paired::children(i, &n);
-                stack.extend([a, b]);
-                continue;
-            }
-            let (at, c) = (n.prim_offset() as usize, &ropes.cells[i]);
-            let rec = &mut words[at..at + RECORD];
-            for k in 0..3 {
-                rec[k] = c.lo[k].to_bits();
-                rec[3 + k] = c.hi[k].to_bits();
-            }
-            for (face, &r) in c.rope.iter().enumerate() {
-                rec[ROPES + face] = if r == NONE { NONE } else { target(r) };
-            }
-        }
+        each_leaf_cell::<O>(nodes, bounds, |_, n, lo, hi, rope| {
+            let at = n.prim_offset() as usize;
+            let rope = rope.map(|r| if r == NONE { NONE } else { target(r) });
+            words[at..at + RECORD].copy_from_slice(&Cell::words(lo, hi, rope, at as u32, n.prim_count()));
+        });
         LeafRecords { words: Aligned::new(&words, 0) }
     }
 
@@ -111,16 +92,9 @@ impl RopeCells for LeafRecords {
         n.prim_offset() as usize
     }
     #[inline(always)]
-    fn cell(&self, _: &[KdNode], at: usize) -> Cell {
-        let r: &[u32; RECORD] = self.words.as_slice()[at..at + RECORD].try_into().expect("a whole record");
-        let f = |k: usize| f32::from_bits(r[k]);
-        Cell {
-            lo: [f(0), f(1), f(2)],
-            hi: [f(3), f(4), f(5)],
-            rope: [r[6], r[7], r[8], r[9], r[10], r[11]],
-            data: at as u32,
-            count: r[COUNT],
-        }
+    fn cell(&self, at: usize) -> Cell<'_> {
+        let w: &CellWords = self.words.as_slice()[at..at + RECORD].try_into().expect("a whole record");
+        Cell(w)
     }
     #[inline(always)]
     fn leaf_key(&self, rope: u32) -> Option<usize> {

@@ -7,6 +7,7 @@ use std::collections::BinaryHeap;
 
 use glam::Vec3;
 
+use super::layout::NodeOrder;
 use super::query::TriangleAccel;
 use super::traverse::{Counters, NoCounters};
 use crate::geometry::{Aabb, closest_point_on_triangle};
@@ -83,7 +84,7 @@ impl TriangleAccel {
     pub fn nearest<C: Counters>(&self, p: Vec3, counters: &mut C) -> Option<Nearest> {
         let root = self.tree().bounds();
         let (mut best, mut reach) = (None, (f32::INFINITY, slack(&root, p)));
-        walk::<Paired, C>(self.lane_nodes(), &root, p, counters, |first, count| {
+        let tests = |first: usize, count: usize| {
             let (block, stride, prims) = self.leaf_block(first, count);
             let at = |lane: usize, corner: usize| {
                 let k = 3 * corner * stride + lane;
@@ -93,7 +94,11 @@ impl TriangleAccel {
                 consider(p, at(lane, 0), at(lane, 1), at(lane, 2), prim, &mut best, &mut reach);
             }
             reach.0
-        });
+        };
+        match self.node_order() {
+            NodeOrder::Tree => walk::<DepthFirst, C>(self.lane_nodes(), &root, p, counters, tests),
+            _ => walk::<Paired, C>(self.lane_nodes(), &root, p, counters, tests),
+        }
         best
     }
 }

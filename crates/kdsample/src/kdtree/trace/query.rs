@@ -25,7 +25,7 @@ use super::ropes::{BinaryRest, RestWalk, traverse_from_with};
 use super::traverse::{Counters, LeafVisitor, traverse_in, traverse_tracked};
 use super::wide::{Traversal, WideTree, traverse_wide};
 use crate::geometry::{Hit, Ray, WatertightRay};
-use crate::kdtree::node::Paired;
+use crate::kdtree::node::{ChildOrder, DepthFirst, Paired};
 use crate::kdtree::{KdNode, KdTree};
 
 /// A k-d tree over triangles with the triangles laid out in leaf order, one lane block per leaf.
@@ -57,7 +57,10 @@ impl TriangleAccel {
     pub fn with_order(tree: KdTree, tris: &[[Vec3; 3]], order: NodeOrder) -> Self {
         let (words, nodes) = LeafRecords::lay_out(&tree, tris);
         let (nodes, _) = reorder(&nodes, order);
-        let leaves = LeafRecords::set_ropes(words, &nodes, &tree.bounds);
+        let leaves = match order {
+            NodeOrder::Tree => LeafRecords::set_ropes::<DepthFirst>(words, &nodes, &tree.bounds),
+            _ => LeafRecords::set_ropes::<Paired>(words, &nodes, &tree.bounds),
+        };
         let mut accel = TriangleAccel {
             tree,
             nodes: Aligned::new(&nodes, KdNode::leaf(0, 0)),
@@ -96,8 +99,8 @@ impl TriangleAccel {
             if n.is_leaf() {
                 out.push(StartLeaf(i as u32));
             } else {
-                let c = n.above_child() as usize;
-                stack.extend([c + 1, c]);
+                let (b, a) = self.children(i, &n);
+                stack.extend([a, b]);
             }
         }
         out
@@ -131,7 +134,10 @@ impl TriangleAccel {
 
     /// The wide nodes, collapsed from the binary tree on first use.
     pub fn wide(&self) -> &WideTree {
-        self.wide.get_or_init(|| WideTree::new(self.nodes.as_slice()))
+        self.wide.get_or_init(|| match self.order {
+            NodeOrder::Tree => WideTree::new_in::<DepthFirst>(self.nodes.as_slice()),
+            _ => WideTree::new_in::<Paired>(self.nodes.as_slice()),
+        })
     }
 
     /// Bytes of the tree plus the nodes and leaf records (triangles, cells, ropes), and the wide nodes
@@ -155,32 +161,36 @@ impl TriangleAccel {
         counters: &mut C,
         leaf: V,
     ) -> u32 {
-        let mut at_best = NO_LEAF;
         match self.traversal {
             Traversal::Binary => {}
             Traversal::Wide => return self.traverse_wide::<TRACKS, W, C, V>(ray, walk, t_best, counters, leaf),
         }
+        match self.order {
+            NodeOrder::Tree => self.traverse_binary::<TRACKS, DepthFirst, C, V>(ray, walk, t_best, counters, leaf),
+            _ => self.traverse_binary::<TRACKS, Paired, C, V>(ray, walk, t_best, counters, leaf),
+        }
+    }
+
+    /// [`Self::traverse`] over the binary nodes, ordered as `O` says.
+    #[inline(always)]
+    fn traverse_binary<const TRACKS: bool, O: ChildOrder, C: Counters, V: LeafVisitor<C>>(
+        &self,
+        ray: &Ray,
+        walk: Walk,
+        t_best: &mut f32,
+        counters: &mut C,
+        leaf: V,
+    ) -> u32 {
+        let mut at_best = NO_LEAF;
         let (nodes, bounds) = (self.nodes.as_slice(), &self.tree.bounds);
         match walk {
-            Walk::Root => traverse_in::<Paired, C>(nodes, bounds, ray, t_best, counters, leaf),
+            Walk::Root => traverse_in::<O, C>(nodes, bounds, ray, t_best, counters, leaf),
             // Any-hit queries only walk from the root or from a start (`any_hit`, `any_hit_from`).
             Walk::Track if !TRACKS => unreachable!("a tracking walk of an any-hit query"),
-            Walk::Track => {
-                traverse_tracked::<true, Paired, C>(nodes, bounds, ray, t_best, counters, leaf, &mut at_best)
-            }
+            Walk::Track => traverse_tracked::<true, O, C>(nodes, bounds, ray, t_best, counters, leaf, &mut at_best),
             Walk::From(start) => {
-                let rest = BinaryRest::<Paired> { nodes, bounds, order: PhantomData };
-                traverse_from_with::<Paired, _, C, V>(
-                    nodes,
-                    &self.leaves,
-                    bounds,
-                    ray,
-                    start,
-                    t_best,
-                    counters,
-                    leaf,
-                    rest,
-                )
+                let rest = BinaryRest::<O> { nodes, bounds, order: PhantomData };
+                traverse_from_with::<O, _, C, V>(nodes, &self.leaves, bounds, ray, start, t_best, counters, leaf, rest)
             }
         }
         at_best
@@ -208,18 +218,15 @@ impl TriangleAccel {
             }
             Walk::From(start) => {
                 let rest = WideRest::<W> { wide, bounds, width: PhantomData };
-                let nodes = self.nodes.as_slice();
-                traverse_from_with::<Paired, _, C, V>(
-                    nodes,
-                    &self.leaves,
-                    bounds,
-                    ray,
-                    start,
-                    t_best,
-                    counters,
-                    leaf,
-                    rest,
-                )
+                let (nodes, cells) = (self.nodes.as_slice(), &self.leaves);
+                match self.order {
+                    NodeOrder::Tree => traverse_from_with::<DepthFirst, _, C, V>(
+                        nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
+                    ),
+                    _ => traverse_from_with::<Paired, _, C, V>(
+                        nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
+                    ),
+                }
             }
         }
         at_best
@@ -497,14 +504,7 @@ impl TriangleAccel {
         let mut t_end = lr.t_max;
         let mut leaf = AllPacket::<W> { accel: self, rays: lr, tris, hits, width: PhantomData };
         let mut unused = [NO_LEAF; LANES];
-        traverse_packet::<false, Paired, L, C, _>(
-            self.nodes.as_slice(),
-            &p,
-            &mut t_end,
-            counters,
-            &mut leaf,
-            &mut unused,
-        );
+        self.packet_walk::<false, L, C, _>(&p, &mut t_end, counters, &mut leaf, &mut unused);
     }
 }
 
@@ -629,14 +629,7 @@ impl TriangleAccel {
         let mut t_best = lr.t_max;
         let mut leaf = ClosestPacket::<W> { accel: self, rays: lr, best: [None; LANES], width: PhantomData };
         let mut at_best = [NO_LEAF; LANES];
-        traverse_packet::<TRACK, Paired, L, C, _>(
-            self.nodes.as_slice(),
-            &p,
-            &mut t_best,
-            counters,
-            &mut leaf,
-            &mut at_best,
-        );
+        self.packet_walk::<TRACK, L, C, _>(&p, &mut t_best, counters, &mut leaf, &mut at_best);
         let mut m = lanes;
         while m != 0 {
             let i = m.trailing_zeros() as usize;
@@ -658,15 +651,35 @@ impl TriangleAccel {
         let mut t_best = lr.t_max;
         let mut leaf = AnyPacket::<W> { accel: self, rays: lr, hits: 0, width: PhantomData };
         let mut unused = [NO_LEAF; LANES];
-        traverse_packet::<false, Paired, L, C, _>(
-            self.nodes.as_slice(),
-            &p,
-            &mut t_best,
-            counters,
-            &mut leaf,
-            &mut unused,
-        );
+        self.packet_walk::<false, L, C, _>(&p, &mut t_best, counters, &mut leaf, &mut unused);
         leaf.hits
+    }
+}
+
+impl TriangleAccel {
+    /// [`traverse_packet`] over the accelerator's nodes, in their order.
+    #[inline(always)]
+    fn packet_walk<const TRACK: bool, L: Lanes, C: Counters, V: PacketLeaf<C>>(
+        &self,
+        p: &Packet,
+        t_best: &mut [f32; LANES],
+        counters: &mut C,
+        leaf: V,
+        at_best: &mut [u32; LANES],
+    ) {
+        let nodes = self.nodes.as_slice();
+        match self.order {
+            NodeOrder::Tree => traverse_packet::<TRACK, DepthFirst, L, C, V>(nodes, p, t_best, counters, leaf, at_best),
+            _ => traverse_packet::<TRACK, Paired, L, C, V>(nodes, p, t_best, counters, leaf, at_best),
+        }
+    }
+
+    /// The child rule of the accelerator's nodes: (below, above) of inner node `n` at `i`.
+    pub(crate) fn children(&self, i: usize, n: &KdNode) -> (usize, usize) {
+        match self.order {
+            NodeOrder::Tree => DepthFirst::children(i, n),
+            _ => Paired::children(i, n),
+        }
     }
 }
 

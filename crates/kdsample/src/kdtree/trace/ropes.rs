@@ -20,13 +20,46 @@ use crate::kdtree::node::{ChildOrder, DepthFirst};
 pub(crate) const NONE: u32 = u32::MAX;
 
 /// One leaf's cell and its six ropes (`rope[2 * axis]` across the low face, `rope[2 * axis + 1]`
-/// across the high face).
-#[derive(Clone, Copy, Debug)]
-#[repr(C)]
-pub(crate) struct LeafCell {
-    pub lo: [f32; 3],
-    pub hi: [f32; 3],
-    pub rope: [u32; 6],
+/// across the high face), with the data and primitive count its visitor gets, as the 16 words of one
+/// cache line (read in place, through [`Cell`]).
+pub(crate) type CellWords = [u32; 16];
+
+/// A leaf's [`CellWords`] read in place: words 0-2 the low corner, 3-5 the high corner, 6-11 the
+/// ropes, 12 the leaf's data, 13 its count.
+#[derive(Clone, Copy)]
+pub(crate) struct Cell<'a>(pub &'a CellWords);
+
+impl Cell<'_> {
+    /// The words of a cell.
+    pub fn words(lo: [f32; 3], hi: [f32; 3], rope: [u32; 6], data: u32, count: u32) -> CellWords {
+        let mut w = [0; 16];
+        for a in 0..3 {
+            (w[a], w[3 + a]) = (lo[a].to_bits(), hi[a].to_bits());
+        }
+        w[6..12].copy_from_slice(&rope);
+        (w[12], w[13]) = (data, count);
+        w
+    }
+    #[inline(always)]
+    pub fn lo(self, a: usize) -> f32 {
+        f32::from_bits(self.0[a])
+    }
+    #[inline(always)]
+    pub fn hi(self, a: usize) -> f32 {
+        f32::from_bits(self.0[3 + a])
+    }
+    #[inline(always)]
+    pub fn rope(self, face: usize) -> u32 {
+        self.0[6 + face]
+    }
+    #[inline(always)]
+    pub fn data(self) -> u32 {
+        self.0[12]
+    }
+    #[inline(always)]
+    pub fn count(self) -> u32 {
+        self.0[13]
+    }
 }
 
 /// The ropes of a tree, for walks that start in a leaf.
@@ -35,53 +68,60 @@ pub struct Ropes {
     /// Each leaf's cell at the leaf's node index (inner nodes hold an unused cell): a rope's leaf
     /// finds its cell with one load, not through a node-to-cell slot first (that second dependent load
     /// was the walk's costliest line; examples/trace_prof.rs, docs/WIDE.md).
-    pub(crate) cells: Vec<LeafCell>,
+    pub(crate) cells: Vec<CellWords>,
 }
 
 /// What inner nodes' places in [`Ropes::cells`] hold (never read: walks only look up leaves).
-const NO_CELL: LeafCell = LeafCell { lo: [f32::NAN; 3], hi: [f32::NAN; 3], rope: [NONE; 6] };
+const NO_CELL: CellWords = [u32::MAX; 16];
 
 impl Ropes {
     /// Ropes of the tree `nodes` (the tree's depth-first order) with root cell `bounds`, each pushed
     /// down as far as the face allows.
     pub fn new(nodes: &[KdNode], bounds: &Aabb) -> Self {
-        Self::new_in::<DepthFirst>(nodes, bounds)
-    }
-
-    /// [`Self::new`] for nodes whose children sit as `O` says.
-    pub(crate) fn new_in<O: ChildOrder>(nodes: &[KdNode], bounds: &Aabb) -> Self {
         let mut cells = vec![NO_CELL; nodes.len()];
-        if nodes.is_empty() {
-            return Ropes { cells };
-        }
-        let mut stack = vec![(0usize, bounds.lo.to_array(), bounds.hi.to_array(), [NONE; 6])];
-        while let Some((i, lo, hi, rope)) = stack.pop() {
-            let n = nodes[i];
-            if n.is_leaf() {
-                let mut rope = rope;
-                for (face, r) in rope.iter_mut().enumerate() {
-                    *r = push_down::<O>(nodes, *r, face, &lo, &hi);
-                }
-                cells[i] = LeafCell { lo, hi, rope };
-                continue;
-            }
-            let (axis, split) = (n.axis(), n.split());
-            let (below, above) = O::children(i, &n);
-            let (mut below_hi, mut above_lo) = (hi, lo);
-            below_hi[axis] = split;
-            above_lo[axis] = split;
-            let (mut below_rope, mut above_rope) = (rope, rope);
-            below_rope[2 * axis + 1] = above as u32;
-            above_rope[2 * axis] = below as u32;
-            stack.push((above, above_lo, hi, above_rope));
-            stack.push((below, lo, below_hi, below_rope));
-        }
+        each_leaf_cell::<DepthFirst>(nodes, bounds, |i, n, lo, hi, rope| {
+            cells[i] = Cell::words(lo, hi, rope, n.prim_offset(), n.prim_count())
+        });
         Ropes { cells }
     }
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.cells.len() * std::mem::size_of::<LeafCell>()
+        self.cells.len() * std::mem::size_of::<CellWords>()
+    }
+}
+
+/// Calls `f(node, leaf, lo, hi, ropes)` for every leaf of the tree `nodes` (children as `O` says, root
+/// cell `bounds`) with its cell and its ropes, each pushed down as far as the face allows.
+pub(crate) fn each_leaf_cell<O: ChildOrder>(
+    nodes: &[KdNode],
+    bounds: &Aabb,
+    mut f: impl FnMut(usize, &KdNode, [f32; 3], [f32; 3], [u32; 6]),
+) {
+    if nodes.is_empty() {
+        return;
+    }
+    let mut stack = vec![(0usize, bounds.lo.to_array(), bounds.hi.to_array(), [NONE; 6])];
+    while let Some((i, lo, hi, rope)) = stack.pop() {
+        let n = nodes[i];
+        if n.is_leaf() {
+            let mut rope = rope;
+            for (face, r) in rope.iter_mut().enumerate() {
+                *r = push_down::<O>(nodes, *r, face, &lo, &hi);
+            }
+            f(i, &n, lo, hi, rope);
+            continue;
+        }
+        let (axis, split) = (n.axis(), n.split());
+        let (below, above) = O::children(i, &n);
+        let (mut below_hi, mut above_lo) = (hi, lo);
+        below_hi[axis] = split;
+        above_lo[axis] = split;
+        let (mut below_rope, mut above_rope) = (rope, rope);
+        below_rope[2 * axis + 1] = above as u32;
+        above_rope[2 * axis] = below as u32;
+        stack.push((above, above_lo, hi, above_rope));
+        stack.push((below, lo, below_hi, below_rope));
     }
 }
 
@@ -161,21 +201,11 @@ pub(crate) trait RopeCells {
     /// The key of the cell of leaf node `n`, which sits at `node`.
     fn key(&self, node: usize, n: &KdNode) -> usize;
     /// The cell at `key`.
-    fn cell(&self, nodes: &[KdNode], key: usize) -> Cell;
+    fn cell(&self, key: usize) -> Cell<'_>;
     /// The key a rope leads to without a node walk, if it leads to a leaf directly.
     fn leaf_key(&self, rope: u32) -> Option<usize>;
     /// Asks for what the rope leads to (a hint).
     fn prefetch(&self, nodes: &[KdNode], rope: u32);
-}
-
-/// One leaf's cell, ropes (as [`LeafCell`]) and the data and count its visitor gets.
-#[derive(Clone, Copy)]
-pub(crate) struct Cell {
-    pub lo: [f32; 3],
-    pub hi: [f32; 3],
-    pub rope: [u32; 6],
-    pub data: u32,
-    pub count: u32,
 }
 
 impl RopeCells for Ropes {
@@ -187,9 +217,8 @@ impl RopeCells for Ropes {
         node
     }
     #[inline(always)]
-    fn cell(&self, nodes: &[KdNode], key: usize) -> Cell {
-        let (c, n) = (&self.cells[key], &nodes[key]);
-        Cell { lo: c.lo, hi: c.hi, rope: c.rope, data: n.prim_offset(), count: n.prim_count() }
+    fn cell(&self, key: usize) -> Cell<'_> {
+        Cell(&self.cells[key])
     }
     #[inline(always)]
     fn leaf_key(&self, _: u32) -> Option<usize> {
@@ -230,11 +259,11 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
     if !cells.covers(nodes) {
         rest_from!(t0, leaf);
     }
-    let mut cell = cells.cell(nodes, cells.key(start as usize, start_node));
+    let mut cell = cells.cell(cells.key(start as usize, start_node));
     // The start must lie clearly inside the cell: entered more than `tol` before `t0` and left more
     // than `tol` after it on every axis the ray crosses, strictly inside the slab of any it runs along.
     for a in 0..3 {
-        let (lo, hi) = (cell.lo[a], cell.hi[a]);
+        let (lo, hi) = (cell.lo(a), cell.hi(a));
         if inv[a].is_finite() {
             let (tl, th) = ((lo - origin[a]) * inv[a], (hi - origin[a]) * inv[a]);
             let (t_in, t_out) = if neg[a] { (th, tl) } else { (tl, th) };
@@ -252,7 +281,7 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
         // what its rope leads to is fetched while the triangles are tested.
         let mut t_exit = [0f32; 3];
         for a in 0..3 {
-            let plane = if neg[a] { cell.lo[a] } else { cell.hi[a] };
+            let plane = if neg[a] { cell.lo(a) } else { cell.hi(a) };
             t_exit[a] = (plane - origin[a]) * inv[a];
         }
         let ax = if t_exit[0] < t_exit[1] {
@@ -262,9 +291,9 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
         } else {
             2
         };
-        let r = cell.rope[2 * ax + (!neg[ax]) as usize];
+        let r = cell.rope(2 * ax + (!neg[ax]) as usize);
         cells.prefetch(nodes, r);
-        if leaf.leaf(cell.data as usize, cell.count as usize, t_best, counters) {
+        if leaf.leaf(cell.data() as usize, cell.count() as usize, t_best, counters) {
             return;
         }
         let t = t_exit[ax];
@@ -279,7 +308,7 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
             return; // out of the root cell
         }
         if let Some(key) = cells.leaf_key(r) {
-            cell = cells.cell(nodes, key);
+            cell = cells.cell(key);
             continue;
         }
         // Down from the rope to the leaf the ray enters at `t`: the near child if the ray reaches
@@ -288,7 +317,7 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
         loop {
             let n = nodes[node];
             if n.is_leaf() {
-                cell = cells.cell(nodes, cells.key(node, &n));
+                cell = cells.cell(cells.key(node, &n));
                 break;
             }
             counters.node();

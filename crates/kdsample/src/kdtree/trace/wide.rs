@@ -114,9 +114,14 @@ impl WideTree {
     /// Collapses the binary tree `nodes` ([`Paired`] children, leaves holding lane offsets, as
     /// `TriangleAccel` keeps them).
     pub fn new(nodes: &[KdNode]) -> Self {
+        Self::new_in::<Paired>(nodes)
+    }
+
+    /// [`Self::new`] for nodes whose children sit as `O` says.
+    pub(crate) fn new_in<O: ChildOrder>(nodes: &[KdNode]) -> Self {
         let mut t = WideTree { nodes: Vec::new(), leaves: Vec::new() };
         if !nodes.is_empty() {
-            t.collapse(nodes, 0);
+            t.collapse::<O>(nodes, 0);
         }
         t
     }
@@ -136,14 +141,14 @@ impl WideTree {
         self.nodes.is_empty()
     }
 
-    fn collapse(&mut self, bin: &[KdNode], root: usize) -> u32 {
+    fn collapse<O: ChildOrder>(&mut self, bin: &[KdNode], root: usize) -> u32 {
         let w = self.nodes.len();
         let mut node = WideNode { split: [f32::NAN; 8], axis: [0; 8], child: [EMPTY; 8], order: [0; 8] };
         self.nodes.push(node);
         let mut inner = Vec::new();
-        self.fill(bin, &mut node, &mut inner, 0, Entry::Node(root));
+        self.fill::<O>(bin, &mut node, &mut inner, 0, Entry::Node(root));
         for (c, b) in inner {
-            node.child[c] = self.collapse(bin, b);
+            node.child[c] = self.collapse::<O>(bin, b);
         }
         for nb in 0..8 {
             // A cell's position front to back: its far bits, top level first.
@@ -162,7 +167,14 @@ impl WideTree {
         w as u32
     }
 
-    fn fill(&mut self, bin: &[KdNode], node: &mut WideNode, inner: &mut Vec<(usize, usize)>, slot: usize, e: Entry) {
+    fn fill<O: ChildOrder>(
+        &mut self,
+        bin: &[KdNode],
+        node: &mut WideNode,
+        inner: &mut Vec<(usize, usize)>,
+        slot: usize,
+        e: Entry,
+    ) {
         if slot >= 7 {
             let c = slot - 7;
             node.child[c] = match e {
@@ -188,16 +200,16 @@ impl WideTree {
                 let n = bin[b];
                 node.split[slot] = n.split();
                 node.axis[slot] = n.axis() as u32;
-                let (bi, ai) = Paired::children(b, &n);
+                let (bi, ai) = O::children(b, &n);
                 let below = if n.below_empty() { Entry::Empty } else { Entry::Node(bi) };
                 let above = if n.above_empty() { Entry::Empty } else { Entry::Node(ai) };
-                self.fill(bin, node, inner, 2 * slot + 1, below);
-                self.fill(bin, node, inner, 2 * slot + 2, above);
+                self.fill::<O>(bin, node, inner, 2 * slot + 1, below);
+                self.fill::<O>(bin, node, inner, 2 * slot + 2, above);
             }
             _ => {
                 // Padding: a NaN plane passes the whole range to both sides; the leaf goes below.
-                self.fill(bin, node, inner, 2 * slot + 1, e);
-                self.fill(bin, node, inner, 2 * slot + 2, Entry::Empty);
+                self.fill::<O>(bin, node, inner, 2 * slot + 1, e);
+                self.fill::<O>(bin, node, inner, 2 * slot + 2, Entry::Empty);
             }
         }
     }
