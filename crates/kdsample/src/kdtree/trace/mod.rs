@@ -1,5 +1,5 @@
 //! Tracing rays through a built tree: the stack walk (`traverse`), walks started in a leaf (`ropes`),
-//! packets, wide nodes, the accelerator's node order (`layout`) and leaf records (`leaves`), the
+//! packets, wide nodes, the accelerator's node order (`layout`), the
 //! leaf tests (`kernels`), and the queries over them (`query`: closest, any and every hit;
 //! `crossings`: every hit of a plain tree; `nearest`: the triangle nearest a point; `brute`: the
 //! reference). Nothing here builds.
@@ -8,7 +8,6 @@ pub mod brute;
 pub mod crossings;
 pub mod kernels;
 pub mod layout;
-mod leaves;
 pub mod nearest;
 pub mod packet;
 pub mod query;

@@ -17,13 +17,13 @@ pub use super::kernels::Kernel;
 use super::kernels::{Avx2, Avx512};
 use super::kernels::{LeafTest, Sse4};
 use super::layout::{Aligned, NodeOrder, reorder};
-use super::leaves::LeafRecords;
 #[cfg(target_arch = "x86_64")]
 use super::packet::Avx8;
 use super::packet::{LANES, Lanes, Packet, PacketLeaf, Scalar8, neg_bits, traverse_packet};
-use super::ropes::{BinaryRest, RestWalk, traverse_from_with};
+use super::ropes::{BinaryRest, RestWalk, Ropes, traverse_from_with};
 use super::traverse::{Counters, LeafVisitor, traverse_in, traverse_tracked};
 use super::wide::{Traversal, WideTree, traverse_wide};
+use crate::geometry::wide::push_lane_block;
 use crate::geometry::{Hit, Ray, WatertightRay};
 use crate::kdtree::node::{ChildOrder, DepthFirst, Paired};
 use crate::kdtree::{KdNode, KdTree};
@@ -37,12 +37,16 @@ pub struct TriangleAccel {
     /// (cache-line treelets by default, see [`super::layout`]).
     nodes: Aligned<KdNode>,
     order: NodeOrder,
-    /// Each leaf's cell, ropes, lane block and lane primitives in one record ([`super::leaves`]); a
-    /// leaf node's data is its record's offset.
-    leaves: LeafRecords,
+    /// Lane blocks of the leaves in node order: a leaf at lane `o` with `n` triangles owns
+    /// `lanes[9 * o..9 * (o + n.div_ceil(4) * 4)]`.
+    lanes: Vec<f32>,
+    /// The primitive in each lane (`u32::MAX` for padding).
+    lane_prims: Vec<u32>,
     kernel: Kernel,
     /// Which node layout the walks use.
     traversal: Traversal,
+    /// Made on first use by [`Self::ropes`].
+    ropes: OnceLock<Ropes>,
     /// The wide nodes, made when [`Traversal::Wide`] is selected.
     wide: OnceLock<WideTree>,
 }
@@ -55,19 +59,27 @@ impl TriangleAccel {
 
     /// [`Self::new`] with the nodes laid out in `order`.
     pub fn with_order(tree: KdTree, tris: &[[Vec3; 3]], order: NodeOrder) -> Self {
-        let (words, nodes) = LeafRecords::lay_out(&tree, tris);
+        let mut lanes = Vec::new();
+        let mut lane_prims = Vec::new();
+        let mut nodes = tree.nodes.clone();
+        for node in nodes.iter_mut().filter(|n| n.is_leaf()) {
+            let prims = tree.leaf_prims(node);
+            *node = KdNode::leaf(node.prim_count(), lane_prims.len() as u32);
+            let t: Vec<[Vec3; 3]> = prims.iter().map(|&p| tris[p as usize]).collect();
+            let stride = push_lane_block(&t, &mut lanes);
+            lane_prims.extend(prims.iter().copied().chain(std::iter::repeat(u32::MAX)).take(stride));
+        }
+        assert!(lanes.len() < u32::MAX as usize, "lane offsets fit in a node");
         let (nodes, _) = reorder(&nodes, order);
-        let leaves = match order {
-            NodeOrder::Tree => LeafRecords::set_ropes::<DepthFirst>(words, &nodes, &tree.bounds),
-            _ => LeafRecords::set_ropes::<Paired>(words, &nodes, &tree.bounds),
-        };
         let mut accel = TriangleAccel {
             tree,
             nodes: Aligned::new(&nodes, KdNode::leaf(0, 0)),
             order,
-            leaves,
+            lanes,
+            lane_prims,
             kernel: Kernel::best(),
             traversal: Traversal::Binary,
+            ropes: OnceLock::new(),
             wide: OnceLock::new(),
         };
         accel.set_traversal(Traversal::best());
@@ -140,11 +152,12 @@ impl TriangleAccel {
         })
     }
 
-    /// Bytes of the tree plus the nodes and leaf records (triangles, cells, ropes), and the wide nodes
-    /// once made.
+    /// Bytes of the tree plus the nodes and packed triangles, and the ropes and wide nodes once made.
     pub fn memory_bytes(&self) -> usize {
         self.tree.memory_bytes()
-            + self.leaves.memory_bytes()
+            + self.lanes.len() * 4
+            + self.lane_prims.len() * 4
+            + self.ropes.get().map_or(0, Ropes::memory_bytes)
             + self.nodes.as_slice().len() * std::mem::size_of::<KdNode>()
             + self.wide.get().map_or(0, WideTree::memory_bytes)
     }
@@ -190,7 +203,7 @@ impl TriangleAccel {
             Walk::Track => traverse_tracked::<true, O, C>(nodes, bounds, ray, t_best, counters, leaf, &mut at_best),
             Walk::From(start) => {
                 let rest = BinaryRest::<O> { nodes, bounds, order: PhantomData };
-                traverse_from_with::<O, _, C, V>(nodes, &self.leaves, bounds, ray, start, t_best, counters, leaf, rest)
+                traverse_from_with::<O, C, V>(nodes, self.ropes(), bounds, ray, start, t_best, counters, leaf, rest)
             }
         }
         at_best
@@ -218,12 +231,12 @@ impl TriangleAccel {
             }
             Walk::From(start) => {
                 let rest = WideRest::<W> { wide, bounds, width: PhantomData };
-                let (nodes, cells) = (self.nodes.as_slice(), &self.leaves);
+                let (nodes, cells) = (self.nodes.as_slice(), self.ropes());
                 match self.order {
-                    NodeOrder::Tree => traverse_from_with::<DepthFirst, _, C, V>(
+                    NodeOrder::Tree => traverse_from_with::<DepthFirst, C, V>(
                         nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
                     ),
-                    _ => traverse_from_with::<Paired, _, C, V>(
+                    _ => traverse_from_with::<Paired, C, V>(
                         nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
                     ),
                 }
@@ -237,10 +250,19 @@ impl TriangleAccel {
         self.nodes.as_slice()
     }
 
-    /// A leaf's lane block, its stride and its lanes' primitives (`at`: the leaf node's data).
+    /// The ropes, made on first use (48 bytes per node): only rays started in a leaf need them.
+    pub fn ropes(&self) -> &Ropes {
+        self.ropes.get_or_init(|| match self.order {
+            NodeOrder::Tree => Ropes::new_in::<DepthFirst>(self.nodes.as_slice(), &self.tree.bounds),
+            _ => Ropes::new_in::<Paired>(self.nodes.as_slice(), &self.tree.bounds),
+        })
+    }
+
+    /// A leaf's lane block, its stride and its lanes' primitives.
     #[inline(always)]
-    pub(crate) fn leaf_block(&self, at: usize, count: usize) -> (&[f32], usize, &[u32]) {
-        self.leaves.block(at, count)
+    pub(crate) fn leaf_block(&self, first: usize, count: usize) -> (&[f32], usize, &[u32]) {
+        let stride = count.div_ceil(4) * 4;
+        (&self.lanes[9 * first..9 * (first + stride)], stride, &self.lane_prims[first..first + stride])
     }
 
     /// Closest triangle hit within `[ray.t_min, ray.t_max]`; ties in `t` go to the lower index.
@@ -254,6 +276,9 @@ impl TriangleAccel {
     /// per leaf visited.
     #[inline]
     pub fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
+        // Make the ropes here, where starts are found, so that the first started ray is not the one
+        // that pays for them (a timed shadow pass would count it).
+        self.ropes();
         let (hit, leaf) = self.closest_walk(ray, Walk::Track, counters);
         (hit, StartLeaf(leaf))
     }
@@ -519,6 +544,7 @@ impl TriangleAccel {
         rays: &[Ray],
         counters: &mut C,
     ) -> [(Option<Hit>, StartLeaf); LANES] {
+        self.ropes();
         self.closest_packets::<true, C>(rays, counters)
     }
 

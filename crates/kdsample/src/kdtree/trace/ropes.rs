@@ -17,49 +17,16 @@ use crate::kdtree::KdNode;
 use crate::kdtree::node::{ChildOrder, DepthFirst};
 
 /// No neighbour: the face lies on the root cell's boundary.
-pub(crate) const NONE: u32 = u32::MAX;
+const NONE: u32 = u32::MAX;
 
 /// One leaf's cell and its six ropes (`rope[2 * axis]` across the low face, `rope[2 * axis + 1]`
-/// across the high face), with the data and primitive count its visitor gets, as the 16 words of one
-/// cache line (read in place, through [`Cell`]).
-pub(crate) type CellWords = [u32; 16];
-
-/// A leaf's [`CellWords`] read in place: words 0-2 the low corner, 3-5 the high corner, 6-11 the
-/// ropes, 12 the leaf's data, 13 its count.
-#[derive(Clone, Copy)]
-pub(crate) struct Cell<'a>(pub &'a CellWords);
-
-impl Cell<'_> {
-    /// The words of a cell.
-    pub fn words(lo: [f32; 3], hi: [f32; 3], rope: [u32; 6], data: u32, count: u32) -> CellWords {
-        let mut w = [0; 16];
-        for a in 0..3 {
-            (w[a], w[3 + a]) = (lo[a].to_bits(), hi[a].to_bits());
-        }
-        w[6..12].copy_from_slice(&rope);
-        (w[12], w[13]) = (data, count);
-        w
-    }
-    #[inline(always)]
-    pub fn lo(self, a: usize) -> f32 {
-        f32::from_bits(self.0[a])
-    }
-    #[inline(always)]
-    pub fn hi(self, a: usize) -> f32 {
-        f32::from_bits(self.0[3 + a])
-    }
-    #[inline(always)]
-    pub fn rope(self, face: usize) -> u32 {
-        self.0[6 + face]
-    }
-    #[inline(always)]
-    pub fn data(self) -> u32 {
-        self.0[12]
-    }
-    #[inline(always)]
-    pub fn count(self) -> u32 {
-        self.0[13]
-    }
+/// across the high face).
+#[derive(Clone, Copy, Debug)]
+#[repr(C)]
+struct LeafCell {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    rope: [u32; 6],
 }
 
 /// The ropes of a tree, for walks that start in a leaf.
@@ -68,60 +35,53 @@ pub struct Ropes {
     /// Each leaf's cell at the leaf's node index (inner nodes hold an unused cell): a rope's leaf
     /// finds its cell with one load, not through a node-to-cell slot first (that second dependent load
     /// was the walk's costliest line; examples/trace_prof.rs, docs/WIDE.md).
-    pub(crate) cells: Vec<CellWords>,
+    cells: Vec<LeafCell>,
 }
 
 /// What inner nodes' places in [`Ropes::cells`] hold (never read: walks only look up leaves).
-const NO_CELL: CellWords = [u32::MAX; 16];
+const NO_CELL: LeafCell = LeafCell { lo: [f32::NAN; 3], hi: [f32::NAN; 3], rope: [NONE; 6] };
 
 impl Ropes {
     /// Ropes of the tree `nodes` (the tree's depth-first order) with root cell `bounds`, each pushed
     /// down as far as the face allows.
     pub fn new(nodes: &[KdNode], bounds: &Aabb) -> Self {
+        Self::new_in::<DepthFirst>(nodes, bounds)
+    }
+
+    /// [`Self::new`] for nodes whose children sit as `O` says.
+    pub(crate) fn new_in<O: ChildOrder>(nodes: &[KdNode], bounds: &Aabb) -> Self {
         let mut cells = vec![NO_CELL; nodes.len()];
-        each_leaf_cell::<DepthFirst>(nodes, bounds, |i, n, lo, hi, rope| {
-            cells[i] = Cell::words(lo, hi, rope, n.prim_offset(), n.prim_count())
-        });
+        if nodes.is_empty() {
+            return Ropes { cells };
+        }
+        let mut stack = vec![(0usize, bounds.lo.to_array(), bounds.hi.to_array(), [NONE; 6])];
+        while let Some((i, lo, hi, rope)) = stack.pop() {
+            let n = nodes[i];
+            if n.is_leaf() {
+                let mut rope = rope;
+                for (face, r) in rope.iter_mut().enumerate() {
+                    *r = push_down::<O>(nodes, *r, face, &lo, &hi);
+                }
+                cells[i] = LeafCell { lo, hi, rope };
+                continue;
+            }
+            let (axis, split) = (n.axis(), n.split());
+            let (below, above) = O::children(i, &n);
+            let (mut below_hi, mut above_lo) = (hi, lo);
+            below_hi[axis] = split;
+            above_lo[axis] = split;
+            let (mut below_rope, mut above_rope) = (rope, rope);
+            below_rope[2 * axis + 1] = above as u32;
+            above_rope[2 * axis] = below as u32;
+            stack.push((above, above_lo, hi, above_rope));
+            stack.push((below, lo, below_hi, below_rope));
+        }
         Ropes { cells }
     }
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.cells.len() * std::mem::size_of::<CellWords>()
-    }
-}
-
-/// Calls `f(node, leaf, lo, hi, ropes)` for every leaf of the tree `nodes` (children as `O` says, root
-/// cell `bounds`) with its cell and its ropes, each pushed down as far as the face allows.
-pub(crate) fn each_leaf_cell<O: ChildOrder>(
-    nodes: &[KdNode],
-    bounds: &Aabb,
-    mut f: impl FnMut(usize, &KdNode, [f32; 3], [f32; 3], [u32; 6]),
-) {
-    if nodes.is_empty() {
-        return;
-    }
-    let mut stack = vec![(0usize, bounds.lo.to_array(), bounds.hi.to_array(), [NONE; 6])];
-    while let Some((i, lo, hi, rope)) = stack.pop() {
-        let n = nodes[i];
-        if n.is_leaf() {
-            let mut rope = rope;
-            for (face, r) in rope.iter_mut().enumerate() {
-                *r = push_down::<O>(nodes, *r, face, &lo, &hi);
-            }
-            f(i, &n, lo, hi, rope);
-            continue;
-        }
-        let (axis, split) = (n.axis(), n.split());
-        let (below, above) = O::children(i, &n);
-        let (mut below_hi, mut above_lo) = (hi, lo);
-        below_hi[axis] = split;
-        above_lo[axis] = split;
-        let (mut below_rope, mut above_rope) = (rope, rope);
-        below_rope[2 * axis + 1] = above as u32;
-        above_rope[2 * axis] = below as u32;
-        stack.push((above, above_lo, hi, above_rope));
-        stack.push((below, lo, below_hi, below_rope));
+        self.cells.len() * std::mem::size_of::<LeafCell>()
     }
 }
 
@@ -155,7 +115,7 @@ fn push_down<O: ChildOrder>(nodes: &[KdNode], mut r: u32, face: usize, lo: &[f32
     r
 }
 
-/// Visits the leaves the ray passes through, front to back, like [`traverse_nodes`], starting in the
+/// Visits the leaves the ray passes through, front to back, like [`super::traverse::traverse_nodes`], starting in the
 /// leaf `start` (a node index) when the ray's start lies clearly inside its cell, else from the root.
 /// `start` is a hint only: any value gives the same leaves' hits, a good one in fewer steps.
 #[inline(always)]
@@ -171,7 +131,7 @@ pub fn traverse_from<C: Counters, V: LeafVisitor<C>>(
     leaf: V,
 ) {
     let rest = BinaryRest::<DepthFirst> { nodes, bounds, order: PhantomData };
-    traverse_from_with::<DepthFirst, Ropes, C, V>(nodes, ropes, bounds, ray, start, t_best, counters, leaf, rest)
+    traverse_from_with::<DepthFirst, C, V>(nodes, ropes, bounds, ray, start, t_best, counters, leaf, rest)
 }
 
 /// The walk from the root that a ropes walk hands the rest of its ray to.
@@ -193,52 +153,14 @@ impl<O: ChildOrder, C: Counters, V: LeafVisitor<C>> RestWalk<C, V> for BinaryRes
     }
 }
 
-/// Where a ropes walk finds a leaf's cell, ropes and primitives: [`Ropes`] (cells by node index, for
-/// any tree) or the accelerator's leaf records (cell, ropes and lanes together, `super::leaves`).
-pub(crate) trait RopeCells {
-    /// Whether every leaf of `nodes` has a cell here.
-    fn covers(&self, nodes: &[KdNode]) -> bool;
-    /// The key of the cell of leaf node `n`, which sits at `node`.
-    fn key(&self, node: usize, n: &KdNode) -> usize;
-    /// The cell at `key`.
-    fn cell(&self, key: usize) -> Cell<'_>;
-    /// The key a rope leads to without a node walk, if it leads to a leaf directly.
-    fn leaf_key(&self, rope: u32) -> Option<usize>;
-    /// Asks for what the rope leads to (a hint).
-    fn prefetch(&self, nodes: &[KdNode], rope: u32);
-}
-
-impl RopeCells for Ropes {
-    fn covers(&self, nodes: &[KdNode]) -> bool {
-        self.cells.len() == nodes.len()
-    }
-    #[inline(always)]
-    fn key(&self, node: usize, _: &KdNode) -> usize {
-        node
-    }
-    #[inline(always)]
-    fn cell(&self, key: usize) -> Cell<'_> {
-        Cell(&self.cells[key])
-    }
-    #[inline(always)]
-    fn leaf_key(&self, _: u32) -> Option<usize> {
-        None
-    }
-    #[inline(always)]
-    fn prefetch(&self, nodes: &[KdNode], rope: u32) {
-        prefetch(nodes.as_ptr().wrapping_add(rope as usize));
-    }
-}
-
 /// [`traverse_from`] with the rest of the ray, wherever the walk hands over, traced by `rest` (a
-/// walk from the root: the binary or the wide traversal), children placed as `O` says and cells
-/// found through `cells`. Traits, not closures, so that all is sure to be inlined with the caller's
-/// target features.
+/// walk from the root: the binary or the wide traversal). A trait, not a closure, so that it is
+/// sure to be inlined with the caller's target features.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // `traverse_from`'s inputs and the walk to hand over to
-pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: LeafVisitor<C>>(
+pub(crate) fn traverse_from_with<O: ChildOrder, C: Counters, V: LeafVisitor<C>>(
     nodes: &[KdNode],
-    cells: &R,
+    ropes: &Ropes,
     bounds: &Aabb,
     ray: &Ray,
     start: u32,
@@ -255,15 +177,14 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
             return rest.rest(&rest_ray, t_best, counters, $leaf);
         }};
     }
-    let Some(start_node) = nodes.get(start as usize).filter(|n| n.is_leaf()) else { rest_from!(t0, leaf) };
-    if !cells.covers(nodes) {
+    if !nodes.get(start as usize).is_some_and(KdNode::is_leaf) || ropes.cells.len() != nodes.len() {
         rest_from!(t0, leaf);
     }
-    let mut cell = cells.cell(cells.key(start as usize, start_node));
+    let mut cell = &ropes.cells[start as usize];
     // The start must lie clearly inside the cell: entered more than `tol` before `t0` and left more
     // than `tol` after it on every axis the ray crosses, strictly inside the slab of any it runs along.
     for a in 0..3 {
-        let (lo, hi) = (cell.lo(a), cell.hi(a));
+        let (lo, hi) = (cell.lo[a], cell.hi[a]);
         if inv[a].is_finite() {
             let (tl, th) = ((lo - origin[a]) * inv[a], (hi - origin[a]) * inv[a]);
             let (t_in, t_out) = if neg[a] { (th, tl) } else { (tl, th) };
@@ -274,14 +195,16 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
             rest_from!(t0, leaf);
         }
     }
+    let mut node = start as usize;
     loop {
+        let n = nodes[node];
         counters.node();
         // The exit face: the nearest of the three planes the ray moves towards (+inf on an axis it
-        // runs along, whose slab it stays strictly inside). Found before the leaf's test, so that
-        // what its rope leads to is fetched while the triangles are tested.
+        // runs along, whose slab it stays strictly inside). Found before the leaf's test, so that the
+        // node its rope leads to is fetched while the triangles are tested.
         let mut t_exit = [0f32; 3];
         for a in 0..3 {
-            let plane = if neg[a] { cell.lo(a) } else { cell.hi(a) };
+            let plane = if neg[a] { cell.lo[a] } else { cell.hi[a] };
             t_exit[a] = (plane - origin[a]) * inv[a];
         }
         let ax = if t_exit[0] < t_exit[1] {
@@ -291,9 +214,9 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
         } else {
             2
         };
-        let r = cell.rope(2 * ax + (!neg[ax]) as usize);
-        cells.prefetch(nodes, r);
-        if leaf.leaf(cell.data() as usize, cell.count() as usize, t_best, counters) {
+        let r = cell.rope[2 * ax + (!neg[ax]) as usize];
+        prefetch(nodes.as_ptr().wrapping_add(r as usize));
+        if leaf.leaf(n.prim_offset() as usize, n.prim_count() as usize, t_best, counters) {
             return;
         }
         let t = t_exit[ax];
@@ -307,17 +230,12 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
         if r == NONE {
             return; // out of the root cell
         }
-        if let Some(key) = cells.leaf_key(r) {
-            cell = cells.cell(key);
-            continue;
-        }
         // Down from the rope to the leaf the ray enters at `t`: the near child if the ray reaches
         // the plane clearly after `t`, the far child if clearly before; else hand over.
-        let mut node = r as usize;
+        node = r as usize;
         loop {
             let n = nodes[node];
             if n.is_leaf() {
-                cell = cells.cell(cells.key(node, &n));
                 break;
             }
             counters.node();
@@ -339,12 +257,13 @@ pub(crate) fn traverse_from_with<O: ChildOrder, R: RopeCells, C: Counters, V: Le
             }
             node = if (neg_bits >> b) & 1 != 0 { step!(above, below) } else { step!(below, above) };
         }
+        cell = &ropes.cells[node];
     }
 }
 
 /// Asks for the cache line at `p` (a hint: any address is allowed, none is read).
 #[inline(always)]
-pub(crate) fn prefetch<T>(p: *const T) {
+fn prefetch<T>(p: *const T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: a prefetch reads no memory and cannot fault, whatever the address.
     unsafe {
