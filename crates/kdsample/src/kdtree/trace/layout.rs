@@ -1,6 +1,6 @@
 //! Where the accelerator's nodes sit in memory. The default is the tree's own depth-first order
 //! ([`NodeOrder::Tree`]): the below child right after its parent, so the walk's predicted step below
-//! needs no loaded index. The other orders lay the nodes out as [`Paired`] children (both at a stored
+//! needs no loaded index. The other orders lay the nodes out as [`Paired`](crate::kdtree::node::Paired) children (both at a stored
 //! index), either in cache-line treelets (each 64- or 128-byte unit holds sibling pairs filled breadth
 //! first from a subtree's top, the children of its bottom nodes in units of their own, which follow
 //! depth first) or depth first. Treelets touch fewer lines per ray, but every step then waits on the
@@ -89,7 +89,7 @@ impl<T: Copy> Clone for Aligned<T> {
     }
 }
 
-/// The tree `dfs` (the tree's depth-first order, root at 0) in `order` ([`Paired`] form for all but
+/// The tree `dfs` (the tree's depth-first order, root at 0) in `order` ([`Paired`](crate::kdtree::node::Paired) form for all but
 /// [`NodeOrder::Tree`]), and for each old index its new one (inner nodes' children re-pointed;
 /// leaves keep their data).
 pub fn reorder(dfs: &[KdNode], order: NodeOrder) -> (Vec<KdNode>, Vec<u32>) {

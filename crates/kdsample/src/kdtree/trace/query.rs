@@ -158,7 +158,7 @@ impl TriangleAccel {
             + self.lanes.len() * 4
             + self.lane_prims.len() * 4
             + self.ropes.get().map_or(0, Ropes::memory_bytes)
-            + self.nodes.as_slice().len() * std::mem::size_of::<KdNode>()
+            + std::mem::size_of_val(self.nodes.as_slice())
             + self.wide.get().map_or(0, WideTree::memory_bytes)
     }
 
