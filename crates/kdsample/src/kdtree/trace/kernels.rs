@@ -4,7 +4,7 @@
 use crate::geometry::wide::WideHits;
 use crate::geometry::{Hit, WatertightRay};
 
-/// Which leaf-test width a [`super::query::TriangleAccel`] uses. All answer bit for bit alike; they differ in speed.
+/// Which leaf-test width a `TriangleAccel` uses. All answer bit for bit alike; they differ in speed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
     /// Four lanes through glam's `Vec4` (SSE on x86-64): the portable path.
@@ -37,7 +37,7 @@ impl Kernel {
         Kernel::ALL.into_iter().filter(|k| k.is_available()).collect()
     }
 
-    /// The kernel [`TriangleAccel::new`](super::query::TriangleAccel::new) selects: `$KDSAMPLE_KERNEL` (`sse4`, `avx2`, `avx512`) when
+    /// The kernel `TriangleAccel::new` selects: `$KDSAMPLE_KERNEL` (`sse4`, `avx2`, `avx512`) when
     /// set and available, so that `verify` and `bench` can run every path, else AVX2 when present,
     /// else SSE. AVX-512 is opt-in: on the pbrt preset's small leaves it measured 4-6% slower than
     /// AVX2 (examples/trace_prof.rs, dragon), as only leaves of more than eight triangles use it.
