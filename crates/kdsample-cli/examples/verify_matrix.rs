@@ -1,17 +1,19 @@
 //! `kdsample verify SCENE --preset PRESET --builder B [--sample P [--refine]] --rays N` for several
-//! presets, builders (`preset` = the preset's own), percents and modes (`full`, `refill`, `refine`) at once: the same scene loading, the same rays (`verify::make_rays`, seed 1, the CLI's default), the
-//! same sampled pipeline (sample seed = ray seed, as the CLI's default) and the same comparison
-//! (`hits_agree` on the closest hit, equality of the any hit), but brute force runs once per scene and
-//! its answers are shared by every tree (they depend on the triangles and rays only). For the largest
-//! scenes, where the brute force dominates. E.g.
-//! `cargo run --release --example verify_matrix -- builtin:sphereflake pbrt,fast 50,10,1 20000 preset,exact full,refine`
-use kdsample::kdtree::query::BruteForce;
-use kdsample::kdtree::traverse::NoCounters;
-use kdsample::kdtree::{BuildParams, BuilderKind, Preset, TriangleAccel};
+//! presets, builders (`preset` = the preset's own), percents, modes (`full`, `refill`, `refine`),
+//! leaf kernels (`all` = every one this CPU runs), node orders and traversals (`binary`, `wide`) at once: the same scene loading,
+//! the same rays (`verify::make_rays`, seed 1, the CLI's default), the same sampled pipeline (sample
+//! seed = ray seed, as the CLI's default) and the same checks (`verify::verify_against`: closest and
+//! any hit, in packets, and started in a leaf), but brute force runs once per scene and its answers
+//! are shared by every tree (they depend on the triangles and rays only). For the largest scenes,
+//! where the brute force dominates. E.g.
+//! `cargo run --release --example verify_matrix -- builtin:sphereflake pbrt,fast 50,10,1 20000 preset,exact full,refine all tree,treelets binary,wide`
+use kdsample::geometry::Aabb;
+use kdsample::kdtree::layout::NodeOrder;
+use kdsample::kdtree::query::Kernel;
+use kdsample::kdtree::{BuildParams, BuilderKind, Preset, Traversal, TriangleAccel};
 use kdsample::sample::{PrimSet, SampleSpec};
 use kdsample::scene::{PrimKind, Scene};
-use kdsample::verify::{hits_agree, make_rays};
-use rayon::prelude::*;
+use kdsample::verify::{brute_answers, make_rays, verify_against};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -22,15 +24,36 @@ fn main() -> anyhow::Result<()> {
     let n: usize = args.get(3).map_or(Ok(20000), |s| s.parse())?;
     let builders: Vec<&str> = args.get(4).map_or("preset", |s| s.as_str()).split(',').collect();
     let modes: Vec<&str> = args.get(5).map_or("refine", |s| s.as_str()).split(',').collect();
+    let kernels: Vec<Kernel> = match args.get(6).map_or("all", |s| s.as_str()) {
+        "all" => Kernel::available(),
+        list => list
+            .split(',')
+            .map(|k| Kernel::ALL.into_iter().find(|x| x.name() == k && x.is_available()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| anyhow::anyhow!("unknown or unavailable kernel in {list}"))?,
+    };
+    let orders: Vec<NodeOrder> = args
+        .get(7)
+        .map_or("tree", |s| s.as_str())
+        .split(',')
+        .map(|o| NodeOrder::ALL.into_iter().find(|x| x.name() == o))
+        .collect::<Option<_>>()
+        .ok_or_else(|| anyhow::anyhow!("unknown node order: tree, treelets, treelets128, depth-first"))?;
+    let traversals: Vec<Traversal> = args
+        .get(8)
+        .map_or("binary", |s| s.as_str())
+        .split(',')
+        .map(|t| Traversal::ALL.into_iter().find(|x| x.name() == t))
+        .collect::<Option<_>>()
+        .ok_or_else(|| anyhow::anyhow!("unknown traversal: binary or wide"))?;
     let seed = 1u64;
     let scene = Scene::load_as(name, PrimKind::Triangles)?;
     let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
     let PrimSet::Triangles(tris) = &set else { unreachable!() };
     let rays = make_rays(tris, &scene.bounds, n, seed);
     let t0 = std::time::Instant::now();
-    let brute = BruteForce::new(tris);
-    let plain: Vec<_> = rays.iter().map(|(_, r)| *r).collect();
-    let answers: Vec<_> = plain.par_chunks(64).flat_map_iter(|c| brute.closest_hits(c)).collect();
+    let answers = brute_answers(tris, &rays);
+    let bounds = Aabb::from_points(tris.iter().flatten());
     eprintln!("{name}: {} triangles, brute force of {n} rays {:.1} s", tris.len(), t0.elapsed().as_secs_f64());
     let mut bad_total = 0;
     for preset in &presets {
@@ -56,23 +79,25 @@ fn main() -> anyhow::Result<()> {
         }
         for (params, spec) in rows {
             let (tree, _, _) = set.tree(&params, spec.as_ref(), 0)?;
-            let accel = TriangleAccel::new(tree, tris);
-            let bad: usize = rays
-                .par_iter()
-                .zip(answers.par_iter())
-                .map(|((_, ray), b)| {
-                    let a = accel.closest_hit(ray, &mut NoCounters);
-                    let any = accel.any_hit(ray, &mut NoCounters);
-                    (!hits_agree(a, *b)) as usize + (any != b.is_some()) as usize
-                })
-                .sum();
-            bad_total += bad;
             let (mode, p) = match &spec {
                 None => ("full", 100.0),
                 Some(s) => (s.mode.name(), s.percent),
             };
             let b = params.builder.name();
-            println!("{name}\t{}\t{b}\t{mode}\t{p}\tverified {n} rays, {bad} mismatches", preset.name());
+            for &order in &orders {
+                let mut accel = TriangleAccel::with_order(tree.clone(), tris, order);
+                for (&kernel, &walk) in kernels.iter().flat_map(|k| traversals.iter().map(move |t| (k, t))) {
+                    accel.set_kernel(kernel);
+                    accel.set_traversal(walk);
+                    let bad = verify_against(&accel, &bounds, &rays, &answers).len();
+                    bad_total += bad;
+                    let (k, o, w) = (kernel.name(), order.name(), walk.name());
+                    println!(
+                        "{name}\t{}\t{b}\t{mode}\t{p}\t{k}\t{o}\t{w}\tverified {n} rays, {bad} mismatches",
+                        preset.name()
+                    );
+                }
+            }
         }
     }
     std::process::exit(if bad_total == 0 { 0 } else { 1 })

@@ -172,63 +172,102 @@ pub fn verify_with<A: Accelerator>(
 ) -> Vec<Mismatch> {
     let brute = BruteForce::new(tris);
     let bounds = Aabb::from_points(tris.iter().flatten());
-    // Rays in blocks, so that brute force reads the triangles once per block (see `closest_hits`).
-    const RAYS_PER_BLOCK: usize = 64;
     let mut out: Vec<Mismatch> = rays
         .par_chunks(RAYS_PER_BLOCK)
         .enumerate()
         .flat_map_iter(|(block, chunk)| {
             let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
-            let brute_hits = brute.closest_hits(&plain);
-            let packets = packet_answers(accel, &plain);
-            let mut m = Vec::new();
-            for (j, ((kind, ray), b)) in chunk.iter().zip(brute_hits).enumerate() {
-                let index = block * RAYS_PER_BLOCK + j;
-                let mk = |query, tree, brute| Mismatch {
-                    index,
-                    kind: *kind,
-                    query,
-                    ray_origin: ray.origin.to_array(),
-                    ray_dir: ray.dir.to_array(),
-                    tree,
-                    brute,
-                };
-                let a = accel.closest_hit(ray, &mut NoCounters);
-                if !hits_agree(a, b) {
-                    m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
-                }
-                // Brute force's any hit is its closest hit's existence: the first pack that hits
-                // within t_max is the same test either way (tested in tree_exact).
-                let any_t = accel.any_hit(ray, &mut NoCounters);
-                let any_b = b.is_some();
-                let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
-                if any_t != any_b {
-                    m.push(mk("any", f(any_t), f(any_b)));
-                }
-                if packets.0[j] != a.map(|h| (h.t.to_bits(), h.prim)) {
-                    m.push(mk("closest_packet", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
-                }
-                if (packets.1 >> j & 1 != 0) != any_b {
-                    m.push(mk("any_packet", f(packets.1 >> j & 1 != 0), f(any_b)));
-                }
-                if *kind == RayKind::FromSurface {
-                    let start = accel.closest_hit_leaf(&locator(ray, &bounds), &mut NoCounters).1;
-                    let a = accel.closest_hit_from(ray, start, &mut NoCounters);
-                    if !hits_agree(a, b) {
-                        m.push(mk("closest_from", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
-                    }
-                    let any_t = accel.any_hit_from(ray, start, &mut NoCounters);
-                    if any_t != any_b {
-                        m.push(mk("any_from", f(any_t), f(any_b)));
-                    }
-                }
-            }
+            let m = check_block(accel, &bounds, block * RAYS_PER_BLOCK, chunk, &brute.closest_hits(&plain));
             done(chunk.len() as u64);
             m
         })
         .collect();
     out.sort_by_key(|m| m.index);
     out
+}
+
+/// Rays per brute-force block: brute force reads the triangles once per block (see `closest_hits`).
+const RAYS_PER_BLOCK: usize = 64;
+
+/// Brute force's closest hit of every ray, in parallel: the answers [`verify_against`] checks trees
+/// against, computed once when many trees over the same triangles are checked (the brute force
+/// dominates on large scenes).
+pub fn brute_answers(tris: &[[Vec3; 3]], rays: &[(RayKind, Ray)]) -> Vec<Option<Hit>> {
+    let brute = BruteForce::new(tris);
+    rays.par_chunks(RAYS_PER_BLOCK)
+        .flat_map_iter(|chunk| brute.closest_hits(&chunk.iter().map(|(_, r)| *r).collect::<Vec<_>>()))
+        .collect()
+}
+
+/// [`verify`] against answers [`brute_answers`] gave for the same triangles and rays (`bounds`: the
+/// triangles' box, where the start-locating rays come from).
+pub fn verify_against<A: Accelerator>(
+    accel: &A,
+    bounds: &Aabb,
+    rays: &[(RayKind, Ray)],
+    answers: &[Option<Hit>],
+) -> Vec<Mismatch> {
+    assert_eq!(rays.len(), answers.len(), "one brute-force answer per ray");
+    rays.par_chunks(RAYS_PER_BLOCK)
+        .zip(answers.par_chunks(RAYS_PER_BLOCK))
+        .enumerate()
+        .flat_map_iter(|(block, (chunk, brute))| check_block(accel, bounds, block * RAYS_PER_BLOCK, chunk, brute))
+        .collect()
+}
+
+/// Every query of a block of rays (the first at `first`) against brute force's closest hits `brute`.
+fn check_block<A: Accelerator>(
+    accel: &A,
+    bounds: &Aabb,
+    first: usize,
+    chunk: &[(RayKind, Ray)],
+    brute: &[Option<Hit>],
+) -> Vec<Mismatch> {
+    let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
+    let packets = packet_answers(accel, &plain);
+    let mut m = Vec::new();
+    for (j, ((kind, ray), &b)) in chunk.iter().zip(brute).enumerate() {
+        let index = first + j;
+        let mk = |query, tree, brute| Mismatch {
+            index,
+            kind: *kind,
+            query,
+            ray_origin: ray.origin.to_array(),
+            ray_dir: ray.dir.to_array(),
+            tree,
+            brute,
+        };
+        let a = accel.closest_hit(ray, &mut NoCounters);
+        if !hits_agree(a, b) {
+            m.push(mk("closest", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+        }
+        // Brute force's any hit is its closest hit's existence: the first pack that hits
+        // within t_max is the same test either way (tested in tree_exact).
+        let any_t = accel.any_hit(ray, &mut NoCounters);
+        let any_b = b.is_some();
+        let f = |x: bool| x.then_some((f32::NAN, u32::MAX));
+        if any_t != any_b {
+            m.push(mk("any", f(any_t), f(any_b)));
+        }
+        if packets.0[j] != a.map(|h| (h.t.to_bits(), h.prim)) {
+            m.push(mk("closest_packet", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+        }
+        if (packets.1 >> j & 1 != 0) != any_b {
+            m.push(mk("any_packet", f(packets.1 >> j & 1 != 0), f(any_b)));
+        }
+        if *kind == RayKind::FromSurface {
+            let start = accel.closest_hit_leaf(&locator(ray, bounds), &mut NoCounters).1;
+            let a = accel.closest_hit_from(ray, start, &mut NoCounters);
+            if !hits_agree(a, b) {
+                m.push(mk("closest_from", a.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim))));
+            }
+            let any_t = accel.any_hit_from(ray, start, &mut NoCounters);
+            if any_t != any_b {
+                m.push(mk("any_from", f(any_t), f(any_b)));
+            }
+        }
+    }
+    m
 }
 
 /// Every ray's closest hit (as `(t bits, primitive)`) and any hit (bit i) traced in packets: the

@@ -510,6 +510,29 @@ fn point_verification_flags_a_point_moved_to_the_wrong_leaf() {
     assert_eq!(bad.len(), 2, "{bad:?}");
 }
 
+#[test]
+fn verification_against_shared_brute_answers_checks_every_query_and_flags_a_wrong_answer() {
+    let tris = clustered_soup(3000, 11);
+    let bounds = Aabb::from_points(tris.iter().flatten());
+    let rays = kdsample::verify::make_rays(&tris, &bounds, 1500, 3);
+    let answers = kdsample::verify::brute_answers(&tris, &rays);
+    let accel = TriangleAccel::new(KdTree::build(&Triangles(&tris), &BuildParams::pbrt()), &tris);
+    assert!(kdsample::verify::verify_against(&accel, &bounds, &rays, &answers).is_empty());
+    assert!(kdsample::verify::verify(&accel, &tris, &rays).is_empty());
+    // A hit taken away from the answers: closest, any, the packet's any hit and (for a ray from a
+    // surface) both started queries disagree with it, all at that ray's index (the packet's closest
+    // hit is checked against the single walk's, which still agrees).
+    let i = answers.iter().position(|a| a.is_some()).expect("some ray hits");
+    let mut wrong = answers.clone();
+    wrong[i] = None;
+    let bad = kdsample::verify::verify_against(&accel, &bounds, &rays, &wrong);
+    assert!(bad.len() >= 3 && bad.iter().all(|m| m.index == i), "{bad:?}");
+    let queries: Vec<&str> = bad.iter().map(|m| m.query).collect();
+    for q in ["closest", "any", "any_packet"] {
+        assert!(queries.contains(&q), "{q} not checked: {queries:?}");
+    }
+}
+
 /// `n` small triangles in clusters on a grid (shared coordinates, many ties), seeded; the box is
 /// about 37 x 14.5 x 2.
 fn clustered_soup(n: usize, seed: u64) -> Vec<[Vec3; 3]> {

@@ -79,11 +79,92 @@ pub(crate) fn take_hits<const W: usize>(
     }
 }
 
-/// A leaf-test width: tests a whole leaf's lane block for the closest hit or for any hit.
+/// What a leaf test does with each group of lanes it tested: the one place the closest-hit,
+/// any-hit and every-hit queries differ, so that each width's loop is written once.
+pub(crate) trait Fold {
+    /// The far end of the interval the next group is tested in (the closest hit shrinks it).
+    fn t_max(&self) -> f32;
+    /// Takes the hits of the group starting at lane `j`; `true` ends the leaf's test.
+    fn take<const W: usize>(&mut self, h: &WideHits<W>, j: usize) -> bool;
+}
+
+/// The closest hit: every group tested up to the closest hit so far.
+struct Closest<'a> {
+    prims: &'a [u32],
+    t_best: &'a mut f32,
+    best: &'a mut Option<Hit>,
+}
+
+impl Fold for Closest<'_> {
+    #[inline(always)]
+    fn t_max(&self) -> f32 {
+        *self.t_best
+    }
+    #[inline(always)]
+    fn take<const W: usize>(&mut self, h: &WideHits<W>, j: usize) -> bool {
+        take_hits(h, self.prims, j, self.t_best, self.best);
+        false
+    }
+}
+
+/// Any hit: stops at the first group that hits, remembering how many lanes were tested.
+struct First {
+    t_max: f32,
+    stride: usize,
+    tested: Option<usize>,
+}
+
+impl Fold for First {
+    #[inline(always)]
+    fn t_max(&self) -> f32 {
+        self.t_max
+    }
+    #[inline(always)]
+    fn take<const W: usize>(&mut self, h: &WideHits<W>, j: usize) -> bool {
+        let hit = h.mask != 0;
+        if hit {
+            self.tested = Some((j + W).min(self.stride));
+        }
+        hit
+    }
+}
+
+/// Every hit, handed to `f(lane, t, u, v)`.
+struct Each<'a, F> {
+    t_max: f32,
+    f: &'a mut F,
+}
+
+impl<F: FnMut(usize, f32, f32, f32)> Fold for Each<'_, F> {
+    #[inline(always)]
+    fn t_max(&self) -> f32 {
+        self.t_max
+    }
+    #[inline(always)]
+    fn take<const W: usize>(&mut self, h: &WideHits<W>, j: usize) -> bool {
+        let mut mask = h.mask;
+        while mask != 0 {
+            let lane = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            (self.f)(j + lane, h.t[lane], h.u[lane], h.v[lane]);
+        }
+        false
+    }
+}
+
+/// A leaf-test width: how a leaf's lane block is cut into groups of lanes tested at once. The
+/// queries over it (closest, any, every hit) are written once, as [`Fold`]s.
 pub(crate) trait LeafTest {
     /// Whether the wide traversal steps with AVX2 under this kernel (its code runs with AVX2).
     const WIDE_AVX2: bool;
+
+    /// Tests the leaf's lanes group by group, in order, each group within `[t_min, fold.t_max()]`,
+    /// handing its hits to `fold` until `fold` says stop. Plain loops, not iterator adapters: those
+    /// are not always inlined, and out of line they lose the caller's target features.
+    fn fold<const KZ: usize, F: Fold>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, fold: &mut F);
+
     /// Folds the leaf's hits within `[t_min, *t_best]` into `best`, lowering `t_best`.
+    #[inline(always)]
     fn closest<const KZ: usize>(
         wt: &WatertightRay,
         block: &[f32],
@@ -92,10 +173,20 @@ pub(crate) trait LeafTest {
         t_min: f32,
         t_best: &mut f32,
         best: &mut Option<Hit>,
-    );
+    ) {
+        Self::fold::<KZ, _>(wt, block, stride, t_min, &mut Closest { prims, t_best, best });
+    }
+
     /// The number of lanes tested up to and including the first hit, if any hits.
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize>;
+    #[inline(always)]
+    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
+        let mut first = First { t_max, stride, tested: None };
+        Self::fold::<KZ, _>(wt, block, stride, t_min, &mut first);
+        first.tested
+    }
+
     /// Calls `f(lane, t, u, v)` for every lane of the leaf hit within `[t_min, t_max]`.
+    #[inline(always)]
     fn each<const KZ: usize>(
         wt: &WatertightRay,
         block: &[f32],
@@ -103,17 +194,8 @@ pub(crate) trait LeafTest {
         t_min: f32,
         t_max: f32,
         f: &mut impl FnMut(usize, f32, f32, f32),
-    );
-}
-
-/// Calls `f` for the hit lanes of lanes `j..` of a leaf.
-#[inline(always)]
-fn each_hit<const W: usize>(h: &WideHits<W>, j: usize, f: &mut impl FnMut(usize, f32, f32, f32)) {
-    let mut mask = h.mask;
-    while mask != 0 {
-        let lane = mask.trailing_zeros() as usize;
-        mask &= mask - 1;
-        f(j + lane, h.t[lane], h.u[lane], h.v[lane]);
+    ) {
+        Self::fold::<KZ, _>(wt, block, stride, t_min, &mut Each { t_max, f });
     }
 }
 
@@ -123,56 +205,19 @@ pub(crate) struct Sse4;
 impl LeafTest for Sse4 {
     const WIDE_AVX2: bool = false;
     #[inline(always)]
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    ) {
+    fn fold<const KZ: usize, F: Fold>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, fold: &mut F) {
         let mut j = 0;
         while j < stride {
-            let h = wt.intersect_block4::<KZ>(block, stride, j, t_min, *t_best);
-            take_hits(&h, prims, j, t_best, best);
-            j += 4;
-        }
-    }
-
-    #[inline(always)]
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
-        // Plain loops, not iterator adapters: those are not always inlined, and out of line they lose
-        // the caller's target features.
-        let mut j = 0;
-        while j < stride {
-            if wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0 {
-                return Some(j + 4);
+            if fold.take(&wt.intersect_block4::<KZ>(block, stride, j, t_min, fold.t_max()), j) {
+                return;
             }
-            j += 4;
-        }
-        None
-    }
-
-    #[inline(always)]
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    ) {
-        let mut j = 0;
-        while j < stride {
-            each_hit(&wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max), j, f);
             j += 4;
         }
     }
 }
 
-/// Eight lanes at a time with AVX2; only instantiated inside `#[target_feature(enable = "avx2")]`
-/// functions, which are only called after the feature was detected.
+/// Eight lanes at a time with AVX2, four for a leaf's last four; only instantiated inside
+/// `#[target_feature(enable = "avx2")]` functions, which are only called after the feature was detected.
 #[cfg(target_arch = "x86_64")]
 pub(crate) struct Avx2;
 
@@ -180,64 +225,25 @@ pub(crate) struct Avx2;
 impl LeafTest for Avx2 {
     const WIDE_AVX2: bool = true;
     #[inline(always)]
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    ) {
+    fn fold<const KZ: usize, F: Fold>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, fold: &mut F) {
         let mut j = 0;
         while j + 8 <= stride {
-            // SAFETY: this is only reached from `closest_hit_avx2` / `closest_hit_avx512`, which are
+            // SAFETY: this is only reached from the `*_avx2` / `*_avx512` entry points, which are
             // only called once AVX2 was detected (see `Kernel::is_available`).
-            let h = unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, *t_best) };
-            take_hits(&h, prims, j, t_best, best);
-            j += 8;
-        }
-        if j < stride {
-            let h = wt.intersect_block4::<KZ>(block, stride, j, t_min, *t_best);
-            take_hits(&h, prims, j, t_best, best);
-        }
-    }
-
-    #[inline(always)]
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
-        let mut j = 0;
-        while j + 8 <= stride {
-            // SAFETY: as in `closest`: AVX2 was detected before any caller could get here.
-            if unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, t_max) }.mask != 0 {
-                return Some(j + 8);
+            let h = unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, fold.t_max()) };
+            if fold.take(&h, j) {
+                return;
             }
             j += 8;
         }
-        (j < stride && wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max).mask != 0).then_some(stride)
-    }
-
-    #[inline(always)]
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    ) {
-        let mut j = 0;
-        while j + 8 <= stride {
-            // SAFETY: as in `closest`: AVX2 was detected before any caller could get here.
-            each_hit(&unsafe { wt.intersect_block8::<KZ>(block, stride, j, t_min, t_max) }, j, f);
-            j += 8;
-        }
         if j < stride {
-            each_hit(&wt.intersect_block4::<KZ>(block, stride, j, t_min, t_max), j, f);
+            fold.take(&wt.intersect_block4::<KZ>(block, stride, j, t_min, fold.t_max()), j);
         }
     }
 }
 
-/// Sixteen lanes at a time with AVX-512F for leaves of more than eight triangles, else as [`Avx2`].
+/// Sixteen lanes at a time with AVX-512F (masked past a leaf's end) for leaves of more than eight
+/// triangles, else as [`Avx2`].
 #[cfg(target_arch = "x86_64")]
 pub(crate) struct Avx512;
 
@@ -245,59 +251,17 @@ pub(crate) struct Avx512;
 impl LeafTest for Avx512 {
     const WIDE_AVX2: bool = true;
     #[inline(always)]
-    fn closest<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        prims: &[u32],
-        t_min: f32,
-        t_best: &mut f32,
-        best: &mut Option<Hit>,
-    ) {
+    fn fold<const KZ: usize, F: Fold>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, fold: &mut F) {
         if stride <= 8 {
-            return Avx2::closest::<KZ>(wt, block, stride, prims, t_min, t_best, best);
+            return Avx2::fold::<KZ, F>(wt, block, stride, t_min, fold);
         }
         let mut j = 0;
         while j < stride {
-            // SAFETY: only reached from `*_avx512`, called once AVX-512F was detected.
-            let h = unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, *t_best) };
-            take_hits(&h, prims, j, t_best, best);
-            j += 16;
-        }
-    }
-
-    #[inline(always)]
-    fn any<const KZ: usize>(wt: &WatertightRay, block: &[f32], stride: usize, t_min: f32, t_max: f32) -> Option<usize> {
-        if stride <= 8 {
-            return Avx2::any::<KZ>(wt, block, stride, t_min, t_max);
-        }
-        let mut j = 0;
-        while j < stride {
-            // SAFETY: only reached from `any_hit_avx512`, called once AVX-512F was detected.
-            if unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, t_max) }.mask != 0 {
-                return Some(j + 16);
+            // SAFETY: only reached from the `*_avx512` entry points, called once AVX-512F was detected.
+            let h = unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, fold.t_max()) };
+            if fold.take(&h, j) {
+                return;
             }
-            j += 16;
-        }
-        None
-    }
-
-    #[inline(always)]
-    fn each<const KZ: usize>(
-        wt: &WatertightRay,
-        block: &[f32],
-        stride: usize,
-        t_min: f32,
-        t_max: f32,
-        f: &mut impl FnMut(usize, f32, f32, f32),
-    ) {
-        if stride <= 8 {
-            return Avx2::each::<KZ>(wt, block, stride, t_min, t_max, f);
-        }
-        let mut j = 0;
-        while j < stride {
-            // SAFETY: only reached from `*_avx512`, called once AVX-512F was detected.
-            each_hit(&unsafe { wt.intersect_block16::<KZ>(block, stride, j, t_min, t_max) }, j, f);
             j += 16;
         }
     }

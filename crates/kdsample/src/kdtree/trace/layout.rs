@@ -13,6 +13,25 @@ use std::collections::VecDeque;
 use crate::kdtree::KdNode;
 use crate::kdtree::node::{ChildOrder, DepthFirst};
 
+/// Evaluates `$body` with the type `$O` naming the child rule of node order `$order`: the tree's
+/// order keeps the below child next to its parent ([`DepthFirst`]), every other order pairs siblings
+/// ([`crate::kdtree::node::Paired`]). The one place an order turns into a walk's type parameter.
+macro_rules! with_child_rule {
+    ($order:expr, $O:ident => $body:expr) => {
+        match $order {
+            $crate::kdtree::layout::NodeOrder::Tree => {
+                type $O = $crate::kdtree::node::DepthFirst;
+                $body
+            }
+            _ => {
+                type $O = $crate::kdtree::node::Paired;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use with_child_rule;
+
 /// Nodes per 64-byte cache line.
 const LINE: usize = 64 / std::mem::size_of::<KdNode>();
 

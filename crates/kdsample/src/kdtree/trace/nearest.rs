@@ -7,11 +7,11 @@ use std::collections::BinaryHeap;
 
 use glam::Vec3;
 
-use super::layout::NodeOrder;
+use super::layout::with_child_rule;
 use super::query::TriangleAccel;
 use super::traverse::{Counters, NoCounters};
 use crate::geometry::{Aabb, closest_point_on_triangle};
-use crate::kdtree::node::{ChildOrder, DepthFirst, Paired};
+use crate::kdtree::node::{ChildOrder, DepthFirst};
 use crate::kdtree::{KdNode, KdTree};
 
 /// A triangle's point nearest a query point.
@@ -95,10 +95,7 @@ impl TriangleAccel {
             }
             reach.0
         };
-        match self.node_order() {
-            NodeOrder::Tree => walk::<DepthFirst, C>(self.lane_nodes(), &root, p, counters, tests),
-            _ => walk::<Paired, C>(self.lane_nodes(), &root, p, counters, tests),
-        }
+        with_child_rule!(self.node_order(), O => walk::<O, C>(self.lane_nodes(), &root, p, counters, tests));
         best
     }
 }

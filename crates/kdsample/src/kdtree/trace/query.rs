@@ -16,7 +16,7 @@ pub use super::kernels::Kernel;
 #[cfg(target_arch = "x86_64")]
 use super::kernels::{Avx2, Avx512};
 use super::kernels::{LeafTest, Sse4};
-use super::layout::{Aligned, NodeOrder, reorder};
+use super::layout::{Aligned, NodeOrder, reorder, with_child_rule};
 #[cfg(target_arch = "x86_64")]
 use super::packet::Avx8;
 use super::packet::{LANES, Lanes, Packet, PacketLeaf, Scalar8, neg_bits, traverse_packet};
@@ -25,7 +25,7 @@ use super::traverse::{Counters, LeafVisitor, traverse_in, traverse_tracked};
 use super::wide::{Traversal, WideTree, traverse_wide};
 use crate::geometry::wide::push_lane_block;
 use crate::geometry::{Hit, Ray, WatertightRay};
-use crate::kdtree::node::{ChildOrder, DepthFirst, Paired};
+use crate::kdtree::node::ChildOrder;
 use crate::kdtree::{KdNode, KdTree};
 
 /// A k-d tree over triangles with the triangles laid out in leaf order, one lane block per leaf.
@@ -33,7 +33,7 @@ use crate::kdtree::{KdNode, KdTree};
 pub struct TriangleAccel {
     tree: KdTree,
     /// The tree's nodes with each leaf's offset pointing at its first lane instead of `prim_indices`,
-    /// so a leaf's triangles are one load away, as [`Paired`] children in the order `order`
+    /// so a leaf's triangles are one load away, as [`Paired`](crate::kdtree::node::Paired) children in the order `order`
     /// (cache-line treelets by default, see [`super::layout`]).
     nodes: Aligned<KdNode>,
     order: NodeOrder,
@@ -146,10 +146,7 @@ impl TriangleAccel {
 
     /// The wide nodes, collapsed from the binary tree on first use.
     pub fn wide(&self) -> &WideTree {
-        self.wide.get_or_init(|| match self.order {
-            NodeOrder::Tree => WideTree::new_in::<DepthFirst>(self.nodes.as_slice()),
-            _ => WideTree::new_in::<Paired>(self.nodes.as_slice()),
-        })
+        self.wide.get_or_init(|| with_child_rule!(self.order, O => WideTree::new_in::<O>(self.nodes.as_slice())))
     }
 
     /// Bytes of the tree plus the nodes and packed triangles, and the ropes and wide nodes once made.
@@ -178,10 +175,7 @@ impl TriangleAccel {
             Traversal::Binary => {}
             Traversal::Wide => return self.traverse_wide::<TRACKS, W, C, V>(ray, walk, t_best, counters, leaf),
         }
-        match self.order {
-            NodeOrder::Tree => self.traverse_binary::<TRACKS, DepthFirst, C, V>(ray, walk, t_best, counters, leaf),
-            _ => self.traverse_binary::<TRACKS, Paired, C, V>(ray, walk, t_best, counters, leaf),
-        }
+        with_child_rule!(self.order, O => self.traverse_binary::<TRACKS, O, C, V>(ray, walk, t_best, counters, leaf))
     }
 
     /// [`Self::traverse`] over the binary nodes, ordered as `O` says.
@@ -232,14 +226,9 @@ impl TriangleAccel {
             Walk::From(start) => {
                 let rest = WideRest::<W> { wide, bounds, width: PhantomData };
                 let (nodes, cells) = (self.nodes.as_slice(), self.ropes());
-                match self.order {
-                    NodeOrder::Tree => traverse_from_with::<DepthFirst, C, V>(
-                        nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
-                    ),
-                    _ => traverse_from_with::<Paired, C, V>(
-                        nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
-                    ),
-                }
+                with_child_rule!(self.order, O => traverse_from_with::<O, C, V>(
+                    nodes, cells, bounds, ray, start, t_best, counters, leaf, rest,
+                ))
             }
         }
         at_best
@@ -252,10 +241,9 @@ impl TriangleAccel {
 
     /// The ropes, made on first use (48 bytes per node): only rays started in a leaf need them.
     pub fn ropes(&self) -> &Ropes {
-        self.ropes.get_or_init(|| match self.order {
-            NodeOrder::Tree => Ropes::new_in::<DepthFirst>(self.nodes.as_slice(), &self.tree.bounds),
-            _ => Ropes::new_in::<Paired>(self.nodes.as_slice(), &self.tree.bounds),
-        })
+        self.ropes.get_or_init(
+            || with_child_rule!(self.order, O => Ropes::new_in::<O>(self.nodes.as_slice(), &self.tree.bounds)),
+        )
     }
 
     /// A leaf's lane block, its stride and its lanes' primitives.
@@ -694,18 +682,12 @@ impl TriangleAccel {
         at_best: &mut [u32; LANES],
     ) {
         let nodes = self.nodes.as_slice();
-        match self.order {
-            NodeOrder::Tree => traverse_packet::<TRACK, DepthFirst, L, C, V>(nodes, p, t_best, counters, leaf, at_best),
-            _ => traverse_packet::<TRACK, Paired, L, C, V>(nodes, p, t_best, counters, leaf, at_best),
-        }
+        with_child_rule!(self.order, O => traverse_packet::<TRACK, O, L, C, V>(nodes, p, t_best, counters, leaf, at_best))
     }
 
     /// The child rule of the accelerator's nodes: (below, above) of inner node `n` at `i`.
     pub(crate) fn children(&self, i: usize, n: &KdNode) -> (usize, usize) {
-        match self.order {
-            NodeOrder::Tree => DepthFirst::children(i, n),
-            _ => Paired::children(i, n),
-        }
+        with_child_rule!(self.order, O => O::children(i, n))
     }
 }
 
