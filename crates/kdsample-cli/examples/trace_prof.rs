@@ -3,7 +3,7 @@
 //! CPU second of the tracing thread, so that other processes on a shared machine count less) and its ratio to the first.
 //!
 //! `cargo run --release --example trace_prof -- SCENE primary|shadow|bounce [VARIANT...]`, a variant being a
-//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+maxN` / `+halves` for all threads (rayon; rayon in runs of at least / at most N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf, `+tree` / `+t64` / `+t128` / `+df` for the accelerator's nodes in the tree's order, cache-line treelets, two-line treelets or depth-first pairs; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `REPS` traces the rays that many times per timed pass; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
+//! kernel (`sse4`, `avx2`, `avx512`), with `+wide` for the wide (three levels per step) traversal, `+par` / `+minN` / `+maxN` / `+halves` for all threads (rayon; rayon in runs of at least / at most N rays; one contiguous part per thread: wall time per thread), `embree-medium` / `embree-high` for Embree's single rays on the same rays (`--features embree`), `+packet` for packets of 8 rays from the root, and `+from` to start shadow and bounce rays in their primary hit's leaf, `+tree` / `+t64` / `+t128` / `+df` for the accelerator's nodes in the tree's order, cache-line treelets, two-line treelets or depth-first pairs, `+leafN` / `+isectX` for a tree built (in the same process) with that leaf size or intersection cost; `SHUFFLE=1` traces the rays in a random order; `PRESET=fast` starts from the fast preset instead of pbrt; `REPS` traces the rays that many times per timed pass; `ISECT` / `TRAV` / `LEAF` / `BAD` / `EB` (empty bonus) override its costs and leaf rules.
 use kdsample::kdtree::layout::NodeOrder;
 use kdsample::kdtree::query::Kernel;
 use kdsample::kdtree::traverse::{NoCounters, RayCounters};
@@ -37,25 +37,45 @@ fn main() {
     params.leaf_size = env("LEAF").map_or(params.leaf_size, |l| l as u32);
     params.max_bad_refines = env("BAD").map_or(params.max_bad_refines, |b| b as u32);
     params.empty_bonus = env("EB").unwrap_or(params.empty_bonus);
-    let tree = KdTree::build(&Triangles(&tris), &params);
-    let s = tree.stats(tris.len(), 0);
-    println!(
-        "tree: {} nodes, {} leaves, {:.2} refs per nonempty leaf",
-        s.nodes,
-        s.leaves,
-        tree.prim_indices().len() as f64
-            / tree.nodes().iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
-    );
-    // One accelerator per node order the variants name (`+t64`, `+t128`, `+df`; else the default).
-    let mut orders: Vec<NodeOrder> = variants.iter().map(|v| order_of(v)).collect();
-    orders.dedup();
-    orders.sort_by_key(|o| o.name());
-    orders.dedup();
-    let mut accels: Vec<TriangleAccel> = orders
+    // One tree per distinct `+leafN` / `+isectX` the variants name (else the preset's), so that trees
+    // of other parameters are timed in the same process, in turn, on the same rays.
+    let mut tree_keys: Vec<String> = variants.iter().map(|v| tree_key(v)).collect();
+    tree_keys.sort();
+    tree_keys.dedup();
+    let trees: Vec<KdTree> = tree_keys
         .iter()
-        .map(|&o| {
+        .map(|key| {
+            let mut p = params;
+            for f in key.split('+').filter(|f| !f.is_empty()) {
+                if let Some(l) = f.strip_prefix("leaf") {
+                    p.leaf_size = l.parse().expect("+leafN: a leaf size");
+                } else if let Some(c) = f.strip_prefix("isect") {
+                    p.isect_cost = c.parse().expect("+isectX: an intersection cost");
+                }
+            }
+            let tree = KdTree::build(&Triangles(&tris), &p);
+            let s = tree.stats(tris.len(), 0);
+            println!(
+                "tree{}: {} nodes, {} leaves, {:.2} refs per nonempty leaf",
+                if key.is_empty() { String::new() } else { format!(" ({key})") },
+                s.nodes,
+                s.leaves,
+                tree.prim_indices().len() as f64
+                    / tree.nodes().iter().filter(|n| n.is_leaf() && n.prim_count() > 0).count() as f64
+            );
+            tree
+        })
+        .collect();
+    // One accelerator per tree and node order the variants name (`+t64`, `+t128`, `+df`; else the default).
+    let mut keys: Vec<(String, NodeOrder)> = variants.iter().map(|v| accel_key(v)).collect();
+    keys.sort_by_key(|(t, o)| (t.clone(), o.name()));
+    keys.dedup();
+    let mut accels: Vec<TriangleAccel> = keys
+        .iter()
+        .map(|(key, o)| {
+            let tree = &trees[tree_keys.iter().position(|k| k == key).expect("built above")];
             let t0 = Instant::now();
-            let a = TriangleAccel::with_order(tree.clone(), &tris, o);
+            let a = TriangleAccel::with_order(tree.clone(), &tris, *o);
             println!(
                 "accelerator ({} nodes): {:.1} ms, {:.1} MB",
                 o.name(),
@@ -137,7 +157,7 @@ fn main() {
                         #[cfg(not(feature = "embree"))]
                         panic!("{name}: build with --features embree")
                     } else {
-                        let which_accel = orders.iter().position(|&o| o == order_of(name)).expect("made above");
+                        let which_accel = keys.iter().position(|k| *k == accel_key(name)).expect("made above");
                         let (accel, starts) = (&mut accels[which_accel], &all_starts[which_accel]);
                         let (from, packet) = set_variant(accel, name);
                         let accel = &*accel;
@@ -165,7 +185,7 @@ fn main() {
     }
     for name in variants.iter().filter(|v| !v.starts_with("embree")) {
         let mut c = RayCounters::default();
-        let which_accel = orders.iter().position(|&o| o == order_of(name)).expect("made above");
+        let which_accel = keys.iter().position(|k| *k == accel_key(name)).expect("made above");
         let (accel, starts) = (&mut accels[which_accel], &all_starts[which_accel]);
         let (from, packet) = set_variant(accel, name);
         if packet {
@@ -264,13 +284,24 @@ fn set_variant(accel: &mut TriangleAccel, name: &str) -> (bool, bool) {
     let flags: Vec<&str> = parts.collect();
     let known = |f: &&str| {
         ["wide", "from", "packet", "par", "halves", "tree", "t64", "t128", "df"].contains(f)
-            || f.starts_with("min")
-            || f.starts_with("max")
+            || ["min", "max", "leaf", "isect"].iter().any(|p| f.starts_with(p))
     };
     assert!(flags.iter().all(known), "unknown variant flag in {name}");
     let t = Traversal::ALL.into_iter().find(|t| flags.contains(&t.name())).unwrap_or(Traversal::Binary);
     accel.set_traversal(t);
     (flags.contains(&"from"), flags.contains(&"packet"))
+}
+
+/// The tree a variant names: its `+leafN` and `+isectX` flags in order (empty: the preset's tree).
+fn tree_key(name: &str) -> String {
+    let flags: Vec<&str> =
+        name.split('+').skip(1).filter(|f| f.starts_with("leaf") || f.starts_with("isect")).collect();
+    flags.join("+")
+}
+
+/// The accelerator a variant runs on: its tree and its node order.
+fn accel_key(name: &str) -> (String, NodeOrder) {
+    (tree_key(name), order_of(name))
 }
 
 /// The node order a variant names: `+tree` (the tree's own), `+t64` (cache-line treelets), `+t128` (two-line treelets), `+df`
