@@ -26,26 +26,14 @@ fn main() -> anyhow::Result<()> {
     let modes: Vec<&str> = args.get(5).map_or("refine", |s| s.as_str()).split(',').collect();
     let kernels: Vec<Kernel> = match args.get(6).map_or("all", |s| s.as_str()) {
         "all" => Kernel::available(),
-        list => list
-            .split(',')
-            .map(|k| Kernel::ALL.into_iter().find(|x| x.name() == k && x.is_available()))
-            .collect::<Option<_>>()
-            .ok_or_else(|| anyhow::anyhow!("unknown or unavailable kernel in {list}"))?,
+        list => by_names("kernel", list, &Kernel::ALL, Kernel::name)?,
     };
-    let orders: Vec<NodeOrder> = args
-        .get(7)
-        .map_or("tree", |s| s.as_str())
-        .split(',')
-        .map(|o| NodeOrder::ALL.into_iter().find(|x| x.name() == o))
-        .collect::<Option<_>>()
-        .ok_or_else(|| anyhow::anyhow!("unknown node order: tree, treelets, treelets128, depth-first"))?;
-    let traversals: Vec<Traversal> = args
-        .get(8)
-        .map_or("binary", |s| s.as_str())
-        .split(',')
-        .map(|t| Traversal::ALL.into_iter().find(|x| x.name() == t))
-        .collect::<Option<_>>()
-        .ok_or_else(|| anyhow::anyhow!("unknown traversal: binary or wide"))?;
+    if let Some(k) = kernels.iter().find(|k| !k.is_available()) {
+        anyhow::bail!("kernel {} is not available on this CPU", k.name());
+    }
+    let orders = by_names("node order", args.get(7).map_or("tree", |s| s.as_str()), &NodeOrder::ALL, NodeOrder::name)?;
+    let traversals =
+        by_names("traversal", args.get(8).map_or("binary", |s| s.as_str()), &Traversal::ALL, Traversal::name)?;
     let seed = 1u64;
     let scene = Scene::load_as(name, PrimKind::Triangles)?;
     let set = PrimSet::from_scene(&scene, PrimKind::Triangles);
@@ -101,4 +89,16 @@ fn main() -> anyhow::Result<()> {
         }
     }
     std::process::exit(if bad_total == 0 { 0 } else { 1 })
+}
+
+/// The items of `all` the comma-separated `list` names, or an error naming the first unknown one.
+fn by_names<T: Copy>(what: &str, list: &str, all: &[T], name: fn(T) -> &'static str) -> anyhow::Result<Vec<T>> {
+    list.split(',')
+        .map(|x| {
+            all.iter().copied().find(|&t| name(t) == x).ok_or_else(|| {
+                let names: Vec<&str> = all.iter().map(|&t| name(t)).collect();
+                anyhow::anyhow!("unknown {what} {x}: one of {}", names.join(", "))
+            })
+        })
+        .collect()
 }

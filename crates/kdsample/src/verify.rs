@@ -177,7 +177,7 @@ pub fn verify_with<A: Accelerator>(
         .enumerate()
         .flat_map_iter(|(block, chunk)| {
             let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
-            let m = check_block(accel, &bounds, block * RAYS_PER_BLOCK, chunk, &brute.closest_hits(&plain));
+            let m = check_block(accel, &bounds, block * RAYS_PER_BLOCK, chunk, &plain, &brute.closest_hits(&plain));
             done(chunk.len() as u64);
             m
         })
@@ -211,20 +211,24 @@ pub fn verify_against<A: Accelerator>(
     rays.par_chunks(RAYS_PER_BLOCK)
         .zip(answers.par_chunks(RAYS_PER_BLOCK))
         .enumerate()
-        .flat_map_iter(|(block, (chunk, brute))| check_block(accel, bounds, block * RAYS_PER_BLOCK, chunk, brute))
+        .flat_map_iter(|(block, (chunk, brute))| {
+            let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
+            check_block(accel, bounds, block * RAYS_PER_BLOCK, chunk, &plain, brute)
+        })
         .collect()
 }
 
-/// Every query of a block of rays (the first at `first`) against brute force's closest hits `brute`.
+/// Every query of a block of rays (the first at `first`; `plain`: the same rays without their kinds)
+/// against brute force's closest hits `brute`.
 fn check_block<A: Accelerator>(
     accel: &A,
     bounds: &Aabb,
     first: usize,
     chunk: &[(RayKind, Ray)],
+    plain: &[Ray],
     brute: &[Option<Hit>],
 ) -> Vec<Mismatch> {
-    let plain: Vec<Ray> = chunk.iter().map(|(_, r)| *r).collect();
-    let packets = packet_answers(accel, &plain);
+    let packets = packet_answers(accel, plain);
     let mut m = Vec::new();
     for (j, ((kind, ray), &b)) in chunk.iter().zip(brute).enumerate() {
         let index = first + j;
