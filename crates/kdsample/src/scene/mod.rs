@@ -16,6 +16,7 @@ pub mod pbrt;
 pub mod ply;
 pub mod points;
 pub mod stl;
+pub mod view;
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};

@@ -101,6 +101,13 @@ impl TriangleAccel {
         self.order
     }
 
+    /// Whether `start` is one this accelerator can walk from: [`StartLeaf::NONE`] (the root) or one of
+    /// its leaves. A start from elsewhere (another tree, a caller's garbage) must be refused before a
+    /// `*_from` query, which trusts it; the C API checks every start with this.
+    pub fn is_start_leaf(&self, start: StartLeaf) -> bool {
+        start == StartLeaf::NONE || self.nodes.as_slice().get(start.0 as usize).is_some_and(|n| n.is_leaf())
+    }
+
     /// The leaves a walk can start in ([`StartLeaf`]s: every non-empty leaf of the accelerator).
     pub fn start_leaves(&self) -> Vec<StartLeaf> {
         let nodes = self.nodes.as_slice();
