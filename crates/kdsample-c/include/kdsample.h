@@ -107,8 +107,8 @@ typedef struct KdsHit {
   float v;
   // Unit geometric normal `(p1 - p0) x (p2 - p0)`, not turned toward the ray.
   float ng[3];
-  // The geometry (the order of `kds_scene_add_*` calls, from 0) and its triangle (for a file, the
-  // face's index in the file: a polygon's fan triangles share it).
+  // The geometry (the order of `kds_scene_add_*` calls, from 0) and its triangle: the index in the
+  // triangles given, or for a file in its triangle list (polygons fan-triangulated, in file order).
   uint32_t geom_id;
   uint32_t prim_id;
   // The tree leaf holding the hit point: pass it to `kds_occluded1_from` / `kds_intersect1_from` for
@@ -328,9 +328,10 @@ enum KdsStatus kds_scene_add_triangles(struct KdsScene *scene,
                                        uint32_t *geom_id);
 
 // Adds the triangles of a mesh file (OBJ, PLY, STL, OFF, glTF/GLB, pbrt-v3; optionally gzipped) or a
-// built-in scene (`builtin:NAME[:SIZE]`, as `kdsample scenes` lists). Hits on it report the face's
-// index in the file as `prim_id` (a polygon's fan triangles share it). Errors name the file and, where
-// there is one, the line.
+// built-in scene (`builtin:NAME[:SIZE]`, as `kdsample scenes` lists). Hits on it report the
+// triangle's index in the file's triangle list as `prim_id` (polygons fan-triangulated, in file
+// order; the numbering `kdsample` and the Python module use). Errors name the file and, where there
+// is one, the line.
 //
 // # Safety
 // `path` must be a NUL-terminated string; `scene` a live scene.

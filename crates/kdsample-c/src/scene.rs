@@ -21,7 +21,7 @@ pub struct KdsScene {
 struct Part {
     positions: Vec<[f32; 3]>,
     triangles: Vec<[u32; 3]>,
-    /// The id a hit reports for each triangle (a file's polygon shares one over its fan).
+    /// The id a hit reports for each triangle (for a file, the loader's: its index in the file's list).
     face_ids: Vec<u32>,
     /// Face ids run over 0..faces.
     faces: u32,
@@ -126,9 +126,10 @@ pub unsafe extern "C" fn kds_scene_add_triangles(
 }
 
 /// Adds the triangles of a mesh file (OBJ, PLY, STL, OFF, glTF/GLB, pbrt-v3; optionally gzipped) or a
-/// built-in scene (`builtin:NAME[:SIZE]`, as `kdsample scenes` lists). Hits on it report the face's
-/// index in the file as `prim_id` (a polygon's fan triangles share it). Errors name the file and, where
-/// there is one, the line.
+/// built-in scene (`builtin:NAME[:SIZE]`, as `kdsample scenes` lists). Hits on it report the
+/// triangle's index in the file's triangle list as `prim_id` (polygons fan-triangulated, in file
+/// order; the numbering `kdsample` and the Python module use). Errors name the file and, where there
+/// is one, the line.
 ///
 /// # Safety
 /// `path` must be a NUL-terminated string; `scene` a live scene.

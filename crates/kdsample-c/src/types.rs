@@ -48,8 +48,8 @@ pub struct KdsHit {
     pub v: f32,
     /// Unit geometric normal `(p1 - p0) x (p2 - p0)`, not turned toward the ray.
     pub ng: [f32; 3],
-    /// The geometry (the order of `kds_scene_add_*` calls, from 0) and its triangle (for a file, the
-    /// face's index in the file: a polygon's fan triangles share it).
+    /// The geometry (the order of `kds_scene_add_*` calls, from 0) and its triangle: the index in the
+    /// triangles given, or for a file in its triangle list (polygons fan-triangulated, in file order).
     pub geom_id: u32,
     pub prim_id: u32,
     /// The tree leaf holding the hit point: pass it to `kds_occluded1_from` / `kds_intersect1_from` for
