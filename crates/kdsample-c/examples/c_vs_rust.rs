@@ -1,6 +1,6 @@
 //! The C API against the Rust library in one process, A/B interleaved: the built `libkdsample.so` is
-//! opened with dlopen and its calls timed beside the same queries on the same tree (saved by the C API,
-//! loaded by the Rust library) and rays (the standard view's primary rays, and shadow rays from the
+//! opened with dlopen and its calls timed beside the same queries on the same tree (built and saved by
+//! the C API, then loaded by both) and rays (the standard view's primary rays, and shadow rays from the
 //! hits' leaves): single rays one by one on this thread, and batches on all threads.
 //!
 //! `cargo build --release -p kdsample-c --lib --examples`, then
@@ -57,6 +57,8 @@ struct Api {
     add_file: unsafe extern "C" fn(*mut c_void, *const c_char, *mut u32) -> i32,
     build: unsafe extern "C" fn(*const c_void, *const c_void, *mut Tree) -> i32,
     save: unsafe extern "C" fn(Tree, *const c_char) -> i32,
+    load: unsafe extern "C" fn(*const c_char, *mut Tree) -> i32,
+    release: unsafe extern "C" fn(Tree),
     view: unsafe extern "C" fn(Tree, u32, u32, u32, *mut KdsView) -> i32,
     primary: unsafe extern "C" fn(*const KdsView, u32, u32, *mut KdsRay) -> i32,
     shadow: unsafe extern "C" fn(*const KdsView, *const KdsRay, *const KdsHit, *mut KdsRay) -> i32,
@@ -65,6 +67,16 @@ struct Api {
     intersect: unsafe extern "C" fn(Tree, *const KdsRay, usize, *mut KdsHit, u32, u32) -> i32,
     occluded_from: unsafe extern "C" fn(Tree, *const KdsRay, *const u32, usize, *mut u8, u32) -> i32,
     last_error: unsafe extern "C" fn() -> *const c_char,
+}
+
+/// A looked-up symbol as the function pointer type `T` the caller names (by the field it fills).
+///
+/// # Safety
+/// `p` must be a function whose signature is `T`.
+unsafe fn cast<T: Copy>(p: *mut c_void) -> T {
+    assert_eq!(size_of::<T>(), size_of::<*mut c_void>(), "not a function pointer");
+    // SAFETY: same size (checked); a function of signature `T` by the contract.
+    unsafe { std::mem::transmute_copy(&p) }
 }
 
 fn open(path: &std::path::Path) -> Api {
@@ -80,22 +92,23 @@ fn open(path: &std::path::Path) -> Api {
         p
     };
     // SAFETY: each symbol is the C API function of that name, whose signature is the one written here
-    // (include/kdsample.h); function pointers and data pointers have the same size on the targets
-    // dlopen exists on.
+    // (include/kdsample.h).
     unsafe {
         Api {
-            scene_new: std::mem::transmute::<*mut c_void, _>(sym("kds_scene_new")),
-            add_file: std::mem::transmute::<*mut c_void, _>(sym("kds_scene_add_file")),
-            build: std::mem::transmute::<*mut c_void, _>(sym("kds_scene_build")),
-            save: std::mem::transmute::<*mut c_void, _>(sym("kds_tree_save")),
-            view: std::mem::transmute::<*mut c_void, _>(sym("kds_standard_view")),
-            primary: std::mem::transmute::<*mut c_void, _>(sym("kds_view_primary_ray")),
-            shadow: std::mem::transmute::<*mut c_void, _>(sym("kds_view_shadow_ray")),
-            intersect1: std::mem::transmute::<*mut c_void, _>(sym("kds_intersect1")),
-            occluded1_from: std::mem::transmute::<*mut c_void, _>(sym("kds_occluded1_from")),
-            intersect: std::mem::transmute::<*mut c_void, _>(sym("kds_intersect")),
-            occluded_from: std::mem::transmute::<*mut c_void, _>(sym("kds_occluded_from")),
-            last_error: std::mem::transmute::<*mut c_void, _>(sym("kds_last_error")),
+            scene_new: cast(sym("kds_scene_new")),
+            add_file: cast(sym("kds_scene_add_file")),
+            build: cast(sym("kds_scene_build")),
+            save: cast(sym("kds_tree_save")),
+            load: cast(sym("kds_tree_load")),
+            release: cast(sym("kds_tree_release")),
+            view: cast(sym("kds_standard_view")),
+            primary: cast(sym("kds_view_primary_ray")),
+            shadow: cast(sym("kds_view_shadow_ray")),
+            intersect1: cast(sym("kds_intersect1")),
+            occluded1_from: cast(sym("kds_occluded1_from")),
+            intersect: cast(sym("kds_intersect")),
+            occluded_from: cast(sym("kds_occluded_from")),
+            last_error: cast(sym("kds_last_error")),
         }
     }
 }
@@ -165,6 +178,9 @@ fn main() {
         check((api.add_file)(s, spec.as_ptr(), std::ptr::null_mut()), "load");
         check((api.build)(s, std::ptr::null(), &mut tree), "build");
         check((api.save)(tree, path.as_ptr()), "save");
+        // Both sides query the tree as loaded from the file: the same bytes, read the same way.
+        (api.release)(tree);
+        check((api.load)(path.as_ptr(), &mut tree), "load");
         check((api.view)(tree, 2, size, size, &mut view), "view");
     }
     let (accel, _) = Accel::load(&saved).expect("the saved tree");
@@ -199,7 +215,9 @@ fn main() {
         assert_eq!(leaf.0, c.start_leaf);
     }
     let ns = shadows.len();
-    println!("{scene}: {n} primary rays ({size}x{size}), {ns} shadow rays; the tree built by the C API, loaded by Rust");
+    println!(
+        "{scene}: {n} primary rays ({size}x{size}), {ns} shadow rays; the tree built by the C API, loaded by both"
+    );
     let mut out = vec![(None, StartLeaf::NONE); n];
     let mut occ_r = vec![false; ns];
     let mut occ_c = vec![0u8; ns];

@@ -25,7 +25,7 @@ const LANES: usize = 8;
 #[inline(always)]
 fn core_ray(r: &KdsRay) -> Option<Ray> {
     let (o, d) = (Vec3::from_array(r.org), Vec3::from_array(r.dir));
-    // NaN bounds fail the comparisons.
+    // NaN bounds fail the comparisons. (A branch-free test on the bits measured no fewer instructions.)
     let ok = o.is_finite() && d.is_finite() && d != Vec3::ZERO && r.tnear >= 0.0 && r.tnear <= r.tfar;
     ok.then(|| Ray::segment(o, d, r.tnear, r.tfar))
 }

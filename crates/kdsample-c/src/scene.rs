@@ -39,7 +39,7 @@ impl KdsTree {
     /// A core hit as C sees it: geometry and its own face id, the hit's leaf.
     #[inline(always)]
     pub(crate) fn hit(&self, h: kd::RayHit, leaf: kd::StartLeaf) -> KdsHit {
-        let (geom_id, prim_id) = self.geometries.locate(h.face);
+        let (geom_id, prim_id) = if self.geometries.len() == 1 { (0, h.face) } else { self.geometries.locate(h.face) };
         KdsHit { t: h.t, u: h.u, v: h.v, ng: h.normal.to_array(), geom_id, prim_id, start_leaf: leaf.0 }
     }
 }

@@ -62,10 +62,16 @@ fn build_examples() -> &'static Built {
             .env("PKG_CONFIG_PATH", libdir.join("pkgconfig"))
             .output()
         {
-            Ok(o) if o.status.success() => String::from_utf8(o.stdout).unwrap().split_whitespace().map(String::from).collect(),
+            Ok(o) if o.status.success() => {
+                String::from_utf8(o.stdout).unwrap().split_whitespace().map(String::from).collect()
+            }
             _ => {
                 eprintln!("note: pkg-config not found; compiling with -I/-L flags of the installed prefix instead");
-                vec![format!("-I{}", prefix.join("include").display()), format!("-L{}", libdir.display()), "-lkdsample".into()]
+                vec![
+                    format!("-I{}", prefix.join("include").display()),
+                    format!("-L{}", libdir.display()),
+                    "-lkdsample".into(),
+                ]
             }
         };
         let src = manifest_dir().join("examples/c");
