@@ -226,8 +226,9 @@ fn main() {
         n,
         rounds,
         || {
+            // black_box: the answers are kept as C's are (unread, the compiler could drop their making).
             for (o, r) in out.iter_mut().zip(&rays) {
-                *o = accel.closest_hit_leaf(r);
+                *o = std::hint::black_box(accel.closest_hit_leaf(r));
             }
         },
         || {
@@ -243,7 +244,7 @@ fn main() {
         rounds,
         || {
             for ((o, r), &s) in occ_r.iter_mut().zip(&shadows).zip(&leaves) {
-                *o = accel.any_hit_from(r, s);
+                *o = std::hint::black_box(accel.any_hit_from(r, s));
             }
         },
         || {
