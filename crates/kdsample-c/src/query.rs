@@ -305,31 +305,53 @@ unsafe fn intersect_batch(
     flags: u32,
     threads: u32,
 ) -> ApiResult {
+    // SAFETY: the caller's contract.
+    unsafe { batch(tree, rays, starts, count, (hits, "hits"), flags, threads, closest_from, closest8) }
+}
+
+/// A batch of `count` rays into `out` (named `out.1` in errors), in parallel on `threads` threads: ray
+/// i by `from` from `starts[i]` (a null `starts`: from the root, in packets of 8 by `packet` unless
+/// `flags` says one by one). The one body of the closest and any-hit batches.
+///
+/// # Safety
+/// As `kds_intersect_from`, with `out.0` room for `count` items.
+#[allow(clippy::too_many_arguments)]
+unsafe fn batch<T: Send>(
+    tree: *const KdsTree,
+    rays: *const KdsRay,
+    starts: *const u32,
+    count: usize,
+    out: (*mut T, &str),
+    flags: u32,
+    threads: u32,
+    from: impl Fn(&KdsTree, &KdsRay, StartLeaf) -> T + Sync,
+    packet: impl Fn(&KdsTree, &[KdsRay], &mut [T]) + Sync,
+) -> ApiResult {
     let packets = batch_flags(flags)?;
     // SAFETY: valid by the caller's contract.
-    let (tree, rays, hits) =
-        unsafe { (arg(tree, "tree")?, slice(rays, count, "rays")?, slice_mut(hits, count, "hits")?) };
-    disjoint(rays, hits, "hits")?;
+    let (out, what) = out;
+    let (tree, rays, out) = unsafe { (arg(tree, "tree")?, slice(rays, count, "rays")?, slice_mut(out, count, what)?) };
+    disjoint(rays, out, what)?;
     // SAFETY: as above.
     let starts = unsafe { batch_starts(tree, starts, count) }?;
     let pool = pool_for(threads)?;
     pool.install(|| {
-        let tasks = hits.par_chunks_mut(CHUNK).zip(rays.par_chunks(CHUNK)).enumerate();
-        tasks.for_each(|(c, (hits, rays))| match starts {
+        let tasks = out.par_chunks_mut(CHUNK).zip(rays.par_chunks(CHUNK)).enumerate();
+        tasks.for_each(|(c, (out, rays))| match starts {
             Some(starts) => {
                 let starts = &starts[c * CHUNK..c * CHUNK + rays.len()];
-                for ((h, r), &s) in hits.iter_mut().zip(rays).zip(starts) {
-                    *h = closest_from(tree, r, StartLeaf(s));
+                for ((o, r), &s) in out.iter_mut().zip(rays).zip(starts) {
+                    *o = from(tree, r, StartLeaf(s));
                 }
             }
             None if packets => {
-                for (h, r) in hits.chunks_mut(LANES).zip(rays.chunks(LANES)) {
-                    closest8(tree, r, h);
+                for (o, r) in out.chunks_mut(LANES).zip(rays.chunks(LANES)) {
+                    packet(tree, r, o);
                 }
             }
             None => {
-                for (h, r) in hits.iter_mut().zip(rays) {
-                    *h = closest(tree, r);
+                for (o, r) in out.iter_mut().zip(rays) {
+                    *o = from(tree, r, StartLeaf::NONE);
                 }
             }
         })
@@ -383,37 +405,13 @@ unsafe fn occluded_batch(
     flags: u32,
     threads: u32,
 ) -> ApiResult {
-    let packets = batch_flags(flags)?;
-    // SAFETY: valid by the caller's contract.
-    let (tree, rays, out) =
-        unsafe { (arg(tree, "tree")?, slice(rays, count, "rays")?, slice_mut(occluded, count, "occluded")?) };
-    disjoint(rays, out, "occluded")?;
-    // SAFETY: as above.
-    let starts = unsafe { batch_starts(tree, starts, count) }?;
-    let pool = pool_for(threads)?;
-    pool.install(|| {
-        let tasks = out.par_chunks_mut(CHUNK).zip(rays.par_chunks(CHUNK)).enumerate();
-        tasks.for_each(|(c, (out, rays))| match starts {
-            Some(starts) => {
-                let starts = &starts[c * CHUNK..c * CHUNK + rays.len()];
-                for ((o, r), &s) in out.iter_mut().zip(rays).zip(starts) {
-                    *o = u8::from(occluded_ray(tree, r, StartLeaf(s)));
-                }
-            }
-            None if packets => {
-                for (o, r) in out.chunks_mut(LANES).zip(rays.chunks(LANES)) {
-                    let bits = occluded8(tree, r);
-                    for (k, o) in o.iter_mut().enumerate() {
-                        *o = (bits >> k & 1) as u8;
-                    }
-                }
-            }
-            None => {
-                for (o, r) in out.iter_mut().zip(rays) {
-                    *o = u8::from(occluded_ray(tree, r, StartLeaf::NONE));
-                }
-            }
-        })
-    });
-    Ok(())
+    let from = |tree: &KdsTree, r: &KdsRay, s: StartLeaf| u8::from(occluded_ray(tree, r, s));
+    let packet = |tree: &KdsTree, r: &[KdsRay], out: &mut [u8]| {
+        let bits = occluded8(tree, r);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = (bits >> k & 1) as u8;
+        }
+    };
+    // SAFETY: the caller's contract.
+    unsafe { batch(tree, rays, starts, count, (occluded, "occluded"), flags, threads, from, packet) }
 }
