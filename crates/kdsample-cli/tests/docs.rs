@@ -1,7 +1,8 @@
 //! The shell examples in README.md and docs/*.md run as written, with this build's `kdsample` first on
 //! the PATH, in an empty folder holding a small `mesh.ply` (a renamed command, flag or output breaks
-//! this test, not a reader's run). A block right after `<!-- not run: REASON -->` is skipped: CI runs
-//! cargo and pip itself, and a Slurm cluster is not here. The GNU parallel recipe's merged output must
+//! this test, not a reader's run). A block right after `<!-- not run: REASON -->` is skipped (CI runs
+//! cargo and pip itself), and so is one after `<!-- run by tests/cluster.rs: ... -->` (the Slurm and Ray
+//! recipes, run there against the daemons that test starts). The GNU parallel recipe's merged output must
 //! equal a single run's (timing columns aside).
 
 mod runs;
@@ -31,11 +32,9 @@ fn shell_blocks() -> Vec<(String, usize, String, bool)> {
         while i < lines.len() {
             if lines[i].trim() == "```sh" {
                 let skipped = i > 0
-                    && lines[..i]
-                        .iter()
-                        .rev()
-                        .find(|l| !l.trim().is_empty())
-                        .is_some_and(|l| l.starts_with("<!-- not run:"));
+                    && lines[..i].iter().rev().find(|l| !l.trim().is_empty()).is_some_and(|l| {
+                        l.starts_with("<!-- not run:") || l.starts_with("<!-- run by tests/cluster.rs")
+                    });
                 let end = (i + 1..lines.len()).find(|&j| lines[j].trim() == "```").expect("closed block");
                 out.push((name.clone(), i + 1, lines[i + 1..end].join("\n"), skipped));
                 i = end;
@@ -79,7 +78,7 @@ fn every_shell_example_in_the_docs_runs() {
     let mut recipes = 0;
     for (doc, line, code, skipped) in blocks {
         if skipped {
-            eprintln!("skipped: {doc}:{line} (marked not run)");
+            eprintln!("skipped: {doc}:{line} (marked not run here)");
             continue;
         }
         if code.contains("parallel ") && !has_parallel() {

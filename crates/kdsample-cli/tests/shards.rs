@@ -235,3 +235,36 @@ fn one_shard_of_one_is_the_whole_run() {
     check_success(&o);
     assert_eq!(rows_without_timings(&m.join("results.csv")).1.len(), 1);
 }
+
+#[test]
+fn plan_deals_every_row_once_and_writes_nothing() {
+    let out = dir("plan-never-written");
+    let o = kdsample(&[
+        "experiment",
+        "builtin:tetra:3",
+        "builtin:mountain:4",
+        "--quick",
+        "--plan",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!out.exists(), "--plan wrote its output folder");
+    let text = String::from_utf8_lossy(&o.stdout);
+    let total: usize = text.lines().next().unwrap().split_whitespace().nth(1).unwrap().parse().unwrap();
+    let shards: Vec<&str> = text.lines().filter(|l| l.contains("/4 ")).collect();
+    assert_eq!(shards.len(), 4, "{text}");
+    let rows: usize = shards.iter().map(|l| l.split_whitespace().nth(1).unwrap().parse::<usize>().unwrap()).sum();
+    assert_eq!(rows, total, "{text}");
+    let share: f64 =
+        shards.iter().map(|l| l.split_whitespace().nth(2).unwrap().trim_end_matches('%').parse::<f64>().unwrap()).sum();
+    assert!((share - 100.0).abs() < 0.3, "{text}");
+    for (args, want) in
+        [(vec!["--plan", "0"], "at least 1"), (vec!["--plan", "2", "--shard", "1/2"], "cannot be used with")]
+    {
+        let o = kdsample(&[&["experiment", "builtin:tetra:2"][..], &args].concat());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}

@@ -39,16 +39,37 @@ fn readme_rust_example_builds_and_runs_as_a_separate_crate() {
     // The workspace's lock file: the same versions as the workspace's build, and no network.
     std::fs::copy(root.join("Cargo.lock"), dir.join("Cargo.lock")).unwrap();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .args(["run", "--quiet", "--offline"])
-        .current_dir(&dir)
-        // A target folder of its own: the one running this test is locked by its cargo.
-        .env("CARGO_TARGET_DIR", root.join("target/readme-example"))
-        .env_remove("RUSTFLAGS")
-        .output()
-        .expect("run cargo");
+    let run = || {
+        Command::new(&cargo)
+            .args(["run", "--offline"])
+            .current_dir(&dir)
+            // A target folder of its own: the one running this test is locked by its cargo.
+            .env("CARGO_TARGET_DIR", root.join("target/readme-example"))
+            .env_remove("RUSTFLAGS")
+            // A jobserver this test's cargo was handed is not the nested cargo's to use.
+            .env_remove("MAKEFLAGS")
+            .env_remove("MFLAGS")
+            .env_remove("CARGO_MAKEFLAGS")
+            .output()
+            .expect("run cargo")
+    };
+    let mut out = run();
+    // A cargo that fails says why on stderr; one fresh-clone CI run (2026-12-24) saw it exit in 0.2 s
+    // with nothing said, never seen by hand. Such a silent exit is reported and tried once more.
+    if !out.status.success() && out.stderr.is_empty() {
+        eprintln!(
+            "cargo exited silently ({}); stdout {:?}; once more",
+            out.status,
+            String::from_utf8_lossy(&out.stdout)
+        );
+        out = run();
+    }
     let _ = std::fs::remove_dir_all(&dir);
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "README's example as a crate of its own:\n{stderr}");
+    assert!(
+        out.status.success(),
+        "README's example as a crate of its own ({}):\n{stderr}\nstdout: {stdout}",
+        out.status
+    );
     assert!(stdout.contains("nodes, SAH"), "{stdout}");
 }

@@ -146,6 +146,9 @@ pub struct ExperimentArgs {
     /// Run only shard K of N of the rows (then `kdsample experiment merge OUT DIR...`).
     #[arg(long, value_name = "K/N")]
     pub shard: Option<Shard>,
+    /// Print how the rows would be dealt to N shards (rows and expected cost per shard); run nothing.
+    #[arg(long, value_name = "N", conflicts_with_all = ["shard", "resume"])]
+    pub plan: Option<usize>,
 }
 
 /// Subcommands of `kdsample experiment`.
@@ -1152,6 +1155,13 @@ pub fn run_cli(args: &ExperimentArgs) -> Result<ExitCode> {
         return shard::merge_cli(out, shards, *quiet);
     }
     let plan = Plan::from_args(args)?;
+    if let Some(n) = args.plan {
+        if n == 0 {
+            bail!("--plan: the shard count N must be at least 1");
+        }
+        print!("{}", shard::plan_table(&plan, n));
+        return Ok(ExitCode::SUCCESS);
+    }
     if let Some(t) = args.threads {
         if t == 0 {
             bail!("--threads must be at least 1");

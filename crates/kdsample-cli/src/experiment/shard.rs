@@ -122,6 +122,44 @@ pub fn my_rows(plan: &Plan) -> Vec<(RowKey, f64)> {
     }
 }
 
+/// `--plan N`: the run's rows dealt to `count` shards, as each shard would take them, with every
+/// shard's expected share of the run's cost and its scenes; and the largest row's share, which bounds
+/// what more shards can gain (a shard holds at least one row).
+pub fn plan_table(plan: &Plan, count: usize) -> String {
+    let rows = planned_rows(plan);
+    let owner = assign(&rows, count);
+    let total: f64 = rows.iter().map(|r| r.1).sum::<f64>().max(f64::MIN_POSITIVE);
+    let mut out = format!(
+        "plan: {} rows over {count} shards (expected cost: primitives x (percent + {FIXED_PERCENT}), as shares of the run)\n",
+        rows.len()
+    );
+    out += "shard  rows  cost share  scenes\n";
+    let mut loads = vec![0.0f64; count];
+    for (s, load) in loads.iter_mut().enumerate() {
+        let mine: Vec<&(RowKey, f64)> = rows.iter().zip(&owner).filter(|(_, o)| **o == s).map(|(r, _)| r).collect();
+        *load = mine.iter().map(|r| r.1).sum();
+        let mut scenes: Vec<&str> = Vec::new();
+        for r in &mine {
+            if !scenes.contains(&r.0.0.as_str()) {
+                scenes.push(&r.0.0);
+            }
+        }
+        let shard = format!("{}/{count}", s + 1);
+        let scenes = if scenes.is_empty() { "-".to_string() } else { scenes.join(", ") };
+        out += &format!("{shard:<6} {:>4}  {:>9.1}%  {scenes}\n", mine.len(), 100.0 * *load / total);
+    }
+    let largest = rows.iter().map(|r| r.1).fold(0.0, f64::max);
+    let mean = total / count as f64;
+    let busiest = loads.iter().copied().fold(0.0, f64::max);
+    out += &format!(
+        "busiest shard: {:.2}x the mean; largest row: {:.1}% of the run, so more than {} shards cannot shorten it\n",
+        busiest / mean,
+        100.0 * largest / total,
+        (total / largest.max(f64::MIN_POSITIVE)).floor().max(1.0) as u64
+    );
+    out
+}
+
 /// What makes two output folders parts of one run: every resolved parameter that changes the rows or
 /// the report, and the program's version. Recorded as `context.run` in results.json.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
