@@ -1,6 +1,7 @@
 """The Python examples in README.md and docs/*.md run as written (a renamed function, argument or
 result key fails here, not in a reader's hands). A block right after `<!-- not run: REASON -->` is
-skipped (e.g. one that needs a cluster)."""
+skipped (e.g. one that needs a cluster), and so is one after `<!-- run by tests/cluster.rs: NAME -->` (the Ray
+recipe, which crates/kdsample-cli/tests/cluster.rs runs against a Ray cluster it starts)."""
 
 import os
 import re
@@ -9,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-BLOCK = re.compile(r"(<!-- not run: [^>]*-->\s*)?```python\n(.*?)```", re.S)
+BLOCK = re.compile(r"(<!-- (?:not run|run by tests/cluster\.rs): [^>]*-->\s*)?```python\n(.*?)```", re.S)
 
 
 def blocks():
@@ -23,7 +24,7 @@ def blocks():
 @pytest.mark.parametrize("code, skipped", list(blocks()))
 def test_doc_example_runs(code, skipped, monkeypatch):
     if skipped:
-        pytest.skip("marked not run")
+        pytest.skip("marked not run here")
     monkeypatch.chdir(ROOT)
     exec(compile(code, "<doc>", "exec"), {"__name__": "__doc__"})
 
