@@ -14,7 +14,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use runs::rows_without_timings;
+use runs::{path_with_kdsample, rows_without_timings};
 
 /// The repository's docs/SCALING.md.
 fn scaling_doc() -> String {
@@ -48,16 +48,6 @@ fn recipe_args() -> String {
     let ray = run[at..].trim().to_string();
     assert_eq!(slurm, ray, "the Slurm and Ray recipes run different experiments");
     slurm
-}
-
-fn kdsample_dir() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_kdsample")).parent().unwrap().to_path_buf()
-}
-
-/// PATH with this build's `kdsample` first (the daemons and jobs inherit it).
-fn path_env() -> std::ffi::OsString {
-    let rest = std::env::var_os("PATH").unwrap_or_default();
-    std::env::join_paths(std::iter::once(kdsample_dir()).chain(std::env::split_paths(&rest))).unwrap()
 }
 
 /// `name` on PATH or in the sbin folders (the daemons live there and a user's PATH may lack them).
@@ -285,7 +275,9 @@ impl Slurm {
     /// A Slurm program run against this cluster (its slurm.conf), with this build's `kdsample` on PATH.
     fn cmd(&self, name: &str) -> Command {
         let mut c = Command::new(program(name).unwrap_or_else(|| PathBuf::from(name)));
-        c.env("SLURM_CONF", self.dir.join("slurm.conf")).env("PATH", path_env()).env("KDSAMPLE_MIN_TRACE_SECONDS", "0");
+        c.env("SLURM_CONF", self.dir.join("slurm.conf"))
+            .env("PATH", path_with_kdsample())
+            .env("KDSAMPLE_MIN_TRACE_SECONDS", "0");
         c.stdin(Stdio::null());
         c
     }
@@ -465,7 +457,7 @@ impl Ray {
         c.env("RAY_ADDRESS", &self.address)
             .env("RAY_AUTH_TOKEN", &self.token)
             .env("RAY_USAGE_STATS_ENABLED", "0")
-            .env("PATH", path_env())
+            .env("PATH", path_with_kdsample())
             .env("KDSAMPLE_MIN_TRACE_SECONDS", "0")
             .stdin(Stdio::null());
         c

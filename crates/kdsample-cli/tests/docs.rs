@@ -10,7 +10,7 @@ mod runs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use runs::rows_without_timings;
+use runs::{path_with_kdsample, rows_without_timings};
 
 /// (document, line, code, skipped) of every ```sh block.
 fn shell_blocks() -> Vec<(String, usize, String, bool)> {
@@ -51,15 +51,10 @@ element face 8\nproperty list uchar uint vertex_indices\nend_header\n1 0 0\n-1 0
 3 0 2 4\n3 2 1 4\n3 1 3 4\n3 3 0 4\n3 2 0 5\n3 1 2 5\n3 3 1 5\n3 0 3 5\n";
 
 fn run_block(dir: &Path, code: &str) -> std::process::Output {
-    let bin = Path::new(env!("CARGO_BIN_EXE_kdsample")).parent().unwrap().to_path_buf();
-    let path = std::env::join_paths(
-        std::iter::once(bin).chain(std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default())),
-    )
-    .unwrap();
     Command::new("bash")
         .args(["-euo", "pipefail", "-c", code])
         .current_dir(dir)
-        .env("PATH", path)
+        .env("PATH", path_with_kdsample())
         .env("KDSAMPLE_PROGRESS_AFTER", "3600")
         // The examples' outputs are checked, not their times: two timing passes per tree.
         .env("KDSAMPLE_MIN_TRACE_SECONDS", "0")

@@ -134,10 +134,11 @@ pub fn plan_table(plan: &Plan, count: usize) -> String {
         rows.len()
     );
     out += "shard  rows  cost share  scenes\n";
-    let mut loads = vec![0.0f64; count];
-    for (s, load) in loads.iter_mut().enumerate() {
+    let mut busiest = 0.0f64;
+    for s in 0..count {
         let mine: Vec<&(RowKey, f64)> = rows.iter().zip(&owner).filter(|(_, o)| **o == s).map(|(r, _)| r).collect();
-        *load = mine.iter().map(|r| r.1).sum();
+        let load: f64 = mine.iter().map(|r| r.1).sum();
+        busiest = busiest.max(load);
         let mut scenes: Vec<&str> = Vec::new();
         for r in &mine {
             if !scenes.contains(&r.0.0.as_str()) {
@@ -146,11 +147,10 @@ pub fn plan_table(plan: &Plan, count: usize) -> String {
         }
         let shard = format!("{}/{count}", s + 1);
         let scenes = if scenes.is_empty() { "-".to_string() } else { scenes.join(", ") };
-        out += &format!("{shard:<6} {:>4}  {:>9.1}%  {scenes}\n", mine.len(), 100.0 * *load / total);
+        out += &format!("{shard:<6} {:>4}  {:>9.1}%  {scenes}\n", mine.len(), 100.0 * load / total);
     }
     let largest = rows.iter().map(|r| r.1).fold(0.0, f64::max);
     let mean = total / count as f64;
-    let busiest = loads.iter().copied().fold(0.0, f64::max);
     out += &format!(
         "busiest shard: {:.2}x the mean; largest row: {:.1}% of the run, so more than {} shards cannot shorten it\n",
         busiest / mean,

@@ -16,3 +16,11 @@ pub fn rows_without_timings(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
         .collect();
     (head, rows)
 }
+
+/// PATH with this build's `kdsample` first, for shell blocks and the jobs they start.
+#[allow(dead_code)] // not every test file that has `mod runs;` starts a shell
+pub fn path_with_kdsample() -> std::ffi::OsString {
+    let bin = Path::new(env!("CARGO_BIN_EXE_kdsample")).parent().unwrap().to_path_buf();
+    let rest = std::env::var_os("PATH").unwrap_or_default();
+    std::env::join_paths(std::iter::once(bin).chain(std::env::split_paths(&rest))).unwrap()
+}
