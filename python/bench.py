@@ -8,6 +8,7 @@ build their Embree BVH lazily: their "build" is the first cast minus a warm cast
     python3 python/bench.py [SCENE] [--repeat 5] [--size 1024] [--json]
     python3 python/bench.py [SCENE] --methods [--points 1000000]
     python3 python/bench.py [SCENE] --neighbours [--points 1000000]
+    python3 python/bench.py [SCENE ...] --spatial [--points 1000000] [--queries 200000]
 
 `--methods` times every RaycastingScene method kdsample has (count and list intersections on the
 primary rays, closest points, distances, signed distances and occupancy on points uniform in the box)
@@ -17,6 +18,13 @@ against Open3D's on the same arrays, and checks the answers agree where both are
 scipy's `cKDTree` (all cores, `workers=-1`), on points uniform in the unit cube and on the scene's
 vertices, with as many uniform query points; each round runs both in turn, and the speed ratio is the
 median of the rounds' ratios.
+
+`--spatial` times `kdsample.spatial.cKDTree` (float64, scipy's interface) against scipy's `cKDTree`
+(`workers=-1`) and pykdtree, on each SCENE's vertices and on uniform points in 2 and 3 dimensions: the
+build alone, build + QUERIES queries at k = 1, 8 and 32, and `query_ball_point`, `query_pairs` and
+`count_neighbors` (radii holding about 8 points). Each round runs the libraries in turn; a ratio is the
+median of the rounds' ratios (peer time / kdsample time: above 1, kdsample is faster). pykdtree answers
+k-nearest queries only.
 
 Needs `pip install ./python` and, for the peers, `pip install open3d-cpu trimesh embreex` (each peer is
 skipped, with a note, when missing).
@@ -233,16 +241,134 @@ def bench_neighbours(v, n_points, repeat):
     return rows
 
 
+def bench_spatial(clouds, n_queries, repeat):
+    """Rows (cloud, task, kdsample s, cKDTree s, pykdtree s or None, ratio to cKDTree, ratio to pykdtree
+    or None, answers agree) for kdsample.spatial against scipy's cKDTree and pykdtree."""
+    from scipy.spatial import cKDTree as ScipyTree
+
+    from kdsample.spatial import cKDTree
+
+    try:
+        from pykdtree.kdtree import KDTree as PyKDTree
+    except ImportError as e:
+        print(f"skipped pykdtree: {e}", file=sys.stderr)
+        PyKDTree = None
+    rng = np.random.default_rng(3)
+    rows = []
+    for label, pts in clouds:
+        pts = np.ascontiguousarray(pts, np.float64)
+        n, m = pts.shape
+        lo, hi = pts.min(0), pts.max(0)
+        qs = lo + rng.random((n_queries, m)) * (hi - lo)
+        # A radius holding about 8 points for uniform points in the box (fewer in empty space, more on surfaces).
+        vol = float(np.prod(hi - lo))
+        unit_ball = {2: np.pi, 3: 4 * np.pi / 3}[m]
+        r = float((8 * vol / n / unit_ball) ** (1 / m))
+        rp = r / 4  # pairs: few per point
+        sub = pts[rng.choice(n, min(n, 100_000), replace=False)]
+        tasks = [
+            ("build", lambda T: T(pts), lambda T: T(pts), lambda: PyKDTree(pts, leafsize=16)),
+        ]
+        for k in (1, 8, 32):
+            tasks.append(
+                (
+                    f"build + {n_queries} queries k={k}",
+                    lambda T, k=k: T(pts).query(qs, k=k, workers=-1)[0],
+                    lambda T, k=k: T(pts).query(qs, k=k, workers=-1)[0],
+                    lambda k=k: PyKDTree(pts, leafsize=16).query(qs, k=k)[0],
+                )
+            )
+        tasks += [
+            (
+                f"query_ball_point r={r:.3g}, {n_queries} queries",
+                lambda T: T(pts).query_ball_point(qs, r, workers=-1, return_length=True),
+                lambda T: T(pts).query_ball_point(qs, r, workers=-1, return_length=True),
+                None,
+            ),
+            (
+                f"query_pairs r={rp:.3g}",
+                lambda T: len(T(pts).query_pairs(rp, output_type="ndarray")),
+                lambda T: len(T(pts).query_pairs(rp, output_type="ndarray")),
+                None,
+            ),
+            (
+                f"count_neighbors {len(sub)} against all, r={r:.3g} x (0.5, 1, 2)",
+                lambda T: T(sub).count_neighbors(T(pts), [r / 2, r, 2 * r]),
+                lambda T: T(sub).count_neighbors(T(pts), [r / 2, r, 2 * r]),
+                None,
+            ),
+        ]
+        for name, ours, theirs, pyk in tasks:
+            t_ours, t_sc, t_pk, r_sc, r_pk = [], [], [], [], []
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                a = ours(cKDTree)
+                t1 = time.perf_counter()
+                b = theirs(ScipyTree)
+                t2 = time.perf_counter()
+                t_ours.append(t1 - t0)
+                t_sc.append(t2 - t1)
+                r_sc.append((t2 - t1) / (t1 - t0))
+                if pyk is not None and PyKDTree is not None:
+                    t3 = time.perf_counter()
+                    c = pyk()
+                    t4 = time.perf_counter()
+                    t_pk.append(t4 - t3)
+                    r_pk.append((t4 - t3) / (t1 - t0))
+            if name == "build":
+                agree = True
+            else:
+                agree = bool(np.array_equal(np.asarray(a), np.asarray(b)))
+            med = statistics.median
+            rows.append(
+                (
+                    label,
+                    name,
+                    med(t_ours),
+                    med(t_sc),
+                    med(t_pk) if t_pk else None,
+                    med(r_sc),
+                    med(r_pk) if r_pk else None,
+                    agree,
+                )
+            )
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("scene", nargs="?", default="../shared/scenes/dragon_vrip.ply.gz")
+    ap.add_argument("scene", nargs="*", default=["../shared/scenes/dragon_vrip.ply.gz"])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--methods", action="store_true", help="time the other RaycastingScene methods against Open3D's")
     ap.add_argument("--neighbours", action="store_true", help="time point queries against scipy's cKDTree")
     ap.add_argument("--points", type=int, default=1_000_000, help="query points for --methods and --neighbours")
+    ap.add_argument("--spatial", action="store_true", help="time kdsample.spatial against scipy's cKDTree and pykdtree")
+    ap.add_argument("--queries", type=int, default=200_000, help="query points for --spatial")
     a = ap.parse_args()
+    if a.spatial:
+        rng = np.random.default_rng(4)
+        clouds = []
+        for scene in a.scene:
+            try:
+                v, _ = kdsample.load(scene)
+            except (OSError, ValueError) as e:
+                ap.exit(2, f"bench.py: {e}\n")
+            clouds.append((f"{scene.split('/')[-1]} vertices ({len(v)})", np.unique(v.astype(np.float64), axis=0)))
+        clouds += [(f"uniform 3-D ({a.points})", rng.random((a.points, 3))), (f"uniform 2-D ({a.points})", rng.random((a.points, 2)))]
+        rows = bench_spatial(clouds, a.queries, a.repeat)
+        print(f"kdsample.spatial.cKDTree against scipy.spatial.cKDTree (workers=-1) and pykdtree, both cores, medians of {a.repeat} rounds")
+        print("| points | task | kdsample s | cKDTree s | pykdtree s | speed vs cKDTree | speed vs pykdtree | same answers |")
+        print("|---|---|---|---|---|---|---|---|")
+        for label, name, ours, sc, pk, rsc, rpk, agree in rows:
+            pks = f"{pk:.3f}" if pk is not None else "-"
+            rpks = f"{rpk:.2f}x" if rpk is not None else "-"
+            print(f"| {label} | {name} | {ours:.3f} | {sc:.3f} | {pks} | {rsc:.2f}x | {rpks} | {'yes' if agree else 'NO'} |")
+        return
+    if len(a.scene) != 1:
+        ap.exit(2, "bench.py: one SCENE, except with --spatial\n")
+    a.scene = a.scene[0]
     try:
         v, f = kdsample.load(a.scene)
     except (OSError, ValueError) as e:

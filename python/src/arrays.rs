@@ -81,6 +81,35 @@ pub fn read_query_points(a: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<Vec3
     Ok((pts, rows.lead))
 }
 
+/// Points (..., 3) in float64 (float32 and integers widened exactly), row-major, and the leading shape.
+pub fn read_query_points_f64(a: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let py = a.py();
+    let refuse = || {
+        PyTypeError::new_err(format!(
+            "{what}: expected a float32 or float64 array of shape (..., 3), got {}",
+            describe(a)
+        ))
+    };
+    let np = py.import("numpy")?;
+    let arr = np.call_method1("asarray", (a,)).map_err(|_| refuse())?;
+    let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "f" | "i" | "u") {
+        return Err(refuse());
+    }
+    let kwargs = [("dtype", np.getattr("float64")?)].into_py_dict(py)?;
+    let conv = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
+    let x = conv.extract::<PyReadonlyArrayDyn<'_, f64>>().map_err(|_| refuse())?;
+    let shape = x.shape().to_vec();
+    if shape.last() != Some(&3) {
+        return Err(PyValueError::new_err(format!("{what}: expected shape (..., 3), got {}", describe(a))));
+    }
+    let data = x.as_slice()?.to_vec();
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!("{what}: row {} has a non-finite value", i / 3)));
+    }
+    Ok((data, shape[..shape.len() - 1].to_vec()))
+}
+
 /// `radius`: one float for every point, or an array of one per point (`n`).
 pub fn read_radius(a: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f32>> {
     if let Ok(r) = a.extract::<f64>() {

@@ -6,10 +6,11 @@
 
 mod arrays;
 mod camera;
+mod spatial;
 
 use std::path::Path;
 
-use arrays::{RayArgs, RayView, describe, read_query_points, read_radius, read_starts, shaped};
+use arrays::{RayArgs, RayView, describe, read_query_points, read_query_points_f64, read_radius, read_starts, shaped};
 use glam::Vec3;
 use kd::kdtree::packet::LANES as PACKET;
 use kd::kdtree::{BuildParams, BuilderKind, MaxDepth, Preset};
@@ -178,10 +179,10 @@ struct KdTree {
     pool: rayon::ThreadPool,
     /// For a tree of several meshes ([`KdTree::from_meshes`]): where each mesh's faces start.
     geometries: Option<Geometries>,
-    /// For a tree over points: the points, for point queries.
-    points: Option<PointTree>,
     /// For a tree over points with a radius: the spheres rays hit (and its point tree).
     spheres: Option<SphereTree>,
+    /// For a tree over points: the points in float64 as given, for exact point queries.
+    exact: Option<spatial::ExactPoints>,
 }
 
 /// What a tree's rays hit: its triangles, or its points as spheres.
@@ -267,7 +268,7 @@ impl BuildOptions {
         let accel = py.detach(|| pool.install(|| Accel::build_with(&scene()?, &params, spec.as_ref())));
         let accel = accel.map_err(core_err)?;
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None, points: None, spheres: None })
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries: None, spheres: None, exact: None })
     }
 }
 
@@ -354,6 +355,17 @@ impl KdTree {
                 if let Some(i) = pts.iter().position(|p| !p.is_finite()) {
                     return Err(PyValueError::new_err(format!("vertices: point {i} has a non-finite coordinate")));
                 }
+                // The points as given (float64 kept, float32 widened exactly), for exact point queries.
+                let exact: Vec<f64> = match vertices.extract::<PyReadonlyArray2<f64>>() {
+                    Ok(a) => a.as_array().iter().copied().collect(),
+                    Err(_) => positions.iter().flat_map(|p| p.map(f64::from)).collect(),
+                };
+                if let Some(i) = exact.iter().position(|v| !v.is_finite()) {
+                    return Err(PyValueError::new_err(format!(
+                        "vertices: point {} has a non-finite coordinate",
+                        i / 3
+                    )));
+                }
                 if let Some(r) = radius {
                     let radii = read_radius(r, pts.len())?;
                     let built = py.detach(|| pool.install(|| SphereTree::build(&pts, &radii, &params, spec.as_ref())));
@@ -365,14 +377,17 @@ impl KdTree {
                         sample,
                         pool,
                         geometries: None,
-                        points: None,
                         spheres: Some(tree),
+                        exact: Some(spatial::ExactPoints::new(exact)),
                     });
                 }
+                // The SAH tree over the points (sampled as asked) gives the statistics: nodes, depth, SAH
+                // cost, the sample's figures. Point queries use the float64 tree of `exact`.
                 let built = py.detach(|| pool.install(|| PointTree::build(&pts, &params, spec.as_ref())));
                 let tree = built.map_err(core_err)?;
                 let (stats, sample) = (tree.stats().clone(), tree.sample_info().cloned());
-                Ok(KdTree { accel: None, stats, sample, pool, geometries: None, points: Some(tree), spheres: None })
+                let exact = Some(spatial::ExactPoints::new(exact));
+                Ok(KdTree { accel: None, stats, sample, pool, geometries: None, spheres: None, exact })
             }
         }
     }
@@ -761,14 +776,12 @@ impl KdTree {
     /// the lower index. For a tree over points.
     #[pyo3(signature = (x, k=1))]
     fn query<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, k: usize) -> PyResult<Bound<'py, PyTuple>> {
-        let tree = self.point_tree()?;
+        let tree = self.exact_points()?;
         if k == 0 {
             return Err(PyValueError::new_err("k: must be >= 1"));
         }
-        let (qs, lead) = read_query_points(x, "x")?;
+        let (qs, lead) = read_query_points_f64(x, "x")?;
         let (d, i) = self.run(py, 0, || tree.query(&qs, k))?;
-        let d: Vec<f64> = d.into_iter().map(f64::from).collect();
-        let i: Vec<i64> = i.into_iter().map(i64::from).collect();
         let tail: &[usize] = if k == 1 { &[] } else { &[k] };
         PyTuple::new(py, [shaped(py, d, &lead, tail)?, shaped(py, i, &lead, tail)?])
     }
@@ -776,13 +789,12 @@ impl KdTree {
     /// The indices of the points within distance `r` of each query point, as scipy's
     /// `cKDTree.query_ball_point` (sorted): a list for one point (3,), a list of lists for (N, 3).
     fn query_ball_point<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, r: f64) -> PyResult<Bound<'py, PyAny>> {
-        let tree = self.point_tree()?;
+        let tree = self.exact_points()?;
         if r.is_nan() || r < 0.0 || r.is_infinite() {
             return Err(PyValueError::new_err(format!("r: must be a finite radius >= 0, got {r}")));
         }
-        let (qs, lead) = read_query_points(x, "x")?;
-        let (splits, idx) = self.run(py, 0, || tree.query_ball_point(&qs, r as f32))?;
-        let lists: Vec<Vec<u32>> = splits.windows(2).map(|w| idx[w[0]..w[1]].to_vec()).collect();
+        let (qs, lead) = read_query_points_f64(x, "x")?;
+        let lists = self.run(py, 0, || tree.within(&qs, r))?;
         if lead.is_empty() {
             return Ok(pyo3::types::PyList::new(py, &lists[0])?.into_any());
         }
@@ -828,10 +840,10 @@ impl KdTree {
         }
     }
 
-    fn point_tree(&self) -> PyResult<&PointTree> {
-        self.points
+    /// The float64 points of a tree over points, for `query` and `query_ball_point`.
+    fn exact_points(&self) -> PyResult<&spatial::ExactPoints> {
+        self.exact
             .as_ref()
-            .or(self.spheres.as_ref().map(SphereTree::points))
             .ok_or_else(|| PyValueError::new_err("this KdTree is over triangles: point queries need KdTree(points)"))
     }
 
@@ -864,7 +876,7 @@ impl KdTree {
             }
         };
         let (stats, sample) = (accel.stats().clone(), accel.sample_info().cloned());
-        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries, points: None, spheres: None })
+        Ok(KdTree { accel: Some(accel), stats, sample, pool, geometries, spheres: None, exact: None })
     }
 
     fn surface(&self) -> PyResult<&Accel> {
@@ -1033,6 +1045,7 @@ fn kdsample_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(brute_force_spheres, m)?)?;
     m.add_function(wrap_pyfunction!(camera::create_rays_pinhole, m)?)?;
     m.add_class::<KdTree>()?;
+    m.add_class::<spatial::PyPointIndex>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("INVALID_ID", INVALID_ID)?;
     // The wheel wraps this module in a package (for its type stubs) whose `__init__` re-exports

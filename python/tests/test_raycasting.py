@@ -256,7 +256,7 @@ def test_bad_queries_raise_naming_the_argument():
 def test_type_stubs_name_every_public_function_and_method():
     import ast
 
-    stub = ast.parse((Path(__file__).resolve().parents[1] / "kdsample.pyi").read_text())
+    stub = ast.parse((Path(__file__).resolve().parents[1] / "kdsample" / "__init__.pyi").read_text())
     top = {n.name for n in stub.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
     top |= {t.id for n in stub.body if isinstance(n, ast.AnnAssign) for t in [n.target]}
     public = {n for n in kdsample.__all__}
@@ -331,23 +331,34 @@ def test_saved_and_pickled_trees_answer_as_the_tree_saved(tmp_path):
         kdsample.KdTree(v).save(tmp_path / "points.kdt")
 
 
+def test_point_queries_keep_float64_points_far_from_the_origin():
+    # Issue 41's case: float32 storage gave distances 0, 0, 0.0625 and indices 0, 1, 2.
+    pts = np.array([[1e6, 0, 0], [1e6 + 0.03, 0, 0], [1e6 + 0.07, 0, 0]])
+    d, i = kdsample.KdTree(pts).query([1e6 + 0.03, 0, 0], k=3)
+    assert list(i) == [1, 0, 2]
+    np.testing.assert_array_equal(d, [0.0, (1e6 + 0.03) - 1e6, (1e6 + 0.07) - (1e6 + 0.03)])
+    assert kdsample.KdTree(pts).query_ball_point([1e6 + 0.03, 0, 0], 0.035) == [0, 1]
+
+
 def test_point_trees_answer_k_nearest_and_ball_queries_as_brute_force():
     rng = np.random.default_rng(9)
     pts = np.round(rng.random((3000, 3)) * 8) / 4  # a coarse grid: duplicates and tied distances
     pts = pts.astype(np.float32)
     tree = kdsample.KdTree(pts)
     q = np.concatenate([rng.random((300, 3)) * 2, pts[:100]]).astype(np.float32)
-    d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(-1, dtype=np.float32)
+    # Exact in float64 (the float32 points and queries widened), coordinate by coordinate.
+    q64, p64 = q.astype(np.float64), pts.astype(np.float64)
+    d2 = ((q64[:, None, :] - p64[None, :, :]) ** 2).sum(-1)
     order = np.lexsort((np.broadcast_to(np.arange(len(pts)), d2.shape), d2), axis=1)
     for k in (1, 8):
         d, i = tree.query(q, k=k)
         assert d.dtype == np.float64 and i.dtype == np.int64
         want = order[:, :k] if k > 1 else order[:, 0]
         np.testing.assert_array_equal(i, want)
-        np.testing.assert_allclose(d, np.sqrt(np.take_along_axis(d2, want.reshape(len(q), -1), 1)).reshape(d.shape), rtol=1e-6)
+        np.testing.assert_array_equal(d, np.sqrt(np.take_along_axis(d2, want.reshape(len(q), -1), 1)).reshape(d.shape))
     lists = tree.query_ball_point(q, 0.5)
     for row, dd in zip(lists, d2):
-        assert row == list(np.nonzero(dd <= np.float32(0.25))[0])
+        assert row == list(np.nonzero(dd <= 0.25)[0])
     assert tree.query_ball_point(q[0], 0.5) == lists[0]
     d, i = kdsample.KdTree(pts[:3]).query(q[:2], k=5)
     assert np.all(np.isinf(d[:, 3:])) and np.all(i[:, 3:] == 3)

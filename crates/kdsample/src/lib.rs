@@ -46,6 +46,7 @@ pub mod geometry;
 pub mod kdtree;
 pub mod neighbours;
 pub mod persist;
+pub mod points;
 pub mod sample;
 pub mod scene;
 pub mod spheres;
