@@ -49,6 +49,11 @@ def _workers(workers: Any) -> int:
     return w
 
 
+def _all_cores() -> int:
+    """Threads for the methods scipy gives no ``workers``: every CPU (one where Python cannot tell)."""
+    return os.cpu_count() or 1
+
+
 def _refuse_complex(a: np.ndarray) -> None:
     if a.dtype.kind == "c":
         raise TypeError("KDTree does not work with complex data")
@@ -296,12 +301,12 @@ class cKDTree:
     def query_ball_tree(self, other: cKDTree, r: float, p: float = 2.0, eps: float = 0) -> list[list[int]]:
         """For each point of this tree, the indices of ``other``'s points within ``r`` (sorted)."""
         o = self._other(other)
-        return self._index.ball_tree(o, float(r), _p(p), _eps(eps), _workers(-1))
+        return self._index.ball_tree(o, float(r), _p(p), _eps(eps), _all_cores())
 
     def query_pairs(self, r: float, p: float = 2.0, eps: float = 0, output_type: str = "set") -> Any:
         """Every pair ``(i, j)``, ``i < j``, within distance ``r``: a set of tuples, or an (n, 2) array
         (in the tree's order, as scipy's is in its own)."""
-        pairs = self._index.pairs(float(r), _p(p), _eps(eps), _workers(-1)).astype(np.intp, copy=False)
+        pairs = self._index.pairs(float(r), _p(p), _eps(eps), _all_cores()).astype(np.intp, copy=False)
         if output_type == "set":
             return set(map(tuple, pairs.tolist()))
         if output_type == "ndarray":
@@ -341,7 +346,7 @@ class cKDTree:
 
         w1, w2 = as_weights(w1, self.n), as_weights(w2, other.n)
         order = np.argsort(radii, kind="stable")
-        bands = self._index.count_bands(o, np.ascontiguousarray(radii[order]), _p(p), w1, w2, _workers(-1))
+        bands = self._index.count_bands(o, np.ascontiguousarray(radii[order]), _p(p), w1, w2, _all_cores())
         counts = np.cumsum(bands) if cumulative else bands
         res = np.empty_like(counts)
         res[order] = counts
@@ -359,7 +364,7 @@ class cKDTree:
         o = self._other(other)
         if output_type not in ("dok_matrix", "coo_matrix", "dict", "ndarray"):
             raise ValueError("Invalid output type")
-        i, j, v = self._index.distances(o, float(max_distance), _p(p), _workers(-1))
+        i, j, v = self._index.distances(o, float(max_distance), _p(p), _all_cores())
         if output_type == "dict":
             return dict(zip(zip(i.tolist(), j.tolist()), v.tolist()))
         if output_type == "ndarray":
