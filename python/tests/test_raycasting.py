@@ -256,7 +256,7 @@ def test_bad_queries_raise_naming_the_argument():
 def test_type_stubs_name_every_public_function_and_method():
     import ast
 
-    stub = ast.parse((Path(__file__).resolve().parents[1] / "kdsample" / "__init__.pyi").read_text())
+    stub = ast.parse((Path(__file__).resolve().parents[1] / "pysrc" / "kdsample" / "__init__.pyi").read_text())
     top = {n.name for n in stub.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
     top |= {t.id for n in stub.body if isinstance(n, ast.AnnAssign) for t in [n.target]}
     public = {n for n in kdsample.__all__}
