@@ -19,7 +19,18 @@ pub fn describe(a: &Bound<'_, PyAny>) -> String {
 /// `a` as a C-contiguous float32 numpy array: itself when it already is one, else one converted
 /// copy (float64, integers, nested lists). Booleans, strings and objects are refused.
 fn as_f32<'py>(a: &Bound<'py, PyAny>, what: &str, form: &str) -> PyResult<PyReadonlyArrayDyn<'py, f32>> {
-    if let Ok(x) = a.extract::<PyReadonlyArrayDyn<'py, f32>>()
+    as_contiguous(a, what, form, "float32")
+}
+
+/// `a` as a C-contiguous numpy array of `T` (numpy's name `dtype`): itself when it already is one,
+/// else one converted copy of a float, integer or nested-list input; anything else is refused.
+fn as_contiguous<'py, T: numpy::Element>(
+    a: &Bound<'py, PyAny>,
+    what: &str,
+    form: &str,
+    dtype: &str,
+) -> PyResult<PyReadonlyArrayDyn<'py, T>> {
+    if let Ok(x) = a.extract::<PyReadonlyArrayDyn<'py, T>>()
         && x.is_c_contiguous()
     {
         return Ok(x);
@@ -37,9 +48,9 @@ fn as_f32<'py>(a: &Bound<'py, PyAny>, what: &str, form: &str) -> PyResult<PyRead
     if !matches!(kind.as_str(), "f" | "i" | "u") {
         return Err(refuse());
     }
-    let kwargs = [("dtype", np.getattr("float32")?)].into_py_dict(py)?;
+    let kwargs = [("dtype", np.getattr(dtype)?)].into_py_dict(py)?;
     let conv = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
-    conv.extract::<PyReadonlyArrayDyn<'py, f32>>().map_err(|_| refuse())
+    conv.extract::<PyReadonlyArrayDyn<'py, T>>().map_err(|_| refuse())
 }
 
 /// A float32 array of shape (..., k): `lead` is the shape without the last axis.
@@ -83,22 +94,7 @@ pub fn read_query_points(a: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<Vec3
 
 /// Points (..., 3) in float64 (float32 and integers widened exactly), row-major, and the leading shape.
 pub fn read_query_points_f64(a: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    let py = a.py();
-    let refuse = || {
-        PyTypeError::new_err(format!(
-            "{what}: expected a float32 or float64 array of shape (..., 3), got {}",
-            describe(a)
-        ))
-    };
-    let np = py.import("numpy")?;
-    let arr = np.call_method1("asarray", (a,)).map_err(|_| refuse())?;
-    let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
-    if !matches!(kind.as_str(), "f" | "i" | "u") {
-        return Err(refuse());
-    }
-    let kwargs = [("dtype", np.getattr("float64")?)].into_py_dict(py)?;
-    let conv = np.call_method("ascontiguousarray", (arr,), Some(&kwargs))?;
-    let x = conv.extract::<PyReadonlyArrayDyn<'_, f64>>().map_err(|_| refuse())?;
+    let x = as_contiguous::<f64>(a, what, "(..., 3)", "float64")?;
     let shape = x.shape().to_vec();
     if shape.last() != Some(&3) {
         return Err(PyValueError::new_err(format!("{what}: expected shape (..., 3), got {}", describe(a))));
