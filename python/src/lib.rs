@@ -355,17 +355,12 @@ impl KdTree {
                 if let Some(i) = pts.iter().position(|p| !p.is_finite()) {
                     return Err(PyValueError::new_err(format!("vertices: point {i} has a non-finite coordinate")));
                 }
-                // The points as given (float64 kept, float32 widened exactly), for exact point queries.
+                // The points as given (float64 kept, float32 widened exactly), for exact point queries;
+                // finite, as the float32 copy checked above is (a non-finite float64 stays one in float32).
                 let exact: Vec<f64> = match vertices.extract::<PyReadonlyArray2<f64>>() {
                     Ok(a) => a.as_array().iter().copied().collect(),
                     Err(_) => positions.iter().flat_map(|p| p.map(f64::from)).collect(),
                 };
-                if let Some(i) = exact.iter().position(|v| !v.is_finite()) {
-                    return Err(PyValueError::new_err(format!(
-                        "vertices: point {} has a non-finite coordinate",
-                        i / 3
-                    )));
-                }
                 if let Some(r) = radius {
                     let radii = read_radius(r, pts.len())?;
                     let built = py.detach(|| pool.install(|| SphereTree::build(&pts, &radii, &params, spec.as_ref())));
