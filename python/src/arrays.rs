@@ -1,10 +1,12 @@
-//! Arrays as users pass them: rays (..., 6) and points (..., 3) as float32 (read in place when
-//! C-contiguous), float64, integers or nested lists (converted once); per-ray ends and starts; results
-//! shaped like the input's leading dimensions. Every error names the argument.
+//! Arrays as users pass them, read and checked in one place: a mesh's vertices and faces, rays (..., 6)
+//! and points (..., 3) as float32 (read in place when C-contiguous), float64, integers or nested lists
+//! (converted once), per-ray ends and starts, radii. Every error names the argument. A ray that cannot
+//! be traced (a zero direction or a non-finite value) is not an error: it answers as a miss, as in
+//! Open3D, so one bad row does not fail a batch.
 
 use glam::Vec3;
 use kd::Ray;
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
@@ -62,17 +64,22 @@ pub struct Rows<'py> {
 impl<'py> Rows<'py> {
     /// Reads `a` as rows of `k` finite floats; `what` names the argument in errors.
     pub fn read(a: &Bound<'py, PyAny>, what: &str, k: usize) -> PyResult<Self> {
+        let rows = Self::read_any(a, what, k)?;
+        if let Some(i) = rows.data().iter().position(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!("{what}: row {} has a non-finite value", i / k)));
+        }
+        Ok(rows)
+    }
+
+    /// Reads `a` as rows of `k` floats, finite or not.
+    fn read_any(a: &Bound<'py, PyAny>, what: &str, k: usize) -> PyResult<Self> {
         let form = format!("(..., {k})");
         let arr = as_f32(a, what, &form)?;
         let shape = arr.shape().to_vec();
         if shape.last() != Some(&k) {
             return Err(PyValueError::new_err(format!("{what}: expected shape {form}, got {}", describe(a))));
         }
-        let rows = Rows { arr, lead: shape[..shape.len() - 1].to_vec() };
-        if let Some(i) = rows.data().iter().position(|v| !v.is_finite()) {
-            return Err(PyValueError::new_err(format!("{what}: row {} has a non-finite value", i / k)));
-        }
-        Ok(rows)
+        Ok(Rows { arr, lead: shape[..shape.len() - 1].to_vec() })
     }
 
     pub fn data(&self) -> &[f32] {
@@ -121,22 +128,13 @@ pub fn read_radius(a: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f32>> {
     Ok(arr.as_slice().expect("as_f32 returns C-contiguous arrays").to_vec())
 }
 
-/// `v` as a numpy array of shape `lead + tail`.
-pub fn shaped<'py, T: numpy::Element>(
-    py: Python<'py>,
-    v: Vec<T>,
-    lead: &[usize],
-    tail: &[usize],
-) -> PyResult<Bound<'py, PyAny>> {
-    let dims: Vec<usize> = lead.iter().chain(tail).copied().collect();
-    Ok(PyArray1::from_vec(py, v).reshape(dims)?.into_any())
-}
-
 /// Ray arrays read from numpy: rows of 6 floats, and per-ray or constant ends.
 pub struct RayArgs<'py> {
     rays: Rows<'py>,
     tnear: End<'py>,
     tfar: End<'py>,
+    /// One flag per ray when some cannot be traced (they answer as misses); empty when all can.
+    untraceable: Vec<bool>,
 }
 
 enum End<'py> {
@@ -173,7 +171,12 @@ pub struct RayView<'a> {
     data: &'a [f32],
     tnear: Interval<'a>,
     tfar: Interval<'a>,
+    untraceable: &'a [bool],
 }
+
+/// What an untraceable ray is traced as: an empty interval (t from 1 to 0), which no triangle, sphere
+/// or cell can meet, so every query answers it as a miss (no hit, not occluded, no crossings).
+const MISS: Ray = Ray { origin: Vec3::ZERO, dir: Vec3::Z, t_min: 1.0, t_max: 0.0 };
 
 #[derive(Clone, Copy)]
 enum Interval<'a> {
@@ -192,21 +195,21 @@ impl Interval<'_> {
 }
 
 impl<'py> RayArgs<'py> {
-    /// Rays of any shape (..., 6) (origin, direction; a direction of 0 is refused) and their ends:
-    /// floats, or one value per ray in any shape.
+    /// Rays of any shape (..., 6) (origin, direction) and their ends: floats, or one value per ray in
+    /// any shape. A ray with a zero direction or a non-finite value answers as a miss.
     pub fn read(
         rays: &Bound<'py, PyAny>,
         tnear: Option<&Bound<'py, PyAny>>,
         tfar: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Self> {
-        let rows = Rows::read(rays, "rays", 6)?;
+        let rows = Rows::read_any(rays, "rays", 6)?;
         let n = rows.count();
-        {
-            let data = rows.data();
-            if let Some(i) = (0..n).find(|&i| data[6 * i + 3..6 * i + 6].iter().all(|&d| d == 0.0)) {
-                return Err(PyValueError::new_err(format!("rays: row {i} has a zero direction")));
-            }
-        }
+        let traceable = |r: &[f32]| r.iter().all(|v| v.is_finite()) && r[3..].iter().any(|&d| d != 0.0);
+        let data = rows.data();
+        let untraceable = match data.chunks_exact(6).position(|r| !traceable(r)) {
+            None => Vec::new(),
+            Some(_) => data.chunks_exact(6).map(|r| !traceable(r)).collect(),
+        };
         let end = |a: Option<&Bound<'py, PyAny>>, what: &str, default: f32| -> PyResult<End<'py>> {
             let Some(a) = a.filter(|a| !a.is_none()) else { return Ok(End::Const(default)) };
             if let Ok(v) = a.extract::<f32>() {
@@ -224,7 +227,7 @@ impl<'py> RayArgs<'py> {
         };
         let tnear = end(tnear, "tnear", 0.0)?;
         let tfar = end(tfar, "tfar", f32::INFINITY)?;
-        Ok(RayArgs { rays: rows, tnear, tfar })
+        Ok(RayArgs { rays: rows, tnear, tfar, untraceable })
     }
 
     /// The rays' leading shape (the input's shape without its last axis).
@@ -239,7 +242,12 @@ impl<'py> RayArgs<'py> {
                 End::PerRay(a) => Interval::PerRay(a.as_slice().expect("as_f32 returns contiguous arrays")),
             }
         }
-        RayView { data: self.rays.data(), tnear: interval(&self.tnear), tfar: interval(&self.tfar) }
+        RayView {
+            data: self.rays.data(),
+            tnear: interval(&self.tnear),
+            tfar: interval(&self.tfar),
+            untraceable: &self.untraceable,
+        }
     }
 }
 
@@ -248,8 +256,12 @@ impl RayView<'_> {
         self.data.len() / 6
     }
 
+    /// Ray `i` (an untraceable one as a ray that meets nothing).
     #[inline]
     pub fn ray(&self, i: usize) -> Ray {
+        if !self.untraceable.is_empty() && self.untraceable[i] {
+            return MISS;
+        }
         let r = &self.data[6 * i..6 * i + 6];
         Ray::segment(Vec3::new(r[0], r[1], r[2]), Vec3::new(r[3], r[4], r[5]), self.tnear.at(i), self.tfar.at(i))
     }
@@ -258,4 +270,110 @@ impl RayView<'_> {
     pub fn rays(&self) -> Vec<Ray> {
         (0..self.len()).map(|i| self.ray(i)).collect()
     }
+}
+
+/// Reads an (N, 3) float32 or float64 array as points; the error names `what`.
+pub fn read_points(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f32; 3]>> {
+    if let Ok(a) = a.extract::<PyReadonlyArray2<f32>>() {
+        check_cols(a.shape(), 3, what)?;
+        return Ok(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
+    }
+    if let Ok(a) = a.extract::<PyReadonlyArray2<f64>>() {
+        check_cols(a.shape(), 3, what)?;
+        return Ok(a.as_array().rows().into_iter().map(|r| [r[0] as f32, r[1] as f32, r[2] as f32]).collect());
+    }
+    Err(PyTypeError::new_err(format!(
+        "{what}: expected a float32 or float64 numpy array of shape (N, 3), got {}",
+        describe(a)
+    )))
+}
+
+/// Faces read from numpy: triangles (F, 3), the common case, without a per-face allocation, or
+/// polygons (F, K).
+pub enum Faces {
+    Triangles(Vec<[u32; 3]>),
+    Polygons(Vec<Vec<u32>>),
+}
+
+impl Faces {
+    pub fn scene(&self, positions: &[[f32; 3]]) -> kd::Result<kd::Scene> {
+        match self {
+            Faces::Triangles(f) => kd::Scene::from_indexed(positions, f),
+            Faces::Polygons(f) => kd::Scene::from_indexed(positions, f),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        match self {
+            Faces::Triangles(f) => f.is_empty(),
+            Faces::Polygons(f) => f.is_empty(),
+        }
+    }
+
+    /// The faces as polygons (for several meshes in one scene).
+    pub fn into_polygons(self) -> Vec<Vec<u32>> {
+        match self {
+            Faces::Triangles(t) => t.into_iter().map(|t| t.to_vec()).collect(),
+            Faces::Polygons(p) => p,
+        }
+    }
+}
+
+/// Reads an (F, K) integer array (K >= 3) as faces; negative indices are refused.
+pub fn read_faces(a: &Bound<'_, PyAny>) -> PyResult<Faces> {
+    fn index<T: Copy + std::fmt::Display>(f: usize, i: T) -> PyResult<u32>
+    where
+        u32: TryFrom<T>,
+    {
+        u32::try_from(i)
+            .map_err(|_| PyValueError::new_err(format!("faces: face {f} has vertex index {i}, not in [0, 2^32)")))
+    }
+    macro_rules! try_int {
+        ($t:ty) => {
+            if let Ok(a) = a.extract::<PyReadonlyArray2<$t>>() {
+                let shape = a.shape();
+                if shape[1] < 3 {
+                    return Err(PyValueError::new_err(format!(
+                        "faces: expected shape (F, 3) (or (F, K) polygons, K >= 3), got ({}, {})",
+                        shape[0], shape[1]
+                    )));
+                }
+                let arr = a.as_array();
+                if shape[1] == 3 {
+                    return arr
+                        .rows()
+                        .into_iter()
+                        .enumerate()
+                        .map(|(f, r)| Ok([index(f, r[0])?, index(f, r[1])?, index(f, r[2])?]))
+                        .collect::<PyResult<_>>()
+                        .map(Faces::Triangles);
+                }
+                return arr
+                    .rows()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(f, r)| r.iter().map(|&i| index(f, i)).collect())
+                    .collect::<PyResult<_>>()
+                    .map(Faces::Polygons);
+            }
+        };
+    }
+    try_int!(u32);
+    try_int!(i32);
+    try_int!(i64);
+    try_int!(u64);
+    try_int!(u16);
+    try_int!(i16);
+    try_int!(u8);
+    Err(PyTypeError::new_err(format!("faces: expected an integer numpy array of shape (F, 3), got {}", describe(a))))
+}
+
+fn check_cols(shape: &[usize], k: usize, what: &str) -> PyResult<()> {
+    if shape[1] != k {
+        return Err(PyValueError::new_err(format!(
+            "{what}: expected shape (N, {k}), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    Ok(())
 }

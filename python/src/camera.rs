@@ -9,7 +9,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict, PyTuple};
 
-use crate::arrays::{describe, shaped};
+use crate::arrays::describe;
+use crate::results::shaped;
 
 /// A float64 array of `shape` read from any array-like; `what` names it in errors.
 fn matrix(a: &Bound<'_, PyAny>, what: &str, shape: &[usize]) -> PyResult<Vec<f64>> {

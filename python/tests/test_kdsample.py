@@ -171,8 +171,6 @@ def test_bad_arrays_raise_saying_which_argument_and_why():
     cases = [
         (TypeError, "rays", lambda: tree.cast_rays(ok.astype(bool))),
         (ValueError, "rays", lambda: tree.cast_rays(ok[:, :5].copy())),
-        (ValueError, "non-finite", lambda: tree.cast_rays(np.array([[0, 0, np.nan, 0, 0, 1]], np.float32))),
-        (ValueError, "zero direction", lambda: tree.test_occlusion(np.array([[0, 0, 1, 0, 0, 0]], np.float32))),
         (ValueError, "tfar", lambda: tree.cast_rays(ok, tfar=np.ones(3, np.float32))),
         (TypeError, "tnear", lambda: tree.cast_rays(ok, tnear="near")),
         (TypeError, "vertices", lambda: kdsample.KdTree(v.astype(np.int32), f)),

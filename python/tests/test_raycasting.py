@@ -233,7 +233,6 @@ def test_bad_queries_raise_naming_the_argument():
         (TypeError, "rays", lambda: tree.count_intersections(ok.astype(bool))),
         (TypeError, "rays", lambda: tree.list_intersections("rays")),
         (ValueError, "rays", lambda: tree.list_intersections(ok[:, :4])),
-        (ValueError, "non-finite", lambda: tree.count_intersections(np.array([[0, 0, np.inf, 0, 0, 1]]))),
         (ValueError, "query_points", lambda: tree.compute_closest_points(np.zeros((4, 2)))),
         (ValueError, "non-finite", lambda: tree.compute_distance(np.array([[0, np.nan, 0]]))),
         (TypeError, "query_points", lambda: tree.compute_occupancy([["a", "b", "c"]])),

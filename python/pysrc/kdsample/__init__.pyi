@@ -106,16 +106,28 @@ class KdTree:
         tnear: Union[float, ArrayLike, None] = None,
         tfar: Union[float, ArrayLike, None] = None,
         start_leaves: Optional[ArrayLike] = None,
+        nthreads: int = 0,
     ) -> dict[str, npt.NDArray[Any]]:
-        """Closest hits: t_hit, geometry_ids, primitive_ids, primitive_uvs, primitive_normals, start_leaves."""
+        """Closest hits: t_hit, geometry_ids, primitive_ids, primitive_uvs, primitive_normals, start_leaves.
+        A ray with a zero direction or a non-finite value is a miss."""
     def test_occlusion(
         self,
         rays: ArrayLike,
         tnear: Union[float, ArrayLike, None] = None,
         tfar: Union[float, ArrayLike, None] = None,
         start_leaves: Optional[ArrayLike] = None,
+        nthreads: int = 0,
     ) -> npt.NDArray[np.bool_]:
         """Whether each ray is blocked within [tnear, tfar]."""
+    def test_occlusions(
+        self,
+        rays: ArrayLike,
+        tnear: Union[float, ArrayLike, None] = None,
+        tfar: Union[float, ArrayLike, None] = None,
+        start_leaves: Optional[ArrayLike] = None,
+        nthreads: int = 0,
+    ) -> npt.NDArray[np.bool_]:
+        """Open3D's name of test_occlusion."""
     def count_intersections(
         self,
         rays: ArrayLike,
@@ -140,8 +152,8 @@ class KdTree:
         """Distance to the surface, negative inside."""
     def compute_occupancy(self, query_points: ArrayLike, nthreads: int = 0, nsamples: int = 1) -> Floats:
         """1.0 inside the surface, 0.0 outside (parity of crossings; nsamples rays vote)."""
-    def query(self, x: ArrayLike, k: int = 1) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    def query(self, x: ArrayLike, k: int = 1, nthreads: int = 0) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
         """The k nearest points (a point tree), as cKDTree.query: distances and indices."""
-    def query_ball_point(self, x: ArrayLike, r: float) -> list[Any]:
+    def query_ball_point(self, x: ArrayLike, r: float, nthreads: int = 0) -> list[Any]:
         """Indices of the points within r of each query point (a point tree), sorted."""
     def __len__(self) -> int: ...
