@@ -10,6 +10,17 @@ build their Embree BVH lazily: their "build" is the first cast minus a warm cast
     python3 python/bench.py [SCENE] --neighbours [--points 1000000]
     python3 python/bench.py [SCENE ...] --spatial [--points 1000000] [--queries 200000]
 
+`--table` measures every method against the fastest installed peer, in one run, on 1024 x 1024 pinhole
+rays from `create_rays_pinhole` (Open3D's camera) and 200,000 points uniform in the box: the build
+(`KdTree(v, f)` against `add_triangles` + the first cast minus a warm cast), build + one view, `cast_rays`,
+`test_occlusion`, `count_intersections`, `list_intersections`, `compute_closest_points`, and
+`kdsample.trimesh.RayMeshIntersector.intersects_first` against trimesh's `ray_pyembree` one. Each round runs
+kdsample then each peer; a ratio is the median of the rounds' ratios (peer time / kdsample time: above 1,
+kdsample is faster). It also counts the rays whose crossing counts differ from Open3D's and checks a
+sample of them against brute force.
+
+    python3 python/bench.py SCENE... --table [--repeat 5] [--points 200000]
+
 `--methods` times every RaycastingScene method kdsample has (count and list intersections on the
 primary rays, closest points, distances, signed distances and occupancy on points uniform in the box)
 against Open3D's on the same arrays, and checks the answers agree where both are exact.
@@ -147,6 +158,121 @@ def bench_trimesh(v, f, rays, repeat):
     cast = median_time(lambda: r.intersects_first(o, d), repeat)
     build = statistics.median([first_cast() for _ in range(repeat)]) - cast
     return build, cast, None, (ids >= 0).mean(), None
+
+
+def pinhole_view(v, f, size):
+    """The standard view's camera as `create_rays_pinhole` rays (size x size, 45 degrees), flattened."""
+    used = v[f.reshape(-1)].astype(np.float64)
+    lo, hi = used.min(0), used.max(0)
+    c, d = (lo + hi) / 2, np.linalg.norm(hi - lo)
+    eye = c + d * np.array([0.6, 0.5, 1.0]) / np.linalg.norm([0.6, 0.5, 1.0])
+    return kdsample.create_rays_pinhole(45.0, c, eye, [0.0, 1.0, 0.0], size, size).reshape(-1, 6)
+
+
+def bench_table(v, f, size, n_points, repeat):
+    """Rows (method, kdsample s, peer name, peer s, median ratio) of every method against each installed
+    peer, and a note on crossing counts that differ from Open3D's."""
+    rays = pinhole_view(v, f, size)
+    rng = np.random.default_rng(5)
+    lo, hi = v.min(0), v.max(0)
+    pts = (lo + rng.random((n_points, 3)) * (hi - lo)).astype(np.float32)
+    tree = kdsample.KdTree(v, f)
+    ours = {
+        "build": lambda: kdsample.KdTree(v, f),
+        "build + one view": lambda: kdsample.KdTree(v, f).cast_rays(rays),
+        "cast_rays": lambda: tree.cast_rays(rays),
+        "test_occlusion": lambda: tree.test_occlusion(rays),
+        "count_intersections": lambda: tree.count_intersections(rays),
+        "list_intersections": lambda: tree.list_intersections(rays),
+        f"compute_closest_points ({n_points} points)": lambda: tree.compute_closest_points(pts),
+    }
+    peers = {}
+    notes = []
+    try:
+        import open3d as o3d
+
+        t_rays, t_pts = o3d.core.Tensor(rays), o3d.core.Tensor(pts)
+        ov, of = o3d.core.Tensor(np.ascontiguousarray(v, np.float32)), o3d.core.Tensor(np.ascontiguousarray(f, np.uint32))
+
+        def o3d_scene():
+            s = o3d.t.geometry.RaycastingScene()
+            s.add_triangles(ov, of)
+            return s
+
+        scene = o3d_scene()
+        scene.cast_rays(t_rays)
+
+        def o3d_build():
+            # Open3D builds its BVH on the first query: its build is add_triangles + the first cast
+            # minus a warm cast (the warm one timed right after, on the same scene).
+            t0 = time.perf_counter()
+            s = o3d_scene()
+            s.cast_rays(t_rays)
+            t1 = time.perf_counter()
+            s.cast_rays(t_rays)
+            t2 = time.perf_counter()
+            return (t1 - t0) - (t2 - t1)
+
+        peers["Open3D"] = {
+            "build": o3d_build,
+            "build + one view": lambda: o3d_scene().cast_rays(t_rays),
+            "cast_rays": lambda: scene.cast_rays(t_rays),
+            "test_occlusion": lambda: scene.test_occlusions(t_rays),
+            "count_intersections": lambda: scene.count_intersections(t_rays),
+            "list_intersections": lambda: scene.list_intersections(t_rays),
+            f"compute_closest_points ({n_points} points)": lambda: scene.compute_closest_points(t_pts),
+        }
+        ours_n, theirs_n = tree.count_intersections(rays), scene.count_intersections(t_rays).numpy()
+        differ = np.flatnonzero(ours_n != theirs_n)
+        note = f"count_intersections: {len(differ)} of {len(rays)} rays differ from Open3D's"
+        if len(differ):
+            sample = differ[np.linspace(0, len(differ) - 1, min(len(differ), 50)).astype(int)]
+            brute, _, _ = kdsample.brute_force_list_intersections(v, f, rays[sample])
+            note += (
+                f"; of {len(sample)} checked by brute force, kdsample's count is brute force's on "
+                f"{int((brute == ours_n[sample]).sum())}, Open3D's on {int((brute == theirs_n[sample]).sum())}"
+            )
+        notes.append(note)
+    except ImportError as e:
+        print(f"skipped Open3D: {e}", file=sys.stderr)
+    try:
+        import trimesh
+        from trimesh.ray.ray_pyembree import RayMeshIntersector as EmbreeIntersector
+
+        from kdsample.trimesh import RayMeshIntersector
+
+        mesh = trimesh.Trimesh(v.astype(np.float64), f.astype(np.int64), process=False)
+        o, d = rays[:, :3], rays[:, 3:]
+        ours_tm, theirs_tm = RayMeshIntersector(mesh), EmbreeIntersector(mesh)
+        ours_tm.intersects_first(o, d)
+        theirs_tm.intersects_first(o, d)
+        ours["trimesh intersects_first"] = lambda: ours_tm.intersects_first(o, d)
+        peers["trimesh + embreex"] = {"trimesh intersects_first": lambda: theirs_tm.intersects_first(o, d)}
+        a, b = ours_tm.intersects_first(o, d), theirs_tm.intersects_first(o, d)
+        notes.append(f"intersects_first: the same face on {float((a == b).mean()):.6f} of the rays")
+    except ImportError as e:
+        print(f"skipped trimesh + embreex: {e}", file=sys.stderr)
+
+    def timed(fn):
+        t0 = time.perf_counter()
+        r = fn()
+        dt = time.perf_counter() - t0
+        return r if isinstance(r, float) else dt
+
+    rows = []
+    for method, mine in ours.items():
+        for peer, methods in peers.items():
+            if method not in methods:
+                continue
+            t_ours, t_peer, ratio = [], [], []
+            for _ in range(repeat):
+                a, b = timed(mine), timed(methods[method])
+                t_ours.append(a)
+                t_peer.append(b)
+                ratio.append(b / a)
+            med = statistics.median
+            rows.append((method, med(t_ours), peer, med(t_peer), med(ratio)))
+    return rows, notes, len(rays)
 
 
 def bench_methods(v, f, rays, n_points, repeat):
@@ -346,7 +472,25 @@ def main():
     ap.add_argument("--points", type=int, default=1_000_000, help="query points for --methods and --neighbours")
     ap.add_argument("--spatial", action="store_true", help="time kdsample.spatial against scipy's cKDTree and pykdtree")
     ap.add_argument("--queries", type=int, default=200_000, help="query points for --spatial")
+    ap.add_argument("--table", action="store_true", help="every method against the fastest installed peer")
     a = ap.parse_args()
+    if a.table:
+        points = a.points if a.points != 1_000_000 else 200_000
+        print(f"both cores, {a.size} x {a.size} pinhole rays, {points} points, medians of {a.repeat} rounds")
+        print("| scene | method | kdsample s | peer | peer s | kdsample speed / peer |")
+        print("|---|---|---|---|---|---|")
+        for scene in a.scene:
+            try:
+                v, f = kdsample.load(scene)
+            except (OSError, ValueError) as e:
+                ap.exit(2, f"bench.py: {e}\n")
+            rows, notes, _ = bench_table(v, f, a.size, points, a.repeat)
+            name = f"{scene.split('/')[-1]} ({len(f)} triangles)"
+            for method, ours, peer, theirs, ratio in rows:
+                print(f"| {name} | {method} | {ours:.3f} | {peer} | {theirs:.3f} | {ratio:.2f}x |", flush=True)
+            for n in notes:
+                print(f"{name}: {n}", file=sys.stderr)
+        return
     if a.spatial:
         rng = np.random.default_rng(4)
         clouds = []

@@ -135,4 +135,3 @@ pub fn brute_force_spheres<'py>(
         ],
     )
 }
-

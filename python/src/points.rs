@@ -16,7 +16,13 @@ impl KdTree {
     /// otherwise; `inf` and `len(tree)` where the tree has fewer than `k` points. Exact; ties go to
     /// the lower index. For a tree over points.
     #[pyo3(signature = (x, k=1, nthreads=0))]
-    fn query<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, k: usize, nthreads: usize) -> PyResult<Bound<'py, PyTuple>> {
+    fn query<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        k: usize,
+        nthreads: usize,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let tree = self.exact_points()?;
         if k == 0 {
             return Err(PyValueError::new_err("k: must be >= 1"));

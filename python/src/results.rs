@@ -100,11 +100,8 @@ impl Columns {
         lead: &[usize],
         ids: impl Fn(u32) -> (u32, u32),
     ) -> PyResult<()> {
-        let (geometry, prims): (Vec<u32>, Vec<u32>) = self
-            .face
-            .into_iter()
-            .map(|f| if f == INVALID_ID { (INVALID_ID, INVALID_ID) } else { ids(f) })
-            .unzip();
+        let (geometry, prims): (Vec<u32>, Vec<u32>) =
+            self.face.into_iter().map(|f| if f == INVALID_ID { (INVALID_ID, INVALID_ID) } else { ids(f) }).unzip();
         d.set_item("geometry_ids", shaped(py, geometry, lead, &[])?)?;
         d.set_item("primitive_ids", shaped(py, prims, lead, &[])?)?;
         d.set_item("primitive_uvs", shaped(py, self.uv, lead, &[2])?)?;

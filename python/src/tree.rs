@@ -123,7 +123,12 @@ impl BuildOptions {
 
     /// A triangle tree over the scene `scene()` makes, built without the GIL on the pool (an empty
     /// tree when `empty`: no faces to build over).
-    fn surface(self, py: Python<'_>, empty: bool, scene: impl FnOnce() -> kd::Result<Scene> + Send) -> PyResult<KdTree> {
+    fn surface(
+        self,
+        py: Python<'_>,
+        empty: bool,
+        scene: impl FnOnce() -> kd::Result<Scene> + Send,
+    ) -> PyResult<KdTree> {
         let BuildOptions { params, spec, pool } = self;
         if empty {
             let stats = TreeStats::default();
@@ -443,9 +448,7 @@ impl KdTree {
         match &self.shape {
             Shape::Triangles(a) => Ok(Some(a)),
             Shape::NoTriangles => Ok(None),
-            _ => Err(PyValueError::new_err(
-                "this KdTree is over points (no faces): surface queries need triangles",
-            )),
+            _ => Err(PyValueError::new_err("this KdTree is over points (no faces): surface queries need triangles")),
         }
     }
 

@@ -248,13 +248,14 @@ def test_builder_kwarg_builds_with_another_builder_and_the_same_answers():
         kdsample.KdTree(v, f, builder="fastest")
 
 
-def test_bench_script_answers_a_missing_mesh_in_one_line(tmp_path):
+@pytest.mark.parametrize("mode", [[], ["--table"], ["--spatial"]])
+def test_bench_script_answers_a_missing_mesh_in_one_line(tmp_path, mode):
     import subprocess
     import sys
 
     bench = Path(__file__).resolve().parents[1] / "bench.py"
     missing = tmp_path / "MISSING.ply.gz"
-    out = subprocess.run([sys.executable, str(bench), str(missing)], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, str(bench), str(missing), *mode], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and str(missing) in lines[0] and "Traceback" not in out.stderr, out.stderr
