@@ -1,7 +1,8 @@
 //! Geometric primitives: boxes, rays and the watertight ray/triangle test.
 //!
 //! Everything is `f32`, as in pbrt and Embree; robustness comes from the watertight test
-//! (Woop, Benthin & Wald 2013) and conservative traversal, not from wider floats.
+//! (Woop, Benthin & Wald 2013) and conservative traversal, not from wider floats. The exception is the
+//! closest point of a triangle ([`closest_point_on_triangle_f64`]), evaluated in f64 from the f32 corners.
 
 use glam::{Vec3, Vec4};
 
@@ -9,7 +10,7 @@ pub mod closest;
 pub mod sphere;
 pub mod wide;
 
-pub use closest::closest_point_on_triangle;
+pub use closest::{closest_point_on_triangle, closest_point_on_triangle_f64};
 pub use sphere::Sphere;
 
 /// Axis-aligned bounding box, closed on both ends. `EMPTY` has `lo > hi`.

@@ -55,6 +55,8 @@ impl Intersections {
 /// The surface point nearest a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClosestPoint {
+    /// The point, evaluated in f64 and rounded to f32 (within half an ulp per coordinate of the
+    /// float64 nearest point of the f32 triangles).
     pub point: Vec3,
     /// The caller's face (as [`RayHit::face`]) and the scene's triangle index.
     pub face: u32,
@@ -64,7 +66,7 @@ pub struct ClosestPoint {
     pub v: f32,
     /// Unit geometric normal of the triangle.
     pub normal: Vec3,
-    /// Distance from the query point.
+    /// Distance from the query point (the f64 distance, rounded).
     pub distance: f32,
 }
 
@@ -171,7 +173,7 @@ impl Accel {
             u: n.u,
             v: n.v,
             normal: triangle_normal(p0, p1, p2),
-            distance: n.dist2.sqrt(),
+            distance: n.dist2_f64.sqrt() as f32,
         })
     }
 

@@ -307,7 +307,7 @@ fn sampled_and_refined_trees_list_the_full_trees_intersections_and_closest_point
         let want = brute_nearest_triangle(&soup, *p).unwrap();
         let cp = cp.unwrap();
         assert_eq!((cp.point, cp.prim), (want.point, want.prim));
-        assert_eq!(cp.distance, want.dist2.sqrt());
+        assert_eq!(cp.distance, want.dist2_f64.sqrt() as f32);
     }
 }
 

@@ -1,13 +1,23 @@
 //! The point of a triangle nearest a query point, for closest-point and distance queries.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 /// The point of triangle `(p0, p1, p2)` nearest `p` and its barycentric weights `(u, v)` of `p1` and
-/// `p2` (the point is `(1 - u - v) p0 + u p1 + v p2`), by the Voronoi regions of the corners, edges
-/// and face (Ericson, *Real-Time Collision Detection*, 5.1.5). Degenerate triangles give a point of
-/// their segment or corner. Deterministic: the same inputs give the same bits, so a tree and brute
-/// force agree on every distance.
+/// `p2` (the point is `(1 - u - v) p0 + u p1 + v p2`): [`closest_point_on_triangle_f64`] on the
+/// widened inputs, rounded to f32.
 pub fn closest_point_on_triangle(p: Vec3, p0: Vec3, p1: Vec3, p2: Vec3) -> (Vec3, f32, f32) {
+    let (q, u, v) = closest_point_on_triangle_f64(p.as_dvec3(), p0.as_dvec3(), p1.as_dvec3(), p2.as_dvec3());
+    (q.as_vec3(), u as f32, v as f32)
+}
+
+/// [`closest_point_on_triangle`] in f64, by the Voronoi regions of the corners, edges and face
+/// (Ericson, *Real-Time Collision Detection*, 5.1.5). In f64 because the regions' tests are
+/// differences of products of dot products, which cancel in f32 when `p` is far from a small
+/// triangle, and because neighbouring triangles' distances must be told apart finer than f32 can
+/// (two points 1e-4 apart on a sphere's neighbouring faces can be float32-equally near). Degenerate
+/// triangles give a point of their segment or corner. Deterministic: the same inputs give the same
+/// bits, so a tree and brute force agree on every distance.
+pub fn closest_point_on_triangle_f64(p: DVec3, p0: DVec3, p1: DVec3, p2: DVec3) -> (DVec3, f64, f64) {
     let (ab, ac, ap) = (p1 - p0, p2 - p0, p - p0);
     let (d1, d2) = (ab.dot(ap), ac.dot(ap));
     if d1 <= 0.0 && d2 <= 0.0 {
@@ -49,8 +59,8 @@ pub fn closest_point_on_triangle(p: Vec3, p0: Vec3, p1: Vec3, p2: Vec3) -> (Vec3
 }
 
 /// The nearest point of the three edges (for degenerate triangles).
-fn nearest_edge_point(p: Vec3, p0: Vec3, p1: Vec3, p2: Vec3) -> (Vec3, f32, f32) {
-    let seg = |a: Vec3, b: Vec3| {
+fn nearest_edge_point(p: DVec3, p0: DVec3, p1: DVec3, p2: DVec3) -> (DVec3, f64, f64) {
+    let seg = |a: DVec3, b: DVec3| {
         let d = b - a;
         let len2 = d.length_squared();
         let s = if len2 > 0.0 { ((p - a).dot(d) / len2).clamp(0.0, 1.0) } else { 0.0 };

@@ -1,6 +1,8 @@
 //! The nearest triangle to a point: a walk down the tree, near child first, that drops every cell
 //! farther than the best distance found so far (a shrinking ball). Exact: the answer is the one
-//! testing every triangle gives, bit for bit.
+//! testing every triangle gives, bit for bit. Each triangle's nearest point and distance are
+//! evaluated in f64 ([`closest_point_on_triangle_f64`]) and candidates compared by the f64 distance;
+//! the cells' and triangles' boxes are rejected in f32, with a slack.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -10,22 +12,25 @@ use glam::Vec3;
 use super::layout::with_child_rule;
 use super::query::TriangleAccel;
 use super::traverse::{Counters, NoCounters};
-use crate::geometry::{Aabb, closest_point_on_triangle};
+use crate::geometry::{Aabb, closest_point_on_triangle_f64};
 use crate::kdtree::node::{ChildOrder, DepthFirst};
 use crate::kdtree::{KdNode, KdTree};
 
 /// A triangle's point nearest a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Nearest {
-    /// The nearest point of the triangle.
+    /// The nearest point of the triangle (the f32 rounding of the f64 point).
     pub point: Vec3,
     /// The triangle's index (as the tree's primitives).
     pub prim: u32,
     /// Barycentric weights of the triangle's corners 1 and 2 at `point`.
     pub u: f32,
     pub v: f32,
-    /// Squared distance from the query point to `point`.
+    /// Squared distance from the query point to the triangle, rounded to f32 (`dist2_f64` rounded).
     pub dist2: f32,
+    /// Squared distance from the query point to the triangle's f64 nearest point: what candidates are
+    /// compared by.
+    pub dist2_f64: f64,
 }
 
 impl Nearest {
@@ -34,7 +39,7 @@ impl Nearest {
     fn beats(&self, best: &Option<Nearest>) -> bool {
         match best {
             None => true,
-            Some(b) => self.dist2 < b.dist2 || (self.dist2 == b.dist2 && self.prim < b.prim),
+            Some(b) => self.dist2_f64 < b.dist2_f64 || (self.dist2_f64 == b.dist2_f64 && self.prim < b.prim),
         }
     }
 }
@@ -43,8 +48,17 @@ impl Nearest {
 #[inline]
 fn nearest_of(tris: &[[Vec3; 3]], prim: u32, p: Vec3) -> Nearest {
     let [a, b, c] = tris[prim as usize];
-    let (point, u, v) = closest_point_on_triangle(p, a, b, c);
-    Nearest { point, prim, u, v, dist2: (point - p).length_squared() }
+    nearest_point(p, a, b, c, prim)
+}
+
+/// The point of triangle `(a, b, c)` (index `prim`) nearest `p`, evaluated in f64: the one test of
+/// brute force and the tree.
+#[inline(always)]
+fn nearest_point(p: Vec3, a: Vec3, b: Vec3, c: Vec3, prim: u32) -> Nearest {
+    let p64 = p.as_dvec3();
+    let (q, u, v) = closest_point_on_triangle_f64(p64, a.as_dvec3(), b.as_dvec3(), c.as_dvec3());
+    let dist2_f64 = (q - p64).length_squared();
+    Nearest { point: q.as_vec3(), prim, u: u as f32, v: v as f32, dist2: dist2_f64 as f32, dist2_f64 }
 }
 
 /// Squared distance from `p` to the closed box `b` (0 inside).
@@ -56,9 +70,12 @@ fn box_dist2(b: &Aabb, p: Vec3) -> f32 {
 
 /// The triangle of `tris` (indexed as the tree's primitives) nearest `p`, None when there is none.
 ///
-/// A cell is skipped only when its distance exceeds the best distance by more than a rounding slack
-/// scaled to the coordinates' magnitude: the nearest point of the winning triangle lies in some leaf's
-/// cell, so that leaf is never skipped, whatever the rounding of the two distances.
+/// A cell is skipped only when its f32 distance exceeds the best (f64) distance by more than a
+/// rounding slack scaled to the coordinates' magnitude M (1e-5 M): the nearest point of the winning
+/// triangle lies in some leaf's cell, whose exact distance is at most the winner's, and the cell's
+/// f32 distance errs by a few ulps of M (the box's differences, squares and sum), the reach's
+/// rounding to f32 by an ulp of the reach (at most about 2M), the f64 distance by far less; so that
+/// leaf is never skipped. The same holds for a triangle's own box, tested before the triangle.
 pub fn nearest_triangle(tree: &KdTree, tris: &[[Vec3; 3]], p: Vec3) -> Option<Nearest> {
     let prims = tree.prim_indices();
     let (mut best, mut reach) = (None, (f32::INFINITY, slack(&tree.bounds(), p)));
@@ -100,18 +117,18 @@ impl TriangleAccel {
     }
 }
 
-/// Tests triangle `prim` against the best so far; `reach` is (best distance + slack)^2.
+/// Tests triangle `prim` against the best so far; `reach` is (best distance + slack)^2 in f32 (for
+/// the f32 box distances) and the slack.
 #[inline(always)]
 fn consider(p: Vec3, a: Vec3, b: Vec3, c: Vec3, prim: u32, best: &mut Option<Nearest>, reach: &mut (f32, f32)) {
     // The triangle's box is nearer than the triangle: skip it when that is out of reach.
     if box_dist2(&Aabb::new(a.min(b).min(c), a.max(b).max(c)), p) > reach.0 {
         return;
     }
-    let (point, u, v) = closest_point_on_triangle(p, a, b, c);
-    let cand = Nearest { point, prim, u, v, dist2: (point - p).length_squared() };
+    let cand = nearest_point(p, a, b, c, prim);
     if cand.beats(best) {
-        let d = cand.dist2.sqrt() + reach.1;
-        reach.0 = d * d;
+        let d = cand.dist2_f64.sqrt() + reach.1 as f64;
+        reach.0 = (d * d) as f32;
         *best = Some(cand);
     }
 }
