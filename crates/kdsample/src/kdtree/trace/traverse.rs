@@ -164,7 +164,11 @@ impl RaySetup {
     pub fn new(bounds: &Aabb, ray: &Ray) -> Option<Self> {
         // Plain arrays: indexing a glam vector by a run-time axis compiles to a branch per access.
         let inv_v = ray.dir.recip();
-        let (t0, t1) = bounds.clip_ray_inv(ray, inv_v)?;
+        // The root cell along the whole line first, clipped to the ray's range below, after the entry
+        // is widened (see the end).
+        let line = Ray { t_min: f32::NEG_INFINITY, t_max: f32::INFINITY, ..*ray };
+        let (enter, leave) = bounds.clip_ray_inv(&line, inv_v)?;
+        let (t0, t1) = (enter.max(ray.t_min), leave.min(ray.t_max));
         // The rounding bound of every plane distance that matters: those inside the clipped range
         // [t0, t1] (or within `tol` of it) have |t_split| <= max(|t0|, |t1|) + tol, and their error is
         // below `TOL` of that plus the origin's share |o| / |d|, largest over the axes the ray is not
@@ -173,6 +177,18 @@ impl RaySetup {
         let err = (ray.origin.abs() * inv_v.abs()).to_array();
         let err = (0..3).fold(0.0f32, |m, a| if inv_v[a].is_finite() && err[a] > m { err[a] } else { m });
         let tol = (max_or_second(t0.abs(), t1.abs()) + err) * TOL;
+        // The root cell's entry gets the slack every split plane gets: a hit on the box's boundary
+        // (every face of a mesh's bounding box, often a split plane's edge or vertex too) is rounded by
+        // the watertight test as often below the entry `t` as computed here as above it. Unwidened, a
+        // ray entering at a vertex found the hit of the first leaf an ulp below `t0`; every other
+        // cell then started at `t0`, beyond that hit, and was skipped with the other triangles at the
+        // vertex, whose rounded `t` could be an ulp lower still (brute force's answer); and a ray
+        // whose `t_max` was such a hit's `t` missed the root cell altogether (any hit: false). The
+        // ray's own `t_min` needs none: no hit is below it.
+        let t0 = (enter - tol).max(ray.t_min);
+        if !(t0 <= t1) {
+            return None;
+        }
         // The child a ray meets first is fixed per axis by its direction's sign: `below` when it moves
         // up the axis. A sign bit, not `> 0`, so that a ray parallel to the plane (`dir` = +-0, `inv` =
         // +-inf) gets a `t_split` of the matching infinity: +inf (never reaches the plane) on the near
