@@ -169,6 +169,79 @@ def pinhole_view(v, f, size):
     return kdsample.create_rays_pinhole(45.0, c, eye, [0.0, 1.0, 0.0], size, size).reshape(-1, 6)
 
 
+def uv_sphere(seg=64, stacks=32):
+    """A unit UV sphere with shared vertices (float32 corners, uint32 faces)."""
+    th = np.pi * np.arange(1, stacks) / stacks
+    ph = 2 * np.pi * np.arange(seg) / seg
+    ring = np.stack(np.broadcast_arrays(np.sin(th)[:, None] * np.cos(ph), np.sin(th)[:, None] * np.sin(ph), np.cos(th)[:, None]), -1)
+    v = np.vstack([[0, 0, 1], ring.reshape(-1, 3), [0, 0, -1]]).astype(np.float32)
+    at = lambda i, j: 1 + (i - 1) * seg + j % seg  # noqa: E731
+    j = np.arange(seg)
+    faces = [np.stack([np.zeros(seg, int), at(1, j), at(1, j + 1)], 1)]
+    for i in range(1, stacks - 1):
+        a, b, c, d = at(i, j), at(i, j + 1), at(i + 1, j), at(i + 1, j + 1)
+        faces += [np.stack([a, c, d], 1), np.stack([a, d, b], 1)]
+    faces.append(np.stack([at(stacks - 1, j), np.full(seg, len(v) - 1), at(stacks - 1, j + 1)], 1))
+    return v, np.vstack(faces).astype(np.uint32)
+
+
+def closest_points_f64(v, f, pts, chunk=128):
+    """The nearest surface point of each point by testing every triangle in float64 (numpy), the plain
+    way: the projection onto the plane when inside, else the nearest point of the three edges."""
+    a, b, c = (v[f[:, k]].astype(np.float64) for k in range(3))
+    n = np.cross(b - a, c - a)
+    out = np.empty((len(pts), 3))
+    for s in range(0, len(pts), chunk):
+        p = pts[s : s + chunk, None, :].astype(np.float64)
+        q = p - n * (np.einsum("ptk,tk->pt", p - a, n) / np.einsum("tk,tk->t", n, n))[..., None]
+        inside = np.ones(q.shape[:2], bool)
+        for s0, t0 in ((a, b), (b, c), (c, a)):
+            inside &= np.einsum("ptk,tk->pt", np.cross(t0 - s0, q - s0), n) >= 0
+        best = np.where(inside[..., None], q, np.inf)
+        for s0, t0 in ((a, b), (b, c), (c, a)):
+            e = t0 - s0
+            u = np.clip(np.einsum("ptk,tk->pt", p - s0, e) / np.einsum("tk,tk->t", e, e), 0, 1)
+            cand = s0 + u[..., None] * e
+            closer = np.linalg.norm(cand - p, axis=-1) < np.linalg.norm(best - p, axis=-1)
+            best = np.where(closer[..., None], cand, best)
+        d = np.linalg.norm(best - p, axis=-1)
+        out[s : s + chunk] = best[np.arange(len(p)), d.argmin(1)]
+    return out
+
+
+def closest_point_errors(n=5000, seed=6):
+    """Median and max distance of kdsample's and Open3D's closest points from a float64 reference, on a
+    UV sphere at points near its shared vertices and edges (pushed off the surface by 1e-3 to 0.5)."""
+    v, f = uv_sphere()
+    rng = np.random.default_rng(seed)
+    face, corner = f[rng.integers(0, len(f), n)], rng.integers(0, 3, n)
+    k = np.arange(n)
+    midpoints = (v[face[k, corner]].astype(np.float64) + v[face[k, (corner + 1) % 3]]) / 2
+    base = np.where((rng.random(n) < 0.5)[:, None], v[rng.integers(0, len(v), n)], midpoints)
+    h = 10 ** rng.uniform(-3, np.log10(0.5), n) * rng.choice([-1, 1], n)
+    pts = (base + base / np.linalg.norm(base, axis=1, keepdims=True) * h[:, None]).astype(np.float32)
+    ref = closest_points_f64(v, f, pts)
+    got = {"kdsample": kdsample.KdTree(v, f).compute_closest_points(pts)["points"]}
+    try:
+        import open3d as o3d
+
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+        got["Open3D"] = scene.compute_closest_points(o3d.core.Tensor(pts))["points"].numpy()
+    except ImportError as e:
+        print(f"skipped Open3D: {e}", file=sys.stderr)
+    p64 = pts.astype(np.float64)
+    d_ref = np.linalg.norm(ref - p64, axis=1)
+    out = {}
+    for name, q in got.items():
+        # The point's error, and its distance's excess over the nearest (where two places of the
+        # surface are equally near, either point is right: its distance is).
+        err = np.linalg.norm(q - ref, axis=1)
+        excess = np.linalg.norm(q.astype(np.float64) - p64, axis=1) - d_ref
+        out[name] = (float(np.median(err)), float(np.percentile(err, 99.9)), float(np.abs(excess).max()))
+    return out
+
+
 def bench_table(v, f, size, n_points, repeat):
     """Rows (method, kdsample s, peer name, peer s, median ratio) of every method against each installed
     peer, and a note on crossing counts that differ from Open3D's."""
@@ -476,6 +549,12 @@ def main():
     a = ap.parse_args()
     if a.table:
         points = a.points if a.points != 1_000_000 else 200_000
+        errs = closest_point_errors()
+        print(
+            "closest points on a UV sphere (64 x 32) near its shared vertices and edges, distance from a float64 "
+            "reference (median and 99.9th percentile of the point's error, largest excess distance): "
+            + ", ".join(f"{k} {m:.3g}, {p:.3g}, {x:.3g}" for k, (m, p, x) in errs.items())
+        )
         print(f"both cores, {a.size} x {a.size} pinhole rays, {points} points, medians of {a.repeat} rounds")
         print("| scene | method | kdsample s | peer | peer s | kdsample speed / peer |")
         print("|---|---|---|---|---|---|")
