@@ -117,8 +117,11 @@ def test_closest_points_and_distances_are_brute_forces():
         got = tree.compute_closest_points(pts)
         np.testing.assert_array_equal(got["points"], want_p)
         np.testing.assert_array_equal(got["primitive_ids"], want_ids)
+        # The distance is the float64 distance to the nearest point, rounded once; the point is rounded
+        # to float32, so the distance from it differs by up to that rounding (half an ulp per coordinate).
         d = tree.compute_distance(pts)
-        np.testing.assert_allclose(d, np.linalg.norm(pts - want_p, axis=1), rtol=1e-6, atol=1e-7)
+        rounding = 2 * np.spacing(np.abs(want_p).max(axis=1))
+        assert (np.abs(d - np.linalg.norm(pts - want_p, axis=1)) <= 1e-6 * d + rounding).all()
         # Barycentrics rebuild the point; normals are the faces' unit normals.
         tri = v[f[got["primitive_ids"]]]
         uv = got["primitive_uvs"]
