@@ -16,6 +16,7 @@ use std::collections::HashMap;
 use glam::Vec3;
 use kdsample::geometry::{Hit, Ray};
 use kdsample::kdtree::crossings::brute_all_hits;
+use kdsample::kdtree::packet::LANES;
 use kdsample::kdtree::query::{Kernel, brute_any_hit, brute_closest_hit};
 use kdsample::kdtree::traverse::NoCounters;
 use kdsample::kdtree::{BuildParams, BuilderKind, KdTree, Preset, Traversal, TriangleAccel, Triangles};
@@ -140,6 +141,11 @@ fn check(name: &str, accel: &mut TriangleAccel, tris: &[[Vec3; 3]], ray: &Ray) -
             accel.all_hits(ray, tris, &mut all_got, &mut NoCounters);
             let key = |h: &Vec<Hit>| h.iter().map(|h| (h.t.to_bits(), h.prim)).collect::<Vec<_>>();
             prop_assert_eq!(key(&all_got), key(&all_want), "{} {:?} {:?} all hits {:?}", name, w, k, ray);
+            // And in a packet, beside copies of the ray pulled back along it.
+            let lanes: Vec<Ray> = (0..3).map(|i| Ray { origin: ray.origin - ray.dir * i as f32, ..*ray }).collect();
+            let mut packet_hits: [Vec<Hit>; LANES] = std::array::from_fn(|_| Vec::new());
+            accel.all_hits_packet(&lanes, tris, &mut packet_hits, &mut NoCounters);
+            prop_assert_eq!(key(&packet_hits[0]), key(&all_want), "{} {:?} {:?} packet all hits {:?}", name, w, k, ray);
         }
     }
     Ok(())
@@ -176,7 +182,7 @@ fn aimed(tris: &[[Vec3; 3]], pick: (usize, u8), o: Vec3) -> Ray {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(
-        std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(24)
+        std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(200)
     ))]
 
     /// Closed grid boxes of several sizes and stacked grid sheets, rays from random origins (far,

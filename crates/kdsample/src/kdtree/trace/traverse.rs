@@ -186,7 +186,7 @@ impl RaySetup {
         // whose `t_max` was such a hit's `t` missed the root cell altogether (any hit: false). The
         // ray's own `t_min` needs none: no hit is below it.
         let t0 = (enter - tol).max(ray.t_min);
-        if !(t0 <= t1) {
+        if t0 > t1 {
             return None;
         }
         // The child a ray meets first is fixed per axis by its direction's sign: `below` when it moves
