@@ -107,7 +107,10 @@ fn check(name: &str, accel: &mut TriangleAccel, tris: &[[Vec3; 3]], ray: &Ray) -
     let mut limited = vec![*ray];
     if let Some(h) = want {
         limited.push(Ray { t_max: h.t, ..*ray });
-        limited.push(Ray { t_max: f32::from_bits(h.t.to_bits() - 1), ..*ray });
+        // Just below it, unless the hit is at the origin (t = 0 has no float below it in range).
+        if h.t > 0.0 {
+            limited.push(Ray { t_max: f32::from_bits(h.t.to_bits() - 1), ..*ray });
+        }
     }
     let mut all_want = Vec::new();
     brute_all_hits(tris, ray, &mut all_want);
@@ -169,6 +172,38 @@ fn rays_entering_a_box_at_a_vertex_hit_brute_forces_triangle() {
             check(&name, &mut accel, &tris, &ray).map_err(|e| panic!("{e}")).unwrap();
         }
     }
+}
+
+/// Proptest's shrunk cases: a ray from (1, 1, 0), a point on the box's face (hit at t = 0), and rays
+/// from an inside point and far points at vertices and edge midpoints of the smallest box.
+#[test]
+fn rays_from_a_point_on_the_surface_hit_at_zero_as_brute_force_does() {
+    let cases: [(i32, &[((usize, u8), Vec3)]); 2] = [
+        (3, &[((2077, 1), Vec3::new(1.0, 1.0, 0.0))]),
+        (
+            1,
+            &[
+                ((4762, 1), Vec3::new(1.2135973, 9.926476, -1.6047413) * 0.25 + Vec3::ONE),
+                ((5843, 0), Vec3::new(7.0, 3.0, -4.0)),
+                ((4810, 4), Vec3::new(3.0, -9.0, -8.0)),
+                ((6036, 0), Vec3::new(-3.0, 0.0, 2.0)),
+            ],
+        ),
+    ];
+    for (n, rays) in cases {
+        let (v, f) = grid_cube(n);
+        let tris = triangles(&v, &f);
+        let mut trees = trees(&tris);
+        for &(pick, o) in rays {
+            let ray = aimed(&tris, pick, o);
+            for (name, accel) in trees.iter_mut() {
+                check(name, accel, &tris, &ray).map_err(|e| panic!("{e}")).unwrap();
+            }
+        }
+    }
+    let (v, f) = grid_cube(3);
+    let ray = aimed(&triangles(&v, &f), (2077, 1), Vec3::new(1.0, 1.0, 0.0));
+    assert_eq!(brute_closest_hit(&triangles(&v, &f), &ray).map(|h| h.t), Some(0.0));
 }
 
 /// A ray from `o` at `target`, a vertex or an edge midpoint of `tris` (by `pick`), or from inside.
