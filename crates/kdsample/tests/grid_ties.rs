@@ -178,7 +178,9 @@ fn rays_entering_a_box_at_a_vertex_hit_brute_forces_triangle() {
 /// from an inside point and far points at vertices and edge midpoints of the smallest box.
 #[test]
 fn rays_from_a_point_on_the_surface_hit_at_zero_as_brute_force_does() {
-    let cases: [(i32, &[((usize, u8), Vec3)]); 2] = [
+    // (a triangle and a corner or edge to aim at, the origin) per ray, rays per grid box.
+    type Aim = ((usize, u8), Vec3);
+    let cases: [(i32, &[Aim]); 2] = [
         (3, &[((2077, 1), Vec3::new(1.0, 1.0, 0.0))]),
         (
             1,
