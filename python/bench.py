@@ -549,6 +549,13 @@ def main():
     a = ap.parse_args()
     if a.table:
         points = a.points if a.points != 1_000_000 else 200_000
+        # Every scene read before anything runs: a bad one is the only line printed.
+        meshes = []
+        for scene in a.scene:
+            try:
+                meshes.append((scene, *kdsample.load(scene)))
+            except (OSError, ValueError) as e:
+                ap.exit(2, f"bench.py: {e}\n")
         errs = closest_point_errors()
         print(
             "closest points on a UV sphere (64 x 32) near its shared vertices and edges, distance from a float64 "
@@ -558,11 +565,7 @@ def main():
         print(f"both cores, {a.size} x {a.size} pinhole rays, {points} points, medians of {a.repeat} rounds")
         print("| scene | method | kdsample s | peer | peer s | kdsample speed / peer |")
         print("|---|---|---|---|---|---|")
-        for scene in a.scene:
-            try:
-                v, f = kdsample.load(scene)
-            except (OSError, ValueError) as e:
-                ap.exit(2, f"bench.py: {e}\n")
+        for scene, v, f in meshes:
             rows, notes, _ = bench_table(v, f, a.size, points, a.repeat)
             name = f"{scene.split('/')[-1]} ({len(f)} triangles)"
             for method, ours, peer, theirs, ratio in rows:
