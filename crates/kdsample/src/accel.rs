@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::geometry::{Hit, Ray};
 use crate::kdtree::packet::LANES;
-use crate::kdtree::query::{BruteForce, FoundIn};
+use crate::kdtree::query::BruteForce;
 use crate::kdtree::traverse::{Counters, NoCounters};
 use crate::kdtree::{BuildParams, KdTree, StartLeaf, Traversal, TreeStats, TriangleAccel};
 use crate::sample::{PrimSet, SampleInfo, SampleSpec};
@@ -218,9 +218,6 @@ pub struct RayHit {
 pub struct Accel {
     pub(crate) accel: TriangleAccel,
     pub(crate) face_ids: Vec<u32>,
-    /// Whether `face_ids[i] == i` for every triangle (a mesh with no degenerate faces or polygons):
-    /// a hit's record then skips the lookup, a cache miss per hit on a large mesh.
-    faces_in_order: bool,
     pub(crate) tris: Vec<[Vec3; 3]>,
     stats: TreeStats,
     sample: Option<SampleInfo>,
@@ -251,7 +248,8 @@ impl Accel {
         let (tree, stats, sample) = set.tree(params, spec, scene.degenerate_skipped)?;
         let PrimSet::Triangles(tris) = set else { unreachable!("built over triangles") };
         let accel = TriangleAccel::new(tree, &tris);
-        Ok(Self::from_saved(accel, scene.face_ids.clone(), tris, stats, sample))
+        let packets = packets_by_default();
+        Ok(Accel { accel, face_ids: scene.face_ids.clone(), tris, stats, sample, packets })
     }
 
     /// An accelerator from saved parts ([`crate::persist`]).
@@ -263,15 +261,13 @@ impl Accel {
         sample: Option<SampleInfo>,
     ) -> Accel {
         let packets = packets_by_default();
-        let faces_in_order = face_ids.iter().enumerate().all(|(i, &f)| f as usize == i);
-        Accel { accel, face_ids, faces_in_order, tris, stats, sample, packets }
+        Accel { accel, face_ids, tris, stats, sample, packets }
     }
 
     /// The closest hit of `ray` within `[ray.t_min, ray.t_max]`.
     #[inline]
     pub fn closest_hit(&self, ray: &Ray) -> Option<RayHit> {
-        let (hit, found) = self.accel.closest_hit_found(ray, &mut NoCounters);
-        hit.map(|h| self.ray_hit_in(h, found))
+        self.accel.closest_hit(ray, &mut NoCounters).map(|h| self.ray_hit(h))
     }
 
     /// Whether anything blocks `ray` within `[ray.t_min, ray.t_max]` (stops at the first blocker).
@@ -284,8 +280,8 @@ impl Accel {
     /// ([`Self::any_hit_from`], [`Self::closest_hit_from`]: a shadow or bounce ray from that hit).
     #[inline]
     pub fn closest_hit_leaf(&self, ray: &Ray) -> (Option<RayHit>, StartLeaf) {
-        let ((h, leaf), found) = self.accel.closest_hit_leaf_found(ray, &mut NoCounters);
-        (h.map(|h| self.ray_hit_in(h, found)), leaf)
+        let (h, leaf) = self.accel.closest_hit_leaf(ray, &mut NoCounters);
+        (h.map(|h| self.ray_hit(h)), leaf)
     }
 
     /// [`Self::any_hit`] of a ray started in `start`: the same answer for any start, faster from the
@@ -298,8 +294,7 @@ impl Accel {
     /// [`Self::closest_hit`] of a ray started in `start` (see [`Self::any_hit_from`]).
     #[inline]
     pub fn closest_hit_from(&self, ray: &Ray, start: StartLeaf) -> Option<RayHit> {
-        let (hit, found) = self.accel.closest_hit_from_found(ray, start, &mut NoCounters);
-        hit.map(|h| self.ray_hit_in(h, found))
+        self.accel.closest_hit_from(ray, start, &mut NoCounters).map(|h| self.ray_hit(h))
     }
 
     /// [`Self::closest_hit_leaf`] of every ray, in parallel, in ray order (as packets of 8 neighbours,
@@ -319,9 +314,7 @@ impl Accel {
     /// camera's adjacent pixels, shadow rays from neighbouring hits to one light). The same answers as
     /// ray by ray.
     pub fn closest_hits_leaf_packet(&self, rays: &[Ray]) -> [(Option<RayHit>, StartLeaf); LANES] {
-        self.accel
-            .closest_hits_packet_found::<true, _>(rays, &mut NoCounters)
-            .map(|((h, s), found)| (h.map(|h| self.ray_hit_in(h, found)), s))
+        self.accel.closest_hits_packet(rays, &mut NoCounters).map(|(h, s)| (h.map(|h| self.ray_hit(h)), s))
     }
 
     /// [`Self::any_hit`] of up to 8 rays traced together (see [`Self::closest_hits_leaf_packet`]):
@@ -365,8 +358,8 @@ impl Accel {
         rays.par_chunks(LANES)
             .with_min_len(CHUNK / LANES)
             .flat_map_iter(|c| {
-                let hits = self.accel.closest_hits_packet_found::<false, _>(c, &mut NoCounters);
-                hits.into_iter().take(c.len()).map(|((h, _), found)| h.map(|h| self.ray_hit_in(h, found)))
+                let hits = self.accel.closest_hits_packet_untracked(c, &mut NoCounters);
+                hits.into_iter().take(c.len()).map(|h| h.map(|h| self.ray_hit(h)))
             })
             .collect()
     }
@@ -422,95 +415,14 @@ impl Accel {
     }
 
     pub(crate) fn ray_hit(&self, h: Hit) -> RayHit {
-        self.ray_hit_in(h, FoundIn::NONE)
-    }
-
-    /// The record of closest hit `h` that the test of leaf `found` gave: the triangle's corners read
-    /// from that leaf's lane block where it holds them (the same floats as `tris`, in cache).
-    #[inline]
-    pub(crate) fn ray_hit_in(&self, h: Hit, found: FoundIn) -> RayHit {
-        let [p0, p1, p2] = self.accel.corners_in(found, h.prim).unwrap_or_else(|| self.tris[h.prim as usize]);
+        let [p0, p1, p2] = self.tris[h.prim as usize];
         RayHit {
             t: h.t,
-            face: if self.faces_in_order { h.prim } else { self.face_ids[h.prim as usize] },
+            face: self.face_ids[h.prim as usize],
             prim: h.prim,
             u: h.u,
             v: h.v,
             normal: (p1 - p0).cross(p2 - p0).normalize_or_zero(),
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::kdtree::query::Kernel;
-
-    /// The record a hit must have: corners and face id from the scene's own arrays.
-    fn from_scene(accel: &Accel, h: &RayHit) -> RayHit {
-        let [p0, p1, p2] = accel.tris[h.prim as usize];
-        RayHit { face: accel.face_ids[h.prim as usize], normal: (p1 - p0).cross(p2 - p0).normalize_or_zero(), ..*h }
-    }
-
-    /// Every closest-hit path reads a hit's corners from the lane block of the leaf that found it;
-    /// its record must equal the one made from the scene's triangles and face ids, bit for bit, with
-    /// face ids in order and out of it (degenerate faces dropped), every kernel and traversal.
-    #[test]
-    fn hit_records_read_from_leaf_blocks_equal_the_scenes_triangles() {
-        let base = Scene::load("builtin:sphereflake:2").unwrap();
-        let soup = base.triangle_soup();
-        let positions: Vec<[f32; 3]> = soup.iter().flatten().map(|p| p.to_array()).collect();
-        let mut faces = Vec::new();
-        for i in 0..soup.len() as u32 {
-            faces.push([3 * i, 3 * i + 1, 3 * i + 2]);
-            if i % 7 == 0 {
-                faces.push([3 * i, 3 * i, 3 * i + 1]); // degenerate: dropped, so later ids shift
-            }
-        }
-        let shifted = Scene::from_indexed(&positions, &faces).unwrap();
-        assert!(shifted.face_ids.iter().enumerate().any(|(i, &f)| f as usize != i));
-        let (c, d) = (base.bounds.center(), base.bounds.extent().length());
-        let rays: Vec<Ray> = (0..4000)
-            .map(|i| {
-                let a = i as f32 * 0.7;
-                let eye = c + d * Vec3::new(a.cos(), 0.3 * (a * 0.3).sin(), a.sin());
-                let aim = c + 0.3 * d * Vec3::new((a * 1.7).sin(), (a * 2.3).cos(), (a * 0.9).sin());
-                Ray::new(eye, aim - eye)
-            })
-            .collect();
-        for scene in [&base, &shifted] {
-            let mut accel = Accel::build(scene, &BuildParams::fast()).unwrap();
-            assert_eq!(accel.faces_in_order, std::ptr::eq(scene, &base));
-            for kernel in Kernel::available() {
-                for traversal in Traversal::ALL {
-                    accel.accel.set_kernel(kernel);
-                    accel.set_traversal(traversal);
-                    let mut hits = 0;
-                    for packets in [true, false] {
-                        accel.set_packets(packets);
-                        let batch = accel.closest_hits(&rays);
-                        let tracked = accel.closest_hits_leaf(&rays);
-                        for (k, r) in rays.iter().enumerate() {
-                            let one = accel.closest_hit(r);
-                            let (leafed, start) = accel.closest_hit_leaf(r);
-                            let from = accel.closest_hit_from(r, start);
-                            let packet =
-                                accel.closest_hits_leaf_packet(&rays[k / 8 * 8..(k / 8 * 8 + 8).min(rays.len())]);
-                            let all = [one, leafed, from, batch[k], tracked[k].0, packet[k % 8].0];
-                            for h in all.iter() {
-                                assert_eq!(h.map(|h| from_scene(&accel, &h)), *h, "ray {k}: {kernel:?} {traversal:?}");
-                            }
-                            assert!(all.iter().all(|h| *h == one), "ray {k}: the paths disagree");
-                            if let (Some(h), found) = accel.accel.closest_hit_found(r, &mut NoCounters) {
-                                // The leaf that found the hit holds it (the scene's copy is only a fallback).
-                                assert_eq!(accel.accel.corners_in(found, h.prim), Some(accel.tris[h.prim as usize]));
-                                hits += 1;
-                            }
-                        }
-                    }
-                    assert!(hits > 1000, "{hits} hits: the rays should hit the flake");
-                }
-            }
         }
     }
 }

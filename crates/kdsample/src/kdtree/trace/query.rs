@@ -266,13 +266,6 @@ impl TriangleAccel {
         self.closest_walk(ray, Walk::Root, counters).0
     }
 
-    /// [`Self::closest_hit`] and the leaf whose test found it (for [`Self::corners_in`]).
-    #[inline]
-    pub(crate) fn closest_hit_found<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, FoundIn) {
-        let (hit, _, found) = self.closest_walk(ray, Walk::Root, counters);
-        (hit, found)
-    }
-
     /// [`Self::closest_hit`], and the leaf that holds the hit's point (a [`StartLeaf`] for rays
     /// leaving that point: [`Self::any_hit_from`], [`Self::closest_hit_from`]). Costs a comparison
     /// per leaf visited.
@@ -280,19 +273,9 @@ impl TriangleAccel {
     pub fn closest_hit_leaf<C: Counters>(&self, ray: &Ray, counters: &mut C) -> (Option<Hit>, StartLeaf) {
         // Make the ropes here, where starts are found, so that the first started ray is not the one
         // that pays for them (a timed shadow pass would count it).
-        self.closest_hit_leaf_found(ray, counters).0
-    }
-
-    /// [`Self::closest_hit_leaf`] and the leaf whose test found the hit (for [`Self::corners_in`]).
-    #[inline]
-    pub(crate) fn closest_hit_leaf_found<C: Counters>(
-        &self,
-        ray: &Ray,
-        counters: &mut C,
-    ) -> ((Option<Hit>, StartLeaf), FoundIn) {
         self.ropes();
-        let (hit, leaf, found) = self.closest_walk(ray, Walk::Track, counters);
-        ((hit, StartLeaf(leaf)), found)
+        let (hit, leaf) = self.closest_walk(ray, Walk::Track, counters);
+        (hit, StartLeaf(leaf))
     }
 
     /// [`Self::closest_hit`] of a ray that starts in (or near) the leaf `start`: it walks from that
@@ -301,30 +284,6 @@ impl TriangleAccel {
     #[inline]
     pub fn closest_hit_from<C: Counters>(&self, ray: &Ray, start: StartLeaf, counters: &mut C) -> Option<Hit> {
         self.closest_walk(ray, Walk::from_start(start), counters).0
-    }
-
-    /// [`Self::closest_hit_from`] and the leaf whose test found the hit (for [`Self::corners_in`]).
-    #[inline]
-    pub(crate) fn closest_hit_from_found<C: Counters>(
-        &self,
-        ray: &Ray,
-        start: StartLeaf,
-        counters: &mut C,
-    ) -> (Option<Hit>, FoundIn) {
-        let (hit, _, found) = self.closest_walk(ray, Walk::from_start(start), counters);
-        (hit, found)
-    }
-
-    /// The corners of triangle `prim` as the lane block of the leaf `found` holds them (the same
-    /// floats as the scene's), or None when that leaf does not hold it. A hit's record reads them
-    /// here, from the lines its leaf test just loaded, instead of from the scene's copy (a cache miss
-    /// per hit on a large mesh).
-    #[inline]
-    pub(crate) fn corners_in(&self, found: FoundIn, prim: u32) -> Option<[Vec3; 3]> {
-        let (block, stride, prims) = self.leaf_block(found.first as usize, found.count as usize);
-        let lane = prims.iter().position(|&p| p == prim)?;
-        let at = |row: usize| block[row * stride + lane];
-        Some(std::array::from_fn(|c| Vec3::new(at(3 * c), at(3 * c + 1), at(3 * c + 2))))
     }
 
     /// Whether any triangle is hit within `[ray.t_min, ray.t_max]` (shadow rays); stops at the first.
@@ -341,7 +300,7 @@ impl TriangleAccel {
     }
 
     #[inline(always)]
-    fn closest_walk<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32, FoundIn) {
+    fn closest_walk<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
         match self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `set_kernel` and `new` only select a kernel whose features were detected.
@@ -368,13 +327,13 @@ impl TriangleAccel {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn closest_hit_avx2<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32, FoundIn) {
+    fn closest_hit_avx2<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
         self.closest_hit_w::<Avx2, C>(ray, walk, counters)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,avx512f")]
-    fn closest_hit_avx512<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32, FoundIn) {
+    fn closest_hit_avx512<C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
         self.closest_hit_w::<Avx512, C>(ray, walk, counters)
     }
 
@@ -391,12 +350,7 @@ impl TriangleAccel {
     }
 
     #[inline(always)]
-    fn closest_hit_w<W: LeafTest, C: Counters>(
-        &self,
-        ray: &Ray,
-        walk: Walk,
-        counters: &mut C,
-    ) -> (Option<Hit>, u32, FoundIn) {
+    fn closest_hit_w<W: LeafTest, C: Counters>(&self, ray: &Ray, walk: Walk, counters: &mut C) -> (Option<Hit>, u32) {
         let wt = WatertightRay::new(ray);
         match wt.dominant_axis() {
             0 => self.closest_hit_axis::<0, W, C>(ray, &wt, walk, counters),
@@ -422,18 +376,11 @@ impl TriangleAccel {
         wt: &WatertightRay,
         walk: Walk,
         counters: &mut C,
-    ) -> (Option<Hit>, u32, FoundIn) {
+    ) -> (Option<Hit>, u32) {
         let mut t_best = ray.t_max;
-        let mut leaf = ClosestLeaf::<KZ, W> {
-            accel: self,
-            wt,
-            t_min: ray.t_min,
-            best: None,
-            found: FoundIn::NONE,
-            width: PhantomData,
-        };
+        let mut leaf = ClosestLeaf::<KZ, W> { accel: self, wt, t_min: ray.t_min, best: None, width: PhantomData };
         let at_best = self.traverse::<true, W, C, _>(ray, walk, &mut t_best, counters, &mut leaf);
-        (leaf.best, if leaf.best.is_some() { at_best } else { NO_LEAF }, leaf.found)
+        (leaf.best, if leaf.best.is_some() { at_best } else { NO_LEAF })
     }
 
     #[inline(always)]
@@ -592,38 +539,33 @@ impl TriangleAccel {
         rays: &[Ray],
         counters: &mut C,
     ) -> [(Option<Hit>, StartLeaf); LANES] {
-        self.closest_hits_packet_found::<true, C>(rays, counters).map(|(h, _)| h)
+        self.ropes();
+        self.closest_packets::<true, C>(rays, counters)
     }
 
     /// [`Self::closest_hit`] of up to [`LANES`] rays as packets (see [`Self::closest_hits_packet`]);
     /// the start leaves are left at [`StartLeaf::NONE`].
     pub fn closest_hits_packet_untracked<C: Counters>(&self, rays: &[Ray], counters: &mut C) -> [Option<Hit>; LANES] {
-        self.closest_hits_packet_found::<false, C>(rays, counters).map(|(h, _)| h.0)
+        self.closest_packets::<false, C>(rays, counters).map(|h| h.0)
     }
 
-    /// [`Self::closest_hits_packet`] (`TRACK`) or [`Self::closest_hits_packet_untracked`], with the
-    /// leaf whose test found each hit (for [`Self::corners_in`]).
     #[inline(always)]
-    pub(crate) fn closest_hits_packet_found<const TRACK: bool, C: Counters>(
+    fn closest_packets<const TRACK: bool, C: Counters>(
         &self,
         rays: &[Ray],
         counters: &mut C,
-    ) -> [PacketHit; LANES] {
+    ) -> [(Option<Hit>, StartLeaf); LANES] {
         assert!(rays.len() <= LANES, "at most {LANES} rays per packet");
-        if TRACK {
-            self.ropes();
-        }
-        let mut out = [((None, StartLeaf::NONE), FoundIn::NONE); LANES];
+        let mut out = [(None, StartLeaf::NONE); LANES];
         let lane_rays = LaneRays::new(rays);
         for_sign_groups(rays, |lanes| {
             let i = lanes.trailing_zeros() as usize;
             if lanes.count_ones() > 1 {
                 self.closest_packet::<TRACK, C>(rays, &lane_rays, lanes, &mut out, counters);
             } else if TRACK {
-                out[i] = self.closest_hit_leaf_found(&rays[i], counters);
+                out[i] = self.closest_hit_leaf(&rays[i], counters);
             } else {
-                let (hit, found) = self.closest_hit_found(&rays[i], counters);
-                out[i] = ((hit, StartLeaf::NONE), found);
+                out[i].0 = self.closest_hit(&rays[i], counters);
             }
         });
         out
@@ -652,7 +594,7 @@ impl TriangleAccel {
         rays: &[Ray],
         lr: &LaneRays,
         lanes: u32,
-        out: &mut [PacketHit; LANES],
+        out: &mut [(Option<Hit>, StartLeaf); LANES],
         counters: &mut C,
     ) {
         match self.kernel {
@@ -683,7 +625,7 @@ impl TriangleAccel {
         rays: &[Ray],
         lr: &LaneRays,
         lanes: u32,
-        out: &mut [PacketHit; LANES],
+        out: &mut [(Option<Hit>, StartLeaf); LANES],
         counters: &mut C,
     ) {
         self.closest_packet_w::<TRACK, Avx2, Avx8, C>(rays, lr, lanes, out, counters)
@@ -701,18 +643,12 @@ impl TriangleAccel {
         rays: &[Ray],
         lr: &LaneRays,
         lanes: u32,
-        out: &mut [PacketHit; LANES],
+        out: &mut [(Option<Hit>, StartLeaf); LANES],
         counters: &mut C,
     ) {
         let p = Packet::new(&self.tree.bounds, rays, lanes);
         let mut t_best = lr.t_max;
-        let mut leaf = ClosestPacket::<W> {
-            accel: self,
-            rays: lr,
-            best: [None; LANES],
-            found: [FoundIn::NONE; LANES],
-            width: PhantomData,
-        };
+        let mut leaf = ClosestPacket::<W> { accel: self, rays: lr, best: [None; LANES], width: PhantomData };
         let mut at_best = [NO_LEAF; LANES];
         self.packet_walk::<TRACK, L, C, _>(&p, &mut t_best, counters, &mut leaf, &mut at_best);
         let mut m = lanes;
@@ -720,7 +656,7 @@ impl TriangleAccel {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
             let best = leaf.best[i];
-            out[i] = ((best, StartLeaf(if best.is_some() { at_best[i] } else { NO_LEAF })), leaf.found[i]);
+            out[i] = (best, StartLeaf(if best.is_some() { at_best[i] } else { NO_LEAF }));
         }
     }
 
@@ -803,8 +739,6 @@ struct ClosestPacket<'a, W> {
     accel: &'a TriangleAccel,
     rays: &'a LaneRays,
     best: [Option<Hit>; LANES],
-    /// The leaf whose test set each lane's `best`.
-    found: [FoundIn; LANES],
     width: PhantomData<W>,
 }
 
@@ -818,14 +752,10 @@ impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut ClosestPacket<'_, W> {
             m &= m - 1;
             c.tests(count);
             let (wt, t_min, tb, best) = (&self.rays.wts[i], self.rays.t_min[i], &mut t_best[i], &mut self.best[i]);
-            let before = best_prim(best);
             match wt.dominant_axis() {
                 0 => W::closest::<0>(wt, block, stride, prims, t_min, tb, best),
                 1 => W::closest::<1>(wt, block, stride, prims, t_min, tb, best),
                 _ => W::closest::<2>(wt, block, stride, prims, t_min, tb, best),
-            }
-            if best_prim(best) != before {
-                self.found[i] = FoundIn::leaf(first, count);
             }
         }
         0
@@ -866,34 +796,6 @@ impl<W: LeafTest, C: Counters> PacketLeaf<C> for &mut AnyPacket<'_, W> {
 }
 
 const NO_LEAF: u32 = u32::MAX;
-
-/// The leaf whose test found a closest hit: its first lane and triangle count. The hit's triangle
-/// is in that leaf's lane block ([`TriangleAccel::corners_in`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct FoundIn {
-    first: u32,
-    count: u32,
-}
-
-impl FoundIn {
-    /// No leaf (no hit): [`TriangleAccel::corners_in`] answers None.
-    pub(crate) const NONE: FoundIn = FoundIn { first: 0, count: 0 };
-
-    #[inline(always)]
-    fn leaf(first: usize, count: usize) -> FoundIn {
-        FoundIn { first: first as u32, count: count as u32 }
-    }
-}
-
-/// A packet lane's closest hit, its start leaf (when tracked) and the leaf whose test found it.
-pub(crate) type PacketHit = ((Option<Hit>, StartLeaf), FoundIn);
-
-/// The triangle of a closest hit so far (`u32::MAX` for none): a leaf test changed the hit when it
-/// changed this (a triangle met again in a later leaf gives the same hit, bit for bit).
-#[inline(always)]
-fn best_prim(best: &Option<Hit>) -> u32 {
-    best.map_or(u32::MAX, |h| h.prim)
-}
 
 /// Where a walk starts: from the root, from the root noting the leaf of the closest hit, or in a leaf.
 #[derive(Clone, Copy)]
@@ -981,8 +883,6 @@ struct ClosestLeaf<'a, const KZ: usize, W> {
     wt: &'a WatertightRay,
     t_min: f32,
     best: Option<Hit>,
-    /// The leaf whose test set `best`.
-    found: FoundIn,
     width: PhantomData<W>,
 }
 
@@ -991,11 +891,7 @@ impl<const KZ: usize, W: LeafTest, C: Counters> LeafVisitor<C> for &mut ClosestL
     fn leaf(&mut self, first: usize, count: usize, t_best: &mut f32, c: &mut C) -> bool {
         c.tests(count);
         let (block, stride, prims) = self.accel.leaf_block(first, count);
-        let before = best_prim(&self.best);
         W::closest::<KZ>(self.wt, block, stride, prims, self.t_min, t_best, &mut self.best);
-        if best_prim(&self.best) != before {
-            self.found = FoundIn::leaf(first, count);
-        }
         false
     }
 }
