@@ -534,6 +534,15 @@ def bench_spatial(clouds, n_queries, repeat):
     return rows
 
 
+def load_or_exit(ap, scene):
+    """The mesh of `scene`, or exit 2 with one line, as the command line says it (a missing file, a
+    folder, a malformed mesh)."""
+    try:
+        return kdsample.load(scene)
+    except (OSError, ValueError) as e:
+        ap.exit(2, f"bench.py: {e}\n")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("scene", nargs="*", default=["../shared/scenes/dragon_vrip.ply.gz"])
@@ -550,12 +559,7 @@ def main():
     if a.table:
         points = a.points if a.points != 1_000_000 else 200_000
         # Every scene read before anything runs: a bad one is the only line printed.
-        meshes = []
-        for scene in a.scene:
-            try:
-                meshes.append((scene, *kdsample.load(scene)))
-            except (OSError, ValueError) as e:
-                ap.exit(2, f"bench.py: {e}\n")
+        meshes = [(scene, *load_or_exit(ap, scene)) for scene in a.scene]
         errs = closest_point_errors()
         print(
             "closest points on a UV sphere (64 x 32) near its shared vertices and edges, distance from a float64 "
@@ -577,10 +581,7 @@ def main():
         rng = np.random.default_rng(4)
         clouds = []
         for scene in a.scene:
-            try:
-                v, _ = kdsample.load(scene)
-            except (OSError, ValueError) as e:
-                ap.exit(2, f"bench.py: {e}\n")
+            v, _ = load_or_exit(ap, scene)
             clouds.append((f"{scene.split('/')[-1]} vertices ({len(v)})", np.unique(v.astype(np.float64), axis=0)))
         clouds += [(f"uniform 3-D ({a.points})", rng.random((a.points, 3))), (f"uniform 2-D ({a.points})", rng.random((a.points, 2)))]
         rows = bench_spatial(clouds, a.queries, a.repeat)
@@ -595,11 +596,7 @@ def main():
     if len(a.scene) != 1:
         ap.exit(2, "bench.py: one SCENE, except with --spatial\n")
     a.scene = a.scene[0]
-    try:
-        v, f = kdsample.load(a.scene)
-    except (OSError, ValueError) as e:
-        # One line, as the command line says it (a missing file, a folder, a malformed mesh).
-        ap.exit(2, f"bench.py: {e}\n")
+    v, f = load_or_exit(ap, a.scene)
     if a.neighbours:
         rows = bench_neighbours(v, a.points, a.repeat)
         print(f"{a.scene}: build + {a.points} queries per round, both cores, medians of {a.repeat} rounds")
