@@ -192,9 +192,14 @@ fn rays_from_a_point_on_the_surface_hit_at_zero_as_brute_force_does() {
             ],
         ),
     ];
-    for (n, rays) in cases {
+    for (k, (n, rays)) in cases.into_iter().enumerate() {
         let (v, f) = grid_cube(n);
         let tris = triangles(&v, &f);
+        if k == 0 {
+            // The case that matters: the first ray's closest hit is at its origin.
+            let (pick, o) = rays[0];
+            assert_eq!(brute_closest_hit(&tris, &aimed(&tris, pick, o)).map(|h| h.t), Some(0.0));
+        }
         let mut trees = trees(&tris);
         for &(pick, o) in rays {
             let ray = aimed(&tris, pick, o);
@@ -203,9 +208,6 @@ fn rays_from_a_point_on_the_surface_hit_at_zero_as_brute_force_does() {
             }
         }
     }
-    let (v, f) = grid_cube(3);
-    let ray = aimed(&triangles(&v, &f), (2077, 1), Vec3::new(1.0, 1.0, 0.0));
-    assert_eq!(brute_closest_hit(&triangles(&v, &f), &ray).map(|h| h.t), Some(0.0));
 }
 
 /// A ray from `o` at `target`, a vertex or an edge midpoint of `tris` (by `pick`), or from inside.
